@@ -1,0 +1,159 @@
+"""Typed SI samples: the only currency between the input side and the estimator.
+
+Every input path (live link, tlog, DataFlash log, a test, a notebook) produces
+these; the estimator consumes them and produces :class:`Estimate`. Nothing in
+here knows MAVLink. All values are SI and radians:
+
+* time: seconds on the *autopilot's* clock (``time_boot_ms`` / ``time_usec``
+  converted), monotonic within one autopilot boot. The decoder detects reboots
+  and tells the estimator (``boot`` counter); the estimator never sees arrival
+  time.
+* body axes: x forward, y right, z down. World frame: NED.
+* specific force: what an accelerometer measures. Level and at rest it reads
+  ``az = -g`` (about -9.81 m/s²), the same sign as MAVLink's RAW_IMU ``zacc``
+  in milli-g (about -1000).
+
+They are ``NamedTuple`` rather than frozen dataclasses on purpose: one is made
+for every IMU message (100 Hz to 1 kHz live, ~10⁵/s in replay) and a
+NamedTuple is built about five times faster while being just as immutable.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Optional
+
+
+class ImuSample(NamedTuple):
+    """One inertial sample, calibrated by the autopilot, in SI units."""
+
+    time_s: float
+    """Autopilot clock, s."""
+    p_rps: float
+    """Body roll rate, rad/s."""
+    q_rps: float
+    """Body pitch rate, rad/s."""
+    r_rps: float
+    """Body yaw rate, rad/s."""
+    ax_mps2: float
+    """Specific force along body x, m/s²."""
+    ay_mps2: float
+    """Specific force along body y, m/s²."""
+    az_mps2: float
+    """Specific force along body z, m/s² (about -9.81 level at rest)."""
+    mag_gauss: Optional[tuple[float, float, float]] = None
+    """Magnetic field in the *sensor's* axes, gauss, or ``None`` when this
+    sample carries no new magnetometer reading. Mount rotation and
+    hard/soft-iron calibration are applied by the estimator (config)."""
+    temperature_c: Optional[float] = None
+    """IMU die temperature, °C, where the autopilot reports it."""
+    boot: int = 0
+    """Autopilot boot counter from the decoder; a change means the autopilot
+    rebooted and its clock restarted."""
+
+
+class PressureSample(NamedTuple):
+    """One air-data sample."""
+
+    time_s: float
+    """Autopilot clock, s."""
+    static_pa: float
+    """Absolute static pressure, Pa."""
+    diff_pa: Optional[float]
+    """Pitot-static differential pressure, Pa; ``None`` where the vehicle has
+    no airspeed sensor (never a copter's baro delta)."""
+    temperature_c: Optional[float] = None
+    """Air (or sensor) temperature, °C."""
+    boot: int = 0
+
+
+class GpsFix(NamedTuple):
+    """One *new* GPS solution (the decoder drops repeats of the same fix)."""
+
+    time_s: float
+    """Autopilot clock, s (the fix time where the message carries it)."""
+    fix_type: int
+    """0-1 no fix, 2 = 2D, 3 = 3D, 4+ = DGPS/RTK (MAVLink GPS_FIX_TYPE)."""
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    """Altitude above mean sea level, m."""
+    groundspeed_mps: float
+    course_rad: float
+    """Course over ground, rad, clockwise from true north, in [0, 2π)."""
+    h_acc_m: Optional[float] = None
+    """Horizontal position accuracy (1σ), m, where known."""
+    v_acc_m: Optional[float] = None
+    """Vertical position accuracy (1σ), m, where known."""
+    vel_acc_mps: Optional[float] = None
+    """Speed accuracy (1σ), m/s, where known."""
+    satellites: Optional[int] = None
+    boot: int = 0
+
+
+class Estimate(NamedTuple):
+    """What the estimator knows at ``time_s``; every ``*_sd`` is one standard
+    deviation in the same unit. Unknown quantities are ``nan`` only here,
+    inside the program; publishers never send a non-finite value."""
+
+    time_s: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    """Heading, rad, clockwise from true north, wrapped to (-π, π]."""
+    roll_sd: float
+    pitch_sd: float
+    yaw_sd: float
+    north_m: float
+    """Position north of the navigation origin (first good GPS fix), m."""
+    east_m: float
+    alt_m: float
+    """Altitude above mean sea level, m."""
+    north_sd: float
+    east_sd: float
+    alt_sd: float
+    lat_deg: float
+    lon_deg: float
+    groundspeed_mps: float
+    course_rad: float
+    groundspeed_sd: float
+    course_sd: float
+    wind_north_mps: float
+    """Velocity of the air mass towards north, m/s (NOT the direction it comes from)."""
+    wind_east_mps: float
+    wind_north_sd: float
+    wind_east_sd: float
+    airspeed_mps: float
+    airspeed_sd: float
+    climb_rate_mps: float
+    """Up positive, m/s."""
+    climb_rate_sd: float
+    p_rps: float
+    """Filtered body rates used by the estimator, rad/s."""
+    q_rps: float
+    r_rps: float
+    health: "EstimatorHealth"
+
+
+class EstimatorHealth(NamedTuple):
+    """Flags and counters for status messages and logs."""
+
+    attitude_ok: bool
+    heading_ok: bool
+    navigation_ok: bool
+    """Position, velocity and wind are being corrected by GPS."""
+    gps_ok: bool
+    """A GPS fix was fused recently."""
+    mag_used: bool
+    """False in two-stage mode (no or distrusted magnetometer)."""
+    airspeed_measured: bool
+    """False when airspeed comes from the wind triangle instead of a sensor."""
+    attitude_test_ratio: float
+    """Largest normalised innovation of the last correction / gate (≤ 1 passes)."""
+    heading_test_ratio: float
+    navigation_test_ratio: float
+    rejected: dict
+    """Counts of gated or invalid inputs, by name."""
+    resets: dict
+    """Counts of stage resets, by stage name. State changes as text
+    (initialised, GPS lost, stage reset, ...) come from the estimator's
+    ``pop_events()``, for STATUSTEXT and logs."""
