@@ -157,3 +157,33 @@ class EstimatorHealth(NamedTuple):
     """Counts of stage resets, by stage name. State changes as text
     (initialised, GPS lost, stage reset, ...) come from the estimator's
     ``pop_events()``, for STATUSTEXT and logs."""
+
+
+class Reference(NamedTuple):
+    """Someone else's view of the state, for comparison only (never fused):
+    the simulator's ground truth, or the autopilot's own estimate.
+
+    ``source`` is ``"truth"`` (SIMSTATE / SIM_STATE / the simulator's
+    NAMED_VALUE truth, HIL_STATE_QUATERNION), ``"autopilot"`` (ATTITUDE,
+    GLOBAL_POSITION_INT, WIND, DataFlash ATT) or ``"autopilot2"`` (AHRS2,
+    DataFlash AHR2). A message fills only the fields it carries; the rest stay
+    ``None``. ``phase`` is the simulator's flight-phase label (climb, cruise,
+    loiter, descent) where the log has one.
+    """
+
+    time_s: float
+    source: str
+    roll_rad: Optional[float] = None
+    pitch_rad: Optional[float] = None
+    yaw_rad: Optional[float] = None
+    lat_deg: Optional[float] = None
+    lon_deg: Optional[float] = None
+    alt_m: Optional[float] = None
+    vn_mps: Optional[float] = None
+    ve_mps: Optional[float] = None
+    vd_mps: Optional[float] = None
+    wind_north_mps: Optional[float] = None
+    wind_east_mps: Optional[float] = None
+    airspeed_mps: Optional[float] = None
+    phase: Optional[str] = None
+    boot: int = 0
