@@ -25,7 +25,7 @@ COMMANDS = {
 def build_parser() -> argparse.ArgumentParser:
     from mavekf import __version__
 
-    parser = argparse.ArgumentParser(prog="mavekf", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="mavekf", description="mavekf: a MAVLink companion-computer state estimator (three-stage cascaded EKF)")
     parser.add_argument("--version", action="version", version=f"mavekf {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
