@@ -1,0 +1,322 @@
+"""Every tuning value of the estimators, in one TOML-loadable dataclass tree.
+
+Reference: Guo, Zhou, Zhu, Bai, "State estimation of low-cost flight controller
+of solar-powered UAV based on EKF algorithms", Control and Decision 35(10),
+2020 (see ``/work/shared/paper/NOTES.md``), and Beard & McLain, *Small
+Unmanned Aircraft*, ch. 8.
+
+Load with :func:`mavekf.config.from_dict` (or ``load_toml``); a TOML file only
+needs the values it changes, e.g.::
+
+    [attitude]
+    accel_noise_mps2 = 0.8
+
+Units are in the field names or docstrings. Defaults suit the paper's sensor
+set (MPU-6050, LSM303D, MS5611, MPXV7002, NEO-M8N) on a 12-20 m/s flying wing.
+
+**Process noise convention** (NOTES §4, second pitfall): every ``*_psd`` value
+is the power spectral density of a *continuous* white noise driving the state
+derivative, so the discrete covariance grows by ``Q·dt`` per step
+(``P ← Ad P Adᵀ + Q dt``). Its unit is (state unit)²/s. This is independent of
+the IMU rate: the same values work at 50 Hz and at 1 kHz.
+
+**Measurement noise** values are one standard deviation of one sample (R =
+σ²), in the measurement's unit.
+
+**Gates** are chi-square thresholds on the normalised innovation squared of a
+*scalar* update, ``y²/S`` (1 degree of freedom): 9 ≈ 3σ, 16 = 4σ, 25 = 5σ.
+A rejected measurement is counted in ``EstimatorHealth.rejected``; a run of
+``divergence_rejections`` consecutive rejections (or a covariance above the
+stage's ``max_sd``) resets the stage and reports it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+G0 = 9.80665
+"""Standard gravity, m/s²."""
+
+
+@dataclass
+class PrefilterConfig:
+    """First-order low-pass prefilters applied before the filters (paper §2,
+    Algorithm 1). A cutoff of 0 disables that filter."""
+
+    gyro_cutoff_hz: float = 20.0
+    """Body-rate low-pass cutoff, Hz. 20 Hz removes wing vibration but keeps
+    the 1-3 Hz attitude dynamics of a 15 kg wing with little phase lag."""
+    static_cutoff_hz: float = 2.0
+    """Static-pressure low-pass cutoff, Hz (MS5611 noise ~1-3 Pa rms)."""
+    diff_cutoff_hz: float = 2.0
+    """Differential-pressure low-pass cutoff, Hz (MPXV7002 noise, gusts)."""
+
+
+@dataclass
+class AttitudeConfig:
+    """Stage 1: roll and pitch from gyro prediction and accelerometer correction."""
+
+    process_psd_rad2ps: float = 1.0e-5
+    """PSD of the roll and pitch process noise, rad²/s (σ ≈ 0.18 °/√s): gyro
+    noise (MPU-6050 ~0.005 °/s/√Hz, negligible) plus residual gyro bias and
+    scale error, which dominate."""
+    accel_noise_mps2: float = 0.5
+    """Accelerometer noise per axis, m/s² (1σ). The MPU-6050's own noise
+    (~400 µg/√Hz) is tiny; airframe vibration and the steady-flight model
+    error dominate."""
+    pitch_rate_penalty: float = 5.0
+    """τ of eq 26 as ``R_x = R_x0 + τ |q|``; unit (m/s²)²·s/rad. At q = 0.2
+    rad/s the x-axis σ grows from 0.5 to ~1.1 m/s²."""
+    gate_chi2: float = 25.0
+    """Innovation gate per accelerometer axis (chi-square, 1 dof)."""
+    initial_sd_rad: float = 0.1
+    """Roll and pitch σ right after the accelerometer alignment, rad."""
+    align_samples: int = 10
+    """Accelerometer samples averaged for the initial roll/pitch."""
+    max_sd_rad: float = 0.6
+    """A roll or pitch σ above this (rad) means divergence: reset the stage."""
+    divergence_rejections: int = 200
+    """This many consecutive gated accelerometer axes reset the stage."""
+
+
+@dataclass
+class HeadingConfig:
+    """Stage 2: heading (yaw) from the magnetometer."""
+
+    process_psd_rad2ps: float = 1.0e-5
+    """PSD of the yaw process noise, rad²/s."""
+    mag_noise_gauss: float = 0.02
+    """Magnetometer noise per axis after calibration, gauss (1σ): LSM303D
+    noise ~5 mgauss rms plus calibration residuals and wingtip flex."""
+    normalise_field: bool = True
+    """Scale each magnetometer vector to the intensity of B0 before the
+    update, so a wrong intensity or gain error does not bias heading."""
+    gate_chi2: float = 25.0
+    """Innovation gate per magnetometer axis (chi-square, 1 dof)."""
+    initial_sd_rad: float = 0.2
+    """Yaw σ right after alignment from the magnetometer, rad."""
+    course_initial_sd_rad: float = 0.5
+    """Yaw σ when aligned from the GPS course instead (sideslip and wind), rad."""
+    max_sd_rad: float = 1.5
+    """A yaw σ above this (rad) means the heading is unknown: reset the stage."""
+    divergence_rejections: int = 150
+    """This many consecutive gated magnetometer axes reset the stage."""
+
+
+@dataclass
+class NavigationConfig:
+    """Stage 3: position, ground speed, course and wind, corrected by GPS."""
+
+    position_psd_m2ps: float = 0.25
+    """PSD of the north/east process noise, m²/s."""
+    groundspeed_psd_m2ps3: float = 1.0
+    """PSD of the ground-speed process noise, (m/s)²/s (gusts, throttle)."""
+    course_psd_rad2ps: float = 0.01
+    """PSD of the course process noise, rad²/s."""
+    wind_psd_m2ps3: float = 0.01
+    """PSD of the wind random walk, (m/s)²/s (σ ≈ 0.1 m/s per √s)."""
+    gps_position_noise_m: float = 2.5
+    """GPS horizontal position σ, m, where the fix carries no accuracy
+    (NEO-M8N: 2.5 m CEP; the Gauss-Markov error is absorbed here)."""
+    gps_speed_noise_mps: float = 0.15
+    """GPS velocity σ per axis, m/s, where the fix carries none; eq 10 turns
+    it into σ_Vg = σ_v and σ_χ = σ_v / Vg."""
+    wind_pseudo_noise_mps: float = 0.5
+    """σ of the wind-triangle pseudo-measurements (eq 36), m/s, before the
+    airspeed variance and (Va σ_ψ)² are added (NOTES §4 last bullet)."""
+    min_course_speed_mps: float = 3.0
+    """No course fusion, and no heading from course, below this ground speed."""
+    min_groundspeed_mps: float = 1.0
+    """Floor for Vg in every division."""
+    gate_chi2: float = 25.0
+    """Innovation gate per GPS axis (chi-square, 1 dof)."""
+    predict_period_s: float = 0.02
+    """Stage 3 is predicted at this period with averaged inputs (and always
+    just before a GPS fix); its dynamics are slow and smooth."""
+    initial_position_sd_m: float = 3.0
+    initial_speed_sd_mps: float = 1.0
+    initial_course_sd_rad: float = 0.3
+    initial_wind_sd_mps: float = 4.0
+    """σ of the wind at initialisation (the wind starts at 0), m/s."""
+    min_fix_type: int = 3
+    """Minimum GPS fix type fused (3 = 3D)."""
+    max_h_acc_m: float = 30.0
+    """Fixes with a worse reported horizontal accuracy are rejected."""
+    max_groundspeed_mps: float = 120.0
+    """Absurd-value guard on the GPS ground speed."""
+    gps_timeout_s: float = 3.0
+    """``gps_ok`` drops this long after the last fused fix."""
+    max_position_sd_m: float = 500.0
+    """Position σ above this means divergence: re-initialise at the next fix."""
+    divergence_rejections: int = 10
+    """This many consecutive gated GPS fixes re-initialise the stage."""
+
+
+@dataclass
+class AltitudeConfig:
+    """Altitude stage (extension beyond the paper): altitude, climb rate and
+    barometric bias; GPS altitude teaches the baro bias."""
+
+    enabled: bool = True
+    """False: altitude is the bare barometric altitude, as in the paper."""
+    climb_psd_m2ps3: float = 0.5
+    """PSD of the climb-rate random walk, (m/s)²/s."""
+    bias_psd_m2ps: float = 1.0e-4
+    """PSD of the baro-bias random walk, m²/s (weather, temperature drift)."""
+    baro_noise_m: float = 0.5
+    """Barometric-altitude σ after the prefilter, m (MS5611 ~1 Pa ≈ 0.1 m,
+    plus dynamic-pressure error at the static port)."""
+    gps_alt_noise_m: float = 4.0
+    """GPS altitude σ, m, where the fix carries no vertical accuracy."""
+    gps_alt_weight: float = 1.0
+    """Multiplier on the GPS altitude σ (GPS altitude has slow correlated
+    errors; >1 trusts it less)."""
+    initial_bias_sd_m: float = 30.0
+    """σ of the baro bias at start (MS5611 ±1.5 mbar ≈ ±12 m), m."""
+    gate_chi2: float = 25.0
+    max_climb_mps: float = 50.0
+    """Absurd-value guard for the climb rate, m/s (state clamp)."""
+
+
+@dataclass
+class AirDataConfig:
+    """Airspeed from differential pressure, altitude from static pressure."""
+
+    diff_offset_pa: float = 0.0
+    """Differential-pressure zero offset subtracted first, Pa."""
+    diff_scale: float = 1.0
+    """Pitot calibration: q_dyn = diff_scale × (Δp − offset)."""
+    diff_noise_pa: float = 3.0
+    """Differential-pressure noise σ, Pa (MPXV7002 after filtering); σ_Va =
+    σ_Δp / (ρ Va) (NOTES §4)."""
+    min_airspeed_mps: float = 3.0
+    """Below this, measured airspeed is floored here for divisions."""
+    max_airspeed_mps: float = 80.0
+    """Absurd-value guard, m/s."""
+    default_airspeed_mps: float = 15.0
+    """Airspeed assumed before any is known (paper: 12-20 m/s cruise)."""
+    default_temperature_c: float = 15.0
+    """Air temperature when no sample carries one, °C."""
+    airspeed_timeout_s: float = 1.0
+    """A measured airspeed older than this is stale: fall back to the wind
+    triangle."""
+    qnh_pa: float = 101325.0
+    """Sea-level reference pressure for the standard-atmosphere altitude, Pa."""
+    min_static_pa: float = 1000.0
+    max_static_pa: float = 120000.0
+    max_abs_diff_pa: float = 6000.0
+
+
+@dataclass
+class MagneticsConfig:
+    """Magnetometer mount, calibration and local field.
+
+    Correction chain: ``m_body = R_mount · S · (m_sensor − b)`` with ``b`` the
+    hard-iron offset and ``S`` the soft-iron matrix, both in sensor axes.
+    """
+
+    mount_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Sensor-to-body mounting rotation as roll, pitch, yaw (Z-Y-X Euler), deg:
+    the sensor's axes are the body axes rotated by these angles."""
+    hard_iron_gauss: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    soft_iron: tuple[tuple[float, float, float], ...] = (
+        (1.0, 0.0, 0.0),
+        (0.0, 1.0, 0.0),
+        (0.0, 0.0, 1.0),
+    )
+    declination_deg: Optional[float] = None
+    """Override of the WMM declination, deg east positive."""
+    inclination_deg: Optional[float] = None
+    """Override of the WMM inclination (dip), deg down positive."""
+    intensity_gauss: Optional[float] = None
+    """Override of the WMM total intensity, gauss."""
+    wmm_decimal_year: Optional[float] = None
+    """Date for the WMM (e.g. 2026.5); None = today's date."""
+    default_declination_deg: float = 0.0
+    default_inclination_deg: float = 60.0
+    default_intensity_gauss: float = 0.5
+    """Field used before the first GPS fix when nothing is configured (only
+    the heading's absolute reference is affected; it is replaced at the
+    first fix)."""
+    max_field_gauss: float = 12.0
+    """LSM303D range; larger readings are rejected."""
+
+
+@dataclass
+class TemperatureConfig:
+    """Bias versus temperature: ``bias(T) = Σ c_k (T − reference_c)^k`` for
+    k = 0, 1, ... per axis, subtracted from the sample before the filters.
+    Coefficients come from ``mavekf calibrate`` (``fit_temperature_model``)."""
+
+    enabled: bool = True
+    reference_c: float = 25.0
+    gyro_rps: tuple[tuple[float, ...], ...] = ((0.0,), (0.0,), (0.0,))
+    """Per axis x, y, z: coefficients in rad/s, rad/s/°C, rad/s/°C², ..."""
+    accel_mps2: tuple[tuple[float, ...], ...] = ((0.0,), (0.0,), (0.0,))
+    """Per axis x, y, z: coefficients in m/s², m/s²/°C, ..."""
+    static_pa: tuple[float, ...] = (0.0,)
+    """Static-pressure bias coefficients, Pa, Pa/°C, ..."""
+    diff_pa: tuple[float, ...] = (0.0,)
+    """Differential-pressure bias coefficients, Pa, Pa/°C, ..."""
+
+
+@dataclass
+class GuardConfig:
+    """Input sanity and time-step guards, and reset thresholds."""
+
+    max_imu_dt_s: float = 0.2
+    """A larger IMU gap is not integrated: the sample is skipped (counted)
+    and the prediction restarts from it."""
+    reset_gap_s: float = 5.0
+    """A gap larger than this (IMU, or GPS for stage 3) re-initialises the
+    affected stages instead of trusting the old state."""
+    max_rate_rps: float = 34.9
+    """Body rates beyond ±2000 °/s (the MPU-6050 range) are rejected."""
+    max_accel_mps2: float = 156.0
+    """Specific force beyond ±16 g (saturation) is rejected."""
+    accel_saturation_fraction: float = 0.98
+    """An axis at or beyond this fraction of ``max_accel_mps2`` counts as
+    saturated: the accelerometer update is skipped, the gyro still used."""
+
+
+@dataclass
+class VgoConfig:
+    """The variable-gain-observer baseline (NOTES §3)."""
+
+    tilt_gain_rps: float = 0.5
+    """Complementary-filter tilt correction gain at rest, 1/s."""
+    gain_rate_scale_rps: float = 0.3
+    """Gain schedule: k = tilt_gain / (1 + (|ω| / gain_rate_scale)²)."""
+    heading_gain_rps: float = 0.2
+    """Magnetometer heading correction gain, 1/s."""
+    course_heading_gain_rps: float = 0.1
+    """Heading from course correction gain (no magnetometer), 1/s."""
+    wind_gain_rps: float = 0.02
+    """Wind estimate low-pass gain, 1/s."""
+    position_gain: float = 0.5
+    """Blend of GPS position into the dead-reckoned position per fix (0-1)."""
+
+
+@dataclass
+class EstimatorConfig:
+    """Root of the estimator configuration (the ``[estimator]`` section of
+    the daemon's file)."""
+
+    mode: str = "three_stage"
+    """``three_stage`` (paper) or ``two_stage``: no magnetometer, heading
+    from the GPS course and the wind triangle."""
+    prefilter: PrefilterConfig = field(default_factory=PrefilterConfig)
+    attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
+    heading: HeadingConfig = field(default_factory=HeadingConfig)
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    altitude: AltitudeConfig = field(default_factory=AltitudeConfig)
+    air_data: AirDataConfig = field(default_factory=AirDataConfig)
+    magnetics: MagneticsConfig = field(default_factory=MagneticsConfig)
+    temperature: TemperatureConfig = field(default_factory=TemperatureConfig)
+    guards: GuardConfig = field(default_factory=GuardConfig)
+    vgo: VgoConfig = field(default_factory=VgoConfig)
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("three_stage", "two_stage"):
+            raise ValueError(f"mode: expected 'three_stage' or 'two_stage', got {self.mode!r}")
