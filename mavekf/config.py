@@ -121,3 +121,168 @@ def dumps_toml(obj: Any) -> str:
     import tomli_w
 
     return tomli_w.dumps(to_dict(obj))
+
+
+# --------------------------------------------------------------------------
+# The daemon's configuration file: [estimator] plus input, link, output,
+# crosscheck and logging sections. `mavekf run --print-config` dumps it.
+# --------------------------------------------------------------------------
+
+from dataclasses import dataclass, field  # noqa: E402
+
+from mavekf.estimation.settings import EstimatorConfig  # noqa: E402  (numpy-free dataclasses)
+
+
+@dataclass
+class InputConfig:
+    """What the decoder accepts from the autopilot (mavekf.decode.mavlink_to_si)."""
+
+    sysid: int = 0
+    """Autopilot system id; 0 = take it from the first autopilot HEARTBEAT."""
+    compid: int = 0
+    """Autopilot component id; 0 = from its HEARTBEAT (normally 1)."""
+    imu_source: str = "auto"
+    """auto (HIGHRES_IMU > RAW_IMU > SCALED_IMU > SCALED_IMU2 > SCALED_IMU3) or one of them."""
+    pressure_source: str = "auto"
+    """auto (SCALED_PRESSURE > HIGHRES_IMU > SCALED_PRESSURE2) or one of them."""
+    gps_source: str = "auto"
+    """auto (GPS_RAW_INT > GPS2_RAW) or one of them."""
+    airspeed: str = "auto"
+    """auto: use press_diff only on a fixed wing (HEARTBEAT type) with a plausible
+    reading; on: always (if plausible); off: never (two-stage air data)."""
+    source_silence_s: float = 2.0
+    """In auto mode, switch to another sensor stream when the chosen one has been
+    silent this long (autopilot time, s)."""
+    reboot_back_s: float = 5.0
+    """A clock going back more than this (s) is a reboot candidate (a reboot restarts
+    it near 0; real tlogs hold groups of packets delayed by over a second)."""
+    max_time_jump_s: float = 10.0
+    """A clock going forward more than this (s) is a time-jump candidate."""
+    time_confirm: int = 3
+    """Consecutive consistent stamps needed to believe a reboot or a jump."""
+    max_accel_mps2: float = 320.0
+    """Specific force beyond this (about 32 g) is absurd: rejected."""
+    max_rate_rps: float = 40.0
+    """Body rate beyond this (2300 °/s; the MPU-6050 saturates at 2000 °/s) is absurd."""
+    max_mag_gauss: float = 20.0
+    """Magnetic field beyond this is absurd (Earth's is ~0.25-0.65 gauss)."""
+    min_static_pa: float = 1000.0
+    max_static_pa: float = 120000.0
+    min_diff_pa: float = -300.0
+    """Differential pressure outside [min_diff_pa, max_diff_pa] is no pitot reading."""
+    max_diff_pa: float = 8000.0
+    hdop_sigma_m: float = 0.0
+    """If > 0 and the receiver gives no h_acc/v_acc: 1σ = HDOP (VDOP) × this, m."""
+    reject_log_interval_s: float = 10.0
+    """Log each rejection reason at most once per this many seconds."""
+
+
+@dataclass
+class LinkConfig:
+    """Connections (mavekf.link.connections). URLs in pymavlink's forms."""
+
+    master: str = ""
+    """The autopilot link, e.g. /dev/serial0:921600, udpin:0.0.0.0:14550, tcp:HOST:PORT
+    (the command line's --master wins)."""
+    outs: tuple[str, ...] = ()
+    """Further outputs for our estimates, e.g. udpout:192.168.1.10:14550 (added to --out)."""
+    baud: int = 921600
+    """Baud rate for a serial master given without ':BAUD'."""
+    heartbeat_timeout_s: float = 0.0
+    """Give up if no autopilot HEARTBEAT arrives within this time; 0 = wait forever."""
+    request_streams: bool = True
+    """Ask the autopilot for the sensor streams (SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA_STREAM)."""
+    imu_rate_hz: float = 50.0
+    pressure_rate_hz: float = 10.0
+    gps_rate_hz: float = 5.0
+    attitude_rate_hz: float = 10.0
+    """The autopilot's own ATTITUDE/AHRS2, for the cross-check."""
+    stream_request_period_s: float = 15.0
+    """Repeat the stream requests this often while a stream is missing."""
+    reconnect_delay_s: float = 1.0
+    """Wait between attempts to reopen a vanished serial device / link."""
+    signing_key_file: str = ""
+    """Sign our outgoing MAVLink 2 packets with this key (32 bytes raw, or 64 hex
+    characters, or any passphrase, hashed with SHA-256); empty = no signing."""
+    dialect: str = "ardupilotmega"
+
+
+@dataclass
+class OutputConfig:
+    """What we publish (mavekf.publish)."""
+
+    sysid: int = 0
+    """Our system id; 0 = the vehicle's."""
+    compid: int = 191
+    """Our component id (MAV_COMP_ID_ONBOARD_COMPUTER)."""
+    attitude_rate_hz: float = 50.0
+    """ATTITUDE and ATTITUDE_QUATERNION rate, Hz (at most one per IMU sample)."""
+    attitude_every_sample: bool = False
+    """Send ATTITUDE after every IMU sample (overrides attitude_rate_hz)."""
+    wind_rate_hz: float = 5.0
+    """WIND and WIND_COV, Hz."""
+    position_rate_hz: float = 5.0
+    """GLOBAL_POSITION_INT, Hz."""
+    status_rate_hz: float = 1.0
+    """ESTIMATOR_STATUS, Hz."""
+    heartbeat_rate_hz: float = 1.0
+    attitude: bool = True
+    attitude_quaternion: bool = True
+    wind: bool = True
+    wind_cov: bool = True
+    global_position: bool = True
+    estimator_status: bool = True
+    statustext: bool = True
+    """STATUSTEXT on estimator state changes and cross-check warnings."""
+    external_wind_estimate: bool = False
+    """Hand our wind to the autopilot with MAV_CMD_EXTERNAL_WIND_ESTIMATE (ArduPilot 4.6+)."""
+    external_wind_period_s: float = 60.0
+
+
+@dataclass
+class CrosscheckConfig:
+    """Our attitude against the autopilot's own ATTITUDE / AHRS2."""
+
+    enabled: bool = True
+    tilt_threshold_deg: float = 5.0
+    """Roll or pitch difference that counts as disagreement, degrees."""
+    yaw_threshold_deg: float = 20.0
+    """Heading difference that counts as disagreement, degrees."""
+    duration_s: float = 5.0
+    """Warn when the disagreement lasts this long (autopilot time, s)."""
+    repeat_s: float = 60.0
+    """While it lasts, repeat the warning this often."""
+
+
+@dataclass
+class LoggingConfig:
+    level: str = "INFO"
+    """DEBUG, INFO, WARNING or ERROR (--log-level wins)."""
+    status_interval_s: float = 10.0
+    """One status line this often (wall clock, s); 0 = none."""
+    file: str = ""
+    """Also log to this file; empty = stderr only."""
+
+
+@dataclass
+class MavekfConfig:
+    """Root of ``mavekf run --config FILE``."""
+
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    input: InputConfig = field(default_factory=InputConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    crosscheck: CrosscheckConfig = field(default_factory=CrosscheckConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
+
+
+def load_config(path: "str | Path | None" = None) -> MavekfConfig:
+    """The daemon's configuration: defaults, or a TOML file (only changed keys needed)."""
+    if path is None:
+        return MavekfConfig()
+    try:
+        return load_toml(MavekfConfig, path)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{path}: {exc}") from None

@@ -1,0 +1,571 @@
+"""MAVLink messages → SI samples: the one place MAVLink units become SI.
+
+Used unchanged by the live daemon (``mavekf run``) and by replay: a
+:class:`MavlinkDecoder` takes pymavlink message objects, one at a time, and returns
+the :mod:`mavekf.samples` they carry (``ImuSample``, ``PressureSample``,
+``GpsFix``, ``Reference``). Everything MAVLink-specific is settled here:
+
+* **which sender**: the autopilot's sysid/compid from its HEARTBEAT (or the first
+  MAV_COMP_ID_AUTOPILOT1 sender before one is seen, or the configured ids); our
+  own compid-191 output, ground stations and other components are ignored
+  (simulator truth is accepted from any component of the vehicle's system).
+* **which sensor**: one IMU, one barometer and one GPS stream are fused
+  (automatic choice by preference, with fall-back when the chosen one goes
+  silent, or forced by config).
+* **units** (MAVLink common/ardupilotmega definitions):
+
+  ============================  ===============================================
+  RAW_IMU (ArduPilot)           acc mG, gyro mrad/s, mag mgauss, temp cdegC
+  SCALED_IMU / 2 / 3            same units, time_boot_ms
+  HIGHRES_IMU (PX4)             SI already (m/s², rad/s, gauss, hPa, °C),
+                                ``fields_updated`` bits say what is new
+  SCALED_PRESSURE / 2           hPa, cdegC
+  GPS_RAW_INT / GPS2_RAW        degE7, mm, cm/s, cdeg, HDOP×100, mm, mm/s
+  ATTITUDE / AHRS2 / SIMSTATE   rad (lat/lng degE7)
+  WIND (ardupilotmega)          direction the wind comes FROM, deg; speed m/s
+  GLOBAL_POSITION_INT           degE7, mm, cm/s (NED)
+  HIL_STATE_QUATERNION          quaternion, degE7, mm, cm/s
+  ============================  ===============================================
+
+  mG → m/s² is ×9.80665e-3. The accelerometer sign is kept: level and at rest
+  RAW_IMU reads zacc ≈ -1000 mG and ImuSample reads az ≈ -9.81 m/s².
+* **time** (:mod:`mavekf.decode.timebase`): the messages' own time fields,
+  duplicates and repeats dropped, reordering dropped, reboots and time jumps
+  detected (``boot`` counter in every sample, events in :attr:`events`).
+* **airspeed**: ``diff_pa`` is passed on only when the HEARTBEAT says the vehicle
+  is a fixed wing (or VTOL plane) AND the differential pressure is plausible. A
+  copter's SCALED_PRESSURE.press_diff is a barometer delta, never airspeed; a
+  plane without a sensor reports exactly 0.
+* **bad values**: NaN/inf and physically absurd fields are rejected, counted by
+  reason (:attr:`rejected`) and logged at most once per 10 s per reason.
+
+Speed: replay decodes ~10⁵ messages/s, so :meth:`MavlinkDecoder.feed` is a dict
+dispatch on the message type, chained comparisons for range checks (a NaN fails
+every comparison, so one test catches NaN, inf and absurd), and nothing is built
+but the NamedTuple samples. Nothing is logged on the good path.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time as _time
+from typing import Optional
+
+from mavekf.config import InputConfig
+from mavekf.decode.timebase import DUPLICATE, NEW, REORDERED, TimeBase
+from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
+
+log = logging.getLogger("mavekf.decode")
+
+G_MG = 9.80665e-3
+"""m/s² per milli-g."""
+DEG7 = 1e-7
+CDEG_RAD = math.pi / 18000.0
+DEG_RAD = math.pi / 180.0
+_EMPTY = ()
+
+# MAV_TYPE values of aircraft that fly on a wing (and may carry a pitot tube).
+FIXED_WING_TYPES = frozenset({1, 16, 19, 20, 21, 22, 23, 24, 25})
+_NOT_AUTOPILOT_TYPES = frozenset({6, 18, 26, 27, 30, 31})  # GCS, onboard controller, gimbal, ADSB, camera, charging station
+MAV_AUTOPILOT_INVALID = 8
+MAV_COMP_ID_AUTOPILOT1 = 1
+
+IMU_PRIORITY = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
+PRESSURE_PRIORITY = ("SCALED_PRESSURE", "HIGHRES_IMU", "SCALED_PRESSURE2")
+GPS_PRIORITY = ("GPS_RAW_INT", "GPS2_RAW")
+PHASES = {0: "climb", 1: "cruise", 2: "loiter", 3: "descent"}
+TRUTH_TYPES = frozenset({"SIMSTATE", "SIM_STATE", "HIL_STATE_QUATERNION", "NAMED_VALUE_FLOAT", "NAMED_VALUE_INT"})
+
+
+class _Selector:
+    """Chooses one stream of a kind (IMU, pressure, GPS): the configured one, or
+    in ``auto`` the most preferred seen, falling back to another when the chosen
+    one has been silent for ``silence_s`` of autopilot time."""
+
+    __slots__ = ("kind", "priority", "auto", "selected", "last_t", "silence_s", "events")
+
+    def __init__(self, kind: str, priority: tuple, choice: str, silence_s: float, events: list):
+        self.kind = kind
+        self.priority = {name: i for i, name in enumerate(priority)}
+        self.auto = choice == "auto"
+        if not self.auto and choice not in self.priority:
+            from mavekf.config import ConfigError
+
+            raise ConfigError(f"input.{kind}_source: {choice!r} is not one of auto, {', '.join(priority)}")
+        self.selected = None if self.auto else choice
+        self.last_t = None
+        self.silence_s = silence_s
+        self.events = events
+
+    def take(self, name: str, t: float) -> bool:
+        """Slow path, called when ``name`` is not the selected stream."""
+        if not self.auto:
+            return False
+        sel = self.selected
+        if sel is not None and self.priority[name] > self.priority[sel]:
+            last = self.last_t
+            if last is None or not (t - last > self.silence_s):
+                return False
+        self.selected = name
+        self.last_t = t
+        text = f"{self.kind} source: {name}" + (f" (was {sel})" if sel else "")
+        self.events.append(("source", text))
+        return True
+
+
+class MavlinkDecoder:
+    """Turns pymavlink messages from one autopilot into SI samples.
+
+    ``feed(msg)`` returns a sequence of samples (an empty tuple when the message
+    carries none). After each call, :attr:`events` may hold ``(kind, text)`` tuples
+    (``"reboot"``, ``"jump"``, ``"source"``, ``"vehicle"``): the pipeline pops them
+    and resets the estimator on ``reboot`` and ``jump``.
+
+    Counters (plain dicts, for status lines and replay summaries):
+    :attr:`received` per MAVLink type from the autopilot, :attr:`accepted` per
+    sample kind, :attr:`rejected` per ``"TYPE.reason"``, :attr:`ignored` per
+    reason (other senders, not the selected sensor).
+    """
+
+    def __init__(self, config: Optional[InputConfig] = None, own_compid: int = 191):
+        cfg = config or InputConfig()
+        self.config = cfg
+        self.own_compid = own_compid
+        self.events: list = []
+        self.tb = TimeBase(cfg.reboot_back_s, cfg.max_time_jump_s, cfg.time_confirm)
+        self.tb.events = self.events  # one list for both
+        self.sysid: Optional[int] = None
+        self.compid: Optional[int] = None
+        self._sys = -1  # fast-path copies (an int compare is cheaper than None checks)
+        self._comp = -1
+        self.vehicle_type: Optional[int] = None
+        self.fixed_wing = False
+        self.received: dict = {}
+        self.accepted = {"imu": 0, "pressure": 0, "gps": 0, "reference": 0}
+        self.rejected: dict = {}
+        self.ignored: dict = {}
+        self._log_t: dict = {}
+        self.imu = _Selector("imu", IMU_PRIORITY, cfg.imu_source, cfg.source_silence_s, self.events)
+        self.pressure = _Selector("pressure", PRESSURE_PRIORITY, cfg.pressure_source, cfg.source_silence_s, self.events)
+        self.gps = _Selector("gps", GPS_PRIORITY, cfg.gps_source, 2.0 * cfg.source_silence_s + 1.0, self.events)
+        # Range limits in each message's own units (precomputed: no conversion on the hot path).
+        self._acc_mg = cfg.max_accel_mps2 / G_MG
+        self._gyro_mrad = cfg.max_rate_rps * 1000.0
+        self._mag_mg = cfg.max_mag_gauss * 1000.0
+        self._acc = cfg.max_accel_mps2
+        self._gyro = cfg.max_rate_rps
+        self._mag = cfg.max_mag_gauss
+        self._pmin_hpa = cfg.min_static_pa / 100.0
+        self._pmax_hpa = cfg.max_static_pa / 100.0
+        self._last_mag: dict = {}
+        self._last_press: dict = {}
+        self._last_gps: dict = {}
+        self._diff_seen = cfg.airspeed == "on"
+        self._dispatch = {
+            "HEARTBEAT": self._heartbeat,
+            "RAW_IMU": self._raw_imu,
+            "SCALED_IMU": self._scaled_imu,
+            "SCALED_IMU2": self._scaled_imu,
+            "SCALED_IMU3": self._scaled_imu,
+            "HIGHRES_IMU": self._highres_imu,
+            "SCALED_PRESSURE": self._scaled_pressure,
+            "SCALED_PRESSURE2": self._scaled_pressure,
+            "GPS_RAW_INT": self._gps_raw,
+            "GPS2_RAW": self._gps_raw,
+            "ATTITUDE": self._attitude,
+            "AHRS2": self._ahrs2,
+            "WIND": self._wind,
+            "GLOBAL_POSITION_INT": self._global_position,
+            "SIMSTATE": self._simstate,
+            "SIM_STATE": self._sim_state,
+            "HIL_STATE_QUATERNION": self._hil_state_q,
+            "NAMED_VALUE_FLOAT": self._named_float,
+            "NAMED_VALUE_INT": self._named_int,
+        }
+        if cfg.sysid and cfg.compid:
+            self._lock(cfg.sysid, cfg.compid, "configured")
+
+    # ----------------------------------------------------------------- public
+
+    def feed(self, msg):
+        """Decode one pymavlink message; returns a (possibly empty) sequence of samples."""
+        handler = self._dispatch.get(msg._type)
+        if handler is None:
+            return _EMPTY
+        hdr = msg._header
+        if hdr.srcComponent != self._comp or hdr.srcSystem != self._sys:
+            return self._other_sender(msg, hdr, handler)
+        t = msg._type
+        self.received[t] = self.received.get(t, 0) + 1
+        return handler(msg)
+
+    @property
+    def boot(self) -> int:
+        return self.tb.boot
+
+    @property
+    def now(self) -> Optional[float]:
+        """Latest autopilot time, s (for stamping what we publish)."""
+        return self.tb.now
+
+    def pop_events(self) -> list:
+        ev = self.events[:]
+        self.events.clear()
+        return ev
+
+    def rejected_by_reason(self) -> dict:
+        out: dict = {}
+        for key, n in self.rejected.items():
+            reason = key.rsplit(".", 1)[-1]
+            out[reason] = out.get(reason, 0) + n
+        return out
+
+    # --------------------------------------------------------- sender choice
+
+    def _lock(self, sysid: int, compid: int, why: str) -> None:
+        self.sysid, self.compid = sysid, compid
+        self._sys, self._comp = sysid, compid
+        self.events.append(("vehicle", f"autopilot is sysid {sysid} compid {compid} ({why})"))
+
+    def _other_sender(self, msg, hdr, handler):
+        sysid, compid = hdr.srcSystem, hdr.srcComponent
+        t = msg._type
+        if compid == self.own_compid:
+            self._ignore("own_output")
+            return _EMPTY
+        if self.sysid is None:
+            cfg = self.config
+            if cfg.sysid and sysid != cfg.sysid or cfg.compid and compid != cfg.compid:
+                self._ignore("other_sender")
+                return _EMPTY
+            if t == "HEARTBEAT":
+                if msg.autopilot == MAV_AUTOPILOT_INVALID or msg.type in _NOT_AUTOPILOT_TYPES:
+                    self._ignore("not_an_autopilot")
+                    return _EMPTY
+                self._lock(sysid, compid, "HEARTBEAT")
+            elif compid == MAV_COMP_ID_AUTOPILOT1 and sysid not in (0, 255) and t not in TRUTH_TYPES:
+                # a log that starts (or lives) without the autopilot's HEARTBEAT
+                self._lock(sysid, compid, f"first {t}, no HEARTBEAT yet")
+            else:
+                self._ignore("before_autopilot")
+                return _EMPTY
+            self.received[t] = self.received.get(t, 0) + 1
+            return handler(msg)
+        if sysid == self.sysid and t in TRUTH_TYPES:
+            # the simulator may send its truth from another component of the vehicle
+            self.received[t] = self.received.get(t, 0) + 1
+            return handler(msg)
+        self._ignore("other_sender")
+        return _EMPTY
+
+    def _ignore(self, reason: str) -> None:
+        self.ignored[reason] = self.ignored.get(reason, 0) + 1
+
+    # --------------------------------------------------------- rejections
+
+    def _reject(self, key: str, detail: str = "", level: int = logging.WARNING):
+        self.rejected[key] = n = self.rejected.get(key, 0) + 1
+        now = _time.monotonic()
+        if now - self._log_t.get(key, -1e9) >= self.config.reject_log_interval_s:
+            self._log_t[key] = now
+            log.log(level, "rejected %s%s (%d so far)", key, f": {detail}" if detail else "", n)
+        return _EMPTY
+
+    def _reject_time(self, code: int, t: str):
+        if code == DUPLICATE:
+            return self._reject(t + ".duplicate", level=logging.DEBUG)
+        if code == REORDERED:
+            return self._reject(t + ".reordered", level=logging.INFO)
+        return self._reject(t + ".time_suspect", "stamp far from the autopilot clock")
+
+    def _bad_values(self, t: str, values) -> tuple:
+        if all(math.isfinite(v) for v in values):
+            return self._reject(t + ".absurd", "value outside the physical range")
+        return self._reject(t + ".nonfinite", "NaN or infinite field")
+
+    # ------------------------------------------------------------ handlers
+
+    def _heartbeat(self, m):
+        vt = m.type
+        if vt != self.vehicle_type:
+            self.vehicle_type = vt
+            self.fixed_wing = vt in FIXED_WING_TYPES
+            self.events.append(("vehicle", f"vehicle type {vt} ({'fixed wing: airspeed sensor may be used' if self.fixed_wing else 'not a fixed wing: press_diff ignored'})"))
+        return _EMPTY
+
+    def _new_mag(self, key, mx, my, mz, scale):
+        if mx == 0 and my == 0 and mz == 0:
+            return None
+        last = self._last_mag.get(key)
+        cur = (mx, my, mz)
+        if last == cur:
+            return None  # the compass did not update since the last IMU message
+        self._last_mag[key] = cur
+        return (mx * scale, my * scale, mz * scale)
+
+    def _raw_imu(self, m):
+        t = m.time_usec * 1e-6
+        sel = self.imu
+        if sel.selected != "RAW_IMU" and not sel.take("RAW_IMU", t):
+            self._ignore("imu_not_selected")
+            return _EMPTY
+        sel.last_t = t
+        return self._imu_mg(m, "RAW_IMU", t)
+
+    def _scaled_imu(self, m):
+        name = m._type
+        t = m.time_boot_ms * 1e-3
+        sel = self.imu
+        if sel.selected != name and not sel.take(name, t):
+            self._ignore("imu_not_selected")
+            return _EMPTY
+        sel.last_t = t
+        return self._imu_mg(m, name, t)
+
+    def _imu_mg(self, m, name, t):
+        ax, ay, az, gx, gy, gz = m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro
+        a, g = self._acc_mg, self._gyro_mrad
+        if not (-a < ax < a and -a < ay < a and -a < az < a and -g < gx < g and -g < gy < g and -g < gz < g):
+            return self._bad_values(name, (ax, ay, az, gx, gy, gz))
+        code = self.tb.stamp(name, t)
+        if code:
+            return self._reject_time(code, name)
+        mx, my, mz = m.xmag, m.ymag, m.zmag
+        k = self._mag_mg
+        if -k < mx < k and -k < my < k and -k < mz < k:
+            mag = self._new_mag(name, mx, my, mz, 1e-3)
+        else:
+            mag = None
+            self._reject(name + ".absurd_mag", "magnetometer field out of range")
+        temp = getattr(m, "temperature", 0)  # a MAVLink 2 extension field
+        self.accepted["imu"] += 1
+        return [ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None, self.tb.boot)]
+
+    def _highres_imu(self, m):
+        t = m.time_usec * 1e-6
+        fu = m.fields_updated or 0x1FFF  # 0: the sender does not say; take all as new
+        out = []
+        imu = self.imu
+        want_imu = fu & 0x3F and (imu.selected == "HIGHRES_IMU" or imu.take("HIGHRES_IMU", t))
+        psel = self.pressure
+        want_p = fu & 0x200 and (psel.selected == "HIGHRES_IMU" or psel.take("HIGHRES_IMU", t))
+        if not (want_imu or want_p):
+            self._ignore("imu_not_selected")
+            return _EMPTY
+        code = self.tb.stamp("HIGHRES_IMU", t)
+        if code:
+            return self._reject_time(code, "HIGHRES_IMU")
+        temp = m.temperature
+        temp = temp if -80.0 < temp < 150.0 else None
+        if want_imu:
+            imu.last_t = t
+            ax, ay, az, gx, gy, gz = m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro
+            a, g = self._acc, self._gyro
+            if not (-a < ax < a and -a < ay < a and -a < az < a and -g < gx < g and -g < gy < g and -g < gz < g):
+                self._bad_values("HIGHRES_IMU", (ax, ay, az, gx, gy, gz))
+            else:
+                mag = None
+                if fu & 0x1C0:
+                    mx, my, mz = m.xmag, m.ymag, m.zmag
+                    k = self._mag
+                    if -k < mx < k and -k < my < k and -k < mz < k:
+                        mag = self._new_mag("HIGHRES_IMU", mx, my, mz, 1.0)
+                    else:
+                        self._bad_values("HIGHRES_IMU.mag", (mx, my, mz))
+                self.accepted["imu"] += 1
+                out.append(ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot))
+        if want_p:
+            psel.last_t = t
+            p = self._pressure_sample("HIGHRES_IMU", t, m.abs_pressure, m.diff_pressure if fu & 0x400 else None, temp)
+            if p is not None:
+                out.append(p)
+        return out
+
+    def _scaled_pressure(self, m):
+        name = m._type
+        t = m.time_boot_ms * 1e-3
+        sel = self.pressure
+        if sel.selected != name and not sel.take(name, t):
+            self._ignore("pressure_not_selected")
+            return _EMPTY
+        sel.last_t = t
+        code = self.tb.stamp(name, t)
+        if code:
+            return self._reject_time(code, name)
+        p = self._pressure_sample(name, t, m.press_abs, m.press_diff, m.temperature * 0.01)
+        return _EMPTY if p is None else [p]
+
+    def _pressure_sample(self, name, t, press_abs, press_diff, temp):
+        """Shared by SCALED_PRESSURE* and HIGHRES_IMU (both in hPa); ``temp`` is the
+        barometer's temperature, °C (PressureSample carries one temperature)."""
+        if not (self._pmin_hpa < press_abs < self._pmax_hpa):
+            self._bad_values(name + ".pressure", (press_abs,))
+            return None
+        cur = (press_abs, press_diff, temp)
+        if self._last_press.get(name) == cur:
+            # ArduPilot sends SCALED_PRESSURE at the stream rate and repeats the
+            # last barometer reading in between: fusing it again would double-count it.
+            self._reject(name + ".repeat", level=logging.DEBUG)
+            return None
+        self._last_press[name] = cur
+        if temp is not None and not (-80.0 < temp < 150.0):
+            temp = None
+        diff = None
+        if press_diff is not None and (self.fixed_wing or self.config.airspeed == "on") and self.config.airspeed != "off":
+            d = press_diff * 100.0
+            if not (self.config.min_diff_pa < d < self.config.max_diff_pa):
+                self._reject(name + ".diff_implausible", f"{d!r} Pa is no pitot reading", level=logging.INFO)
+            elif d != 0.0 or self._diff_seen:
+                # exactly 0 before any non-zero reading: a plane without a sensor
+                self._diff_seen = True
+                diff = d
+        self.accepted["pressure"] += 1
+        return PressureSample(t, press_abs * 100.0, diff, temp, self.tb.boot)
+
+    def _gps_raw(self, m):
+        name = m._type
+        tb = self.tb
+        tu = m.time_usec
+        key = (tu, m.fix_type, m.lat, m.lon, m.alt, m.vel, m.cog)
+        if self._last_gps.get(name) == key:
+            # same fix again (ArduPilot sends GPS_RAW_INT at the stream rate, not the receiver's)
+            return self._reject(name + ".duplicate", level=logging.DEBUG)
+        now = tb.now
+        if now is None:
+            return self._reject(name + ".no_clock", "GPS before any timed message", level=logging.INFO)
+        sel = self.gps
+        if sel.selected != name and not sel.take(name, now):
+            self._ignore("gps_not_selected")
+            return _EMPTY
+        sel.last_t = now
+        self._last_gps[name] = key
+        fix = m.fix_type
+        lat, lon, alt, vel, cog = m.lat * DEG7, m.lon * DEG7, m.alt * 1e-3, m.vel, m.cog
+        if vel == 65535:
+            if fix >= 2:
+                return self._reject(name + ".no_velocity", "fix without ground speed")
+            vel = 0
+        if cog == 65535:
+            cog = 0
+        if fix >= 2 and not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and -1000.0 < alt < 50000.0 and vel < 30000 and cog <= 36000):
+            return self._bad_values(name, (lat, lon, alt))
+        t = tb.aux(tu * 1e-6) if tu else now
+        if t is None:
+            t = now
+        # MAVLink 2 extensions (absent when decoded with a MAVLink 1 dialect module)
+        h_acc = getattr(m, "h_acc", 0)
+        v_acc = getattr(m, "v_acc", 0)
+        vel_acc = getattr(m, "vel_acc", 0)
+        eph, epv = m.eph, m.epv
+        k = self.config.hdop_sigma_m
+        h = h_acc * 1e-3 if h_acc else (eph * 0.01 * k if k and 0 < eph < 65535 else None)
+        v = v_acc * 1e-3 if v_acc else (epv * 0.01 * k if k and 0 < epv < 65535 else None)
+        sats = m.satellites_visible
+        self.accepted["gps"] += 1
+        course = cog * CDEG_RAD
+        if course >= 2.0 * math.pi:
+            course -= 2.0 * math.pi
+        return [GpsFix(t, fix, lat, lon, alt, vel * 0.01, course, h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats, tb.boot)]
+
+    # ----------------------------------------------------------- references
+
+    def _ref(self, r):
+        self.accepted["reference"] += 1
+        return [r]
+
+    def _attitude(self, m):
+        t = m.time_boot_ms * 1e-3
+        r, p, y = m.roll, m.pitch, m.yaw
+        if not (-7.0 < r < 7.0 and -7.0 < p < 7.0 and -7.0 < y < 7.0):
+            return self._bad_values("ATTITUDE", (r, p, y))
+        code = self.tb.stamp("ATTITUDE", t)
+        if code:
+            return self._reject_time(code, "ATTITUDE")
+        return self._ref(Reference(t, "autopilot", r, p, y, boot=self.tb.boot))
+
+    def _ahrs2(self, m):
+        t = self.tb.now
+        r, p, y = m.roll, m.pitch, m.yaw
+        if t is None or not (-7.0 < r < 7.0 and -7.0 < p < 7.0 and -7.0 < y < 7.0 and -1000 < m.altitude < 50000):
+            return self._bad_values("AHRS2", (r, p, y, m.altitude)) if t is not None else _EMPTY
+        lat, lon = m.lat, m.lng
+        has_pos = lat != 0 or lon != 0
+        return self._ref(Reference(t, "autopilot2", r, p, y, lat * DEG7 if has_pos else None, lon * DEG7 if has_pos else None, m.altitude if has_pos else None, boot=self.tb.boot))
+
+    def _wind(self, m):
+        t = self.tb.now
+        d, s = m.direction, m.speed
+        if t is None or not (-720.0 < d < 720.0 and 0.0 <= s < 200.0):
+            return self._bad_values("WIND", (d, s)) if t is not None else _EMPTY
+        a = d * DEG_RAD  # direction the wind comes FROM: the air moves the opposite way
+        return self._ref(Reference(t, "autopilot", wind_north_mps=-s * math.cos(a), wind_east_mps=-s * math.sin(a), boot=self.tb.boot))
+
+    def _global_position(self, m):
+        t = m.time_boot_ms * 1e-3
+        code = self.tb.stamp("GLOBAL_POSITION_INT", t)
+        if code:
+            return self._reject_time(code, "GLOBAL_POSITION_INT")
+        lat, lon = m.lat * DEG7, m.lon * DEG7
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return self._bad_values("GLOBAL_POSITION_INT", (lat, lon))
+        return self._ref(Reference(t, "autopilot", lat_deg=lat, lon_deg=lon, alt_m=m.alt * 1e-3, vn_mps=m.vx * 0.01, ve_mps=m.vy * 0.01, vd_mps=m.vz * 0.01, boot=self.tb.boot))
+
+    def _simstate(self, m):
+        t = self.tb.now
+        r, p, y = m.roll, m.pitch, m.yaw
+        if t is None or not (-7.0 < r < 7.0 and -7.0 < p < 7.0 and -7.0 < y < 7.0):
+            return self._bad_values("SIMSTATE", (r, p, y)) if t is not None else _EMPTY
+        return self._ref(Reference(t, "truth", r, p, y, m.lat * DEG7, m.lng * DEG7, boot=self.tb.boot))
+
+    def _sim_state(self, m):
+        t = self.tb.now
+        r, p, y = m.roll, m.pitch, m.yaw
+        if t is None or not (-7.0 < r < 7.0 and -7.0 < p < 7.0 and -7.0 < y < 7.0 and -1000.0 < m.alt < 50000.0):
+            return self._bad_values("SIM_STATE", (r, p, y, m.alt)) if t is not None else _EMPTY
+        lat_i = getattr(m, "lat_int", 0)
+        lon_i = getattr(m, "lon_int", 0)
+        lat = lat_i * DEG7 if lat_i else m.lat
+        lon = lon_i * DEG7 if lon_i else m.lon
+        vn, ve, vd = m.vn, m.ve, m.vd
+        if not (-300.0 < vn < 300.0 and -300.0 < ve < 300.0 and -300.0 < vd < 300.0):
+            vn = ve = vd = None
+        return self._ref(Reference(t, "truth", r, p, y, lat, lon, m.alt, vn, ve, vd, boot=self.tb.boot))
+
+    def _hil_state_q(self, m):
+        t = self.tb.aux(m.time_usec * 1e-6)
+        if t is None:
+            return _EMPTY
+        w, x, y, z = m.attitude_quaternion
+        n = w * w + x * x + y * y + z * z
+        if not (0.5 < n < 1.5):
+            return self._bad_values("HIL_STATE_QUATERNION", (w, x, y, z))
+        roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        return self._ref(Reference(t, "truth", roll, pitch, yaw, m.lat * DEG7, m.lon * DEG7, m.alt * 1e-3, m.vx * 0.01, m.vy * 0.01, m.vz * 0.01, airspeed_mps=m.true_airspeed * 0.01, boot=self.tb.boot))
+
+    def _named_float(self, m):
+        name = m.name
+        if name not in ("TRUE_WN", "TRUE_WE", "TRUE_VA"):
+            return _EMPTY
+        t = self.tb.aux(m.time_boot_ms * 1e-3)
+        v = m.value
+        if t is None:
+            return _EMPTY
+        if not (-300.0 < v < 300.0):
+            return self._bad_values("NAMED_VALUE_FLOAT", (v,))
+        if name == "TRUE_WN":
+            return self._ref(Reference(t, "truth", wind_north_mps=v, boot=self.tb.boot))
+        if name == "TRUE_WE":
+            return self._ref(Reference(t, "truth", wind_east_mps=v, boot=self.tb.boot))
+        return self._ref(Reference(t, "truth", airspeed_mps=v, boot=self.tb.boot))
+
+    def _named_int(self, m):
+        if m.name != "PHASE":
+            return _EMPTY
+        t = self.tb.aux(m.time_boot_ms * 1e-3)
+        phase = PHASES.get(m.value)
+        if t is None or phase is None:
+            return _EMPTY
+        return self._ref(Reference(t, "truth", phase=phase, boot=self.tb.boot))

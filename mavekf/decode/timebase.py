@@ -1,0 +1,128 @@
+"""The autopilot's clock, as the decoder sees it through the messages' own time fields.
+
+The estimator must run on the time the *autopilot* stamped its sensor data with,
+never on arrival time: a UDP link bunches packets, a tlog's timestamps jump, a
+replay runs 100x faster than the flight. :class:`TimeBase` turns the time fields
+of the messages into one monotonic clock per autopilot boot and classifies every
+stamped message as
+
+* **new** — accepted, the clock advances;
+* **duplicate** — the same stream with the same stamp again (a packet arriving by
+  two routes, ArduPilot's GPS_RAW_INT sent at 10 Hz from a 5 Hz receiver);
+* **reordered** — older than what that stream already delivered (dropped and
+  counted: a backwards sample would make the filter predict with ``dt < 0``);
+* **suspect** — far from the clock (backwards by more than ``reboot_back_s`` or
+  forwards by more than ``max_jump_s``). One such stamp may be a corrupt (or
+  absurd but CRC-valid) field, so it is not believed at once: when
+  ``confirm`` consecutive suspect stamps agree with each other the clock is
+  re-based. Backwards means the autopilot **rebooted** (``boot`` increments, the
+  estimator resets); forwards means a **time jump** (a gap in the data; the
+  estimator resets as well, since its covariances are meaningless after it).
+
+Streams are keyed by the caller (message type and instance). "Clock" streams carry
+the autopilot's send time (RAW_IMU, SCALED_*, ATTITUDE, ...) and drive reboot and
+jump detection; "aux" stamps (a GPS fix time that stops advancing when the fix is
+lost, a UNIX-epoch GPS time, messages without any time) are placed on the clock
+but never move it.
+
+Cost matters (replay decodes ~10⁵ messages/s): the common path of
+:meth:`TimeBase.stamp` is two comparisons and a dict lookup.
+"""
+
+from __future__ import annotations
+
+# Outcome codes of TimeBase.stamp (ints: cheap to compare on the hot path).
+NEW = 0
+DUPLICATE = 1
+REORDERED = 2
+SUSPECT = 3
+
+
+class TimeBase:
+    """One autopilot's clock: boot counter, latest time, per-stream last stamps.
+
+    Parameters
+    ----------
+    reboot_back_s:
+        A clock stamp this far (s) behind the clock is a reboot candidate; smaller
+        backward steps are reordering between streams (ATTITUDE stamped in ms a
+        little before the RAW_IMU stamped in µs) or within one (UDP).
+    max_jump_s:
+        A clock stamp this far ahead of the clock is a time-jump candidate.
+    confirm:
+        How many consecutive, mutually consistent suspect stamps re-base the clock.
+    """
+
+    __slots__ = ("reboot_back_s", "max_jump_s", "confirm", "boot", "now", "_last", "_cand_t", "_cand_n", "events")
+
+    def __init__(self, reboot_back_s: float = 5.0, max_jump_s: float = 10.0, confirm: int = 3):
+        self.reboot_back_s = float(reboot_back_s)
+        self.max_jump_s = float(max_jump_s)
+        self.confirm = int(confirm)
+        self.boot = 0
+        self.now: float | None = None
+        """Latest autopilot time seen on a clock stream, s (``None`` before the first)."""
+        self._last: dict = {}
+        self._cand_t: float | None = None
+        self._cand_n = 0
+        self.events: list = []
+        """``("reboot" | "jump", text)`` tuples, appended when the clock is re-based;
+        the owner pops them (they are rare)."""
+
+    def stamp(self, key, t: float) -> int:
+        """Classify clock-stream stamp ``t`` (s) of stream ``key``; NEW advances the clock."""
+        now = self.now
+        if now is None:
+            self.now = t
+            self._last[key] = t
+            return NEW
+        dt = t - now
+        if -self.reboot_back_s <= dt <= self.max_jump_s:
+            last = self._last.get(key)
+            if last is not None and t <= last:
+                return DUPLICATE if t == last else REORDERED
+            self._last[key] = t
+            if dt > 0.0:
+                self.now = t
+            self._cand_n = 0
+            return NEW
+        return self._suspect(key, t, dt)
+
+    def _suspect(self, key, t: float, dt: float) -> int:
+        ct = self._cand_t
+        if self._cand_n and ct is not None and -self.reboot_back_s <= t - ct <= self.max_jump_s:
+            self._cand_n += 1
+            if t > ct:
+                self._cand_t = t
+        else:
+            self._cand_t = t
+            self._cand_n = 1
+        if self._cand_n < self.confirm:
+            return SUSPECT
+        # Confirmed: re-base the clock on the new time line.
+        old = self.now
+        self._cand_n = 0
+        self._cand_t = None
+        self._last = {key: t}
+        self.now = t
+        if dt < 0.0:
+            self.boot += 1
+            self.events.append(("reboot", f"autopilot rebooted: its clock went from {old:.3f} s to {t:.3f} s (boot {self.boot})"))
+        else:
+            self.events.append(("jump", f"autopilot time jumped forward {dt:.1f} s (from {old:.3f} s to {t:.3f} s)"))
+        return NEW
+
+    def aux(self, t: float | None, window_s: float = 5.0) -> float | None:
+        """Place an aux stamp on the clock: ``t`` itself when it lies within
+        ``window_s`` before (or 0.5 s after) the clock, else the clock's time
+        (``None`` before any clock stamp)."""
+        now = self.now
+        if now is None:
+            return None
+        if t is not None and now - window_s <= t <= now + 0.5:
+            return t
+        return now
+
+    def forget(self, key) -> None:
+        """Drop the last stamp of one stream (so its next stamp is accepted)."""
+        self._last.pop(key, None)
