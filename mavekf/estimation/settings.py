@@ -73,7 +73,11 @@ class AttitudeConfig:
     initial_sd_rad: float = 0.1
     """Roll and pitch σ right after the accelerometer alignment, rad."""
     align_samples: int = 10
-    """Accelerometer samples averaged for the initial roll/pitch."""
+    """Accelerometer samples averaged for the initial roll/pitch (a reset
+    re-aligns from one sample, so the estimate never disappears)."""
+    align_tolerance_g: float = 0.3
+    """Alignment needs |f| within this of 1 g (a vehicle roughly at rest or
+    in steady flight)."""
     max_sd_rad: float = 0.6
     """A roll or pitch σ above this (rad) means divergence: reset the stage."""
     divergence_rejections: int = 200
@@ -102,6 +106,11 @@ class HeadingConfig:
     """A yaw σ above this (rad) means the heading is unknown: reset the stage."""
     divergence_rejections: int = 150
     """This many consecutive gated magnetometer axes reset the stage."""
+    mag_timeout_s: float = 2.0
+    """No magnetometer sample for this long (three-stage mode): fall back to
+    heading from the GPS course and wind triangle until it returns."""
+    course_heading_noise_rad: float = 0.05
+    """σ added to the course-derived heading measurement (sideslip), rad."""
 
 
 @dataclass
@@ -132,8 +141,15 @@ class NavigationConfig:
     gate_chi2: float = 25.0
     """Innovation gate per GPS axis (chi-square, 1 dof)."""
     predict_period_s: float = 0.02
-    """Stage 3 is predicted at this period with averaged inputs (and always
-    just before a GPS fix); its dynamics are slow and smooth."""
+    """Stage 3's state is predicted at this period with averaged inputs (and
+    always just before a GPS fix); its dynamics are slow and smooth."""
+    covariance_period_s: float = 0.1
+    """Stage 3's covariance is propagated (second-order Ad form over the
+    owed time) at this period and right before each GPS fix."""
+    sequential_updates: bool = False
+    """True: the paper's scalar-by-scalar GPS updates (eq 20); False: one
+    full-matrix update (the same result for a linear model, faster in numpy;
+    the paper's remark that enough compute may skip eq 20)."""
     initial_position_sd_m: float = 3.0
     initial_speed_sd_mps: float = 1.0
     initial_course_sd_rad: float = 0.3
@@ -194,8 +210,9 @@ class AirDataConfig:
     """Below this, measured airspeed is floored here for divisions."""
     max_airspeed_mps: float = 80.0
     """Absurd-value guard, m/s."""
-    default_airspeed_mps: float = 15.0
-    """Airspeed assumed before any is known (paper: 12-20 m/s cruise)."""
+    default_airspeed_mps: float = 0.0
+    """Airspeed assumed before any is known (no sensor, no GPS yet): 0, as
+    the estimator normally starts on the ground."""
     default_temperature_c: float = 15.0
     """Air temperature when no sample carries one, °C."""
     airspeed_timeout_s: float = 1.0

@@ -1,0 +1,130 @@
+"""Altitude stage (an extension beyond the paper): altitude, climb rate and
+barometric bias, with GPS altitude teaching the baro bias.
+
+Reference: the paper (Guo et al., Control and Decision 35(10) 2020, §4)
+reports a ~12 m static altitude error: the absolute bias of the MS5611
+(±1.5 mbar) and of the airspeed-dependent static-port error. GPS altitude is
+unbiased but noisy; combining the two in a small Kalman filter gives the
+barometer's smoothness with GPS's absolute level (a standard
+complementary/bias-estimating arrangement, e.g. Beard & McLain §8.7's "GPS
+smoothing" idea applied vertically).
+
+State ``x = [h, ḣ, b]`` (altitude above MSL m, climb rate m/s up, baro bias
+m); constant-velocity kinematics with random-walk climb rate and bias::
+
+    h' = ḣ,  ḣ' = w_v,  b' = w_b        A = [[0,1,0],[0,0,0],[0,0,0]]
+
+A² = 0, so ``Ad = I + A dt`` is exact and ``P ← Ad P Adᵀ + Q dt``.
+Measurements: barometric altitude ``z_baro = h + b`` (C = [1, 0, 1]) at each
+pressure sample, GPS altitude ``z_gps = h`` (C = [1, 0, 0]) at each fix.
+Scalar Joseph-form updates in plain floats (``P`` as its six upper
+entries). Without GPS the bias never moves from 0 and the altitude is the
+baro altitude, as in the paper.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .settings import AltitudeConfig
+
+
+def F(dt: float):
+    return ((1.0, dt, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+C_BARO = (1.0, 0.0, 1.0)
+C_GPS = (1.0, 0.0, 0.0)
+
+
+class AltitudeStage:
+    """P entries: a = P_hh, b = P_hv, c = P_hb, d = P_vv, e = P_vb, f = P_bb."""
+
+    __slots__ = ("h", "v", "b", "P", "t", "qv", "qb", "gate", "initialised", "rejected",
+                 "consecutive", "test_ratio", "max_climb", "cfg")
+
+    def __init__(self, cfg: AltitudeConfig):
+        self.cfg = cfg
+        self.qv = cfg.climb_psd_m2ps3
+        self.qb = cfg.bias_psd_m2ps
+        self.gate = cfg.gate_chi2
+        self.max_climb = cfg.max_climb_mps
+        self.h = self.v = self.b = 0.0
+        self.P = [1.0, 0.0, 0.0, 1.0, 0.0, 1.0]
+        self.t = None
+        self.initialised = False
+        self.rejected = 0
+        self.consecutive = 0
+        self.test_ratio = 0.0
+
+    def initialise(self, h: float, t: float, h_sd: float, bias_sd: float) -> None:
+        self.h, self.v, self.b = h, 0.0, 0.0
+        self.P = [h_sd * h_sd, 0.0, 0.0, 1.0, 0.0, bias_sd * bias_sd]
+        self.t = t
+        self.initialised = True
+        self.consecutive = 0
+
+    def predict_to(self, t: float) -> bool:
+        """Propagate to time ``t``; False (and nothing done) if t is not later."""
+        dt = t - self.t
+        if not dt > 0.0:
+            return dt == 0.0
+        self.t = t
+        self.h += self.v * dt
+        a, b, c, d, e, f = self.P
+        self.P = [
+            a + 2.0 * dt * b + dt * dt * d,
+            b + dt * d,
+            c + dt * e,
+            d + self.qv * dt,
+            e,
+            f + self.qb * dt,
+        ]
+        return True
+
+    def update(self, z: float, r: float, baro: bool) -> bool:
+        """Scalar update with z = h + b (baro) or z = h (GPS), Joseph form."""
+        a, b, c, d, e, f = self.P
+        if baro:
+            y = z - self.h - self.b
+            # P cᵀ for c = [1, 0, 1]
+            p0, p1, p2 = a + c, b + e, c + f
+            s = p0 + p2 + r
+        else:
+            y = z - self.h
+            p0, p1, p2 = a, b, c
+            s = a + r
+        nis = y * y / s
+        self.test_ratio = nis / self.gate
+        if nis > self.gate:
+            self.rejected += 1
+            self.consecutive += 1
+            return False
+        k0, k1, k2 = p0 / s, p1 / s, p2 / s
+        self.h += k0 * y
+        v = self.v + k1 * y
+        self.v = max(-self.max_climb, min(self.max_climb, v))
+        self.b += k2 * y
+        # Joseph: M = I - k c, P = M P Mᵀ + r k kᵀ
+        c0, c1, c2 = (1.0, 0.0, 1.0) if baro else (1.0, 0.0, 0.0)
+        m = ((1.0 - k0 * c0, -k0 * c1, -k0 * c2),
+             (-k1 * c0, 1.0 - k1 * c1, -k1 * c2),
+             (-k2 * c0, -k2 * c1, 1.0 - k2 * c2))
+        Pm = ((a, b, c), (b, d, e), (c, e, f))
+        mp = [[m[i][0] * Pm[0][j] + m[i][1] * Pm[1][j] + m[i][2] * Pm[2][j] for j in range(3)] for i in range(3)]
+        k = (k0, k1, k2)
+
+        def ent(i, j):
+            return mp[i][0] * m[j][0] + mp[i][1] * m[j][1] + mp[i][2] * m[j][2] + r * k[i] * k[j]
+
+        self.P = [ent(0, 0), ent(0, 1), ent(0, 2), ent(1, 1), ent(1, 2), ent(2, 2)]
+        self.consecutive = 0
+        return True
+
+    def matrix(self):
+        a, b, c, d, e, f = self.P
+        return ((a, b, c), (b, d, e), (c, e, f))
+
+    def healthy(self) -> bool:
+        a, b, c, d, e, f = self.P
+        return all(math.isfinite(v) for v in (self.h, self.v, self.b, a, d, f)) and a > 0 and d > 0 and f > 0

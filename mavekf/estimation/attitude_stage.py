@@ -1,0 +1,255 @@
+"""Stage 1 of the cascade: roll and pitch.
+
+Reference: Guo et al., Control and Decision 35(10) 2020, eqs 21-26 and
+Algorithm 1 (corrected in NOTES.md §2); Beard & McLain, *Small Unmanned
+Aircraft*, §8.6 (the "attitude estimation" EKF this follows).
+
+State ``x = [φ, θ]``, input ``u = [p, q, r, Va]`` (low-pass-filtered body
+rates, airspeed), measurement ``z = [ax, ay, az]`` specific force (at rest,
+level: az = −g).
+
+Kinematics (Euler-angle rates)::
+
+    f = [ p + q sinφ tanθ + r cosφ tanθ ,  q cosφ − r sinφ ]
+    A = [[ q cosφ tanθ − r sinφ tanθ , (q sinφ + r cosφ)/cos²θ ],
+         [ −q sinφ − r cosφ          , 0                       ]]
+
+Accelerometer under the steady-flight assumption (u̇ = v̇ = ẇ = 0,
+[u, v, w] ≈ Va [cosθ, 0, sinθ]) — specific force ``ω × v − R_v^b [0, 0, g]``::
+
+    h = [ q Va sinθ + g sinθ ,
+          r Va cosθ − p Va sinθ − g cosθ sinφ ,
+          −q Va cosθ − g cosθ cosφ ]
+    C = [[ 0             , q Va cosθ + g cosθ                   ],
+         [ −g cosφ cosθ  , −r Va sinθ − p Va cosθ + g sinφ sinθ ],
+         [ g sinφ cosθ   , (q Va + g cosφ) sinθ                 ]]
+
+Eq 26 as a penalty: ``R_x = σ_a² + τ |q|`` (the printed ``R_x0 − τ q`` can go
+negative).
+
+Hot path: :class:`AttitudeStage` is the same filter in plain floats (a numpy
+call costs more than the whole 2×2 algebra). The predict is one Euler step of
+``x' = f``, ``P' = AP + PAᵀ + Q`` per IMU sample (Q a PSD, rad²/s). The three
+accelerometer axes are scalar updates (eq 20) around one linearisation point:
+the innovation of each axis is ``z_i − h_i(x₀) − C_i (x − x₀)``, which makes
+the sequence exactly equal to the full-matrix update with diagonal R (a test
+checks this against :func:`mavekf.estimation.ekf.matrix_update`). Each
+covariance update is in Joseph form.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .settings import AttitudeConfig
+
+G = 9.80665
+_THETA_LIMIT = math.radians(85.0)  # tanθ and 1/cos²θ stay finite
+
+
+def f(x, u):
+    phi, theta = x[0], x[1]
+    p, q, r = u[0], u[1], u[2]
+    sf, cf, tt = math.sin(phi), math.cos(phi), math.tan(theta)
+    return np.array([p + q * sf * tt + r * cf * tt, q * cf - r * sf])
+
+
+def A(x, u):
+    phi, theta = x[0], x[1]
+    q, r = u[1], u[2]
+    sf, cf, tt, ct = math.sin(phi), math.cos(phi), math.tan(theta), math.cos(theta)
+    return np.array(
+        [
+            [q * cf * tt - r * sf * tt, (q * sf + r * cf) / (ct * ct)],
+            [-q * sf - r * cf, 0.0],
+        ]
+    )
+
+
+def h(x, u):
+    phi, theta = x[0], x[1]
+    p, q, r, va = u
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    return np.array(
+        [
+            q * va * st + G * st,
+            r * va * ct - p * va * st - G * ct * sf,
+            -q * va * ct - G * ct * cf,
+        ]
+    )
+
+
+def C(x, u):
+    phi, theta = x[0], x[1]
+    p, q, r, va = u
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    return np.array(
+        [
+            [0.0, q * va * ct + G * ct],
+            [-G * cf * ct, -r * va * st - p * va * ct + G * sf * st],
+            [G * sf * ct, (q * va + G * cf) * st],
+        ]
+    )
+
+
+def R(u, cfg: AttitudeConfig):
+    """Measurement noise (diagonal) with the eq 26 penalty on the x axis."""
+    s2 = cfg.accel_noise_mps2**2
+    return np.diag([s2 + cfg.pitch_rate_penalty * abs(u[1]), s2, s2])
+
+
+def accel_tilt(ax: float, ay: float, az: float) -> tuple[float, float]:
+    """Roll and pitch of a body at rest from its specific force."""
+    return math.atan2(-ay, -az), math.atan2(ax, math.sqrt(ay * ay + az * az))
+
+
+class AttitudeStage:
+    """Stage 1 in plain floats. ``phi``, ``theta`` rad; ``p11 p12 p22`` the
+    covariance, rad²."""
+
+    __slots__ = (
+        "phi", "theta", "p11", "p12", "p22", "qpsd", "r0", "tau", "gate",
+        "test_ratio", "rejected", "consecutive", "initialised",
+    )
+
+    def __init__(self, cfg: AttitudeConfig):
+        self.qpsd = cfg.process_psd_rad2ps
+        self.r0 = cfg.accel_noise_mps2**2
+        self.tau = cfg.pitch_rate_penalty
+        self.gate = cfg.gate_chi2
+        self.initialised = False
+        self.phi = self.theta = 0.0
+        self.p11 = self.p22 = cfg.initial_sd_rad**2
+        self.p12 = 0.0
+        self.test_ratio = 0.0
+        self.rejected = 0
+        self.consecutive = 0
+
+    def initialise(self, phi: float, theta: float, sd: float) -> None:
+        self.phi, self.theta = phi, theta
+        self.p11 = self.p22 = sd * sd
+        self.p12 = 0.0
+        self.consecutive = 0
+        self.test_ratio = 0.0
+        self.initialised = True
+
+    def predict(self, p: float, q: float, r: float, dt: float) -> None:
+        phi, theta = self.phi, self.theta
+        sf, cf = math.sin(phi), math.cos(phi)
+        ct = math.cos(theta)
+        tt = math.sin(theta) / ct
+        qs_rc = q * sf + r * cf
+        a11 = (q * cf - r * sf) * tt
+        a12 = qs_rc / (ct * ct)
+        a21 = -q * sf - r * cf
+        p11, p12, p22 = self.p11, self.p12, self.p22
+        qd = self.qpsd
+        self.p11 = p11 + (2.0 * (a11 * p11 + a12 * p12) + qd) * dt
+        self.p12 = p12 + (a11 * p12 + a12 * p22 + a21 * p11) * dt
+        self.p22 = p22 + (2.0 * a21 * p12 + qd) * dt
+        phi += (p + qs_rc * tt) * dt
+        theta += (q * cf - r * sf) * dt
+        if phi > math.pi:
+            phi -= 2.0 * math.pi
+        elif phi <= -math.pi:
+            phi += 2.0 * math.pi
+        if theta > _THETA_LIMIT:
+            theta = _THETA_LIMIT
+        elif theta < -_THETA_LIMIT:
+            theta = -_THETA_LIMIT
+        self.phi, self.theta = phi, theta
+
+    def correct(self, ax, ay, az, p, q, r, va, use_x=True, use_y=True, use_z=True) -> int:
+        """Sequential scalar updates of the three accelerometer axes; returns
+        how many were accepted (the rest were gated and are counted)."""
+        phi0, theta0 = self.phi, self.theta
+        sf, cf = math.sin(phi0), math.cos(phi0)
+        st, ct = math.sin(theta0), math.cos(theta0)
+        gct = G * ct
+        pva, qva, rva = p * va, q * va, r * va
+        dphi = dtheta = 0.0
+        p11, p12, p22 = self.p11, self.p12, self.p22
+        ratio = 0.0
+        accepted = 0
+        gate = self.gate
+        for axis in (0, 1, 2):
+            if axis == 0:
+                if not use_x:
+                    continue
+                z = ax
+                hz = (qva + G) * st
+                c1 = 0.0
+                c2 = (qva + G) * ct
+                rr = self.r0 + self.tau * abs(q)
+            elif axis == 1:
+                if not use_y:
+                    continue
+                z = ay
+                hz = rva * ct - pva * st - gct * sf
+                c1 = -gct * cf
+                c2 = -rva * st - pva * ct + G * sf * st
+                rr = self.r0
+            else:
+                if not use_z:
+                    continue
+                z = az
+                hz = -qva * ct - gct * cf
+                c1 = gct * sf
+                c2 = (qva + G * cf) * st
+                rr = self.r0
+            y = z - hz - c1 * dphi - c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            nis = y * y / s
+            if nis > gate:
+                self.rejected += 1
+                self.consecutive += 1
+                if nis / gate > ratio:
+                    ratio = nis / gate
+                continue
+            if nis / gate > ratio:
+                ratio = nis / gate
+            k1 = pc1 / s
+            k2 = pc2 / s
+            dphi += k1 * y
+            dtheta += k2 * y
+            # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
+            m11 = 1.0 - k1 * c1
+            m12 = -k1 * c2
+            m21 = -k2 * c1
+            m22 = 1.0 - k2 * c2
+            n11 = m11 * p11 + m12 * p12
+            n12 = m11 * p12 + m12 * p22
+            n21 = m21 * p11 + m22 * p12
+            n22 = m21 * p12 + m22 * p22
+            p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+            p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+            p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+            accepted += 1
+        if accepted:
+            self.consecutive = 0
+        self.p11, self.p12, self.p22 = p11, p12, p22
+        self.test_ratio = ratio
+        phi = phi0 + dphi
+        if phi > math.pi:
+            phi -= 2.0 * math.pi
+        elif phi <= -math.pi:
+            phi += 2.0 * math.pi
+        theta = theta0 + dtheta
+        if theta > _THETA_LIMIT:
+            theta = _THETA_LIMIT
+        elif theta < -_THETA_LIMIT:
+            theta = -_THETA_LIMIT
+        self.phi, self.theta = phi, theta
+        return accepted
+
+    def healthy(self, max_var: float, max_consecutive: int) -> bool:
+        return (
+            self.p11 < max_var and self.p22 < max_var and self.p11 > 0.0 and self.p22 > 0.0
+            and self.p11 * self.p22 >= self.p12 * self.p12 * (1.0 - 1e-9)
+            and self.consecutive < max_consecutive
+            and self.phi == self.phi and self.theta == self.theta
+        )

@@ -1,0 +1,637 @@
+"""The cascaded EKF: roll/pitch → heading → navigation and wind, plus the
+altitude stage, wired behind a small sample-in / estimate-out API.
+
+Reference: Guo, Zhou, Zhu, Bai, "State estimation of low-cost flight
+controller of solar-powered UAV based on EKF algorithms", Control and
+Decision 35(10), 2020, Algorithms 1-3 (NOTES.md §2 has the corrected
+equations); Beard & McLain, *Small Unmanned Aircraft*, ch. 8.
+
+Usage::
+
+    ekf = CascadedEKF(EstimatorConfig())
+    ekf.update_imu(imu); ekf.update_pressure(baro); ekf.update_gps(fix)
+    est = ekf.estimate            # mavekf.samples.Estimate, or None
+    for line in ekf.pop_events(): print(line)
+
+Data flow per sample:
+
+* IMU (every sample): temperature compensation → gyro low-pass → stage 1
+  predict + accelerometer correction (eq 26 penalty, gate, saturation
+  check) → stage 2 predict (ψ' from the corrected φ, θ) → stage 2
+  magnetometer correction when the sample carries one → stage 3 inputs
+  accumulated; stage 3's state is stepped every ``predict_period_s`` with
+  the averaged ψ' and its covariance every ``covariance_period_s``.
+* Pressure: temperature compensation → low-pass static and differential →
+  density from static + temperature → airspeed (and σ_Va = σ_Δp/(ρ Va)) and
+  standard-atmosphere altitude → altitude stage.
+* GPS fix: B0 from the WMM at the first fix; navigation origin at the first
+  good fix; stage 3 correction (position, speed, course when moving, wind
+  pseudo-measurements with the handed-down σ_ψ, σ_Va); altitude stage GPS
+  update; in two-stage mode (or when the magnetometer is silent) a heading
+  pseudo-measurement from the wind triangle for stage 2.
+
+Guards: non-finite or out-of-range inputs are rejected and counted by name
+in ``health.rejected``; dt ≤ 0 is skipped, a gap above ``max_imu_dt_s`` is
+not integrated, a gap above ``reset_gap_s`` re-initialises; a change of
+``boot`` resets everything. A stage whose covariance grows beyond its limit
+or whose gate rejects persistently is reset, counted in ``health.resets``
+and reported through :meth:`pop_events`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
+
+from . import air_data
+from .altitude_stage import AltitudeStage
+from .attitude_stage import AttitudeStage, accel_tilt
+from .heading_stage import HeadingStage
+from .magnetics import Magnetics, tilt_compensated_heading
+from .navigation_stage import LocalFrame, NavigationStage, triangle_heading
+from .settings import G0, EstimatorConfig
+from .temperature import TemperatureModel
+
+_BIG = 1.0e12
+NAN = math.nan
+
+
+class CascadedEKF:
+    """The paper's three-stage cascade (or two-stage without magnetometer)."""
+
+    def __init__(self, config: Optional[EstimatorConfig] = None):
+        self.cfg = config if config is not None else EstimatorConfig()
+        self.rejected: dict = {}
+        self.resets: dict = {}
+        self._events: list = []
+        self._boot = None
+        self._setup()
+
+    # ------------------------------------------------------------------ setup
+    def _setup(self) -> None:
+        c = self.cfg
+        self.att = AttitudeStage(c.attitude)
+        self.hdg = HeadingStage(c.heading)
+        self.nav = NavigationStage(c.navigation)
+        self.alt = AltitudeStage(c.altitude)
+        self.mag = Magnetics(c.magnetics)
+        self.temp = TemperatureModel(c.temperature)
+        self._two_stage = c.mode == "two_stage"
+        self._t_imu = None
+        self._align = [0, 0.0, 0.0, 0.0]
+        fc = c.prefilter.gyro_cutoff_hz
+        self._tau_g = 1.0 / (2.0 * math.pi * fc) if fc > 0 else 0.0
+        self._alpha_dt = -1.0
+        self._alpha = 1.0
+        self._pf = self._qf = self._rf = 0.0
+        self._lp_static = air_data.LowPass(c.prefilter.static_cutoff_hz)
+        self._lp_diff = air_data.LowPass(c.prefilter.diff_cutoff_hz)
+        self._t_press = None
+        self._rho = 1.225
+        self._va_meas = NAN
+        self._va_meas_sd = NAN
+        self._t_va = None
+        self._va_measured = False
+        self._va_use = c.air_data.default_airspeed_mps
+        self._baro_alt = NAN
+        self._t_mag = None
+        self._heading_source = None
+        self._t_gps = None
+        self._gps_ok = False
+        self._frame = None
+        self._nav_dt = 0.0
+        self._nav_pd = 0.0
+        self._pd = 0.0
+        self._est = None
+        self._est_valid = False
+        g = c.guards
+        self._max_rate = g.max_rate_rps
+        self._max_dt = g.max_imu_dt_s
+        self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
+        self._max_acc = g.max_accel_mps2
+        self._att_maxvar = c.attitude.max_sd_rad**2
+        self._att_maxrej = c.attitude.divergence_rejections
+        self._nav_period = c.navigation.predict_period_s
+        self._cov_period = c.navigation.covariance_period_s
+
+    # ------------------------------------------------------------ public API
+    @property
+    def initialised(self) -> bool:
+        return self.att.initialised
+
+    def pop_events(self) -> list:
+        ev, self._events = self._events, []
+        return ev
+
+    def reset_all(self, reason: str) -> None:
+        """Forget every state (counters survive): the decoder saw a reboot or
+        a huge gap."""
+        self.resets["all"] = self.resets.get("all", 0) + 1
+        self._setup()
+        self._event(f"estimator reset: {reason}")
+
+    # ------------------------------------------------------------- helpers
+    def _event(self, text: str) -> None:
+        self._events.append(text)
+        if len(self._events) > 1000:  # nobody pops: keep memory bounded
+            del self._events[:500]
+
+    def _reject(self, name: str) -> None:
+        self.rejected[name] = self.rejected.get(name, 0) + 1
+
+    def _count_reset(self, stage: str, reason: str) -> None:
+        self.resets[stage] = self.resets.get(stage, 0) + 1
+        self._event(f"{stage} stage reset: {reason}")
+
+    def _check_boot(self, boot: int) -> None:
+        if self._boot is None:
+            self._boot = boot
+        elif boot != self._boot:
+            old, self._boot = self._boot, boot
+            self.reset_all(f"autopilot reboot (boot {old} -> {boot})")
+
+    # ------------------------------------------------------------------ IMU
+    def update_imu(self, s: ImuSample) -> None:
+        if s.boot != self._boot:
+            self._check_boot(s.boot)
+        t, p, q, r, ax, ay, az = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
+        acc_ok = True
+        if not -_BIG < t + p + q + r + ax + ay + az < _BIG:
+            if not all(math.isfinite(v) for v in (t, p, q, r)):
+                self._reject("imu_nonfinite")
+                return
+            acc_ok = False
+            self._reject("accel_nonfinite")
+        mr = self._max_rate
+        if p > mr or p < -mr or q > mr or q < -mr or r > mr or r < -mr:
+            self._reject("gyro_range")
+            return
+        tp = self._t_imu
+        if tp is None:
+            self._t_imu = t
+            dt = 0.0
+        else:
+            dt = t - tp
+            if not dt > 0.0:
+                if dt < -self.cfg.guards.reset_gap_s:
+                    self.reset_all(f"IMU time went back {-dt:.1f} s")
+                    self._t_imu = t
+                else:
+                    self._reject("imu_dt")
+                return
+            if dt > self._max_dt:
+                self._t_imu = t
+                self._reject("imu_gap")
+                if dt > self.cfg.guards.reset_gap_s and self.att.initialised:
+                    self._realign(s, f"IMU gap of {dt:.1f} s")
+                return
+            self._t_imu = t
+        if self.temp.imu_active and s.temperature_c is not None and math.isfinite(s.temperature_c):
+            b = self.temp.imu_bias(s.temperature_c)
+            p -= b[0]
+            q -= b[1]
+            r -= b[2]
+            ax -= b[3]
+            ay -= b[4]
+            az -= b[5]
+        att = self.att
+        # gyro prefilter (one alpha for the three axes; cached while dt repeats)
+        if att.initialised and self._tau_g > 0.0:
+            if dt != self._alpha_dt:
+                self._alpha_dt = dt
+                self._alpha = 1.0 - math.exp(-dt / self._tau_g)
+            a = self._alpha
+            self._pf += a * (p - self._pf)
+            self._qf += a * (q - self._qf)
+            self._rf += a * (r - self._rf)
+        else:
+            self._pf, self._qf, self._rf = p, q, r
+        pf, qf, rf = self._pf, self._qf, self._rf
+        if not att.initialised:
+            if acc_ok:
+                self._align_step(ax, ay, az)
+            return
+        self._est_valid = False
+        att.predict(pf, qf, rf, dt)
+        if acc_ok:
+            sat = self._sat
+            ux = -sat < ax < sat
+            uy = -sat < ay < sat
+            uz = -sat < az < sat
+            if not (ux and uy and uz):
+                self._reject("accel_saturated")
+            if ux or uy or uz:
+                att.correct(ax, ay, az, pf, qf, rf, self._va_use, ux, uy, uz)
+        if att.p11 > self._att_maxvar or att.p22 > self._att_maxvar or att.consecutive > self._att_maxrej:
+            self._realign(s, "covariance or innovations diverged")
+        # stage 2 predict with the corrected roll and pitch
+        phi, theta = att.phi, att.theta
+        sf, cf = math.sin(phi), math.cos(phi)
+        pd = (qf * sf + rf * cf) / math.cos(theta)
+        self._pd = pd
+        hdg = self.hdg
+        if hdg.initialised:
+            hdg.predict(pd, dt)
+        m = s.mag_gauss
+        if m is not None:
+            self._mag_update(m, t)
+        # stage 3 input accumulation
+        self._nav_dt += dt
+        self._nav_pd += pd * dt
+        if self._nav_dt >= self._nav_period:
+            self._nav_step()
+
+    def _align_step(self, ax, ay, az) -> None:
+        n = math.sqrt(ax * ax + ay * ay + az * az)
+        if abs(n - G0) > self.cfg.attitude.align_tolerance_g * G0:
+            self._reject("align_accel")
+            return
+        al = self._align
+        al[0] += 1
+        al[1] += ax
+        al[2] += ay
+        al[3] += az
+        if al[0] >= max(1, self.cfg.attitude.align_samples):
+            phi, theta = accel_tilt(al[1] / al[0], al[2] / al[0], al[3] / al[0])
+            self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
+            self._event(f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg")
+
+    def _realign(self, s: ImuSample, reason: str) -> None:
+        """Stage 1 (and the heading's trust) re-initialised from this sample."""
+        ax, ay, az = s.ax_mps2, s.ay_mps2, s.az_mps2
+        if all(math.isfinite(v) for v in (ax, ay, az)) and (ax or ay or az):
+            phi, theta = accel_tilt(ax, ay, az)
+        else:
+            phi, theta = self.att.phi, self.att.theta
+        self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
+        self._pf, self._qf, self._rf = s.p_rps, s.q_rps, s.r_rps
+        self._count_reset("attitude", reason)
+        if self.hdg.initialised and reason.startswith("IMU gap"):
+            # heading propagated by nothing during the gap: re-acquire it
+            self.hdg.initialised = False
+            self._heading_source = None
+            self._count_reset("heading", reason)
+        self._nav_dt = self._nav_pd = 0.0
+
+    # ------------------------------------------------------------ stage 2
+    def _mag_update(self, m, t: float) -> None:
+        if self._two_stage:
+            return
+        try:
+            mx, my, mz = float(m[0]), float(m[1]), float(m[2])
+        except (TypeError, ValueError, IndexError):
+            self._reject("mag_invalid")
+            return
+        lim = self.cfg.magnetics.max_field_gauss
+        if not (-lim < mx < lim and -lim < my < lim and -lim < mz < lim) or not (mx or my or mz):
+            self._reject("mag_invalid")
+            return
+        mb = self.mag.correct((mx, my, mz))
+        att, hdg = self.att, self.hdg
+        if self._t_mag is None or t - self._t_mag > self.cfg.heading.mag_timeout_s:
+            if self._heading_source != "mag":
+                self._event("magnetometer in use for heading")
+        self._t_mag = t
+        if not hdg.initialised:
+            psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
+            hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
+            self._heading_source = "mag"
+            self._event(f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg")
+            return
+        self._heading_source = "mag"
+        hdg.correct_mag(mb, self.mag.b0, att.phi, att.theta, att.p11, att.p12, att.p22)
+        hc = self.cfg.heading
+        if hdg.pp > hc.max_sd_rad**2 or hdg.consecutive > hc.divergence_rejections:
+            psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
+            hdg.initialise(psi, hc.initial_sd_rad)
+            self._count_reset("heading", "magnetometer innovations diverged")
+
+    # ------------------------------------------------------------ stage 3
+    def _airspeed_now(self) -> float:
+        if self._va_measured:
+            return self._va_meas
+        nav = self.nav
+        if nav.initialised:
+            if self.hdg.initialised and self._heading_source == "mag":
+                return nav.triangle_airspeed_along(self.hdg.psi)
+            return nav.triangle_airspeed()
+        return self.cfg.air_data.default_airspeed_mps
+
+    def _nav_step(self) -> None:
+        dt = self._nav_dt
+        pd = self._nav_pd / dt if dt > 0.0 else 0.0
+        self._nav_dt = self._nav_pd = 0.0
+        t = self._t_imu
+        if self._va_measured and (t - self._t_va) > self.cfg.air_data.airspeed_timeout_s:
+            self._va_measured = False
+            self._event("airspeed sensor silent: airspeed from the wind triangle")
+        if self._gps_ok and (t - self._t_gps) > self.cfg.navigation.gps_timeout_s:
+            self._gps_ok = False
+            self._event("GPS lost: navigation dead-reckoning")
+        nav = self.nav
+        if not nav.initialised:
+            return
+        self._va_use = va = self._airspeed_now()
+        phi = self.att.phi
+        psi = self.hdg.psi if self.hdg.initialised else nav.x[3]
+        n = int(dt / self._nav_period + 0.5)
+        if n <= 1:
+            nav.predict_state(dt, va, phi, psi, pd)
+        else:
+            h = dt / n
+            for _ in range(n):
+                nav.predict_state(h, va, phi, psi, pd)
+        if nav.cov_dt >= self._cov_period:
+            nav.predict_covariance(va, phi, psi, pd)
+
+    # ------------------------------------------------------------ pressure
+    def update_pressure(self, s: PressureSample) -> None:
+        if s.boot != self._boot:
+            self._check_boot(s.boot)
+        ad = self.cfg.air_data
+        t, ps, dp = s.time_s, s.static_pa, s.diff_pa
+        if not (math.isfinite(t) and math.isfinite(ps) and ad.min_static_pa <= ps <= ad.max_static_pa):
+            self._reject("pressure_invalid")
+            return
+        if dp is not None and not (math.isfinite(dp) and abs(dp) <= ad.max_abs_diff_pa):
+            self._reject("diff_pressure_invalid")
+            dp = None
+        if self._t_press is None:
+            dt = 0.0
+        else:
+            dt = t - self._t_press
+            if not dt > 0.0:
+                if dt < -self.cfg.guards.reset_gap_s:
+                    self._lp_static.reset()
+                    self._lp_diff.reset()
+                    self.alt.initialised = False
+                else:
+                    self._reject("pressure_dt")
+                    return
+            elif dt > self.cfg.guards.reset_gap_s:
+                self._lp_static.reset()
+                self._lp_diff.reset()
+        self._t_press = t
+        self._est_valid = False
+        tc = s.temperature_c
+        if tc is not None and not math.isfinite(tc):
+            tc = None
+        if self.temp.pressure_active and tc is not None:
+            ps -= self.temp.static_bias(tc)
+            if dp is not None:
+                dp -= self.temp.diff_bias(tc)
+        ps_f = self._lp_static(ps, dt)
+        temp_c = tc if tc is not None and -80.0 < tc < 80.0 else ad.default_temperature_c
+        self._rho = rho = air_data.density(ps_f, temp_c)
+        h = air_data.baro_altitude(ps_f, ad.qnh_pa)
+        self._baro_alt = h
+        alt = self.alt
+        ac = self.cfg.altitude
+        if not alt.initialised:
+            alt.initialise(h, t, ac.baro_noise_m, ac.initial_bias_sd_m)
+        else:
+            alt.predict_to(t)
+            alt.update(h, ac.baro_noise_m**2, True)
+            if not alt.healthy():
+                alt.initialise(h, t, ac.baro_noise_m, ac.initial_bias_sd_m)
+                self._count_reset("altitude", "covariance not finite")
+        if dp is not None:
+            dp_f = self._lp_diff(dp, dt)
+            qd = ad.diff_scale * (dp_f - ad.diff_offset_pa)
+            va = air_data.airspeed(qd, rho)
+            if va > ad.max_airspeed_mps:
+                self._reject("airspeed_range")
+                return
+            if not self._va_measured:
+                self._event("airspeed from the differential-pressure sensor")
+            self._va_meas = va
+            self._va_meas_sd = air_data.airspeed_sd(ad.diff_noise_pa * ad.diff_scale, rho, va, ad.min_airspeed_mps)
+            self._t_va = t
+            self._va_measured = True
+            self._va_use = va
+
+    # ------------------------------------------------------------------ GPS
+    def update_gps(self, fix: GpsFix) -> None:
+        if fix.boot != self._boot:
+            self._check_boot(fix.boot)
+        nc = self.cfg.navigation
+        t = fix.time_s
+        vals = (t, fix.lat_deg, fix.lon_deg, fix.alt_m, fix.groundspeed_mps, fix.course_rad)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
+            self._reject("gps_invalid")
+            return
+        if fix.fix_type < nc.min_fix_type:
+            self._reject("gps_nofix")
+            return
+        if abs(fix.lat_deg) > 90.0 or abs(fix.lon_deg) > 180.0 or not (0.0 <= fix.groundspeed_mps <= nc.max_groundspeed_mps):
+            self._reject("gps_invalid")
+            return
+        if fix.h_acc_m is not None and (not math.isfinite(fix.h_acc_m) or fix.h_acc_m > nc.max_h_acc_m):
+            self._reject("gps_accuracy")
+            return
+        if self._t_gps is not None and t <= self._t_gps:
+            if t < self._t_gps - self.cfg.guards.reset_gap_s:
+                self._t_gps = None  # clock restarted without a boot change
+            else:
+                self._reject("gps_stale")
+                return
+        if not self.att.initialised:
+            self._reject("gps_before_attitude")
+            return
+        self._est_valid = False
+        if self._frame is None:
+            self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
+            self._event(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+            self._event(f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m")
+        n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
+        sd_pos = max(fix.h_acc_m, 0.3) if fix.h_acc_m is not None else nc.gps_position_noise_m
+        sd_v = (
+            max(fix.vel_acc_mps, 0.05)
+            if fix.vel_acc_mps is not None and math.isfinite(fix.vel_acc_mps)
+            else nc.gps_speed_noise_mps
+        )
+        gs, chi = fix.groundspeed_mps, fix.course_rad
+        nav = self.nav
+        gap = self._t_gps is not None and t - self._t_gps > self.cfg.guards.reset_gap_s
+        if not nav.initialised or gap:
+            if gap and nav.initialised:
+                self._count_reset("navigation", f"GPS gap of {t - self._t_gps:.1f} s")
+            self._nav_init(n, e, gs, chi, sd_pos)
+        else:
+            if self._nav_dt > 0.0:
+                self._nav_step()
+            va = self._airspeed_now()
+            psi = self.hdg.psi
+            heading_known = self.hdg.initialised and self._heading_source == "mag"
+            rows = nav.gps_rows(n, e, gs, chi, sd_pos, sd_v)
+            sd_va = self._airspeed_sd() if self._va_measured else 0.0
+            rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp), self._va_measured, heading_known)
+            nav.predict_covariance(self._va_use, self.att.phi, psi if self.hdg.initialised else nav.x[3], self._pd)
+            before = dict(nav.rejected)
+            nav.correct(rows, nc.sequential_updates)
+            for k, v in nav.rejected.items():
+                if v != before.get(k, 0):
+                    self._reject(k)
+            if nav.rejected.get("gps_north", 0) != before.get("gps_north", 0):
+                nav.consecutive += 1
+            else:
+                nav.consecutive = 0
+            if not nav.healthy():
+                self._count_reset("navigation", "covariance or innovations diverged")
+                self._nav_init(n, e, gs, chi, sd_pos)
+        self._t_gps = t
+        if not self._gps_ok:
+            self._event("GPS fused")
+        self._gps_ok = True
+        self._heading_from_course(t, gs)
+        self._va_use = self._airspeed_now()
+        # altitude stage
+        ac = self.cfg.altitude
+        if ac.enabled and fix.fix_type >= 3 and math.isfinite(fix.alt_m):
+            sd = fix.v_acc_m if fix.v_acc_m is not None and math.isfinite(fix.v_acc_m) else ac.gps_alt_noise_m
+            sd = max(sd, 0.3) * ac.gps_alt_weight
+            alt = self.alt
+            if not alt.initialised:
+                alt.initialise(fix.alt_m, t, sd, 0.0)
+            else:
+                alt.predict_to(t)
+                alt.update(fix.alt_m, sd * sd, False)
+                if alt.consecutive > 10:
+                    alt.initialise(self._baro_alt if math.isfinite(self._baro_alt) else fix.alt_m, t, sd, ac.initial_bias_sd_m)
+                    self._count_reset("altitude", "GPS altitude persistently rejected")
+
+    def _nav_init(self, n, e, gs, chi, sd_pos) -> None:
+        nc = self.cfg.navigation
+        wn = we = 0.0
+        wsd = nc.initial_wind_sd_mps
+        if self._va_measured and self.hdg.initialised and self._heading_source == "mag":
+            psi = self.hdg.psi
+            wn = gs * math.cos(chi) - self._va_meas * math.cos(psi)
+            we = gs * math.sin(chi) - self._va_meas * math.sin(psi)
+        chi_sd = nc.initial_course_sd_rad if gs >= nc.min_course_speed_mps else math.pi
+        self.nav.initialise(n, e, gs, chi, wn, we, (sd_pos, sd_pos, nc.initial_speed_sd_mps, chi_sd, wsd, wsd))
+        self._nav_dt = self._nav_pd = 0.0
+        self._event(f"navigation initialised: ground speed {gs:.1f} m/s, wind {wn:.1f}/{we:.1f} m/s")
+
+    def _heading_from_course(self, t: float, gs: float) -> None:
+        """Two-stage mode, or magnetometer silent: heading from the triangle."""
+        hc = self.cfg.heading
+        mag_fresh = self._t_mag is not None and (self._t_imu - self._t_mag) <= hc.mag_timeout_s
+        if not self._two_stage and mag_fresh:
+            return
+        if gs < self.cfg.navigation.min_course_speed_mps or not self.nav.initialised:
+            return
+        psi, grad = triangle_heading(self.nav.x)
+        var = float(grad @ self.nav.P @ grad) + hc.course_heading_noise_rad**2
+        hdg = self.hdg
+        if not hdg.initialised or self._heading_source != "course":
+            hdg.initialise(psi, max(hc.course_initial_sd_rad, math.sqrt(var)))
+            if self._heading_source != "course":
+                self._event(f"heading from GPS course and wind triangle: {math.degrees(psi):.1f} deg")
+            self._heading_source = "course"
+            return
+        hdg.correct_heading(psi, var)
+        if hdg.consecutive > 5:
+            hdg.initialise(psi, hc.course_initial_sd_rad)
+            self._count_reset("heading", "course-derived heading persistently rejected")
+
+    def _airspeed_sd(self) -> float:
+        if self._va_measured:
+            return self._va_meas_sd
+        nav = self.nav
+        if not nav.initialised:
+            return NAN
+        x = nav.x
+        # gradient of |Vg e_χ − w| (or its along-heading part) w.r.t. the state
+        vg, chi, wn, we = x[2], x[3], x[4], x[5]
+        sc, cc = math.sin(chi), math.cos(chi)
+        dn, de = vg * cc - wn, vg * sc - we
+        nrm = max(math.hypot(dn, de), 1e-6)
+        g = np.array([0.0, 0.0, (dn * cc + de * sc) / nrm, vg * (-dn * sc + de * cc) / nrm, -dn / nrm, -de / nrm])
+        return float(math.sqrt(max(g @ nav.P @ g, 0.0)))
+
+    # ------------------------------------------------------------ estimate
+    @property
+    def estimate(self) -> Optional[Estimate]:
+        if self._est_valid:
+            return self._est
+        att = self.att
+        if not att.initialised:
+            return None
+        t = self._t_imu if self._t_imu is not None else NAN
+        hdg, nav, alt = self.hdg, self.nav, self.alt
+        if hdg.initialised:
+            yaw, yaw_sd = hdg.psi, math.sqrt(hdg.pp)
+        else:
+            yaw = yaw_sd = NAN
+        gps_ok = self._gps_ok and self._t_gps is not None and (t - self._t_gps) <= self.cfg.navigation.gps_timeout_s
+        if nav.initialised:
+            x, d = nav.x, np.sqrt(np.maximum(np.diag(nav.P), 0.0))
+            lat, lon = self._frame.to_latlon(x[0], x[1])
+            north, east, vg, chi, wn, we = x
+            n_sd, e_sd, vg_sd, chi_sd, wn_sd, we_sd = (float(v) for v in d)
+        else:
+            north = east = vg = chi = wn = we = lat = lon = NAN
+            n_sd = e_sd = vg_sd = chi_sd = wn_sd = we_sd = NAN
+        if alt.initialised:
+            a, b, c, dd, ee, ff = alt.P
+            h, h_sd, vz, vz_sd = alt.h, math.sqrt(max(a, 0.0)), alt.v, math.sqrt(max(dd, 0.0))
+        else:
+            h = h_sd = vz = vz_sd = NAN
+        if self._va_measured or nav.initialised:
+            va, va_sd = self._airspeed_now(), self._airspeed_sd()
+        else:
+            va = va_sd = NAN
+        health = EstimatorHealth(
+            attitude_ok=att.healthy(self._att_maxvar, self._att_maxrej),
+            heading_ok=hdg.initialised and hdg.pp < 0.35**2,
+            navigation_ok=nav.initialised and gps_ok,
+            gps_ok=gps_ok,
+            mag_used=self._heading_source == "mag",
+            airspeed_measured=self._va_measured,
+            attitude_test_ratio=att.test_ratio,
+            heading_test_ratio=hdg.test_ratio,
+            navigation_test_ratio=nav.test_ratio,
+            rejected=dict(self.rejected),
+            resets=dict(self.resets),
+        )
+        est = Estimate(
+            time_s=t,
+            roll_rad=att.phi,
+            pitch_rad=att.theta,
+            yaw_rad=yaw,
+            roll_sd=math.sqrt(max(att.p11, 0.0)),
+            pitch_sd=math.sqrt(max(att.p22, 0.0)),
+            yaw_sd=yaw_sd,
+            north_m=north,
+            east_m=east,
+            alt_m=h,
+            north_sd=n_sd,
+            east_sd=e_sd,
+            alt_sd=h_sd,
+            lat_deg=lat,
+            lon_deg=lon,
+            groundspeed_mps=vg,
+            course_rad=chi,
+            groundspeed_sd=vg_sd,
+            course_sd=chi_sd,
+            wind_north_mps=wn,
+            wind_east_mps=we,
+            wind_north_sd=wn_sd,
+            wind_east_sd=we_sd,
+            airspeed_mps=va,
+            airspeed_sd=va_sd,
+            climb_rate_mps=vz,
+            climb_rate_sd=vz_sd,
+            p_rps=self._pf,
+            q_rps=self._qf,
+            r_rps=self._rf,
+            health=health,
+        )
+        self._est = est
+        self._est_valid = True
+        return est

@@ -1,0 +1,217 @@
+"""Stage 2 of the cascade: heading (yaw).
+
+Reference: Guo et al., Control and Decision 35(10) 2020, eqs 27-29 and
+Algorithm 2 (corrected in NOTES.md §2); Beard & McLain, *Small Unmanned
+Aircraft*, §8.6-8.7.
+
+State ``x = ψ``, input ``u = [φ, θ, q, r]`` (φ, θ from stage 1), measurement
+the calibrated body-axes magnetometer vector ``z = [Bx, By, Bz]``::
+
+    f = (q sinφ + r cosφ) / cosθ        A = 0  (P grows by Q dt only)
+    h = R_v^b(φ, θ, ψ) B0
+
+With ``H = cosψ B0n + sinψ B0e`` (field along the heading) and
+``E = −sinψ B0n + cosψ B0e`` (across it)::
+
+    h = [ cθ H − sθ B0d ,
+          sφ (sθ H + cθ B0d) + cφ E ,
+          cφ (sθ H + cθ B0d) − sφ E ]
+    C = ∂h/∂ψ = [ cθ E ,  sφ sθ E − cφ H ,  cφ sθ E + sφ H ]
+
+which is NOTES' C written compactly (a test checks both against a numerical
+derivative).
+
+Uncertainty handed down (NOTES §4): φ and θ are inputs, so each axis' noise
+is ``R_i = σ_m² + J_i P_φθ J_iᵀ`` with ``J = ∂h/∂(φ, θ)``::
+
+    ∂h/∂φ = [ 0 , h₃ , −h₂ ]
+    ∂h/∂θ = [ −sθ H − cθ B0d , sφ (cθ H − sθ B0d) , cφ (cθ H − sθ B0d) ]
+
+The three axes are sequential scalar updates (eq 20) around one linearisation
+point (equal to the batch update with diagonal R); the correlation the shared
+φ, θ error induces between axes is neglected, as the paper's eq 20 does.
+
+Two-stage mode (no magnetometer): the same state is corrected by a heading
+pseudo-measurement from GPS course and the wind triangle (``correct_heading``),
+and initialised from the course once moving.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .settings import HeadingConfig
+
+TWO_PI = 2.0 * math.pi
+
+
+def f(x, u):
+    phi, theta, q, r = u
+    return np.array([(q * math.sin(phi) + r * math.cos(phi)) / math.cos(theta)])
+
+
+def A(x, u):
+    return np.zeros((1, 1))
+
+
+def h(x, u, b0):
+    psi = x[0]
+    phi, theta = u[0], u[1]
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(psi), math.cos(psi)
+    return np.array(
+        [
+            [ct * cp, ct * sp, -st],
+            [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
+            [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct],
+        ]
+    ) @ np.asarray(b0, dtype=float)
+
+
+def C(x, u, b0):
+    """∂h/∂ψ exactly as printed in NOTES §2 (column vector as a 3×1 array)."""
+    psi = x[0]
+    phi, theta = u[0], u[1]
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(psi), math.cos(psi)
+    bx, by = b0[0], b0[1]
+    return np.array(
+        [
+            [-ct * sp * bx + ct * cp * by],
+            [(-sf * st * sp - cf * cp) * bx + (sf * st * cp - cf * sp) * by],
+            [(-cf * st * sp + sf * cp) * bx + (cf * st * cp + sf * sp) * by],
+        ]
+    )
+
+
+def input_jacobian(x, u, b0):
+    """∂h/∂(φ, θ), 3×2: how stage-1 errors enter the magnetometer model."""
+    psi = x[0]
+    phi, theta = u[0], u[1]
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    H = math.cos(psi) * b0[0] + math.sin(psi) * b0[1]
+    E = -math.sin(psi) * b0[0] + math.cos(psi) * b0[1]
+    a = st * H + ct * b0[2]
+    b = ct * H - st * b0[2]
+    h2 = sf * a + cf * E
+    h3 = cf * a - sf * E
+    return np.array([[0.0, -st * H - ct * b0[2]], [h3, sf * b], [-h2, cf * b]])
+
+
+class HeadingStage:
+    """Stage 2 in plain floats: ``psi`` rad in (−π, π], ``pp`` its variance."""
+
+    __slots__ = (
+        "psi", "pp", "qpsd", "r0", "gate", "test_ratio", "rejected", "consecutive",
+        "initialised", "normalise",
+    )
+
+    def __init__(self, cfg: HeadingConfig):
+        self.qpsd = cfg.process_psd_rad2ps
+        self.r0 = cfg.mag_noise_gauss**2
+        self.gate = cfg.gate_chi2
+        self.normalise = cfg.normalise_field
+        self.initialised = False
+        self.psi = 0.0
+        self.pp = math.pi**2
+        self.test_ratio = 0.0
+        self.rejected = 0
+        self.consecutive = 0
+
+    def initialise(self, psi: float, sd: float) -> None:
+        self.psi = math.atan2(math.sin(psi), math.cos(psi))
+        self.pp = sd * sd
+        self.consecutive = 0
+        self.test_ratio = 0.0
+        self.initialised = True
+
+    def predict(self, psidot: float, dt: float) -> None:
+        psi = self.psi + psidot * dt
+        if psi > math.pi:
+            psi -= TWO_PI
+        elif psi <= -math.pi:
+            psi += TWO_PI
+        self.psi = psi
+        self.pp += self.qpsd * dt
+
+    def correct_mag(self, mb, b0, phi, theta, p11, p12, p22) -> int:
+        """Scalar updates of the three magnetometer axes (body axes, gauss).
+        ``p11 p12 p22`` is stage 1's covariance (handed down)."""
+        bx, by, bz = mb
+        b0n, b0e, b0d = b0
+        if self.normalise:
+            nm = math.sqrt(bx * bx + by * by + bz * bz)
+            if not nm > 0.0:
+                return 0
+            k = math.sqrt(b0n * b0n + b0e * b0e + b0d * b0d) / nm
+            bx *= k
+            by *= k
+            bz *= k
+        psi0 = self.psi
+        sf, cf = math.sin(phi), math.cos(phi)
+        st, ct = math.sin(theta), math.cos(theta)
+        sp, cp = math.sin(psi0), math.cos(psi0)
+        H = cp * b0n + sp * b0e
+        E = -sp * b0n + cp * b0e
+        a = st * H + ct * b0d
+        b = ct * H - st * b0d
+        h1 = b
+        h2 = sf * a + cf * E
+        h3 = cf * a - sf * E
+        c = (ct * E, sf * st * E - cf * H, cf * st * E + sf * H)
+        jf = (0.0, h3, -h2)
+        jt = (-st * H - ct * b0d, sf * b, cf * b)
+        z = (bx, by, bz)
+        hz = (h1, h2, h3)
+        pp = self.pp
+        dpsi = 0.0
+        ratio = 0.0
+        accepted = 0
+        gate = self.gate
+        r0 = self.r0
+        for i in (0, 1, 2):
+            ci = c[i]
+            fi, ti = jf[i], jt[i]
+            rr = r0 + fi * fi * p11 + 2.0 * fi * ti * p12 + ti * ti * p22
+            y = z[i] - hz[i] - ci * dpsi
+            s = ci * ci * pp + rr
+            nis = y * y / s
+            if nis / gate > ratio:
+                ratio = nis / gate
+            if nis > gate:
+                self.rejected += 1
+                self.consecutive += 1
+                continue
+            k = pp * ci / s
+            dpsi += k * y
+            m = 1.0 - k * ci
+            pp = m * m * pp + k * k * rr  # Joseph form, scalar
+            accepted += 1
+        if accepted:
+            self.consecutive = 0
+        self.test_ratio = ratio
+        self.pp = pp
+        psi = psi0 + dpsi
+        self.psi = math.atan2(math.sin(psi), math.cos(psi))
+        return accepted
+
+    def correct_heading(self, psi_meas: float, r: float) -> bool:
+        """A direct heading measurement (two-stage mode: from the course and
+        the wind triangle), innovation wrapped."""
+        y = psi_meas - self.psi
+        y = math.atan2(math.sin(y), math.cos(y))
+        s = self.pp + r
+        nis = y * y / s
+        self.test_ratio = nis / self.gate
+        if nis > self.gate:
+            self.rejected += 1
+            self.consecutive += 1
+            return False
+        k = self.pp / s
+        psi = self.psi + k * y
+        self.psi = math.atan2(math.sin(psi), math.cos(psi))
+        self.pp = (1.0 - k) ** 2 * self.pp + k * k * r
+        self.consecutive = 0
+        return True
