@@ -1,0 +1,337 @@
+"""The variable-gain-observer (VGO) baseline, behind the CascadedEKF API.
+
+Reference: Guo et al., Control and Decision 35(10) 2020, §4 (the VGO they
+compare against); NOTES.md §3; the complementary-filter form follows
+Mahony, Hamel & Pflimlin, "Nonlinear complementary filters on the special
+orthogonal group", IEEE TAC 53(5), 2008, reduced to Euler angles, and
+Euston et al., "A complementary filter for attitude estimation of a
+fixed-wing UAV", IROS 2008 (the centripetal correction).
+
+Roll/pitch: Euler-angle kinematics driven by the gyro, corrected towards the
+accelerometer tilt. The accelerometer reads ``ω × v − R g`` in steady flight,
+so the centripetal term ``ω × v_b`` with ``v_b = Va [cosθ, 0, sinθ]`` is
+removed first (Euston et al.); the tilt is then
+``φ_a = atan2(−g_y, −g_z)``, ``θ_a = atan2(g_x, √(g_y² + g_z²))``. The gain is
+scheduled on the body rates, ``k = k₀ / (1 + (|ω| / ω₀)²)``: manoeuvres,
+where the steady-flight assumption fails, lower the trust in the
+accelerometer.
+
+Heading: gyro-propagated ψ corrected towards the tilt-compensated
+magnetometer heading (or, without magnetometer, towards the heading the GPS
+course and the wind estimate imply). Navigation: dead reckoning
+``p' = Va e_ψ + w`` between fixes, blended towards each GPS position; the
+wind low-passes ``V_gps − Va e_ψ``; altitude is the low-passed barometric
+altitude (as in the paper, no bias correction).
+
+It has no covariance: the ``*_sd`` fields of its estimate are ``nan``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
+
+from . import air_data
+from .attitude_stage import accel_tilt
+from .magnetics import Magnetics, tilt_compensated_heading
+from .navigation_stage import LocalFrame
+from .settings import G0, EstimatorConfig
+from .temperature import TemperatureModel
+
+NAN = math.nan
+TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+class VGO:
+    """Complementary attitude/heading observer with GPS dead reckoning."""
+
+    def __init__(self, config: Optional[EstimatorConfig] = None):
+        self.cfg = config if config is not None else EstimatorConfig()
+        self.rejected: dict = {}
+        self.resets: dict = {}
+        self._events: list = []
+        self._boot = None
+        self._setup()
+
+    def _setup(self) -> None:
+        c = self.cfg
+        self.mag = Magnetics(c.magnetics)
+        self.temp = TemperatureModel(c.temperature)
+        self._two_stage = c.mode == "two_stage"
+        self._init = False
+        self.phi = self.theta = self.psi = 0.0
+        self._heading = None  # None, "mag", "course"
+        self._t = None
+        self._t_mag = None
+        self._p = self._q = self._r = 0.0
+        fc = c.prefilter.gyro_cutoff_hz
+        self._tau_g = 1.0 / (2.0 * math.pi * fc) if fc > 0 else 0.0
+        self._lp_static = air_data.LowPass(c.prefilter.static_cutoff_hz)
+        self._lp_diff = air_data.LowPass(c.prefilter.diff_cutoff_hz)
+        self._t_press = None
+        self._alt = NAN
+        self._climb = 0.0
+        self._va = NAN
+        self._t_va = None
+        self._frame = None
+        self._nav = False
+        self._n = self._e = 0.0
+        self._wn = self._we = 0.0
+        self._vg = self._chi = NAN
+        self._t_gps = None
+        self._gps_vn = self._gps_ve = 0.0
+
+    @property
+    def initialised(self) -> bool:
+        return self._init
+
+    def pop_events(self) -> list:
+        ev, self._events = self._events, []
+        return ev
+
+    def reset_all(self, reason: str) -> None:
+        self.resets["all"] = self.resets.get("all", 0) + 1
+        self._setup()
+        self._events.append(f"VGO reset: {reason}")
+
+    def _reject(self, name: str) -> None:
+        self.rejected[name] = self.rejected.get(name, 0) + 1
+
+    def _check_boot(self, boot: int) -> None:
+        if self._boot is None:
+            self._boot = boot
+        elif boot != self._boot:
+            old, self._boot = self._boot, boot
+            self.reset_all(f"autopilot reboot (boot {old} -> {boot})")
+
+    def _airspeed(self) -> float:
+        if self._t_va is not None and self._t is not None and self._t - self._t_va <= self.cfg.air_data.airspeed_timeout_s:
+            return self._va
+        if self._nav and self._heading is not None:
+            # along-heading component of V_gps − w
+            return max(0.0, math.cos(self.psi) * (self._gps_vn - self._wn) + math.sin(self.psi) * (self._gps_ve - self._we))
+        return self.cfg.air_data.default_airspeed_mps
+
+    # ------------------------------------------------------------------ IMU
+    def update_imu(self, s: ImuSample) -> None:
+        if s.boot != self._boot:
+            self._check_boot(s.boot)
+        t, p, q, r, ax, ay, az = s[:7]
+        if not all(math.isfinite(v) for v in (t, p, q, r)):
+            self._reject("imu_nonfinite")
+            return
+        g = self.cfg.guards
+        if max(abs(p), abs(q), abs(r)) > g.max_rate_rps:
+            self._reject("gyro_range")
+            return
+        acc_ok = all(math.isfinite(v) for v in (ax, ay, az))
+        if not acc_ok:
+            self._reject("accel_nonfinite")
+        elif max(abs(ax), abs(ay), abs(az)) >= g.max_accel_mps2 * g.accel_saturation_fraction:
+            self._reject("accel_saturated")
+            acc_ok = False
+        if self.temp.imu_active and s.temperature_c is not None and math.isfinite(s.temperature_c):
+            b = self.temp.imu_bias(s.temperature_c)
+            p, q, r, ax, ay, az = p - b[0], q - b[1], r - b[2], ax - b[3], ay - b[4], az - b[5]
+        if self._t is None or not self._init:
+            self._t = t
+            if acc_ok and abs(math.sqrt(ax * ax + ay * ay + az * az) - G0) < self.cfg.attitude.align_tolerance_g * G0:
+                self.phi, self.theta = accel_tilt(ax, ay, az)
+                self._p, self._q, self._r = p, q, r
+                self._init = True
+                self._events.append("VGO attitude aligned")
+            return
+        dt = t - self._t
+        if not dt > 0.0:
+            if dt < -g.reset_gap_s:
+                self.reset_all(f"IMU time went back {-dt:.1f} s")
+            else:
+                self._reject("imu_dt")
+            return
+        self._t = t
+        if dt > g.max_imu_dt_s:
+            self._reject("imu_gap")
+            if dt > g.reset_gap_s and acc_ok:
+                self.phi, self.theta = accel_tilt(ax, ay, az)
+                self._heading = None
+                self.resets["attitude"] = self.resets.get("attitude", 0) + 1
+                self._events.append(f"VGO attitude reset: IMU gap of {dt:.1f} s")
+            return
+        if self._tau_g > 0.0:
+            a = 1.0 - math.exp(-dt / self._tau_g)
+            self._p += a * (p - self._p)
+            self._q += a * (q - self._q)
+            self._r += a * (r - self._r)
+        else:
+            self._p, self._q, self._r = p, q, r
+        p, q, r = self._p, self._q, self._r
+        phi, theta = self.phi, self.theta
+        sf, cf, ct = math.sin(phi), math.cos(phi), math.cos(theta)
+        tt = math.tan(theta)
+        phid = p + (q * sf + r * cf) * tt
+        thed = q * cf - r * sf
+        psid = (q * sf + r * cf) / ct
+        phi += phid * dt
+        theta += thed * dt
+        vc = self.cfg.vgo
+        if acc_ok:
+            va = self._airspeed()
+            u, w = va * math.cos(theta), va * math.sin(theta)
+            gx = ax - q * w
+            gy = ay - (r * u - p * w)
+            gz = az + q * u
+            phi_a, theta_a = accel_tilt(gx, gy, gz)
+            wmag = math.sqrt(p * p + q * q + r * r)
+            k = vc.tilt_gain_rps / (1.0 + (wmag / vc.gain_rate_scale_rps) ** 2)
+            phi += k * dt * _wrap(phi_a - phi)
+            theta += k * dt * (theta_a - theta)
+        self.phi = _wrap(phi)
+        self.theta = max(-1.48, min(1.48, theta))
+        if self._heading is not None:
+            self.psi = _wrap(self.psi + psid * dt)
+        m = s.mag_gauss
+        if m is not None and not self._two_stage:
+            try:
+                ok = all(math.isfinite(float(v)) and abs(v) < self.cfg.magnetics.max_field_gauss for v in m) and any(m)
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                self._reject("mag_invalid")
+            else:
+                mb = self.mag.correct(tuple(float(v) for v in m))
+                psi_m = tilt_compensated_heading(mb, self.phi, self.theta, self.mag.b0)
+                if self._heading != "mag":
+                    self.psi = psi_m
+                    self._heading = "mag"
+                    self._events.append("VGO heading from magnetometer")
+                else:
+                    self.psi = _wrap(self.psi + vc.heading_gain_rps * (t - (self._t_mag or t)) * _wrap(psi_m - self.psi))
+                self._t_mag = t
+        if self._nav:
+            va = self._airspeed()
+            self._n += (va * math.cos(self.psi) + self._wn) * dt
+            self._e += (va * math.sin(self.psi) + self._we) * dt
+
+    # ------------------------------------------------------------ pressure
+    def update_pressure(self, s: PressureSample) -> None:
+        if s.boot != self._boot:
+            self._check_boot(s.boot)
+        ad = self.cfg.air_data
+        if not (math.isfinite(s.time_s) and math.isfinite(s.static_pa) and ad.min_static_pa <= s.static_pa <= ad.max_static_pa):
+            self._reject("pressure_invalid")
+            return
+        dt = 0.0 if self._t_press is None else s.time_s - self._t_press
+        if self._t_press is not None and not dt > 0.0:
+            self._reject("pressure_dt")
+            return
+        self._t_press = s.time_s
+        tc = s.temperature_c if s.temperature_c is not None and math.isfinite(s.temperature_c) else None
+        ps, dp = s.static_pa, s.diff_pa
+        if self.temp.pressure_active and tc is not None:
+            ps -= self.temp.static_bias(tc)
+            if dp is not None:
+                dp -= self.temp.diff_bias(tc)
+        ps_f = self._lp_static(ps, dt)
+        h = air_data.baro_altitude(ps_f, ad.qnh_pa)
+        if math.isfinite(self._alt) and dt > 0.0:
+            self._climb += min(1.0, dt / 1.0) * ((h - self._alt) / dt - self._climb)
+        self._alt = h
+        if dp is not None and math.isfinite(dp) and abs(dp) <= ad.max_abs_diff_pa:
+            rho = air_data.density(ps_f, tc if tc is not None else ad.default_temperature_c)
+            va = air_data.airspeed(ad.diff_scale * (self._lp_diff(dp, dt) - ad.diff_offset_pa), rho)
+            if va <= ad.max_airspeed_mps:
+                self._va, self._t_va = va, s.time_s
+
+    # ------------------------------------------------------------------ GPS
+    def update_gps(self, fix: GpsFix) -> None:
+        if fix.boot != self._boot:
+            self._check_boot(fix.boot)
+        nc = self.cfg.navigation
+        vals = (fix.time_s, fix.lat_deg, fix.lon_deg, fix.alt_m, fix.groundspeed_mps, fix.course_rad)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
+            self._reject("gps_invalid")
+            return
+        if fix.fix_type < nc.min_fix_type:
+            self._reject("gps_nofix")
+            return
+        if abs(fix.lat_deg) > 90 or abs(fix.lon_deg) > 180 or not 0.0 <= fix.groundspeed_mps <= nc.max_groundspeed_mps:
+            self._reject("gps_invalid")
+            return
+        if self._t_gps is not None and fix.time_s <= self._t_gps:
+            self._reject("gps_stale")
+            return
+        if not self._init:
+            self._reject("gps_before_attitude")
+            return
+        if self._frame is None:
+            self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
+            self._events.append(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+        n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
+        gs, chi = fix.groundspeed_mps, fix.course_rad
+        vn, ve = gs * math.cos(chi), gs * math.sin(chi)
+        dtf = 0.0 if self._t_gps is None else fix.time_s - self._t_gps
+        self._gps_vn, self._gps_ve = vn, ve
+        self._vg, self._chi = gs, _wrap(chi)
+        vc = self.cfg.vgo
+        if not self._nav or dtf > self.cfg.guards.reset_gap_s:
+            self._n, self._e = n, e
+            self._nav = True
+            self._events.append("VGO navigation initialised")
+        else:
+            k = vc.position_gain
+            self._n += k * (n - self._n)
+            self._e += k * (e - self._e)
+        self._t_gps = fix.time_s
+        moving = gs >= nc.min_course_speed_mps
+        va_meas = self._t_va is not None and self._t is not None and self._t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
+        mag_fresh = self._t_mag is not None and self._t - self._t_mag <= self.cfg.heading.mag_timeout_s
+        if moving and (self._two_stage or not mag_fresh):
+            psi_c = math.atan2(ve - self._we, vn - self._wn)
+            if self._heading != "course":
+                self.psi = psi_c
+                self._heading = "course"
+                self._events.append("VGO heading from GPS course")
+            else:
+                self.psi = _wrap(self.psi + min(1.0, vc.course_heading_gain_rps * dtf) * _wrap(psi_c - self.psi))
+        if moving and va_meas and self._heading == "mag":
+            k = min(1.0, vc.wind_gain_rps * dtf)
+            self._wn += k * (vn - self._va * math.cos(self.psi) - self._wn)
+            self._we += k * (ve - self._va * math.sin(self.psi) - self._we)
+
+    # ------------------------------------------------------------ estimate
+    @property
+    def estimate(self) -> Optional[Estimate]:
+        if not self._init:
+            return None
+        t = self._t
+        gps_ok = self._t_gps is not None and t - self._t_gps <= self.cfg.navigation.gps_timeout_s
+        if self._nav:
+            lat, lon = self._frame.to_latlon(self._n, self._e)
+            n, e, wn, we, vg, chi = self._n, self._e, self._wn, self._we, self._vg, self._chi
+        else:
+            lat = lon = n = e = wn = we = vg = chi = NAN
+        va_meas = self._t_va is not None and t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
+        va = self._airspeed() if (va_meas or self._nav) else NAN
+        health = EstimatorHealth(
+            attitude_ok=True, heading_ok=self._heading is not None, navigation_ok=self._nav and gps_ok,
+            gps_ok=gps_ok, mag_used=self._heading == "mag", airspeed_measured=va_meas,
+            attitude_test_ratio=0.0, heading_test_ratio=0.0, navigation_test_ratio=0.0,
+            rejected=dict(self.rejected), resets=dict(self.resets),
+        )
+        return Estimate(
+            time_s=t, roll_rad=self.phi, pitch_rad=self.theta,
+            yaw_rad=self.psi if self._heading is not None else NAN,
+            roll_sd=NAN, pitch_sd=NAN, yaw_sd=NAN,
+            north_m=n, east_m=e, alt_m=self._alt, north_sd=NAN, east_sd=NAN, alt_sd=NAN,
+            lat_deg=lat, lon_deg=lon, groundspeed_mps=vg, course_rad=chi,
+            groundspeed_sd=NAN, course_sd=NAN, wind_north_mps=wn, wind_east_mps=we,
+            wind_north_sd=NAN, wind_east_sd=NAN, airspeed_mps=va, airspeed_sd=NAN,
+            climb_rate_mps=self._climb if math.isfinite(self._alt) else NAN, climb_rate_sd=NAN,
+            p_rps=self._p, q_rps=self._q, r_rps=self._r, health=health,
+        )
