@@ -140,6 +140,8 @@ class MavlinkDecoder:
         self._sys = -1  # fast-path copies (an int compare is cheaper than None checks)
         self._comp = -1
         self.vehicle_type: Optional[int] = None
+        self.autopilot_type: Optional[int] = None
+        """MAV_AUTOPILOT of the source (3 ArduPilot, 12 PX4), from its HEARTBEAT."""
         self.fixed_wing = False
         self.received: dict = {}
         self.accepted = {"imu": 0, "pressure": 0, "gps": 0, "reference": 0}
@@ -287,6 +289,7 @@ class MavlinkDecoder:
     # ------------------------------------------------------------ handlers
 
     def _heartbeat(self, m):
+        self.autopilot_type = m.autopilot
         vt = m.type
         if vt != self.vehicle_type:
             self.vehicle_type = vt

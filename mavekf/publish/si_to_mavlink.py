@@ -1,0 +1,256 @@
+"""SI estimate → MAVLink messages: the one place our output gets MAVLink units.
+
+:class:`MavlinkEncoder` builds pymavlink message objects (ardupilotmega dialect,
+MAVLink 2) from an :class:`~mavekf.samples.Estimate` and packs them into bytes
+with our own system/component ids (the vehicle's sysid, compid 191 =
+MAV_COMP_ID_ONBOARD_COMPUTER by default) and, optionally, MAVLink 2 signing.
+
+Conventions at this boundary:
+
+* ``time_boot_ms`` / ``time_usec`` are on the *autopilot's* clock (the time of
+  the IMU sample the estimate belongs to), so a ground station can line our
+  ATTITUDE up with the autopilot's.
+* ATTITUDE: rad, yaw in (-π, π]; ATTITUDE_QUATERNION: Hamilton, w first, NED→body.
+* WIND (ardupilotmega): ``direction`` is where the wind comes FROM, degrees
+  0..360 clockwise from true north (our state is the air's velocity *towards*
+  north/east: direction = atan2(-we, -wn)), ``speed`` m/s, ``speed_z`` 0
+  (not estimated).
+* WIND_COV (common; what MAVSDK's Telemetry reads): ``wind_x/y`` = towards
+  north/east, m/s; ``var_horiz`` = horizontal variance (m²/s²) of our estimate;
+  ``horiz_accuracy`` its 1σ (m/s); vertical wind is not estimated: 0.
+* GLOBAL_POSITION_INT: degE7, mm above MSL, ``relative_alt`` above the first
+  estimated altitude, velocity cm/s NED from ground speed and course, ``hdg``
+  our heading in cdeg.
+* ESTIMATOR_STATUS: flags from :class:`~mavekf.samples.EstimatorHealth`;
+  ``mag_ratio`` = heading-stage test ratio, ``vel_ratio`` and
+  ``pos_horiz_ratio`` = navigation-stage test ratio, ``tas_ratio`` =
+  attitude-stage (accelerometer) test ratio; accuracies 1σ in m.
+
+Nothing non-finite is ever sent: a message whose values are not all finite is
+skipped and counted in :attr:`MavlinkEncoder.skipped` (e.g. WIND before the
+navigation stage has started).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+from typing import Optional
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+MAV_TYPE_ONBOARD_CONTROLLER = mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+MAV_AUTOPILOT_INVALID = mavlink.MAV_AUTOPILOT_INVALID
+MAV_CMD_EXTERNAL_WIND_ESTIMATE = 43004
+"""development.xml; not in the ardupilotmega dialect of pymavlink 2.4."""
+TWO_PI = 2.0 * math.pi
+_R2D = 180.0 / math.pi
+
+
+def _finite(*values) -> bool:
+    for v in values:
+        if not (-1e300 < v < 1e300):
+            return False
+    return True
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple:
+    """ZYX Euler angles → unit quaternion (w, x, y, z) rotating NED into body."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def wind_from(wind_north_mps: float, wind_east_mps: float) -> tuple:
+    """Air velocity towards N/E → (direction it comes FROM in degrees 0..360, speed m/s)."""
+    speed = math.hypot(wind_north_mps, wind_east_mps)
+    direction = math.degrees(math.atan2(-wind_east_mps, -wind_north_mps)) % 360.0
+    return direction, speed
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """A MAVLink 2 signing key: 32 raw bytes, 64 hex characters, or a passphrase
+    (hashed with SHA-256, as MAVProxy's ``signing setup`` does)."""
+    data = Path(path).read_bytes()
+    if len(data) == 32:
+        return data
+    text = data.decode("utf-8", "replace").strip()
+    try:
+        raw = bytes.fromhex(text)
+        if len(raw) == 32:
+            return raw
+    except ValueError:
+        pass
+    if not text:
+        raise ValueError(f"{path}: empty signing key file")
+    return hashlib.sha256(text.encode("utf-8")).digest()
+
+
+class MavlinkEncoder:
+    """Builds and packs our messages.
+
+    Each ``*_msg`` method returns a pymavlink message or ``None`` (skipped: not
+    finite); :meth:`pack` turns a message into bytes with our ids, sequence
+    number and (optional) signature. One packed byte string goes to every link.
+    """
+
+    def __init__(self, sysid: int = 1, compid: int = 191, signing_key: Optional[bytes] = None):
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        if signing_key is not None:
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = 0
+            import time
+
+            # MAVLink signing timestamps: 10 µs units since 2015-01-01
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+        self.skipped: dict = {}
+        self.sent: dict = {}
+        self._home_alt = None
+
+    @property
+    def sysid(self) -> int:
+        return self.mav.srcSystem
+
+    @sysid.setter
+    def sysid(self, value: int) -> None:
+        self.mav.srcSystem = value
+
+    @property
+    def compid(self) -> int:
+        return self.mav.srcComponent
+
+    def pack(self, msg) -> bytes:
+        name = msg._type
+        self.sent[name] = self.sent.get(name, 0) + 1
+        return msg.pack(self.mav)
+
+    def _skip(self, name: str):
+        self.skipped[name] = self.skipped.get(name, 0) + 1
+        return None
+
+    # ------------------------------------------------------------ estimates
+
+    def attitude_msg(self, est, time_s: float):
+        r, p, y = est.roll_rad, est.pitch_rad, est.yaw_rad
+        if not _finite(r, p, y, est.p_rps, est.q_rps, est.r_rps, time_s):
+            return self._skip("ATTITUDE")
+        return mavlink.MAVLink_attitude_message(_ms(time_s), r, p, y, est.p_rps, est.q_rps, est.r_rps)
+
+    def attitude_quaternion_msg(self, est, time_s: float):
+        r, p, y = est.roll_rad, est.pitch_rad, est.yaw_rad
+        if not _finite(r, p, y, est.p_rps, est.q_rps, est.r_rps, time_s):
+            return self._skip("ATTITUDE_QUATERNION")
+        w, x, yq, z = euler_to_quaternion(r, p, y)
+        return mavlink.MAVLink_attitude_quaternion_message(_ms(time_s), w, x, yq, z, est.p_rps, est.q_rps, est.r_rps, [0.0, 0.0, 0.0, 0.0])
+
+    def wind_msg(self, est):
+        wn, we = est.wind_north_mps, est.wind_east_mps
+        if not _finite(wn, we):
+            return self._skip("WIND")
+        direction, speed = wind_from(wn, we)
+        return mavlink.MAVLink_wind_message(direction, speed, 0.0)
+
+    def wind_cov_msg(self, est, time_s: float):
+        wn, we, sn, se = est.wind_north_mps, est.wind_east_mps, est.wind_north_sd, est.wind_east_sd
+        alt = est.alt_m
+        if not _finite(alt):
+            alt = 0.0
+        if not _finite(wn, we, sn, se, time_s):
+            return self._skip("WIND_COV")
+        var = 0.5 * (sn * sn + se * se)
+        return mavlink.MAVLink_wind_cov_message(_us(time_s), wn, we, 0.0, var, 0.0, alt, math.sqrt(var), 0.0)
+
+    def global_position_msg(self, est, time_s: float):
+        lat, lon, alt = est.lat_deg, est.lon_deg, est.alt_m
+        vg, chi, climb = est.groundspeed_mps, est.course_rad, est.climb_rate_mps
+        if not _finite(lat, lon, alt, vg, chi, time_s) or not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return self._skip("GLOBAL_POSITION_INT")
+        if not _finite(climb):
+            climb = 0.0
+        if self._home_alt is None:
+            self._home_alt = alt
+        yaw = est.yaw_rad
+        hdg = int(round(math.degrees(yaw) * 100.0)) % 36000 if _finite(yaw) else 65535
+        return mavlink.MAVLink_global_position_int_message(
+            _ms(time_s),
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+            _clamp_i32(alt * 1000.0),
+            _clamp_i32((alt - self._home_alt) * 1000.0),
+            _clamp_i16(vg * math.cos(chi) * 100.0),
+            _clamp_i16(vg * math.sin(chi) * 100.0),
+            _clamp_i16(-climb * 100.0),
+            hdg,
+        )
+
+    def estimator_status_msg(self, est, time_s: float):
+        h = est.health
+        flags = 0
+        if h.attitude_ok:
+            flags |= mavlink.ESTIMATOR_ATTITUDE
+        if h.navigation_ok:
+            flags |= mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_HORIZ_ABS
+        if _finite(est.alt_m):
+            flags |= mavlink.ESTIMATOR_POS_VERT_ABS
+        if _finite(est.climb_rate_mps):
+            flags |= mavlink.ESTIMATOR_VELOCITY_VERT
+        if h.navigation_ok and not h.gps_ok:
+            flags |= mavlink.ESTIMATOR_CONST_POS_MODE | mavlink.ESTIMATOR_GPS_GLITCH
+        ratios = [h.navigation_test_ratio, h.heading_test_ratio, h.attitude_test_ratio]
+        ratios = [x if _finite(x) else 0.0 for x in ratios]
+        hacc = math.hypot(est.north_sd, est.east_sd)
+        vacc = est.alt_sd
+        if not _finite(time_s):
+            return self._skip("ESTIMATOR_STATUS")
+        return mavlink.MAVLink_estimator_status_message(
+            _us(time_s), flags, ratios[0], ratios[0], 0.0, ratios[1], 0.0, ratios[2],
+            hacc if _finite(hacc) else 0.0, vacc if _finite(vacc) else 0.0,
+        )
+
+    # ------------------------------------------------------------ others
+
+    def heartbeat_msg(self, initialised: bool, healthy: bool = True):
+        state = mavlink.MAV_STATE_ACTIVE if initialised and healthy else (mavlink.MAV_STATE_CRITICAL if initialised else mavlink.MAV_STATE_STANDBY)
+        return mavlink.MAVLink_heartbeat_message(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, state, 3)
+
+    def statustext_msg(self, text: str, severity: int):
+        data = text.encode("ascii", "replace")[:50]
+        return mavlink.MAVLink_statustext_message(severity, data, 0, 0)
+
+    def command_ack_msg(self, command: int, result: int, target_system: int, target_component: int):
+        return mavlink.MAVLink_command_ack_message(command, result, 0, 0, target_system, target_component)
+
+    def external_wind_msg(self, est, target_system: int, target_component: int = 1):
+        """MAV_CMD_EXTERNAL_WIND_ESTIMATE: speed, speed 1σ, direction FROM (deg), direction 1σ (deg)."""
+        wn, we = est.wind_north_mps, est.wind_east_mps
+        if not _finite(wn, we, est.wind_north_sd, est.wind_east_sd):
+            return self._skip("EXTERNAL_WIND_ESTIMATE")
+        direction, speed = wind_from(wn, we)
+        sd = math.sqrt(0.5 * (est.wind_north_sd ** 2 + est.wind_east_sd ** 2))
+        dir_sd = min(180.0, math.degrees(sd / max(speed, 0.1)))
+        return mavlink.MAVLink_command_long_message(target_system, target_component, MAV_CMD_EXTERNAL_WIND_ESTIMATE, 0, speed, sd, direction, dir_sd, 0.0, 0.0, 0.0)
+
+
+def _ms(t: float) -> int:
+    return int(t * 1000.0) & 0xFFFFFFFF
+
+
+def _us(t: float) -> int:
+    return int(t * 1e6) & 0xFFFFFFFFFFFFFFFF
+
+
+def _clamp_i32(x: float) -> int:
+    return max(-2147483648, min(2147483647, int(round(x))))
+
+
+def _clamp_i16(x: float) -> int:
+    return max(-32768, min(32767, int(round(x))))

@@ -1,0 +1,248 @@
+"""MAVLink → SI unit conversions, each expected value computed here from the
+MAVLink definition of the field (not from the decoder's constants)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavekf.config import InputConfig
+from mavekf.decode.mavlink_to_si import MavlinkDecoder
+from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
+
+G = 9.80665
+
+
+def feed_all(dec, wire, msgs, sysid=1, compid=1):
+    out = []
+    for m in msgs:
+        out.extend(dec.feed(wire.msg(m, sysid, compid)))
+    return out
+
+
+@pytest.fixture
+def wire():
+    return Wire()
+
+
+def plane(config=None):
+    dec = MavlinkDecoder(config)
+    return dec
+
+
+def test_raw_imu_ardupilot_units(wire):
+    dec = plane()
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_234_567, acc=(102, -51, -1003), gyro=(12, -25, 300), mag=(210, -95, 412), temp=3150)])
+    (s,) = out
+    assert isinstance(s, ImuSample)
+    assert s.time_s == pytest.approx(1.234567, abs=1e-9)
+    assert (s.ax_mps2, s.ay_mps2, s.az_mps2) == pytest.approx((0.102 * G, -0.051 * G, -1.003 * G), rel=1e-12)
+    assert (s.p_rps, s.q_rps, s.r_rps) == pytest.approx((0.012, -0.025, 0.3), rel=1e-12)
+    assert s.mag_gauss == pytest.approx((0.210, -0.095, 0.412), rel=1e-12)
+    assert s.temperature_c == pytest.approx(31.5)
+    assert s.az_mps2 < -9.0  # level at rest: specific force points up, az = -g
+    assert s.boot == 0
+
+
+def test_repeated_magnetometer_is_not_a_new_reading(wire):
+    dec = plane()
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000, mag=(200, 10, 400)), raw_imu(1_020_000, mag=(200, 10, 400)), raw_imu(1_040_000, mag=(201, 10, 400)), raw_imu(1_060_000, mag=(0, 0, 0))])
+    assert [s.mag_gauss is not None for s in out] == [True, False, True, False]
+
+
+def test_scaled_imu2_units_and_forced_source(wire):
+    dec = MavlinkDecoder(InputConfig(imu_source="SCALED_IMU2"))
+    m2 = mavlink.MAVLink_scaled_imu2_message(5000, 10, 20, -990, -1, 2, -3, 100, 200, 300, 2500)
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(5_000_000), m2])
+    (s,) = out  # RAW_IMU is not the configured IMU
+    assert s.time_s == pytest.approx(5.0)
+    assert s.az_mps2 == pytest.approx(-0.990 * G)
+    assert s.r_rps == pytest.approx(-0.003)
+    assert s.temperature_c == pytest.approx(25.0)
+    assert dec.ignored["imu_not_selected"] == 1
+
+
+def test_highres_imu_px4_si_and_fields_updated(wire):
+    dec = plane()
+    hb = heartbeat(1, autopilot=12)
+    accel_gyro = 0x3F
+    m1 = mavlink.MAVLink_highres_imu_message(2_000_000, 0.1, -0.2, -9.7, 0.01, 0.02, -0.03, 0.2, 0.0, 0.4, 1001.5, 0.9, 100.0, 35.0, accel_gyro, 0)
+    m2 = mavlink.MAVLink_highres_imu_message(2_004_000, 0.1, -0.2, -9.7, 0.01, 0.02, -0.03, 0.21, 0.01, 0.41, 1001.4, 0.8, 100.0, 35.0, accel_gyro | 0x1C0 | 0x200 | 0x400 | 0x1000, 0)
+    out = feed_all(dec, wire, [hb, m1, m2])
+    imus = [s for s in out if isinstance(s, ImuSample)]
+    press = [s for s in out if isinstance(s, PressureSample)]
+    assert len(imus) == 2 and len(press) == 1
+    assert imus[0].mag_gauss is None  # mag bits not set: no new reading
+    assert imus[1].mag_gauss == pytest.approx((0.21, 0.01, 0.41))
+    assert imus[0].az_mps2 == pytest.approx(-9.7)
+    assert press[0].static_pa == pytest.approx(100140.0, rel=1e-6)  # float32 hPa on the wire
+    assert press[0].diff_pa == pytest.approx(80.0, rel=1e-5)
+    assert press[0].time_s == pytest.approx(2.004)
+
+
+def test_scaled_pressure_plane_has_airspeed_copter_never(wire):
+    plane_dec = plane()
+    out = feed_all(plane_dec, wire, [heartbeat(1), scaled_pressure(1000, 1002.25, 1.25, 2150)])
+    (p,) = out
+    assert p.static_pa == pytest.approx(100225.0)
+    assert p.diff_pa == pytest.approx(125.0)
+    assert p.temperature_c == pytest.approx(21.5)
+    copter = MavlinkDecoder()
+    # a copter's press_diff is a baro delta (here -5 hPa after a 40 m climb): never airspeed
+    out = feed_all(copter, wire, [heartbeat(2), scaled_pressure(1000, 1002.25, -5.0, 2150), scaled_pressure(1100, 1002.20, 1.25, 2150)])
+    assert [q.diff_pa for q in out] == [None, None]
+
+
+def test_plane_without_pitot_reports_zero_and_gets_none(wire):
+    dec = plane()
+    out = feed_all(dec, wire, [heartbeat(1), scaled_pressure(1000, 1002.0, 0.0), scaled_pressure(1100, 1002.1, 0.0)])
+    assert [q.diff_pa for q in out] == [None, None]
+    out = feed_all(dec, wire, [scaled_pressure(1200, 1002.2, 0.35), scaled_pressure(1300, 1002.3, 0.0)])
+    assert [q.diff_pa for q in out] == [pytest.approx(35.0, rel=1e-5), 0.0]  # a sensor exists now: 0 is a reading
+
+
+def test_implausible_diff_pressure_is_dropped_and_counted(wire):
+    dec = plane()
+    out = feed_all(dec, wire, [heartbeat(1), scaled_pressure(1000, 1002.0, 150.0)])  # 15 kPa: no pitot at these speeds
+    assert out[0].diff_pa is None and out[0].static_pa == pytest.approx(100200.0)
+    assert dec.rejected["SCALED_PRESSURE.diff_implausible"] == 1
+
+
+def test_gps_raw_int_units(wire):
+    dec = plane()
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(10_000_000), gps_raw(9_900_000, lat=-337654321, lon=1512345678, alt_mm=123456, vel=1534, cog=27050, h_acc=1800, v_acc=3100, vel_acc=250, sats=14)])
+    fix = out[-1]
+    assert isinstance(fix, GpsFix)
+    assert fix.time_s == pytest.approx(9.9)  # the fix time, on the autopilot clock
+    assert fix.lat_deg == pytest.approx(-33.7654321, abs=1e-9)
+    assert fix.lon_deg == pytest.approx(151.2345678, abs=1e-9)
+    assert fix.alt_m == pytest.approx(123.456)
+    assert fix.groundspeed_mps == pytest.approx(15.34)
+    assert fix.course_rad == pytest.approx(math.radians(270.50))
+    assert (fix.h_acc_m, fix.v_acc_m, fix.vel_acc_mps) == pytest.approx((1.8, 3.1, 0.25))
+    assert fix.satellites == 14 and fix.fix_type == 3
+
+
+def test_gps_hdop_fallback_only_when_configured(wire):
+    dec = MavlinkDecoder(InputConfig(hdop_sigma_m=2.0))
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000), gps_raw(900_000, h_acc=0, v_acc=0, vel_acc=0, eph=150, epv=250)])
+    assert out[-1].h_acc_m == pytest.approx(3.0) and out[-1].v_acc_m == pytest.approx(5.0) and out[-1].vel_acc_mps is None
+    dec = MavlinkDecoder()
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000), gps_raw(900_000, h_acc=0, v_acc=0)])
+    assert out[-1].h_acc_m is None
+
+
+def test_gps2_raw(wire):
+    dec = MavlinkDecoder(InputConfig(gps_source="GPS2_RAW"))
+    g2 = mavlink.MAVLink_gps2_raw_message(900_000, 3, 100000000, 200000000, 10000, 100, 100, 1000, 18000, 9, 0, 0, 0, 0, 1000, 2000, 100, 0)
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000), gps_raw(900_000), g2])
+    fixes = [s for s in out if isinstance(s, GpsFix)]
+    assert len(fixes) == 1 and fixes[0].lat_deg == pytest.approx(10.0) and fixes[0].course_rad == pytest.approx(math.pi)
+
+
+def test_references_autopilot_and_truth(wire):
+    dec = plane()
+    msgs = [
+        heartbeat(1),
+        raw_imu(3_000_000),
+        mavlink.MAVLink_attitude_message(3000, 0.1, -0.05, 2.0, 0, 0, 0),
+        mavlink.MAVLink_ahrs2_message(0.11, -0.04, 2.01, 512.5, 473977420, 85455940),
+        mavlink.MAVLink_wind_message(90.0, 5.0, 0.0),  # from the east: the air moves west
+        mavlink.MAVLink_global_position_int_message(3010, 473977420, 85455940, 512500, 12000, 1000, -500, 120, 9000),
+        mavlink.MAVLink_simstate_message(0.12, -0.06, 1.99, 0, 0, -9.8, 0, 0, 0, 473977421, 85455941),
+        mavlink.MAVLink_named_value_float_message(3020, b"TRUE_WN", -1.5),
+        mavlink.MAVLink_named_value_float_message(3020, b"TRUE_WE", 2.5),
+        mavlink.MAVLink_named_value_float_message(3020, b"TRUE_VA", 16.0),
+        mavlink.MAVLink_named_value_int_message(3020, b"PHASE", 2),
+    ]
+    refs = [s for s in feed_all(dec, wire, msgs) if isinstance(s, Reference)]
+    att, ahrs2, wind, gpi, sim, wn, we, va, phase = refs
+    assert (att.source, att.time_s, att.yaw_rad) == ("autopilot", 3.0, pytest.approx(2.0))
+    assert ahrs2.source == "autopilot2" and ahrs2.alt_m == pytest.approx(512.5) and ahrs2.lat_deg == pytest.approx(47.397742)
+    assert wind.wind_east_mps == pytest.approx(-5.0) and wind.wind_north_mps == pytest.approx(0.0, abs=1e-9)
+    assert (gpi.alt_m, gpi.vn_mps, gpi.ve_mps, gpi.vd_mps) == pytest.approx((512.5, 10.0, -5.0, 1.2))
+    assert sim.source == "truth" and sim.time_s == pytest.approx(3.01) and sim.lon_deg == pytest.approx(8.5455941)  # latest autopilot time
+    assert (wn.wind_north_mps, we.wind_east_mps, va.airspeed_mps) == pytest.approx((-1.5, 2.5, 16.0))
+    assert phase.phase == "loiter" and phase.source == "truth"
+
+
+def test_hil_state_quaternion_truth(wire):
+    dec = plane()
+    roll, pitch, yaw = 0.3, -0.2, -2.5
+    cr, sr, cp, sp, cy, sy = (f(a / 2) for a in (roll, pitch, yaw) for f in (math.cos, math.sin))
+    q = [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+    m = mavlink.MAVLink_hil_state_quaternion_message(1_000_000, q, 0, 0, 0, 100000000, 200000000, 300000, 1000, 200, -100, 1500, 1600, 0, 0, -1000)
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000), m])
+    ref = out[-1]
+    assert (ref.roll_rad, ref.pitch_rad, ref.yaw_rad) == pytest.approx((roll, pitch, yaw), abs=1e-6)
+    assert (ref.alt_m, ref.vn_mps, ref.airspeed_mps) == pytest.approx((300.0, 10.0, 16.0))
+
+
+def test_sender_selection_ignores_our_output_gcs_and_others(wire):
+    dec = MavlinkDecoder()
+    msgs = [
+        (heartbeat(6, autopilot=8), 255, 190),  # a ground station
+        (heartbeat(18, autopilot=8), 1, 191),  # our own output
+        (raw_imu(1_000_000), 1, 191),
+        (heartbeat(1), 1, 1),  # the autopilot
+        (raw_imu(2_000_000), 1, 1),
+        (raw_imu(2_020_000), 2, 1),  # another vehicle
+        (mavlink.MAVLink_attitude_message(2030, 0.5, 0, 0, 0, 0, 0), 1, 191),  # our own ATTITUDE
+        (raw_imu(2_040_000), 1, 1),
+    ]
+    out = []
+    for m, s, c in msgs:
+        out.extend(dec.feed(wire.msg(m, s, c)))
+    assert [x.time_s for x in out] == pytest.approx([2.0, 2.04])
+    assert (dec.sysid, dec.compid) == (1, 1)
+    assert dec.ignored["own_output"] == 3 and dec.ignored["other_sender"] == 1
+
+
+def test_log_without_heartbeat_locks_on_autopilot_component(wire):
+    dec = MavlinkDecoder()
+    out = feed_all(dec, wire, [raw_imu(1_000_000), raw_imu(1_020_000)], sysid=7, compid=1)
+    assert len(out) == 2 and dec.sysid == 7
+
+
+def test_auto_imu_prefers_raw_imu_and_falls_back_when_silent(wire):
+    dec = plane()
+    msgs = [heartbeat(1)]
+    for i in range(5):
+        msgs.append(raw_imu(1_000_000 + 20_000 * i))
+        msgs.append(mavlink.MAVLink_scaled_imu2_message(1000 + 20 * i, 0, 0, -1000, 0, 0, 0, 0, 0, 0, 0))
+    # RAW_IMU stops; SCALED_IMU2 goes on for 3 s
+    for i in range(150):
+        msgs.append(mavlink.MAVLink_scaled_imu2_message(1100 + 20 * i, 0, 0, -1000, 0, 0, 0, 0, 0, 0, 0))
+    out = feed_all(dec, wire, msgs)
+    assert dec.imu.selected == "SCALED_IMU2"
+    # RAW_IMU last at 1.08 s; SCALED_IMU2 taken over once RAW_IMU was silent > 2 s: from 3.10 s
+    t = [s.time_s for s in out]
+    assert len(out) == 5 + 50
+    assert t[5] == pytest.approx(3.10)
+    assert t == sorted(t)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf"), 1e6])
+def test_nonfinite_and_absurd_floats_rejected(wire, bad):
+    dec = plane()
+    good = mavlink.MAVLink_highres_imu_message(1_000_000, 0.1, 0, -9.8, 0, 0, 0, 0.2, 0, 0.4, 1000.0, 0, 0, 30.0, 0x3F, 0)
+    badm = mavlink.MAVLink_highres_imu_message(1_004_000, bad, 0, -9.8, 0, 0, 0, 0.2, 0, 0.4, 1000.0, 0, 0, 30.0, 0x3F, 0)
+    good2 = mavlink.MAVLink_highres_imu_message(1_008_000, 0.1, 0, -9.8, 0, 0, 0, 0.2, 0, 0.4, 1000.0, 0, 0, 30.0, 0x3F, 0)
+    out = feed_all(dec, wire, [heartbeat(1, 12), good, badm, good2])
+    assert [s.time_s for s in out] == pytest.approx([1.0, 1.008])
+    reason = "absurd" if math.isfinite(bad) else "nonfinite"
+    assert dec.rejected == {f"HIGHRES_IMU.{reason}": 1}
+
+
+def test_absurd_integer_fields_rejected(wire):
+    dec = plane()
+    out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000, acc=(32767, 0, -1000)), raw_imu(1_020_000, acc=(0, -32768, -1000)), raw_imu(1_040_000),
+                               gps_raw(1_000_000, lat=2_000_000_000), scaled_pressure(1050, press_hpa=5.0), scaled_pressure(1060, press_hpa=float("nan"))])
+    assert len(out) == 1
+    assert dec.rejected["RAW_IMU.absurd"] == 2
+    assert dec.rejected["GPS_RAW_INT.absurd"] == 1
+    assert dec.rejected["SCALED_PRESSURE.pressure.absurd"] == 1
+    assert dec.rejected["SCALED_PRESSURE.pressure.nonfinite"] == 1
