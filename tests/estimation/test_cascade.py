@@ -1,0 +1,204 @@
+"""The whole cascade (and VGO) on a synthetic flight: straight, coordinated
+turn with wind, straight; two-stage mode; no airspeed sensor; bad inputs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mavekf.estimation.cascade import CascadedEKF
+from mavekf.estimation.ekf import wrap_pi
+from mavekf.estimation.settings import EstimatorConfig
+from mavekf.estimation.vgo import VGO
+from mavekf.samples import GpsFix, ImuSample, PressureSample
+
+from .synthetic import make_flight, run
+
+B0 = (0.20, 0.01, 0.43)
+DECL = math.degrees(math.atan2(B0[1], B0[0]))
+
+
+def _cfg(**kw):
+    c = EstimatorConfig(**kw)
+    c.magnetics.declination_deg = DECL  # the synthetic field is not the WMM's
+    c.magnetics.inclination_deg = math.degrees(math.atan2(B0[2], math.hypot(B0[0], B0[1])))
+    return c
+
+
+@pytest.fixture(scope="module")
+def flight():
+    return make_flight()
+
+
+def _errors(res, t_from):
+    rows = []
+    for tr, e in res:
+        if tr[0] < t_from:
+            continue
+        rows.append((
+            math.degrees(e.roll_rad - tr[1]), math.degrees(e.pitch_rad - tr[2]),
+            math.degrees(wrap_pi(e.yaw_rad - tr[3])), e.wind_north_mps - tr[7], e.wind_east_mps - tr[8],
+            e.airspeed_mps - tr[9], e.alt_m - tr[6],
+        ))
+    return np.array(rows)
+
+
+def test_estimate_is_none_before_alignment():
+    ekf = CascadedEKF(_cfg())
+    assert ekf.estimate is None and not ekf.initialised
+    ekf.update_imu(ImuSample(1.0, 0, 0, 0, 0, 0, -9.81))
+    assert ekf.estimate is None
+
+
+def test_cascade_converges_on_turn_with_wind(flight):
+    ekf = CascadedEKF(_cfg())
+    yaws = []
+    res = run(ekf, flight, on_step=lambda est, tr: yaws.append(est.hdg.psi) if est.hdg.initialised else None)
+    err = _errors(res, 40.0)
+    assert np.max(np.abs(err[:, 0])) < 1.0 and np.max(np.abs(err[:, 1])) < 1.0  # roll, pitch, deg
+    assert np.max(np.abs(err[:, 2])) < 2.0  # yaw, deg, through the whole turn
+    last = err[-50:]
+    assert np.max(np.abs(last[:, 3])) < 0.5 and np.max(np.abs(last[:, 4])) < 0.5  # wind, m/s
+    assert np.max(np.abs(last[:, 5])) < 0.5  # airspeed
+    assert np.max(np.abs(last[:, 6])) < 3.0  # altitude: the 10 m baro bias was learnt from GPS
+    e = res[-1][1]
+    assert e.health.attitude_ok and e.health.heading_ok and e.health.navigation_ok and e.health.mag_used
+    assert e.health.airspeed_measured
+    assert all(math.isfinite(v) for v in e[:-1])  # every field filled
+    # yaw wrapped through ±180° many times (the turn is 23 rad) without a jump
+    y = np.array(yaws)
+    assert np.max(np.abs(np.diff(np.unwrap(y)))) < 0.05
+    assert np.sum(np.abs(np.diff(y)) > math.pi) >= 2
+    # position relative to the origin fix
+    tr0 = res[0][0]
+    for tr, e in res[-20:]:
+        assert math.hypot(e.north_m - (tr[4] - tr0[4]), e.east_m - (tr[5] - tr0[5])) < 25.0  # origin noise + lag
+    # standard deviations are plausible: errors within 4σ
+    assert abs(math.degrees(e.roll_rad - res[-1][0][1])) < 4 * math.degrees(e.roll_sd) + 0.3
+
+
+def test_two_stage_mode_estimates_heading_once_moving(flight):
+    ekf = CascadedEKF(_cfg(mode="two_stage"))
+    res = run(ekf, flight)
+    err = _errors(res, 150.0)  # after the turn made the wind observable
+    assert np.max(np.abs(err[:, 2])) < 5.0
+    assert np.max(np.abs(err[-20:, 3:5])) < 1.0
+    e = res[-1][1]
+    assert e.health.heading_ok and not e.health.mag_used
+
+
+def test_no_airspeed_sensor_airspeed_from_the_wind_triangle():
+    fl = make_flight(with_airspeed=False, seed=2)
+    ekf = CascadedEKF(_cfg())
+    res = run(ekf, fl)
+    e = res[-1][1]
+    assert not e.health.airspeed_measured
+    err = _errors(res, 160.0)
+    assert np.max(np.abs(err[:, 5])) < 1.5  # airspeed
+    assert np.max(np.abs(err[:, 3:5])) < 1.5  # wind
+    assert np.max(np.abs(err[:, 2])) < 2.0
+
+
+def test_vgo_runs_through_the_same_flight(flight):
+    vgo = VGO(_cfg())
+    res = run(vgo, flight)
+    err = _errors(res, 40.0)
+    assert np.max(np.abs(err[:, 0])) < 3.0 and np.max(np.abs(err[:, 1])) < 3.0
+    assert np.max(np.abs(err[:, 2])) < 5.0
+    assert np.all(np.isfinite(err[:, 3:5]))
+    assert vgo.estimate.health.mag_used
+
+
+def _finite(e):
+    return all(math.isfinite(v) for v in (e.roll_rad, e.pitch_rad, e.yaw_rad, e.north_m, e.east_m,
+                                            e.wind_north_mps, e.wind_east_mps, e.alt_m, e.airspeed_mps))
+
+
+@pytest.mark.parametrize("cls", [CascadedEKF, VGO])
+def test_extreme_and_invalid_inputs_leave_the_filter_running(flight, cls):
+    ekf = cls(_cfg())
+    events = flight.events()
+    nan, inf = math.nan, math.inf
+    t_fault = 80.0
+    done = False
+    gap = 600.0
+    for kind, s in events:
+        if kind == "imu" and s.time_s >= t_fault and not done:
+            done = True
+            bad = [
+                s._replace(p_rps=nan), s._replace(ax_mps2=inf), s._replace(az_mps2=-1e6),
+                s._replace(ax_mps2=16 * 9.80665, ay_mps2=-16 * 9.80665), s._replace(time_s=inf),
+                s._replace(mag_gauss=(nan, 0.1, 0.2)), s._replace(mag_gauss=(1e3, 0, 0)),
+                s._replace(r_rps=1e3),
+            ]
+            for i, b in enumerate(bad):
+                if b.time_s == s.time_s:
+                    b = b._replace(time_s=s.time_s + 1e-4 * (i + 1))
+                ekf.update_imu(b)
+            ekf.update_imu(s)
+            ekf.update_imu(s)  # dt = 0
+            ekf.update_imu(s._replace(time_s=s.time_s - 0.05))  # dt < 0
+            ekf.update_pressure(PressureSample(s.time_s, nan, 100.0))
+            ekf.update_pressure(PressureSample(s.time_s, 5e6, inf))
+            ekf.update_gps(GpsFix(s.time_s, 3, nan, 8.0, 500.0, 15.0, 1.0))
+            ekf.update_gps(GpsFix(s.time_s, 3, 47.0, 8.0, 500.0, 1e4, 1.0))
+            ekf.update_gps(GpsFix(s.time_s, 0, 47.0, 8.0, 500.0, 15.0, 1.0))
+            est = ekf.estimate
+            assert _finite(est)
+            rej = est.health.rejected
+            for key in ("imu_nonfinite", "accel_nonfinite", "accel_saturated", "imu_dt", "gyro_range",
+                        "mag_invalid", "pressure_invalid", "gps_invalid", "gps_nofix"):
+                assert rej.get(key, 0) >= 1, (key, rej)
+            continue
+        if done and s.time_s > 120.0:
+            s = s._replace(time_s=s.time_s + gap)  # a 10-minute gap of every stream
+        if kind == "imu":
+            ekf.update_imu(s)
+        elif kind == "pressure":
+            ekf.update_pressure(s)
+        else:
+            ekf.update_gps(s)
+        e = ekf.estimate
+        if e is not None:
+            assert math.isfinite(e.roll_rad) and math.isfinite(e.pitch_rad)
+    e = ekf.estimate
+    assert _finite(e)
+    assert e.time_s > 180.0 + gap  # still running after the gap
+    assert e.health.rejected.get("imu_gap", 0) >= 1
+    tr = flight.truth[-1]
+    assert abs(math.degrees(e.roll_rad - tr[1])) < 2.0 and abs(math.degrees(wrap_pi(e.yaw_rad - tr[3]))) < 5.0
+    # a boot change resets, and the filter re-aligns and runs on
+    ekf.pop_events()
+    s = flight.imu[-1]
+    for k in range(20):
+        ekf.update_imu(s._replace(time_s=1.0 + 0.01 * k, boot=1))
+    assert any("reboot" in ev for ev in ekf.pop_events())
+    assert ekf.initialised and _finite_attitude(ekf.estimate)
+    assert ekf.estimate.health.resets.get("all", 0) == 1
+
+
+def _finite_attitude(e):
+    return math.isfinite(e.roll_rad) and math.isfinite(e.pitch_rad)
+
+
+def test_divergence_resets_the_stage_and_reports_it(flight):
+    ekf = CascadedEKF(_cfg())
+    for kind, s in flight.events()[:3000]:
+        getattr(ekf, "update_" + kind)(s)
+    ekf.pop_events()
+    ekf.att.p11 = 10.0  # as if the covariance had blown up
+    ekf.update_imu(flight.imu[3000])
+    assert ekf.estimate.health.resets.get("attitude") == 1
+    assert any("attitude stage reset" in e for e in ekf.pop_events())
+    assert ekf.att.p11 < 0.1
+
+
+def test_reset_all_forgets_state_but_keeps_counts(flight):
+    ekf = CascadedEKF(_cfg())
+    for kind, s in flight.events()[:3000]:
+        getattr(ekf, "update_" + kind)(s)
+    ekf.update_imu(flight.imu[0]._replace(p_rps=math.nan))
+    ekf.reset_all("test")
+    assert not ekf.initialised and ekf.estimate is None
+    assert ekf.rejected.get("imu_nonfinite") == 1 and ekf.resets["all"] == 1
+    assert "estimator reset: test" in ekf.pop_events()
