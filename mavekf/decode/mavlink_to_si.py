@@ -393,10 +393,13 @@ class MavlinkDecoder:
             self._ignore("pressure_not_selected")
             return _EMPTY
         sel.last_t = t
+        pa = m.press_abs
+        if not (self._pmin_hpa < pa < self._pmax_hpa and -1e4 < m.press_diff < 1e4):
+            return self._bad_values(name + ".pressure", (pa, m.press_diff))
         code = self.tb.stamp(name, t)
         if code:
             return self._reject_time(code, name)
-        p = self._pressure_sample(name, t, m.press_abs, m.press_diff, m.temperature * 0.01)
+        p = self._pressure_sample(name, t, pa, m.press_diff, m.temperature * 0.01)
         return _EMPTY if p is None else [p]
 
     def _pressure_sample(self, name, t, press_abs, press_diff, temp):

@@ -222,9 +222,17 @@ class MavlinkEncoder:
         state = mavlink.MAV_STATE_ACTIVE if initialised and healthy else (mavlink.MAV_STATE_CRITICAL if initialised else mavlink.MAV_STATE_STANDBY)
         return mavlink.MAVLink_heartbeat_message(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, state, 3)
 
-    def statustext_msg(self, text: str, severity: int):
-        data = text.encode("ascii", "replace")[:50]
-        return mavlink.MAVLink_statustext_message(severity, data, 0, 0)
+    def statustext_msgs(self, text: str, severity: int) -> list:
+        """STATUSTEXT, in MAVLink 2 chunks (same ``id``, ``chunk_seq`` 0, 1, ...) when
+        longer than 50 characters; at most 4 chunks."""
+        data = text.encode("ascii", "replace")[:200]
+        if len(data) <= 50:
+            return [mavlink.MAVLink_statustext_message(severity, data, 0, 0)]
+        self._text_id = getattr(self, "_text_id", 0) % 65535 + 1
+        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        if len(chunks[-1]) == 50 and len(chunks) < 4:
+            chunks.append(b"")  # the reader needs a chunk with the terminating NUL
+        return [mavlink.MAVLink_statustext_message(severity, c, self._text_id, i) for i, c in enumerate(chunks)]
 
     def command_ack_msg(self, command: int, result: int, target_system: int, target_component: int):
         return mavlink.MAVLink_command_ack_message(command, result, 0, 0, target_system, target_component)

@@ -1,0 +1,283 @@
+"""``mavekf run``: the live companion daemon.
+
+::
+
+    mavekf run --master /dev/serial0:921600 --out udpout:192.168.1.10:14550
+    mavekf run --master udpin:0.0.0.0:14550 --config /etc/mavekf.toml
+    mavekf run --print-config > mavekf.toml
+
+One thread, one ``select`` loop: messages from the master link go through the
+shared :class:`~mavekf.pipeline.Pipeline` (decoder → CascadedEKF → sinks); our
+estimates go back out on the master link and every ``--out``; requests
+addressed to us (COMMAND_LONG, FTP) are answered by
+:class:`~mavekf.publish.mavlink_out.RequestHandler`. The loop wakes as soon as a
+packet arrives (latency from a RAW_IMU to our ATTITUDE is a fraction of a
+millisecond, see ``mavekf bench latency``) and otherwise every 50 ms for the
+timers: HEARTBEAT at 1 Hz, the status line, stream requests and reconnects.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import signal
+import sys
+import time
+from typing import Optional
+
+log = logging.getLogger("mavekf.daemon")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--master", metavar="URL", help="autopilot link: /dev/serial0:921600, udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT")
+    parser.add_argument("--out", metavar="URL", action="append", default=[], help="also publish our estimates here (repeatable)")
+    parser.add_argument("--config", metavar="FILE", help="TOML configuration (see --print-config)")
+    parser.add_argument("--print-config", action="store_true", help="print the configuration (defaults, or FILE's values) as TOML and exit")
+    parser.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="logging level (default: [logging] level)")
+    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (tests, benchmarks)")
+    parser.add_argument("--status-interval", type=float, metavar="S", help="one status line every S seconds (0: none)")
+
+
+def setup_logging(level: str, file: str = "") -> None:
+    root = logging.getLogger()
+    if not any(getattr(h, "_mavekf", False) for h in root.handlers):
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("%(asctime)s %(levelname)-7s %(name)s: %(message)s"))
+        h._mavekf = True
+        root.addHandler(h)
+        if file:
+            fh = logging.FileHandler(file)
+            fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)-7s %(name)s: %(message)s"))
+            fh._mavekf = True
+            root.addHandler(fh)
+    root.setLevel(getattr(logging, level.upper(), logging.INFO))
+
+
+class Daemon:
+    """The live loop. ``extra_sinks`` are added to the pipeline (the demo's live view)."""
+
+    def __init__(self, config, master_url: str, out_urls=(), extra_sinks=(), estimator=None):
+        from mavekf.decode.mavlink_to_si import MavlinkDecoder
+        from mavekf.link.connections import Link, setup_dialect
+        from mavekf.pipeline import Pipeline
+        from mavekf.publish.mavlink_out import MavlinkOutSink, RequestHandler
+        from mavekf.publish.si_to_mavlink import MavlinkEncoder, load_signing_key
+
+        self.cfg = config
+        lc = config.link
+        setup_dialect(lc.dialect)
+        self.master = Link(master_url, baud=lc.baud, dialect=lc.dialect, reconnect_delay_s=lc.reconnect_delay_s, name=f"master {master_url}")
+        self.outs = [Link(u, baud=lc.baud, dialect=lc.dialect, reconnect_delay_s=lc.reconnect_delay_s, name=f"out {u}") for u in out_urls]
+        self.links = [self.master] + self.outs
+        key = load_signing_key(lc.signing_key_file) if lc.signing_key_file else None
+        oc = config.output
+        self.encoder = MavlinkEncoder(sysid=oc.sysid or 1, compid=oc.compid, signing_key=key)
+        self.decoder = MavlinkDecoder(config.input, own_compid=oc.compid)
+        if estimator is None:
+            from mavekf.estimation.cascade import CascadedEKF
+
+            estimator = CascadedEKF(config.estimator)
+        self.estimator = estimator
+        self.out_sink = MavlinkOutSink(self.encoder, self.links, oc)
+        self.requests = RequestHandler(self.out_sink)
+        self.pipeline = Pipeline(self.decoder, estimator, [self.out_sink, *extra_sinks], oc, config.crosscheck)
+        self.stop_requested = False
+        self.started = None
+        self._vehicle_known = False
+        self._next_hb = 0.0
+        self._req_time = None
+        self._req_mode = None
+        self._interval_acks = {"ok": 0, "bad": 0}
+        self._last_imu_wall = None
+        self._imu_count_seen = 0
+        self._status = StatusLine(self)
+        self.status_interval_s = config.logging.status_interval_s
+
+    # ---------------------------------------------------------------- loop
+
+    def run(self, duration: Optional[float] = None) -> int:
+        self.started = time.monotonic()
+        end = self.started + duration if duration else math.inf
+        hb_timeout = self.cfg.link.heartbeat_timeout_s
+        log.info("mavekf running: master %s, outs %s, publishing as compid %d", self.master.url, [o.url for o in self.outs] or "none", self.encoder.compid)
+        next_status = self.started + self.status_interval_s if self.status_interval_s > 0 else math.inf
+        try:
+            while not self.stop_requested:
+                now = time.monotonic()
+                if now >= end:
+                    break
+                self.step(min(0.05, max(0.0, end - now)))
+                now = time.monotonic()
+                if now >= next_status:
+                    next_status = now + self.status_interval_s
+                    log.info("%s", self._status.line())
+                if hb_timeout > 0 and self.decoder.sysid is None and now - self.started > hb_timeout:
+                    log.error("no autopilot HEARTBEAT on %s within %.0f s", self.master.url, hb_timeout)
+                    return 1
+        finally:
+            self.close()
+        return 0
+
+    def step(self, timeout: float) -> None:
+        """Wait up to ``timeout`` for data, process all of it, run the timers."""
+        fds = [fd for fd in (link.fileno() for link in self.links) if fd is not None]
+        if fds:
+            try:
+                select.select(fds, [], [], timeout)
+            except (OSError, ValueError):
+                time.sleep(min(timeout, 0.01))
+        else:
+            time.sleep(timeout)
+        process = self.pipeline.process
+        handle = self.requests.handle
+        for m in self.master.recv():
+            process(m)
+            if m._type in _REQUEST_TYPES:
+                if m._type == "COMMAND_ACK":
+                    self._on_ack(m)
+                else:
+                    handle(m, self.master)
+        for link in self.outs:
+            for m in link.recv():
+                if m._type in _REQUEST_TYPES:
+                    handle(m, link)
+        self._timers()
+
+    def _timers(self) -> None:
+        now = time.monotonic()
+        for link in self.links:
+            if not link.up:
+                link.poll()
+        dec = self.decoder
+        if not self._vehicle_known and dec.sysid is not None:
+            self._vehicle_known = True
+            if not self.cfg.output.sysid:
+                self.encoder.sysid = dec.sysid
+            self.out_sink.autopilot_target = (dec.sysid, dec.compid)
+            log.info("autopilot found: sysid %d compid %d; publishing as %d/%d", dec.sysid, dec.compid, self.encoder.sysid, self.encoder.compid)
+        if not self._vehicle_known:
+            return
+        if now >= self._next_hb:
+            self._next_hb = now + 1.0 / max(self.cfg.output.heartbeat_rate_hz, 0.01)
+            self.out_sink.heartbeat(bool(getattr(self.estimator, "initialised", False)))
+        n_imu = dec.accepted["imu"]
+        if n_imu != self._imu_count_seen:
+            self._imu_count_seen = n_imu
+            self._last_imu_wall = now
+        if self.cfg.link.request_streams:
+            self._stream_requests(now)
+
+    def _stream_requests(self, now: float) -> None:
+        from mavekf.link.connections import stream_plan, stream_requests
+
+        lc = self.cfg.link
+        dec = self.decoder
+        imu_flowing = self._last_imu_wall is not None and now - self._last_imu_wall < 2.0
+        t = self._req_time
+        if t is None or (not imu_flowing and now - t > lc.stream_request_period_s):
+            mode = "interval"
+        elif self._req_mode == "interval" and now - t > 2.0 and not self._interval_acks["ok"] and not imu_flowing:
+            mode = "legacy"  # no ACCEPTED for SET_MESSAGE_INTERVAL: an older ArduPilot
+        else:
+            return
+        plan = stream_plan(lc, getattr(dec, "autopilot_type", None))
+        for data in stream_requests(self.encoder.mav, dec.sysid, dec.compid, plan, legacy=mode == "legacy"):
+            self.master.write(data)
+        log.info("requested streams (%s): %s", "SET_MESSAGE_INTERVAL" if mode == "interval" else "REQUEST_DATA_STREAM", ", ".join(f"{n} {r:g} Hz" for n, r in plan))
+        self._req_time = now
+        self._req_mode = mode
+
+    def _on_ack(self, m) -> None:
+        if m.command == 511 and m.get_srcSystem() == self.decoder.sysid:
+            self._interval_acks["ok" if m.result == 0 else "bad"] += 1
+
+    def request_stop(self, *_args) -> None:
+        self.stop_requested = True
+
+    def close(self) -> None:
+        self.pipeline.close()
+        for link in self.links:
+            link.close()
+
+
+_REQUEST_TYPES = frozenset({"COMMAND_LONG", "COMMAND_INT", "FILE_TRANSFER_PROTOCOL", "COMMAND_ACK"})
+
+
+class StatusLine:
+    """One line: input rates, rejects, estimator health, our output, CPU."""
+
+    def __init__(self, daemon: Daemon):
+        self.d = daemon
+        self._t = time.monotonic()
+        self._recv = {}
+        self._sent = {}
+        try:
+            import psutil
+
+            self._proc = psutil.Process()
+            self._proc.cpu_percent(None)
+        except Exception:  # psutil is a dependency, but a status line must not fail
+            self._proc = None
+
+    def line(self) -> str:
+        d = self.d
+        now = time.monotonic()
+        dt = max(now - self._t, 1e-6)
+        self._t = now
+        recv = dict(d.decoder.received)
+        rates = {k: (v - self._recv.get(k, 0)) / dt for k, v in recv.items()}
+        self._recv = recv
+        sent = dict(d.encoder.sent)
+        out_rates = {k: (v - self._sent.get(k, 0)) / dt for k, v in sent.items()}
+        self._sent = sent
+        short = {"RAW_IMU": "imu", "HIGHRES_IMU": "imu", "SCALED_IMU": "imu1", "SCALED_IMU2": "imu2", "SCALED_PRESSURE": "baro", "GPS_RAW_INT": "gps", "ATTITUDE": "ap_att"}
+        ins = " ".join(f"{short[k]} {rates[k]:.0f}" for k in short if k in rates)
+        rej = sum(d.decoder.rejected.values())
+        rej_txt = f"rejected {rej}"
+        top = sorted(d.decoder.rejected.items(), key=lambda kv: -kv[1])[:3]
+        if top:
+            rej_txt += " (" + ", ".join(f"{k} {v}" for k, v in top) + ")"
+        est = d.pipeline.last_estimate
+        if est is None:
+            health = "estimator: not initialised"
+        else:
+            h = est.health
+            flags = [n for n, ok in (("att", h.attitude_ok), ("hdg", h.heading_ok), ("nav", h.navigation_ok), ("gps", h.gps_ok), ("mag", h.mag_used), ("pitot", h.airspeed_measured)) if ok]
+            health = (f"est R{math.degrees(est.roll_rad):+.1f} P{math.degrees(est.pitch_rad):+.1f} Y{math.degrees(est.yaw_rad):+.0f} "
+                      f"wind {math.hypot(est.wind_north_mps, est.wind_east_mps):.1f} [{' '.join(flags)}]")
+        outs = f"out att {out_rates.get('ATTITUDE', 0):.0f} wind {out_rates.get('WIND', 0):.0f}"
+        cpu = f"cpu {self._proc.cpu_percent(None):.1f}%" if self._proc else ""
+        links = "" if d.master.up else "MASTER DOWN "
+        return f"{links}in {ins or 'nothing'} Hz | {rej_txt} | {health} | {outs} | {cpu}"
+
+
+def main(args) -> int:
+    from mavekf.config import ConfigError, dumps_toml, load_config
+
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        print(f"mavekf run: {exc}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        print(dumps_toml(cfg), end="")
+        return 0
+    setup_logging(args.log_level or cfg.logging.level, cfg.logging.file)
+    master = args.master or cfg.link.master
+    if not master:
+        print("mavekf run: give --master URL (or [link] master in the config)", file=sys.stderr)
+        return 2
+    if args.status_interval is not None:
+        cfg.logging.status_interval_s = args.status_interval
+    outs = list(cfg.link.outs) + list(args.out)
+    try:
+        daemon = Daemon(cfg, master, outs)
+    except (ValueError, OSError) as exc:
+        print(f"mavekf run: {exc}", file=sys.stderr)
+        return 2
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, daemon.request_stop)
+    rc = daemon.run(args.duration)
+    log.info("stopped: %s", daemon._status.line())
+    return rc

@@ -1,0 +1,300 @@
+"""Live MAVLink connections: URLs, reconnecting, stream requests.
+
+URL forms (pymavlink's, plus a serial device with its baud rate):
+
+=================================  ==========================================
+``/dev/serial0:921600``            serial device at 921600 baud (``/dev/ttyACM0``
+                                   alone uses ``[link] baud``; ``COM3:57600`` too)
+``udpin:0.0.0.0:14550``            listen; replies go to whoever sent to us
+``udpout:192.168.1.10:14550``      send to a ground station / router
+``tcp:127.0.0.1:5760``             connect to a TCP server (SITL, MAVProxy)
+``tcpin:0.0.0.0:5760``             accept one TCP client
+=================================  ==========================================
+
+pymavlink itself would take ``/dev/serial0:921600`` for a UDP address (any
+``host:port``), hence :func:`parse_url`. Everything is opened with the
+ardupilotmega dialect set explicitly and MAVLink 2 (pymavlink's default dialect
+is ``all``, and its default wire protocol MAVLink 1).
+
+A :class:`Link` never raises on I/O: a serial device that vanishes (USB pulled,
+flight controller rebooting) or a refused TCP connection marks the link down;
+:meth:`Link.poll` reopens it every ``reconnect_delay_s`` until it is back.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from typing import Optional
+
+log = logging.getLogger("mavekf.link")
+
+_DIALECT_SET = None
+
+
+def setup_dialect(dialect: str = "ardupilotmega"):
+    """Select MAVLink 2 and ``dialect`` in pymavlink's mavutil; returns the dialect module."""
+    global _DIALECT_SET
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    if _DIALECT_SET != dialect or mavutil.current_dialect != dialect:
+        mavutil.set_dialect(dialect)
+        _DIALECT_SET = dialect
+    return mavutil.mavlink
+
+
+def parse_url(url: str, default_baud: int = 921600) -> tuple:
+    """``(kind, address, baud)``; kind is serial, udpin, udpout, tcp or tcpin."""
+    url = url.strip()
+    for prefix in ("udpin:", "udpout:", "udpbcast:", "tcp:", "tcpin:"):
+        if url.startswith(prefix):
+            addr = url[len(prefix):]
+            if addr.count(":") != 1:
+                raise ValueError(f"{url}: expected {prefix}HOST:PORT")
+            host, port = addr.split(":")
+            if not port.isdigit():
+                raise ValueError(f"{url}: port must be a number")
+            return prefix[:-1], addr, None
+    if url.startswith("udp:"):
+        raise ValueError(f"{url}: say udpin: (listen) or udpout: (send)")
+    device, baud = url, default_baud
+    for sep in (":", ","):
+        head, _, tail = url.rpartition(sep)
+        if head and tail.isdigit():
+            device, baud = head, int(tail)
+            break
+    if not (device.startswith("/") or device.upper().startswith("COM")):
+        raise ValueError(f"{url}: not a serial device (/dev/...) nor udpin:/udpout:/tcp:/tcpin:HOST:PORT")
+    return "serial", device, baud
+
+
+class Link:
+    """One MAVLink connection that survives its device going away.
+
+    ``recv()`` drains what is waiting and returns the messages (never blocks);
+    ``write(data)`` sends packed bytes; ``fileno()`` is for ``select`` (``None``
+    while down).
+    """
+
+    def __init__(self, url: str, *, baud: int = 921600, dialect: str = "ardupilotmega", reconnect_delay_s: float = 1.0, name: str = ""):
+        self.url = url
+        self.kind, self.address, self.baud = parse_url(url, baud)
+        self.dialect = dialect
+        self.name = name or url
+        self.reconnect_delay_s = reconnect_delay_s
+        self.conn = None
+        self.up = False
+        self.reconnects = 0
+        self.errors = 0
+        self.bytes_in = 0
+        self._next_try = 0.0
+        self._down_logged = False
+        self.open()
+
+    def open(self) -> bool:
+        setup_dialect(self.dialect)
+        from pymavlink import mavutil
+
+        try:
+            if self.kind == "serial":
+                conn = mavutil.mavserial(self.address, baud=self.baud, source_system=255, source_component=0)
+            else:
+                conn = mavutil.mavlink_connection(f"{self.kind}:{self.address}", source_system=255, source_component=0, dialect=self.dialect)
+                if self.kind == "tcp":
+                    conn.autoreconnect = False
+        except Exception as exc:  # SerialException, OSError, ...
+            if not self._down_logged:
+                log.warning("%s: cannot open (%s); retrying every %.1f s", self.name, exc, self.reconnect_delay_s)
+                self._down_logged = True
+            self.conn = None
+            self.up = False
+            self._next_try = time.monotonic() + self.reconnect_delay_s
+            return False
+        conn.mav.robust_parsing = True
+        self.conn = conn
+        if not self.up and self._down_logged:
+            self.reconnects += 1
+            log.warning("%s: link is back", self.name)
+        self.up = True
+        self._down_logged = False
+        return True
+
+    def fileno(self) -> Optional[int]:
+        c = self.conn
+        if c is None:
+            return None
+        try:
+            return c.port.fileno() if self.kind != "serial" else c.fd
+        except Exception:
+            return None
+
+    def _lost(self, exc) -> None:
+        self.errors += 1
+        if self.up:
+            log.warning("%s: link lost (%s); reconnecting", self.name, exc)
+            self._down_logged = True
+        self.up = False
+        try:
+            if self.conn is not None:
+                self.conn.close()
+        except Exception:
+            pass
+        self.conn = None
+        self._next_try = time.monotonic() + self.reconnect_delay_s
+
+    def poll(self) -> None:
+        """Reopen a link that is down, at most every ``reconnect_delay_s``."""
+        if self.conn is None and time.monotonic() >= self._next_try:
+            self.open()
+
+    def recv(self, limit: int = 1000) -> list:
+        """Every complete message waiting on the link (never blocks)."""
+        c = self.conn
+        if c is None:
+            return []
+        out = []
+        udp = self.kind.startswith("udp")
+        try:
+            for _ in range(limit):
+                data = c.recv(65535 if udp else 4096)
+                if not data:
+                    if self.kind == "serial" and getattr(c, "portdead", False):
+                        raise OSError("serial port dead")
+                    break
+                self.bytes_in += len(data)
+                if udp:
+                    # MAVLink packets never span datagrams: a partial frame left
+                    # over from the last one is garbage, not the start of this one
+                    drop_partial(c.mav)
+                out.extend(parse_all(c.mav, data))
+        except Exception as exc:
+            self._lost(exc)
+        return out
+
+    def write(self, data: bytes) -> bool:
+        c = self.conn
+        if c is None:
+            return False
+        try:
+            if self.kind == "serial":
+                c.port.write(data)
+            else:
+                r = c.write(data)
+                if r == -1:
+                    raise OSError("write failed")
+            return True
+        except Exception as exc:
+            if self.kind in ("serial", "tcp", "tcpin"):
+                self._lost(exc)
+            return False
+
+    def close(self) -> None:
+        try:
+            if self.conn is not None:
+                self.conn.close()
+        except Exception:
+            pass
+        self.conn = None
+        self.up = False
+
+
+# ------------------------------------------------------------------ parsing
+
+def drop_partial(mav) -> None:
+    """Forget an incomplete frame in pymavlink's parser buffer."""
+    if len(mav.buf) - mav.buf_index:
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = 8
+
+
+def parse_all(mav, data: bytes) -> list:
+    """All messages in ``data`` (appended to ``mav``'s buffer), resynchronising
+    after a bad frame.
+
+    pymavlink's parser, on a frame whose CRC fails, throws away the whole frame
+    length its (garbage) header claimed: a stray 0xFD in line noise can swallow
+    the good packets after it. Here the parser restarts one byte after the false
+    start instead, so garbage costs only itself (the C library does the same).
+    BAD_DATA results are returned too (the decoder ignores them; they are counted).
+    """
+    mav.buf.extend(data)
+    parse = mav._MAVLink__parse_char_legacy
+    out = []
+    while True:
+        start = mav.buf_index
+        try:
+            m = parse()
+        except Exception:  # robust_parsing is on; belt and braces
+            m = None
+            mav.buf_index = start + 1
+        if m is None:
+            break
+        if m._type == "BAD_DATA" and m.reason != "Bad prefix":
+            mav.buf_index = start + 1
+            mav.expected_length = 8
+        out.append(m)
+    if mav.buf_index and mav.buf_index >= len(mav.buf):
+        mav.buf = bytearray()
+        mav.buf_index = 0
+    elif mav.buf_index > 65536:
+        del mav.buf[:mav.buf_index]
+        mav.buf_index = 0
+    return out
+
+
+# ------------------------------------------------------------------ streams
+
+# What we ask an ArduPilot / PX4 autopilot for, by message id.
+MSG_IDS = {
+    "RAW_IMU": 27, "SCALED_IMU": 26, "SCALED_IMU2": 116, "HIGHRES_IMU": 105,
+    "SCALED_PRESSURE": 29, "GPS_RAW_INT": 24, "ATTITUDE": 30, "AHRS2": 178,
+    "WIND": 168, "GLOBAL_POSITION_INT": 33,
+}
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_AUTOPILOT_PX4 = 12
+# REQUEST_DATA_STREAM ids (ArduPilot before SET_MESSAGE_INTERVAL): RAW_SENSORS
+# carries RAW_IMU + SCALED_PRESSURE, EXTENDED_STATUS GPS_RAW_INT, EXTRA1 ATTITUDE,
+# EXTRA3 AHRS2 + WIND, POSITION GLOBAL_POSITION_INT.
+DATA_STREAMS = {"imu": 1, "gps": 2, "attitude": 10, "extra3": 12, "position": 6}
+
+
+def stream_plan(link_cfg, autopilot_type: Optional[int]) -> list:
+    """``[(message name, rate Hz)]`` to request from this autopilot."""
+    imu = "HIGHRES_IMU" if autopilot_type == MAV_AUTOPILOT_PX4 else "RAW_IMU"
+    plan = [(imu, link_cfg.imu_rate_hz), ("SCALED_PRESSURE", link_cfg.pressure_rate_hz), ("GPS_RAW_INT", link_cfg.gps_rate_hz),
+            ("ATTITUDE", link_cfg.attitude_rate_hz), ("GLOBAL_POSITION_INT", link_cfg.gps_rate_hz)]
+    if autopilot_type != MAV_AUTOPILOT_PX4:
+        plan += [("AHRS2", link_cfg.attitude_rate_hz), ("WIND", 1.0)]
+    return [(n, r) for n, r in plan if r > 0]
+
+
+def stream_requests(mav, target_system: int, target_component: int, plan: list, legacy: bool = False) -> list:
+    """Packed COMMAND_LONG SET_MESSAGE_INTERVAL per stream (or, with ``legacy``,
+    REQUEST_DATA_STREAM per ArduPilot stream group); ``mav`` is the encoder's
+    pymavlink MAVLink object (our ids, sequence, signing)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    out = []
+    if not legacy:
+        for name, hz in plan:
+            msg = mavlink.MAVLink_command_long_message(target_system, target_component, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                       MSG_IDS[name], 1e6 / hz, 0, 0, 0, 0, 0)
+            out.append(msg.pack(mav))
+        return out
+    rates = dict(plan)
+    groups = {
+        DATA_STREAMS["imu"]: max(rates.get("RAW_IMU", 0), rates.get("SCALED_PRESSURE", 0)),
+        DATA_STREAMS["gps"]: rates.get("GPS_RAW_INT", 0),
+        DATA_STREAMS["attitude"]: rates.get("ATTITUDE", 0),
+        DATA_STREAMS["extra3"]: rates.get("AHRS2", 0),
+        DATA_STREAMS["position"]: rates.get("GLOBAL_POSITION_INT", 0),
+    }
+    for stream, hz in groups.items():
+        if hz > 0:
+            msg = mavlink.MAVLink_request_data_stream_message(target_system, target_component, stream, max(1, int(round(hz))), 1)
+            out.append(msg.pack(mav))
+    return out

@@ -1,0 +1,168 @@
+"""``mavekf run`` over real UDP sockets on 127.0.0.1 against a scripted autopilot
+(real pymavlink bytes): what it publishes, what it survives, what it answers."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavekf.config import load_config
+
+
+def finite_fields(m):
+    return all(math.isfinite(v) for v in m.to_dict().values() if isinstance(v, float))
+
+
+def test_publishes_attitude_wind_heartbeat_from_compid_191():
+    port = free_udp_port()
+    with DaemonThread(f"udpin:127.0.0.1:{port}") as d:
+        ap = UdpAutopilot(port)
+        pump(ap, 1000)  # 20 s of flight at 50 Hz
+    got = ap.received
+    att, wind, hb = of(got, "ATTITUDE"), of(got, "WIND"), of(got, "HEARTBEAT")
+    assert len(att) > 500 and len(wind) > 50 and len(hb) >= 2
+    assert all(m.get_srcSystem() == 1 for m in att + wind + hb)
+    assert hb[-1].type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER and hb[-1].autopilot == mavlink.MAV_AUTOPILOT_INVALID
+    # straight and level, due north, still air (the scripted physics)
+    last = att[-1]
+    assert abs(math.degrees(last.roll)) < 2 and abs(math.degrees(last.pitch)) < 2 and abs(math.degrees(last.yaw)) < 3
+    assert wind[-1].speed < 2.0
+    # time_boot_ms is the autopilot's clock: the last one lies within the 20 s flown
+    assert 15_000 < last.time_boot_ms <= 20_000
+    assert all(finite_fields(m) for m in got if m.get_srcComponent() == 191)
+    for name in ("ATTITUDE_QUATERNION", "WIND_COV", "GLOBAL_POSITION_INT", "ESTIMATOR_STATUS"):
+        assert of(got, name), name
+    q = of(got, "ATTITUDE_QUATERNION")[-1]
+    assert q.q1 ** 2 + q.q2 ** 2 + q.q3 ** 2 + q.q4 ** 2 == pytest.approx(1.0, abs=1e-5)
+    cmds = [m for m in got if m.get_type() == "COMMAND_LONG" and m.command == 511]
+    assert {int(m.param1) for m in cmds} >= {27, 29, 24}  # asked for RAW_IMU, SCALED_PRESSURE, GPS_RAW_INT
+    assert d.decoder.rejected == {}
+
+
+def test_garbage_corrupt_and_absurd_packets_mixed_with_good_data():
+    rng = random.Random(7)
+    port = free_udp_port()
+    bad_mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    n_bad = {"random": 0, "corrupt": 0, "absurd": 0}
+
+    def extra(i):
+        out = []
+        if i % 3 == 0:
+            out.append(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))))
+            n_bad["random"] += 1
+        if i % 5 == 0:
+            pkt = bytearray(mavlink.MAVLink_raw_imu_message(123, 1, 2, 3, 4, 5, 6, 7, 8, 9, 0, 0).pack(bad_mav))
+            pkt[rng.randrange(10, len(pkt))] ^= 0x5A  # CRC no longer matches
+            out.append(bytes(pkt))
+            n_bad["corrupt"] += 1
+        if i % 7 == 0:
+            ms = int(ap.ap.time_s() * 1000)
+            out.append(mavlink.MAVLink_scaled_pressure_message(ms, float("nan"), 0.0, 2000, 0).pack(bad_mav))
+            out.append(mavlink.MAVLink_attitude_message(ms, float("inf"), 0.0, 0.0, 0, 0, 0).pack(bad_mav))
+            out.append(mavlink.MAVLink_gps_raw_int_message(ms * 1000, 3, 2_000_000_000, i, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0).pack(bad_mav))
+            n_bad["absurd"] += 3
+        return out
+
+    with DaemonThread(f"udpin:127.0.0.1:{port}") as d:
+        ap = UdpAutopilot(port)
+        pump(ap, 600, extra=extra)
+        assert d.decoder.accepted["imu"] == 600  # no good RAW_IMU lost among the garbage
+        rej = d.decoder.rejected_by_reason()
+        assert rej.get("nonfinite", 0) >= 2 * (600 // 7) and rej.get("absurd", 0) >= 600 // 7
+        est = d.pipeline.last_estimate
+        assert est is not None and est.health.attitude_ok
+    att = of(ap.received, "ATTITUDE")
+    assert len(att) > 300 and abs(att[-1].roll) < 0.05
+    assert all(finite_fields(m) for m in ap.received if m.get_srcComponent() == 191)
+
+
+def test_autopilot_reboot_mid_stream_is_survived():
+    port = free_udp_port()
+    with DaemonThread(f"udpin:127.0.0.1:{port}") as d:
+        ap = UdpAutopilot(port, boot_offset_s=300.0)
+        pump(ap, 400)
+        before = of(ap.received, "ATTITUDE")[-1].time_boot_ms
+        ap.ap.reboot(boot_offset_s=2.0)
+        ap.received.clear()
+        pump(ap, 600)
+        assert d.decoder.boot == 1
+    att = of(ap.received, "ATTITUDE")
+    assert before > 300_000
+    assert att and att[-1].time_boot_ms < 15_000  # publishing again, on the new clock
+    assert abs(att[-1].roll) < 0.05
+    texts = [m.text for m in of(ap.received, "STATUSTEXT")]
+    assert any("rebooted" in t for t in texts)
+
+
+def test_answers_requests_and_ignores_the_rest():
+    port = free_udp_port()
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)  # a ground station
+    with DaemonThread(f"udpin:127.0.0.1:{port}") as d:
+        ap = UdpAutopilot(port)
+        pump(ap, 200)
+        ap.received.clear()
+        reqs = [
+            mavlink.MAVLink_command_long_message(1, 191, 512, 0, 30, 0, 0, 0, 0, 0, 0),  # REQUEST_MESSAGE ATTITUDE
+            mavlink.MAVLink_command_long_message(1, 191, 512, 0, 148, 0, 0, 0, 0, 0, 0),  # AUTOPILOT_VERSION: not ours
+            mavlink.MAVLink_command_long_message(1, 191, 400, 0, 1, 0, 0, 0, 0, 0, 0),  # ARM: never
+            mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),  # for the autopilot, not us
+            mavlink.MAVLink_file_transfer_protocol_message(0, 1, 191, [0] * 3 + [4] + [0] * 247),  # FTP OpenFileRO
+            mavlink.MAVLink_param_request_list_message(1, 191),
+            mavlink.MAVLink_param_request_read_message(1, 191, b"FOO", -1),
+        ]
+        for r in reqs:
+            ap.send_raw(r.pack(mav))
+        pump(ap, 50)
+        assert d.requests.handled.get("command_400") == 1
+    acks = of(ap.received, "COMMAND_ACK")
+    by_cmd = {(a.command, a.result) for a in acks}
+    assert (512, 0) in by_cmd  # ACCEPTED, and the ATTITUDE came with it
+    assert (512, 3) in by_cmd and (400, 3) in by_cmd  # UNSUPPORTED
+    assert len([a for a in acks if a.command == 400]) == 1  # the one for compid 1 is not ours to answer
+    assert all(a.target_system == 255 and a.target_component == 190 for a in acks)
+    ftp = of(ap.received, "FILE_TRANSFER_PROTOCOL")
+    assert len(ftp) == 1 and ftp[0].payload[3] == 129  # NAK
+    assert not of(ap.received, "PARAM_VALUE")
+
+
+def test_signed_output_with_key_file(tmp_path):
+    key = bytes(range(32))
+    (tmp_path / "key").write_bytes(key)
+    cfg = load_config()
+    cfg.link.signing_key_file = str(tmp_path / "key")
+    port = free_udp_port()
+    with DaemonThread(f"udpin:127.0.0.1:{port}", config=cfg):
+        ap = UdpAutopilot(port)
+        ap.parser.signing.secret_key = key  # a receiver with the key verifies every packet
+        ap.parser.signing.sign_outgoing = False
+        pump(ap, 200)
+    ours = [m for m in ap.received if m.get_srcComponent() == 191]
+    assert len(of(ours, "ATTITUDE")) > 50
+    assert all(m._signed for m in ours)
+    wrong = mavlink.MAVLink(None)
+    wrong.signing.secret_key = bytes(32)
+    wrong.robust_parsing = True
+    # re-parse with the wrong key: every one of our signed packets must fail verification
+    good = [m for m in (wrong.parse_buffer(b"".join(m.get_msgbuf() for m in ours[:20])) or []) if m.get_type() != "BAD_DATA"]
+    assert good == []
+
+
+def test_crosscheck_warns_when_the_autopilot_disagrees():
+    cfg = load_config()
+    cfg.crosscheck.duration_s = 1.0
+    port = free_udp_port()
+    with DaemonThread(f"udpin:127.0.0.1:{port}", config=cfg) as d:
+        ap = UdpAutopilot(port)
+        pump(ap, 200)
+        assert not d.pipeline.crosscheck.disagreeing.get("autopilot")
+        # the autopilot's own ATTITUDE now claims a 20° bank while the aircraft flies level
+        ap.ap.attitude_roll = math.radians(20)
+        pump(ap, 150)  # 3 s > duration_s
+        assert d.pipeline.crosscheck.disagreeing.get("autopilot")
+    texts = [m.text for m in of(ap.received, "STATUSTEXT")]
+    warn = [m for m in of(ap.received, "STATUSTEXT") if "disagrees" in m.text]
+    assert warn and warn[0].severity == 4, texts
