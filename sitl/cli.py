@@ -164,7 +164,11 @@ def main(argv=None) -> int:
     def on_signal(signum, frame):
         stop["sig"] = signum
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    import threading
+
+    old = {}
+    if threading.current_thread() is threading.main_thread():  # in-process callers (tests) may use a thread
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
     link.start_clock()
     bad_in = 0

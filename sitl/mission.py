@@ -99,7 +99,8 @@ class Guidance:
                 n0, e0, cq, leg = self.legs[self.leg_i % 4]
                 # past the end of the leg (half-plane test) -> next leg
                 along = (n - n0) * math.cos(cq) + (e - e0) * math.sin(cq)
-                if along > leg:
+                # no new leg (a 90° turn) in the last 20 s: the loiter starts from straight flight
+                if along > leg and t < self.sched[1][2] - 20.0:
                     self.leg_i += 1
                     n0, e0, cq, leg = self.legs[self.leg_i % 4]
             else:

@@ -119,13 +119,14 @@ class AircraftParams:
     cl_da: float = 0.17
     """[BM] Zagi 0.1682."""
     cn0: float = 0.0
-    cn_beta: float = 0.02
-    """Weathercock stability from winglet fins (bare Zagi 0.0004 is near neutral)."""
+    cn_beta: float = 0.06
+    """Weathercock stability from the wingtip fins solar flying wings carry
+    (bare Zagi 0.0004 is near neutral; 0.06 keeps turn-entry sideslip < 10°)."""
     cn_p: float = -0.05
     """≈ -CL/8 (strip theory)."""
-    cn_r: float = -0.02
+    cn_r: float = -0.04
     """Yaw damping from profile drag and fins (estimate)."""
-    cn_da: float = -0.01
+    cn_da: float = -0.004
     """Adverse yaw of elevons (Zagi -0.0033)."""
     # propeller, [BM] 2012 eq 4.17: T = ½ ρ S_prop C_prop ((k_motor δt)² − Va²)
     s_prop: float = 0.2
