@@ -1,0 +1,143 @@
+"""Sensor statistics match their configuration, within tolerances that a
+wrong model (missing √bandwidth, wrong sign, wrong correlation time, no
+temperature term) would fail. Expected values are recomputed here from the
+datasheet figures, not taken from the model."""
+
+import math
+import random
+import statistics as st
+
+import pytest
+
+from sitl.parameters import G0, SensorParams
+from sitl.sensors import Barometer, GaussMarkov, Gps, Imu, Magnetometer, Pitot, SensorUnit
+
+N = 20000
+DEG = math.pi / 180
+
+
+def _imu(unit=None, **kw):
+    p = SensorParams(**kw)
+    return p, Imu(p, unit or SensorUnit(), random.Random(7), t_boot_c=30.0)
+
+
+def test_accel_and_gyro_noise_sd():
+    p, imu = _imu(gyro_bias_walk_dps_per_rth=0.0)
+    ax, gz = [], []
+    for i in range(N):
+        a, g = imu.sample(i * 0.01, (0.0, 0.0, -G0), (0.0, 0.0, 0.0), 30.0)
+        ax.append(a[0]); gz.append(g[2])
+    acc_sd = math.hypot(400e-6 * G0 * math.sqrt(22.0), 0.15)       # datasheet density * sqrt(ENBW), vibration
+    gyro_sd = 0.005 * DEG * math.sqrt(22.0)
+    assert st.pstdev(ax) == pytest.approx(acc_sd, rel=0.03)
+    assert st.pstdev(gz) == pytest.approx(gyro_sd, rel=0.03)
+    assert abs(st.fmean(ax)) < 4 * acc_sd / math.sqrt(N)
+
+
+def test_accel_bias_tempco_and_gyro_scale():
+    mg = G0 * 1e-3
+    unit = SensorUnit(accel_offset=(5 * mg, -3 * mg, 8 * mg), accel_tempco=(0.2 * mg, 0.0, -0.3 * mg),
+                      gyro_boot_error=(0.001, 0.0, 0.0), gyro_tempco=(0.0005, 0.0, 0.0), gyro_scale=(0.02, -0.01, 0.0))
+    p, imu = _imu(unit, gyro_bias_walk_dps_per_rth=0.0, accel_vibration_mps2=0.0)
+    def means(temp, w):
+        s = [imu.sample(i * 0.01, (0.0, 0.0, -G0), w, temp) for i in range(5000)]
+        return [st.fmean(x[0][k] for x in s) for k in range(3)], [st.fmean(x[1][k] for x in s) for k in range(3)]
+    a25, _ = means(25.0, (0.0, 0.0, 0.0))   # calibration temperature: only the offsets remain
+    assert a25[0] == pytest.approx(5 * mg, abs=0.4 * mg)
+    assert a25[1] == pytest.approx(-3 * mg, abs=0.4 * mg)
+    assert a25[2] == pytest.approx(-G0 + 8 * mg, abs=0.4 * mg)
+    a45, g45 = means(45.0, (1.0, 1.0, 0.0))
+    assert (a45[0] - a25[0]) / 20.0 == pytest.approx(0.2 * mg, abs=0.03 * mg)
+    assert (a45[2] - a25[2]) / 20.0 == pytest.approx(-0.3 * mg, abs=0.03 * mg)
+    # gyro: scale (1+s) plus boot error plus slope * (T - T_boot=30)
+    assert g45[0] == pytest.approx(1.02 + 0.001 + 0.0005 * 15.0, abs=3e-4)
+    assert g45[1] == pytest.approx(0.99, abs=3e-4)
+
+
+def test_gyro_bias_random_walk_grows_like_sqrt_time():
+    p = SensorParams()
+    finals = []
+    for seed in range(200):
+        imu = Imu(p, SensorUnit(), random.Random(seed), 30.0)
+        for i in range(101):
+            imu.sample(i * 1.0, (0, 0, -G0), (0, 0, 0), 30.0)
+        finals.append(imu.rw[0])
+    expected = 0.002 * DEG * math.sqrt(100.0)
+    assert st.pstdev(finals) == pytest.approx(expected, rel=0.15)
+
+
+def test_range_saturation():
+    p, imu = _imu()
+    a, g = imu.sample(0.0, (0.0, 0.0, -30 * G0), (0.0, 50.0, 0.0), 25.0)
+    assert a[2] == pytest.approx(-16 * G0)
+    assert g[1] == pytest.approx(2000 * DEG)
+
+
+def test_magnetometer_noise_iron_and_disturbance():
+    p = SensorParams()
+    unit = SensorUnit(mag_hard=(0.01, -0.02, 0.005),
+                      mag_soft=((0.02, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    mag = Magnetometer(p, unit, random.Random(2))
+    b = (0.3, 0.0, 0.4)
+    s = [mag.sample(b) for _ in range(N)]
+    mx = st.fmean(x[0] for x in s)
+    assert mx == pytest.approx(0.3 * 1.02 + 0.01, abs=1e-4)
+    assert st.fmean(x[1] for x in s) == pytest.approx(-0.02, abs=1e-4)
+    assert st.pstdev(x[2] for x in s) == pytest.approx(5e-3, rel=0.03)
+    ideal = Magnetometer(p, SensorUnit(), random.Random(2), ideal=True)
+    ideal.disturb_rad = math.radians(30)
+    # level, heading 0 (field north): the apparent heading atan2(-By, Bx) becomes +30°
+    y = ideal.sample((0.3, 0.0, 0.4))
+    assert math.degrees(math.atan2(-y[1], y[0])) == pytest.approx(30.0, abs=1e-6)
+
+
+def test_baro_and_pitot():
+    p = SensorParams()
+    unit = SensorUnit(baro_bias=120.0, baro_tempco=2.0, baro_temp_offset=0.5, diff_offset=3.0, diff_tempco=0.4)
+    baro = Barometer(p, unit, random.Random(3))
+    s = [baro.sample(95000.0, 35.0) for _ in range(N)]
+    assert st.fmean(x[0] for x in s) == pytest.approx(95000.0 + 120.0 + 2.0 * 10.0, abs=0.1)
+    assert st.pstdev(x[0] for x in s) == pytest.approx(2.7, rel=0.03)   # 0.027 mbar RMS at OSR 1024
+    assert st.fmean(x[1] for x in s) == pytest.approx(35.5, abs=0.01)
+    pit = Pitot(p, unit, random.Random(4), t_boot_c=30.0)
+    s = [pit.sample(150.0, 40.0) for _ in range(N)]
+    assert st.fmean(s) == pytest.approx(150.0 + 3.0 + 0.4 * 10.0, abs=0.05)
+    assert st.pstdev(s) == pytest.approx(1.5, rel=0.03)
+    assert pit.sample(5000.0, 30.0) == 2000.0   # ±2 kPa range
+
+
+def test_gauss_markov_sd_and_correlation_time():
+    sigma, tau, ts = 2.0, 5.0, 0.2
+    gm = GaussMarkov(sigma, tau, ts, random.Random(5))
+    x = [gm.step() for _ in range(200000)]
+    assert st.pstdev(x) == pytest.approx(sigma, rel=0.05)
+    lag = int(tau / ts)
+    m = st.fmean(x)
+    num = sum((x[i] - m) * (x[i + lag] - m) for i in range(len(x) - lag))
+    den = sum((v - m) ** 2 for v in x)
+    assert num / den == pytest.approx(math.exp(-1.0), abs=0.04)   # e^-1 at one tau (2τ: 0.135, τ/2: 0.61)
+
+
+def test_gps_errors_and_accuracy_fields():
+    p = SensorParams(gps_tau_s=2.0)
+    gps = Gps(p, random.Random(6))
+    fixes = [gps.fix(i * 200000, 0.0, 0.0, 600.0, 10.0, 5.0, 0.0) for i in range(20000)]
+    sh = 2.5 / 1.1774
+    assert st.pstdev(f.north for f in fixes) == pytest.approx(math.hypot(sh, 0.3), rel=0.06)
+    assert st.pstdev(f.alt for f in fixes) == pytest.approx(math.hypot(sh * 1.7, 0.3 * 1.7), rel=0.06)
+    assert st.pstdev(f.vn for f in fixes) == pytest.approx(0.1, rel=0.05)
+    assert st.fmean(f.course for f in fixes) == pytest.approx(math.atan2(5.0, 10.0), abs=0.002)
+    assert st.fmean(f.h_acc for f in fixes) == pytest.approx(math.hypot(sh, 0.3), rel=0.02)
+    assert all(f.fix_type == 3 for f in fixes)
+    gps.outage = True
+    assert gps.fix(0, 0, 0, 0, 0, 0, 0).fix_type == 1
+
+
+def test_default_unit_draws_follow_the_spreads():
+    p = SensorParams()
+    units = [SensorUnit.draw(p, random.Random(i)) for i in range(400)]
+    mg = G0 * 1e-3
+    assert st.pstdev(u.accel_offset[0] for u in units) == pytest.approx(3.0 * mg, rel=0.15)
+    assert st.pstdev(u.gyro_tempco[1] for u in units) == pytest.approx(0.03 * DEG, rel=0.15)
+    assert st.pstdev(u.baro_bias for u in units) == pytest.approx(75.0, rel=0.15)
+    assert max(abs(u.baro_bias) for u in units) <= 150.0   # ±1.5 mbar absolute accuracy
