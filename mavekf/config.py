@@ -192,8 +192,8 @@ class LinkConfig:
     """Give up if no autopilot HEARTBEAT arrives within this time; 0 = wait forever."""
     request_streams: bool = True
     """Ask the autopilot for the sensor streams (SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA_STREAM)."""
-    imu_rate_hz: float = 50.0
-    pressure_rate_hz: float = 10.0
+    imu_rate_hz: float = 100.0
+    pressure_rate_hz: float = 20.0
     gps_rate_hz: float = 5.0
     attitude_rate_hz: float = 10.0
     """The autopilot's own ATTITUDE/AHRS2, for the cross-check."""

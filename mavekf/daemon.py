@@ -96,7 +96,9 @@ class Daemon:
 
     # ---------------------------------------------------------------- loop
 
-    def run(self, duration: Optional[float] = None) -> int:
+    def run(self, duration: Optional[float] = None, until=None) -> int:
+        """Loop until stopped (signal, ``request_stop``), ``duration`` seconds have
+        passed, or ``until()`` returns true (checked every loop)."""
         self.started = time.monotonic()
         end = self.started + duration if duration else math.inf
         hb_timeout = self.cfg.link.heartbeat_timeout_s
@@ -105,7 +107,7 @@ class Daemon:
         try:
             while not self.stop_requested:
                 now = time.monotonic()
-                if now >= end:
+                if now >= end or (until is not None and until()):
                     break
                 self.step(min(0.05, max(0.0, end - now)))
                 now = time.monotonic()
