@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 import time
 from typing import Optional
 
@@ -219,9 +220,18 @@ def parse_all(mav, data: bytes) -> list:
     the good packets after it. Here the parser restarts one byte after the false
     start instead, so garbage costs only itself (the C library does the same).
     BAD_DATA results are returned too (the decoder ignores them; they are counted).
+
+    Two more false starts are restarted the same way, since nothing vouches for
+    the length they claimed: a frame with a message id the dialect does not
+    know (pymavlink cannot check its CRC without the id's CRC_EXTRA, so line
+    noise with a random id "decodes") and a frame whose CRC passed by chance
+    (1 in 65 536 per stray magic byte) but whose payload is longer than its
+    message type can be. The first is still returned (as pymavlink's
+    ``UNKNOWN_<id>``), the second as BAD_DATA.
     """
     mav.buf.extend(data)
     parse = mav._MAVLink__parse_char_legacy
+    bad_data = sys.modules[type(mav).__module__].MAVLink_bad_data
     out = []
     while True:
         start = mav.buf_index
@@ -232,9 +242,20 @@ def parse_all(mav, data: bytes) -> list:
             mav.buf_index = start + 1
         if m is None:
             break
-        if m._type == "BAD_DATA" and m.reason != "Bad prefix":
+        t = m._type
+        if t == "BAD_DATA":
+            if m.reason != "Bad prefix":
+                mav.buf_index = start + 1
+                mav.expected_length = 8
+        elif t.startswith("UNKNOWN_"):
             mav.buf_index = start + 1
             mav.expected_length = 8
+        else:
+            buf = m._msgbuf
+            if buf[1] > m.unpacker.size:  # payload longer than the type allows: a chance CRC match
+                mav.buf_index = start + 1
+                mav.expected_length = 8
+                m = bad_data(buf, "payload longer than the message type allows")
         out.append(m)
     if mav.buf_index and mav.buf_index >= len(mav.buf):
         mav.buf = bytearray()
