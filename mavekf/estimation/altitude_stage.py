@@ -103,21 +103,27 @@ class AltitudeStage:
         k0, k1, k2 = p0 / s, p1 / s, p2 / s
         self.h += k0 * y
         v = self.v + k1 * y
-        self.v = max(-self.max_climb, min(self.max_climb, v))
+        self.v = -self.max_climb if v < -self.max_climb else (self.max_climb if v > self.max_climb else v)
         self.b += k2 * y
-        # Joseph: M = I - k c, P = M P Mᵀ + r k kᵀ
-        c0, c1, c2 = (1.0, 0.0, 1.0) if baro else (1.0, 0.0, 0.0)
-        m = ((1.0 - k0 * c0, -k0 * c1, -k0 * c2),
-             (-k1 * c0, 1.0 - k1 * c1, -k1 * c2),
-             (-k2 * c0, -k2 * c1, 1.0 - k2 * c2))
-        Pm = ((a, b, c), (b, d, e), (c, e, f))
-        mp = [[m[i][0] * Pm[0][j] + m[i][1] * Pm[1][j] + m[i][2] * Pm[2][j] for j in range(3)] for i in range(3)]
-        k = (k0, k1, k2)
-
-        def ent(i, j):
-            return mp[i][0] * m[j][0] + mp[i][1] * m[j][1] + mp[i][2] * m[j][2] + r * k[i] * k[j]
-
-        self.P = [ent(0, 0), ent(0, 1), ent(0, 2), ent(1, 1), ent(1, 2), ent(2, 2)]
+        # Joseph form P = M P Mᵀ + r k kᵀ with M = I − k c, unrolled:
+        # N = M P (rows i: P_i − k_i (c·P)_j), then N Mᵀ.
+        c2 = 1.0 if baro else 0.0
+        # row vector cᵀP (c = [1, 0, c2]) equals (P c)ᵀ = (p0, p1, p2)
+        n00, n01, n02 = a - k0 * p0, b - k0 * p1, c - k0 * p2
+        n10, n11, n12 = b - k1 * p0, d - k1 * p1, e - k1 * p2
+        n20, n21, n22 = c - k2 * p0, e - k2 * p1, f - k2 * p2
+        # (N Mᵀ)_ij = N_ij − (N c)_i k_j
+        nc0 = n00 + c2 * n02
+        nc1 = n10 + c2 * n12
+        nc2 = n20 + c2 * n22
+        self.P = [
+            n00 - nc0 * k0 + r * k0 * k0,
+            n01 - nc0 * k1 + r * k0 * k1,
+            n02 - nc0 * k2 + r * k0 * k2,
+            n11 - nc1 * k1 + r * k1 * k1,
+            n12 - nc1 * k2 + r * k1 * k2,
+            n22 - nc2 * k2 + r * k2 * k2,
+        ]
         self.consecutive = 0
         return True
 
@@ -127,4 +133,5 @@ class AltitudeStage:
 
     def healthy(self) -> bool:
         a, b, c, d, e, f = self.P
-        return all(math.isfinite(v) for v in (self.h, self.v, self.b, a, d, f)) and a > 0 and d > 0 and f > 0
+        t = self.h + self.v + self.b + a + d + f
+        return t == t and abs(t) < 1e30 and a > 0 and d > 0 and f > 0

@@ -163,72 +163,119 @@ class AttitudeStage:
 
     def correct(self, ax, ay, az, p, q, r, va, use_x=True, use_y=True, use_z=True) -> int:
         """Sequential scalar updates of the three accelerometer axes; returns
-        how many were accepted (the rest were gated and are counted)."""
+        how many were accepted (the rest were gated and are counted).
+
+        Unrolled by hand for speed: each axis is the same block with its own
+        (z, h, c1, c2, R)."""
         phi0, theta0 = self.phi, self.theta
         sf, cf = math.sin(phi0), math.cos(phi0)
         st, ct = math.sin(theta0), math.cos(theta0)
         gct = G * ct
         pva, qva, rva = p * va, q * va, r * va
+        r0 = self.r0
+        gate = self.gate
         dphi = dtheta = 0.0
         p11, p12, p22 = self.p11, self.p12, self.p22
         ratio = 0.0
         accepted = 0
-        gate = self.gate
-        for axis in (0, 1, 2):
-            if axis == 0:
-                if not use_x:
-                    continue
-                z = ax
-                hz = (qva + G) * st
-                c1 = 0.0
-                c2 = (qva + G) * ct
-                rr = self.r0 + self.tau * abs(q)
-            elif axis == 1:
-                if not use_y:
-                    continue
-                z = ay
-                hz = rva * ct - pva * st - gct * sf
-                c1 = -gct * cf
-                c2 = -rva * st - pva * ct + G * sf * st
-                rr = self.r0
-            else:
-                if not use_z:
-                    continue
-                z = az
-                hz = -qva * ct - gct * cf
-                c1 = gct * sf
-                c2 = (qva + G * cf) * st
-                rr = self.r0
-            y = z - hz - c1 * dphi - c2 * dtheta
+        rej = 0
+        # the three axes, unrolled (x with the eq 26 penalty, then y, z)
+        if use_x:
+            c1 = 0.0
+            c2 = (qva + G) * ct
+            rr = r0 + self.tau * abs(q)
+            y = (ax - (qva + G) * st) - c1 * dphi - c2 * dtheta
             pc1 = p11 * c1 + p12 * c2
             pc2 = p12 * c1 + p22 * c2
             s = c1 * pc1 + c2 * pc2 + rr
-            nis = y * y / s
-            if nis > gate:
-                self.rejected += 1
-                self.consecutive += 1
-                if nis / gate > ratio:
-                    ratio = nis / gate
-                continue
-            if nis / gate > ratio:
-                ratio = nis / gate
-            k1 = pc1 / s
-            k2 = pc2 / s
-            dphi += k1 * y
-            dtheta += k2 * y
-            # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
-            m11 = 1.0 - k1 * c1
-            m12 = -k1 * c2
-            m21 = -k2 * c1
-            m22 = 1.0 - k2 * c2
-            n11 = m11 * p11 + m12 * p12
-            n12 = m11 * p12 + m12 * p22
-            n21 = m21 * p11 + m22 * p12
-            n22 = m21 * p12 + m22 * p22
-            p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
-            p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
-            p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
-            accepted += 1
+            e = y * y / (s * gate)
+            if e > ratio:
+                ratio = e
+            if e > 1.0:
+                rej += 1
+            else:
+                k1 = pc1 / s
+                k2 = pc2 / s
+                dphi += k1 * y
+                dtheta += k2 * y
+                # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
+                m11 = 1.0 - k1 * c1
+                m12 = -k1 * c2
+                m21 = -k2 * c1
+                m22 = 1.0 - k2 * c2
+                n11 = m11 * p11 + m12 * p12
+                n12 = m11 * p12 + m12 * p22
+                n21 = m21 * p11 + m22 * p12
+                n22 = m21 * p12 + m22 * p22
+                p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+                p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+                p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+                accepted += 1
+        if use_y:
+            c1 = -gct * cf
+            c2 = -rva * st - pva * ct + G * sf * st
+            rr = r0
+            y = (ay - (rva * ct - pva * st - gct * sf)) - c1 * dphi - c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            e = y * y / (s * gate)
+            if e > ratio:
+                ratio = e
+            if e > 1.0:
+                rej += 1
+            else:
+                k1 = pc1 / s
+                k2 = pc2 / s
+                dphi += k1 * y
+                dtheta += k2 * y
+                # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
+                m11 = 1.0 - k1 * c1
+                m12 = -k1 * c2
+                m21 = -k2 * c1
+                m22 = 1.0 - k2 * c2
+                n11 = m11 * p11 + m12 * p12
+                n12 = m11 * p12 + m12 * p22
+                n21 = m21 * p11 + m22 * p12
+                n22 = m21 * p12 + m22 * p22
+                p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+                p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+                p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+                accepted += 1
+        if use_z:
+            c1 = gct * sf
+            c2 = (qva + G * cf) * st
+            rr = r0
+            y = (az + qva * ct + gct * cf) - c1 * dphi - c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            e = y * y / (s * gate)
+            if e > ratio:
+                ratio = e
+            if e > 1.0:
+                rej += 1
+            else:
+                k1 = pc1 / s
+                k2 = pc2 / s
+                dphi += k1 * y
+                dtheta += k2 * y
+                # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
+                m11 = 1.0 - k1 * c1
+                m12 = -k1 * c2
+                m21 = -k2 * c1
+                m22 = 1.0 - k2 * c2
+                n11 = m11 * p11 + m12 * p12
+                n12 = m11 * p12 + m12 * p22
+                n21 = m21 * p11 + m22 * p12
+                n22 = m21 * p12 + m22 * p22
+                p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+                p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+                p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+                accepted += 1
+        if rej:
+            self.rejected += rej
+            self.consecutive += rej
         if accepted:
             self.consecutive = 0
         self.p11, self.p12, self.p22 = p11, p12, p22

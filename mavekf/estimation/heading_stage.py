@@ -160,35 +160,63 @@ class HeadingStage:
         h1 = b
         h2 = sf * a + cf * E
         h3 = cf * a - sf * E
-        c = (ct * E, sf * st * E - cf * H, cf * st * E + sf * H)
-        jf = (0.0, h3, -h2)
-        jt = (-st * H - ct * b0d, sf * b, cf * b)
-        z = (bx, by, bz)
-        hz = (h1, h2, h3)
         pp = self.pp
         dpsi = 0.0
         ratio = 0.0
         accepted = 0
+        rej = 0
         gate = self.gate
         r0 = self.r0
-        for i in (0, 1, 2):
-            ci = c[i]
-            fi, ti = jf[i], jt[i]
-            rr = r0 + fi * fi * p11 + 2.0 * fi * ti * p12 + ti * ti * p22
-            y = z[i] - hz[i] - ci * dpsi
-            s = ci * ci * pp + rr
-            nis = y * y / s
-            if nis / gate > ratio:
-                ratio = nis / gate
-            if nis > gate:
-                self.rejected += 1
-                self.consecutive += 1
-                continue
+        # three axes, unrolled; C = (ct E, sf st E − cf H, cf st E + sf H),
+        # ∂h/∂φ = (0, h3, −h2), ∂h/∂θ = (−st H − ct B0d, sf b, cf b)
+        ci, fi, ti = ct * E, 0.0, -st * H - ct * b0d
+        rr = r0 + fi * fi * p11 + 2.0 * fi * ti * p12 + ti * ti * p22
+        y = bx - h1 - ci * dpsi
+        s = ci * ci * pp + rr
+        e = y * y / (s * gate)
+        if e > ratio:
+            ratio = e
+        if e > 1.0:
+            rej += 1
+        else:
             k = pp * ci / s
             dpsi += k * y
             m = 1.0 - k * ci
             pp = m * m * pp + k * k * rr  # Joseph form, scalar
             accepted += 1
+        ci, fi, ti = sf * st * E - cf * H, h3, sf * b
+        rr = r0 + fi * fi * p11 + 2.0 * fi * ti * p12 + ti * ti * p22
+        y = by - h2 - ci * dpsi
+        s = ci * ci * pp + rr
+        e = y * y / (s * gate)
+        if e > ratio:
+            ratio = e
+        if e > 1.0:
+            rej += 1
+        else:
+            k = pp * ci / s
+            dpsi += k * y
+            m = 1.0 - k * ci
+            pp = m * m * pp + k * k * rr  # Joseph form, scalar
+            accepted += 1
+        ci, fi, ti = cf * st * E + sf * H, -h2, cf * b
+        rr = r0 + fi * fi * p11 + 2.0 * fi * ti * p12 + ti * ti * p22
+        y = bz - h3 - ci * dpsi
+        s = ci * ci * pp + rr
+        e = y * y / (s * gate)
+        if e > ratio:
+            ratio = e
+        if e > 1.0:
+            rej += 1
+        else:
+            k = pp * ci / s
+            dpsi += k * y
+            m = 1.0 - k * ci
+            pp = m * m * pp + k * k * rr  # Joseph form, scalar
+            accepted += 1
+        if rej:
+            self.rejected += rej
+            self.consecutive += rej
         if accepted:
             self.consecutive = 0
         self.test_ratio = ratio

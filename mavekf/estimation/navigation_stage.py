@@ -237,9 +237,8 @@ class NavigationStage:
         self.cov_dt = 0.0
         a = jacobian(self.x, va, phi, psi, pd, self.vg_min)
         adt = a * dt
-        ad = np.eye(6) + adt + 0.5 * (adt @ adt)
-        P = ad @ self.P @ ad.T + self.Qd * dt
-        self.P = 0.5 * (P + P.T)
+        ad = _I6 + adt + 0.5 * (adt @ adt)
+        self.P = ad @ self.P @ ad.T + self.Qd * dt  # symmetric up to rounding; symmetrised at updates
 
     # -- correction -------------------------------------------------------
     def correct(self, rows, sequential: bool) -> dict:
@@ -247,55 +246,54 @@ class NavigationStage:
 
         Per-row gate on ``y²/S_ii`` (chi-square, 1 dof) at the prior; the
         accepted rows are fused together (full matrix, Joseph) or one by one
-        (eq 20, relinearised innovations supplied by the caller are at the
-        prior, so the sequence uses ``y_i − c_i δx``). Returns {name: nis}."""
+        (eq 20; the innovations are at the prior, so the sequence uses
+        ``y_i − c_i δx``, which equals the batch update). Returns {name: nis}."""
         gate = self.cfg.gate_chi2
         P = self.P
-        nis = {}
-        keep = []
-        ratio = 0.0
-        for row in rows:
-            name, y, c, r, _ = row
-            s = float(c @ P @ c) + r
-            e = y * y / s if s > 0.0 else math.inf
-            nis[name] = e
-            ratio = max(ratio, e / gate)
-            if e > gate or not math.isfinite(e):
-                self.rejected[name] = self.rejected.get(name, 0) + 1
-            else:
-                keep.append(row)
-        self.test_ratio = ratio
+        Cm = np.array([row[2] for row in rows])
+        y = np.array([row[1] for row in rows])
+        r = np.array([row[3] for row in rows])
+        PCt = P @ Cm.T
+        S = Cm @ PCt
+        S.flat[:: len(r) + 1] += r
+        e = y * y / S.diagonal()
+        nis = {row[0]: float(v) for row, v in zip(rows, e)}
+        self.test_ratio = float(e.max()) / gate if len(e) else 0.0
         self.last_nis = nis
-        if not keep:
-            return nis
+        ok = e <= gate
+        if not ok.all():
+            for row, good in zip(rows, ok):
+                if not good:
+                    self.rejected[row[0]] = self.rejected.get(row[0], 0) + 1
+            if not ok.any():
+                return nis
+            Cm, y, r = Cm[ok], y[ok], r[ok]
+            PCt = PCt[:, ok]
+            S = S[np.ix_(ok, ok)]
         x0 = np.array(self.x)
         if sequential:
             x = x0.copy()
             I = np.eye(6)
-            for name, y, c, r, _ in keep:
-                yy = y - float(c @ (x - x0))
+            for c, yi, ri in zip(Cm, y, r):
+                yy = yi - float(c @ (x - x0))
                 Pc = P @ c
-                s = float(c @ Pc) + r
+                s = float(c @ Pc) + ri
                 k = Pc / s
                 x = x + k * yy
                 ikc = I - np.outer(k, c)
-                P = ikc @ P @ ikc.T + r * np.outer(k, k)
+                P = ikc @ P @ ikc.T + ri * np.outer(k, k)
         else:
-            Cm = np.array([row[2] for row in keep])
-            y = np.array([row[1] for row in keep])
-            Rm = np.diag([row[3] for row in keep])
-            PCt = P @ Cm.T
-            S = Cm @ PCt + Rm
             L = np.linalg.solve(S, PCt.T).T
             x = x0 + L @ y
-            ilc = np.eye(6) - L @ Cm
-            P = ilc @ P @ ilc.T + L @ Rm @ L.T
+            ilc = _I6 - L @ Cm
+            P = ilc @ P @ ilc.T + (L * r) @ L.T
         self.P = 0.5 * (P + P.T)
-        x[3] = wrap_pi(float(x[3]))
+        x = x.tolist()
+        x[3] = wrap_pi(x[3])
         if x[2] < 0.0:  # a negative ground speed is the same velocity reversed
             x[2] = -x[2]
-            x[3] = wrap_pi(float(x[3]) + math.pi)
-        self.x = [float(v) for v in x]
+            x[3] = wrap_pi(x[3] + math.pi)
+        self.x = x
         return nis
 
     def gps_rows(self, n, e, vg_meas, chi_meas, sd_pos, sd_v):
@@ -312,27 +310,28 @@ class NavigationStage:
         return rows
 
     def wind_rows(self, va, sd_va, psi, sd_psi, airspeed_measured: bool, heading_known: bool):
-        """Wind-triangle rows for the inputs at hand (see module doc)."""
-        x = self.x
+        """Wind-triangle rows for the inputs at hand (see module doc); the
+        same expressions as :func:`h_wind`/:func:`C_wind` etc., in floats."""
+        pn, pe, vg, chi, wn, we = self.x
         sw2 = self.cfg.wind_pseudo_noise_mps**2
-        if heading_known and airspeed_measured:
-            u = (va, 0.0, 0.0, 0.0, 0.0, psi)
-            hy = h_wind(x, u)
-            c = C_wind(x, u)
-            sp, cp = math.sin(psi), math.cos(psi)
-            va2s = va * va * sd_psi * sd_psi
-            return [
-                ("wind_north", -hy[0], c[0], sw2 + cp * cp * sd_va * sd_va + sp * sp * va2s, False),
-                ("wind_east", -hy[1], c[1], sw2 + sp * sp * sd_va * sd_va + cp * cp * va2s, False),
-            ]
+        sc, cc = math.sin(chi), math.cos(chi)
         if heading_known:
-            u = (0.0, 0.0, 0.0, 0.0, 0.0, psi)
-            hy = h_wind_cross(x, u)
-            c = C_wind_cross(x, u)
+            sp, cp = math.sin(psi), math.cos(psi)
+            if airspeed_measured:
+                hn = va * cp + wn - vg * cc
+                he = va * sp + we - vg * sc
+                va2s = va * va * sd_psi * sd_psi
+                sva2 = sd_va * sd_va
+                return [
+                    ("wind_north", -hn, np.array([0.0, 0.0, -cc, vg * sc, 1.0, 0.0]), sw2 + cp * cp * sva2 + sp * sp * va2s, False),
+                    ("wind_east", -he, np.array([0.0, 0.0, -sc, -vg * cc, 0.0, 1.0]), sw2 + sp * sp * sva2 + cp * cp * va2s, False),
+                ]
+            hx = -sp * (wn - vg * cc) + cp * (we - vg * sc)
+            c = np.array([0.0, 0.0, sp * cc - cp * sc, -vg * (sp * sc + cp * cc), -sp, cp])
             va_est = self.triangle_airspeed_along(psi)
-            return [("wind_cross", -hy[0], c[0], sw2 + va_est * va_est * sd_psi * sd_psi, False)]
+            return [("wind_cross", -hx, c, sw2 + va_est * va_est * sd_psi * sd_psi, False)]
         if airspeed_measured:
-            return [("airspeed_triangle", va - h_airspeed(x)[0], C_airspeed(x)[0], sw2 + sd_va * sd_va, False)]
+            return [("airspeed_triangle", va - h_airspeed(self.x)[0], C_airspeed(self.x)[0], sw2 + sd_va * sd_va, False)]
         return []
 
     def triangle_airspeed_along(self, psi: float) -> float:
@@ -348,15 +347,17 @@ class NavigationStage:
 
     def healthy(self) -> bool:
         P = self.P
-        d = np.diag(P)
+        tot = float(P.sum())
         m = self.cfg.max_position_sd_m**2
-        return bool(
-            np.all(np.isfinite(P)) and np.all(d > 0.0) and d[0] < m and d[1] < m
-            and all(math.isfinite(v) for v in self.x)
+        x = self.x
+        return (
+            tot == tot and abs(tot) < 1e30 and float(P.diagonal().min()) > 0.0
+            and P[0, 0] < m and P[1, 1] < m and abs(sum(x)) < 1e30
             and self.consecutive < self.cfg.divergence_rejections
         )
 
 
+_I6 = np.eye(6)
 _UNITS = [np.eye(6)[i] for i in range(6)]
 
 
