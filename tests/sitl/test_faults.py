@@ -1,0 +1,132 @@
+"""Every fault switch leaves its mark in the output stream."""
+
+import math
+
+import pytest
+from pymavlink import mavutil
+
+from sitl.cli import main as sitl_main
+from sitl.faults import FAULTS, parse_fault
+
+EPOCH = 1750000000.0
+
+
+def _read(path):
+    mlog = mavutil.mavlink_connection(str(path))
+    out = []
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            return out
+        if m.get_type() != "BAD_DATA":
+            out.append((m._timestamp - EPOCH, m))
+
+
+def test_parse_fault_defaults_and_errors():
+    f = parse_fault("gps_outage@300+60", 1200)
+    assert (f.start, f.end, f.value) == (300.0, 360.0, 0.0)
+    f = parse_fault("gps_jump", 1200)
+    assert (f.start, f.end - f.start, f.value) == (420.0, 5.0, 50.0)
+    f = parse_fault("corrupt_bytes:0.05", 100)
+    assert (f.start, f.end, f.value) == (0.0, 100.0, 0.05)
+    for bad in ("nope", "gps_outage@x", "gps_outage@1+y", "gps_jump:z"):
+        with pytest.raises(ValueError):
+            parse_fault(bad, 100)
+    assert set(FAULTS) >= {"gps_outage", "gps_jump", "mag_disturbance", "imu_dropout", "accel_saturation",
+                           "reboot", "corrupt_bytes", "duplicate_reorder", "temperature_swing"}
+
+
+@pytest.fixture(scope="module")
+def faulty(tmp_path_factory):
+    p = tmp_path_factory.mktemp("f") / "faults.tlog"
+    rc = sitl_main(["--tlog", str(p), "--duration", "60", "--ideal-sensors", "-q",
+                    "--fault", "gps_outage@5+5", "--fault", "gps_jump@15+5", "--fault", "imu_dropout@22+2",
+                    "--fault", "mag_disturbance@30+5", "--fault", "accel_saturation@40+2",
+                    "--fault", "reboot@50+3", "--fault", "temperature_swing@0+60:40"])
+    assert rc == 0
+    return _read(p)
+
+
+def test_gps_outage_and_jump(faulty):
+    gps = [(t, m) for t, m in faulty if m.get_type() == "GPS_RAW_INT"]
+    sim = {round(t, 2): m for t, m in faulty if m.get_type() == "SIM_STATE"}
+    assert all(m.fix_type == 1 and m.lat == 0 for t, m in gps if 5.05 < t < 9.95)
+    assert all(m.fix_type == 3 for t, m in gps if t < 4.95 or 10.05 < t < 49)
+    errs_in, errs_out = [], []
+    for t, m in gps:
+        s = sim.get(round(t, 2))
+        if s is None or m.fix_type != 3:
+            continue
+        dn = (m.lat - s.lat_int) * 1e-7 * math.pi / 180 * 6.3567e6
+        de = (m.lon - s.lon_int) * 1e-7 * math.pi / 180 * 6.3757e6 * math.cos(math.radians(34.03))
+        if 15.0 <= t < 19.99:
+            errs_in.append(math.hypot(dn, de))
+        elif t < 14.99 or t >= 20.0:
+            errs_out.append(math.hypot(dn, de))
+    assert min(errs_in) > 48.0 and max(errs_in) < 52.0
+    assert max(errs_out) < 1.0
+
+
+def test_imu_dropout_gap(faulty):
+    t_imu = [t for t, m in faulty if m.get_type() == "RAW_IMU" and t < 49]
+    gaps = [(b - a, a) for a, b in zip(t_imu, t_imu[1:]) if b - a > 0.05]
+    assert len(gaps) == 1 and gaps[0][0] == pytest.approx(2.0, abs=0.02) and gaps[0][1] == pytest.approx(22.0, abs=0.02)
+
+
+def test_mag_disturbance_rotates_heading_30_degrees(faulty):
+    """The field seen about body z turns by 30° against the undisturbed one."""
+    raw = [(t, m) for t, m in faulty if m.get_type() == "RAW_IMU"]
+    def ang(m):
+        return math.degrees(math.atan2(-m.ymag, m.xmag))
+    before = [ang(m) for t, m in raw if 29.0 < t < 29.99]
+    during = [ang(m) for t, m in raw if 30.01 < t < 30.99]
+    # heading changes little in 1 s of straight flight; the jump is the disturbance
+    assert (sum(during) / len(during)) - (sum(before) / len(before)) == pytest.approx(30.0, abs=3.0)
+    after = [ang(m) for t, m in raw if 35.01 < t < 35.99]
+    assert abs(sum(after) / len(after) - sum(before) / len(before)) < 5.0
+
+
+def test_accel_saturation_clips_at_16g(faulty):
+    z = [m.zacc for t, m in faulty if m.get_type() == "RAW_IMU" and 40.0 <= t < 40.3]
+    assert min(z) <= -15999 or max(z) >= 15999
+    assert all(abs(v) <= 16000 for v in z)
+
+
+def test_reboot_restarts_clocks_and_sequence(faulty):
+    raw = [(t, m) for t, m in faulty if m.get_type() == "RAW_IMU"]
+    assert not any(50.0 <= t < 53.0 for t, _ in faulty)        # silent while rebooting
+    after = [(t, m) for t, m in raw if t >= 53.0]
+    assert after[0][1].time_usec == 0
+    assert after[-1][1].time_usec == pytest.approx((after[-1][0] - 53.0) * 1e6, abs=1)
+    first_after = next(m for t, m in faulty if t >= 53.0)
+    assert first_after.get_seq() == 0
+    before = [m for t, m in raw if t < 50.0]
+    assert before[-1].time_usec > 49e6
+
+
+def test_temperature_swing(faulty):
+    temp = [(t, m.temperature / 100.0) for t, m in faulty if m.get_type() == "RAW_IMU"]
+    t0 = sum(v for t, v in temp if t < 1.0) / len([1 for t, _ in temp if t < 1.0])
+    t1 = sum(v for t, v in temp if t > 59.0) / len([1 for t, _ in temp if t > 59.0])
+    assert t1 - t0 == pytest.approx(40.0 * 59.5 / 60.0, abs=1.5)
+
+
+def test_corrupt_bytes_and_duplicate_reorder(tmp_path):
+    p = tmp_path / "c.tlog"
+    assert sitl_main(["--tlog", str(p), "--duration", "20", "-q", "--fault", "corrupt_bytes:0.01"]) == 0
+    clean = tmp_path / "clean.tlog"
+    assert sitl_main(["--tlog", str(clean), "--duration", "20", "-q"]) == 0
+    a, b = p.read_bytes(), clean.read_bytes()
+    assert len(a) == len(b)
+    # tlog framing intact (8-byte stamps unchanged); 1 % of the packet bytes flipped
+    diff = sum(1 for x, y in zip(a, b) if x != y)
+    assert 0.006 * len(b) < diff < 0.012 * len(b)
+    good_a, good_b = len(_read(p)), len(_read(clean))
+    assert good_a < 0.9 * good_b
+    # duplicates and swaps: same sequence number twice / sequence going back
+    d = tmp_path / "d.tlog"
+    assert sitl_main(["--tlog", str(d), "--duration", "20", "-q", "--fault", "duplicate_reorder:0.05"]) == 0
+    seqs = [m.get_seq() for _, m in _read(d)]
+    dup = sum(1 for x, y in zip(seqs, seqs[1:]) if x == y)
+    back = sum(1 for x, y in zip(seqs, seqs[1:]) if (y - x) % 256 > 128)
+    assert dup > 20 and back > 20
