@@ -114,6 +114,10 @@ class Link:
             self._next_try = time.monotonic() + self.reconnect_delay_s
             return False
         conn.mav.robust_parsing = True
+        if self.kind == "serial":
+            # never block the loop on a full output buffer (a pty nobody reads, a
+            # UART with flow control): a dropped estimate is better than a stall
+            conn.port.write_timeout = 0
         self.conn = conn
         if not self.up and self._down_logged:
             self.reconnects += 1

@@ -16,8 +16,9 @@ Conventions at this boundary:
   north/east: direction = atan2(-we, -wn)), ``speed`` m/s, ``speed_z`` 0
   (not estimated).
 * WIND_COV (common; what MAVSDK's Telemetry reads): ``wind_x/y`` = towards
-  north/east, m/s; ``var_horiz`` = horizontal variance (m²/s²) of our estimate;
-  ``horiz_accuracy`` its 1σ (m/s); vertical wind is not estimated: 0.
+  north/east, m/s; ``var_horiz`` and ``horiz_accuracy`` = 1σ of our horizontal
+  wind estimate, m/s (the field is a standard deviation despite its name, and
+  MAVSDK reads it as one); vertical wind is not estimated: 0.
 * GLOBAL_POSITION_INT: degE7, mm above MSL, ``relative_alt`` above the first
   estimated altitude, velocity cm/s NED from ground speed and course, ``hdg``
   our heading in cdeg.
@@ -166,8 +167,8 @@ class MavlinkEncoder:
             alt = 0.0
         if not _finite(wn, we, sn, se, time_s):
             return self._skip("WIND_COV")
-        var = 0.5 * (sn * sn + se * se)
-        return mavlink.MAVLink_wind_cov_message(_us(time_s), wn, we, 0.0, var, 0.0, alt, math.sqrt(var), 0.0)
+        sd = math.sqrt(0.5 * (sn * sn + se * se))
+        return mavlink.MAVLink_wind_cov_message(_us(time_s), wn, we, 0.0, sd, 0.0, alt, sd, 0.0)
 
     def global_position_msg(self, est, time_s: float):
         lat, lon, alt = est.lat_deg, est.lon_deg, est.alt_m
