@@ -80,6 +80,7 @@ class CascadedEKF:
         self.alt = AltitudeStage(c.altitude)
         self.mag = Magnetics(c.magnetics)
         self.temp = TemperatureModel(c.temperature)
+        self._temp_imu = self.temp.imu_active
         self._two_stage = c.mode == "two_stage"
         self._t_imu = None
         self._align = [0, 0.0, 0.0, 0.0]
@@ -116,6 +117,7 @@ class CascadedEKF:
         self._att_maxvar = c.attitude.max_sd_rad**2
         self._att_maxrej = c.attitude.divergence_rejections
         self._nav_period = c.navigation.predict_period_s
+        self._mag_timeout = c.heading.mag_timeout_s
         self._cov_period = c.navigation.covariance_period_s
 
     # ------------------------------------------------------------ public API
@@ -156,9 +158,9 @@ class CascadedEKF:
 
     # ------------------------------------------------------------------ IMU
     def update_imu(self, s: ImuSample) -> None:
-        if s.boot != self._boot:
-            self._check_boot(s.boot)
-        t, p, q, r, ax, ay, az = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
+        t, p, q, r, ax, ay, az, m, tc, boot = s
+        if boot != self._boot:
+            self._check_boot(boot)
         acc_ok = True
         if not -_BIG < t + p + q + r + ax + ay + az < _BIG:
             if not all(math.isfinite(v) for v in (t, p, q, r)):
@@ -190,8 +192,8 @@ class CascadedEKF:
                     self._realign(s, f"IMU gap of {dt:.1f} s")
                 return
             self._t_imu = t
-        if self.temp.imu_active and s.temperature_c is not None and math.isfinite(s.temperature_c):
-            b = self.temp.imu_bias(s.temperature_c)
+        if self._temp_imu and tc is not None and math.isfinite(tc):
+            b = self.temp.imu_bias(tc)
             p -= b[0]
             q -= b[1]
             r -= b[2]
@@ -234,9 +236,14 @@ class CascadedEKF:
         pd = (qf * sf + rf * cf) / math.cos(theta)
         self._pd = pd
         hdg = self.hdg
-        if hdg.initialised:
-            hdg.predict(pd, dt)
-        m = s.mag_gauss
+        if hdg.initialised:  # stage 2 predict, inline: ψ += ψ' dt, P += Q dt
+            psi = hdg.psi + pd * dt
+            if psi > math.pi:
+                psi -= 2.0 * math.pi
+            elif psi <= -math.pi:
+                psi += 2.0 * math.pi
+            hdg.psi = psi
+            hdg.pp += hdg.qpsd * dt
         if m is not None:
             self._mag_update(m, t)
         # stage 3 input accumulation
@@ -282,8 +289,9 @@ class CascadedEKF:
         if self._two_stage:
             return
         try:
-            mx, my, mz = float(m[0]), float(m[1]), float(m[2])
-        except (TypeError, ValueError, IndexError):
+            mx, my, mz = m
+            mx + my + mz  # noqa: B018  (numbers only)
+        except (TypeError, ValueError):
             self._reject("mag_invalid")
             return
         lim = self.cfg.magnetics.max_field_gauss
@@ -292,9 +300,8 @@ class CascadedEKF:
             return
         mb = self.mag.correct((mx, my, mz))
         att, hdg = self.att, self.hdg
-        if self._t_mag is None or t - self._t_mag > self.cfg.heading.mag_timeout_s:
-            if self._heading_source != "mag":
-                self._event("magnetometer in use for heading")
+        if self._heading_source != "mag" and (self._t_mag is None or t - self._t_mag > self._mag_timeout):
+            self._event("magnetometer in use for heading")
         self._t_mag = t
         if not hdg.initialised:
             psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
