@@ -250,11 +250,11 @@ class MavlinkEncoder:
 
 
 def _ms(t: float) -> int:
-    return int(t * 1000.0) & 0xFFFFFFFF
+    return int(t * 1000.0 + 0.5) & 0xFFFFFFFF
 
 
 def _us(t: float) -> int:
-    return int(t * 1e6) & 0xFFFFFFFFFFFFFFFF
+    return int(t * 1e6 + 0.5) & 0xFFFFFFFFFFFFFFFF
 
 
 def _clamp_i32(x: float) -> int:
