@@ -163,6 +163,7 @@ class MavlinkDecoder:
         self._last_mag: dict = {}
         self._last_press: dict = {}
         self._last_gps: dict = {}
+        self._last_gps_tu: dict = {}  # name -> (boot, time_usec) of the last accepted fix
         self._diff_seen = cfg.airspeed == "on"
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,
@@ -445,7 +446,11 @@ class MavlinkDecoder:
             self._ignore("gps_not_selected")
             return _EMPTY
         sel.last_t = now
-        self._last_gps[name] = key
+        last_tu = self._last_gps_tu.get(name)
+        if tu and last_tu is not None and last_tu[0] == tb.boot and 0 < last_tu[1] - tu < 10_000_000:
+            # an older fix arriving late (reordered link, a duplicate of an
+            # earlier packet): fusing it would move the filter back in time
+            return self._reject(name + ".reordered", level=logging.INFO)
         fix = m.fix_type
         lat, lon, alt, vel, cog = m.lat * DEG7, m.lon * DEG7, m.alt * 1e-3, m.vel, m.cog
         if vel == 65535:
@@ -468,6 +473,11 @@ class MavlinkDecoder:
         h = h_acc * 1e-3 if h_acc else (eph * 0.01 * k if k and 0 < eph < 65535 else None)
         v = v_acc * 1e-3 if v_acc else (epv * 0.01 * k if k and 0 < epv < 65535 else None)
         sats = m.satellites_visible
+        # remembered only once accepted: a bad packet in between must not let
+        # a repeat of the last good fix through
+        self._last_gps[name] = key
+        if tu:
+            self._last_gps_tu[name] = (tb.boot, tu)
         self.accepted["gps"] += 1
         course = cog * CDEG_RAD
         if course >= 2.0 * math.pi:
