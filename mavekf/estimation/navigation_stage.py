@@ -26,9 +26,13 @@ measured value is 0 (eq 36)::
     y_wn = Va cψ + wn − Vg cχ       C = [0, 0, −cχ,  Vg sχ, 1, 0]
     y_we = Va sψ + we − Vg sχ       C = [0, 0, −sχ, −Vg cχ, 0, 1]
 
-Their noise includes the inputs' uncertainty (NOTES §4), projected exactly:
-``R_wn = σ_w² + cψ² σ_Va² + Va² sψ² σ_ψ²`` and
-``R_we = σ_w² + sψ² σ_Va² + Va² cψ² σ_ψ²``.
+Their noise includes the inputs' uncertainty (NOTES §4). Departure: the two
+rows are fused rotated into heading axes (along ``cψ y_wn + sψ y_we``, across
+``−sψ y_wn + cψ y_we``), where the airspeed and heading errors separate and R
+is exactly diagonal: ``R_along = σ_w² + σ_Va²``, ``R_cross = σ_w² + Va²
+σ_ψ²``. NOTES' "add (Va σ_ψ)²" to each north/east row double-counts the
+heading error and ignores that it is correlated between the rows (a test
+shows the correlation by Monte Carlo).
 
 Two departures where an input is missing (the paper assumes both):
 
@@ -129,6 +133,19 @@ def C_wind_cross(x, u):
     psi = u[5]
     c = C_wind(x, u)
     return (-math.sin(psi) * c[0] + math.cos(psi) * c[1])[None, :]
+
+
+def h_wind_along(x, u):
+    """Along-heading wind-triangle row: ``cψ y_wn + sψ y_we``."""
+    psi = u[5]
+    y = h_wind(x, u)
+    return np.array([math.cos(psi) * y[0] + math.sin(psi) * y[1]])
+
+
+def C_wind_along(x, u):
+    psi = u[5]
+    c = C_wind(x, u)
+    return (math.cos(psi) * c[0] + math.sin(psi) * c[1])[None, :]
 
 
 def h_airspeed(x):
@@ -310,26 +327,34 @@ class NavigationStage:
         return rows
 
     def wind_rows(self, va, sd_va, psi, sd_psi, airspeed_measured: bool, heading_known: bool):
-        """Wind-triangle rows for the inputs at hand (see module doc); the
-        same expressions as :func:`h_wind`/:func:`C_wind` etc., in floats."""
+        """Wind-triangle rows for the inputs at hand (see module doc).
+
+        The two eq 36 pseudo-measurements are fused rotated into heading
+        axes, ``y_along = cψ y_wn + sψ y_we`` and ``y_cross = −sψ y_wn +
+        cψ y_we``: an airspeed error moves the triangle only along e_ψ and a
+        heading error only across it, so in these axes R is exactly diagonal,
+        ``R_along = σ_w² + σ_Va²`` and ``R_cross = σ_w² + Va² σ_ψ²``. In the
+        north/east axes of eq 36 the same errors are correlated between the
+        two rows, which a diagonal R cannot express. Same expressions as
+        :func:`h_wind_along` / :func:`h_wind_cross`, in floats."""
         pn, pe, vg, chi, wn, we = self.x
         sw2 = self.cfg.wind_pseudo_noise_mps**2
         sc, cc = math.sin(chi), math.cos(chi)
         if heading_known:
             sp, cp = math.sin(psi), math.cos(psi)
+            dn, de = wn - vg * cc, we - vg * sc
+            cdx, sdx = math.cos(chi - psi), math.sin(chi - psi)
+            hx = -sp * dn + cp * de
+            c_cross = np.array([0.0, 0.0, -sdx, -vg * cdx, -sp, cp])
             if airspeed_measured:
-                hn = va * cp + wn - vg * cc
-                he = va * sp + we - vg * sc
-                va2s = va * va * sd_psi * sd_psi
-                sva2 = sd_va * sd_va
+                ha = va + cp * dn + sp * de
+                c_along = np.array([0.0, 0.0, -cdx, vg * sdx, cp, sp])
                 return [
-                    ("wind_north", -hn, np.array([0.0, 0.0, -cc, vg * sc, 1.0, 0.0]), sw2 + cp * cp * sva2 + sp * sp * va2s, False),
-                    ("wind_east", -he, np.array([0.0, 0.0, -sc, -vg * cc, 0.0, 1.0]), sw2 + sp * sp * sva2 + cp * cp * va2s, False),
+                    ("wind_along", -ha, c_along, sw2 + sd_va * sd_va, False),
+                    ("wind_cross", -hx, c_cross, sw2 + va * va * sd_psi * sd_psi, False),
                 ]
-            hx = -sp * (wn - vg * cc) + cp * (we - vg * sc)
-            c = np.array([0.0, 0.0, sp * cc - cp * sc, -vg * (sp * sc + cp * cc), -sp, cp])
             va_est = self.triangle_airspeed_along(psi)
-            return [("wind_cross", -hx, c, sw2 + va_est * va_est * sd_psi * sd_psi, False)]
+            return [("wind_cross", -hx, c_cross, sw2 + va_est * va_est * sd_psi * sd_psi, False)]
         if airspeed_measured:
             return [("airspeed_triangle", va - h_airspeed(self.x)[0], C_airspeed(self.x)[0], sw2 + sd_va * sd_va, False)]
         return []

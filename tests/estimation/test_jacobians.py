@@ -128,3 +128,64 @@ def test_numerical_jacobian_catches_a_sign_error():
     wrong[2, 0] *= -1.0
     with pytest.raises(AssertionError):
         _close(wrong, numerical_jacobian(lambda xx: s1.h(xx, u), x))
+
+
+def test_stage3_heading_axis_rows_and_float_rows_match_the_functions():
+    from mavekf.estimation.settings import NavigationConfig
+
+    st = s3.NavigationStage(NavigationConfig())
+    for chi, psi in zip(_angles()[:50], RNG.uniform(-math.pi, math.pi, 50)):
+        x = _nav_point()
+        x[3] = chi
+        va = RNG.uniform(8, 25)
+        u = np.array([va, 0, 0, 0, 0, psi])
+        _close(s3.C_wind_along(x, u), numerical_jacobian(lambda xx: s3.h_wind_along(xx, u), x))
+        st.x = list(x)
+        rows = st.wind_rows(va, 0.3, psi, 0.05, True, True)
+        assert [r[0] for r in rows] == ["wind_along", "wind_cross"]
+        assert rows[0][1] == pytest.approx(-s3.h_wind_along(x, u)[0])
+        assert rows[1][1] == pytest.approx(-s3.h_wind_cross(x, u)[0])
+        _close(rows[0][2], s3.C_wind_along(x, u)[0])
+        _close(rows[1][2], s3.C_wind_cross(x, u)[0])
+        one = st.wind_rows(va, 0.3, psi, 0.05, False, True)
+        assert [r[0] for r in one] == ["wind_cross"]
+        mag = st.wind_rows(va, 0.3, psi, 0.05, True, False)
+        assert mag[0][1] == pytest.approx(va - s3.h_airspeed(x)[0])
+
+
+def test_wind_pseudo_measurement_noise_is_diagonal_in_heading_axes_not_in_ned():
+    """NOTES §4 says: add (Va σ_ψ)² to the wind pseudo-measurements' noise.
+    Monte Carlo over heading and airspeed errors shows that in the north/east
+    axes of eq 36 those errors are strongly correlated between the two rows
+    (and each row gets only part of (Va σ_ψ)²), while in the along/cross
+    heading axes used here the covariance is diagonal with exactly
+    σ_Va² and (Va σ_ψ)²."""
+    rng = np.random.default_rng(9)
+    va, psi, sd_va, sd_psi = 16.0, math.radians(45.0), 0.4, math.radians(3.0)
+    wn, we = 3.0, -2.0
+    x = np.array([0, 0, 0, 0, wn, we], dtype=float)
+    gv = np.array([va * math.cos(psi) + wn, va * math.sin(psi) + we])
+    x[2], x[3] = math.hypot(*gv), math.atan2(gv[1], gv[0])
+    n = 40000
+    e_va, e_psi = rng.normal(0, sd_va, n), rng.normal(0, sd_psi, n)
+    ys = np.array([s3.h_wind(x, [va + a, 0, 0, 0, 0, psi + b]) for a, b in zip(e_va, e_psi)])
+    cov_ned = np.cov(ys.T)
+    corr = cov_ned[0, 1] / math.sqrt(cov_ned[0, 0] * cov_ned[1, 1])
+    assert abs(corr) > 0.5  # far from the diagonal R that (Va σ_ψ)² per row assumes
+    assert cov_ned[0, 0] < (va * sd_psi) ** 2  # and each row gets less than (Va σ_ψ)²
+    rot = np.array([[math.cos(psi), math.sin(psi)], [-math.sin(psi), math.cos(psi)]])
+    cov_h = rot @ cov_ned @ rot.T
+    assert abs(cov_h[0, 1]) < 0.02 * math.sqrt(cov_h[0, 0] * cov_h[1, 1])
+    assert cov_h[0, 0] == pytest.approx(sd_va**2, rel=0.05)
+    assert cov_h[1, 1] == pytest.approx((va * sd_psi) ** 2, rel=0.05)
+
+
+def test_eq10_course_variance_divides_by_vg_squared():
+    """NOTES' correction of eq 10: σ_χ² = (Vn² σ_Ve² + Ve² σ_Vn²)/Vg⁴."""
+    rng = np.random.default_rng(10)
+    vn, ve, sn, se = 12.0, -5.0, 0.3, 0.2
+    chi = np.arctan2(ve + rng.normal(0, se, 200000), vn + rng.normal(0, sn, 200000))
+    vg2 = vn * vn + ve * ve
+    assert np.var(chi) == pytest.approx((vn**2 * se**2 + ve**2 * sn**2) / vg2**2, rel=0.03)
+    vg = np.hypot(vn + rng.normal(0, sn, 200000), ve + rng.normal(0, se, 200000))
+    assert np.var(vg) == pytest.approx((vn**2 * sn**2 + ve**2 * se**2) / vg2, rel=0.03)

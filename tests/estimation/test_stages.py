@@ -160,8 +160,7 @@ def test_stage3_own_model(noisy):
     err[3] = wrap_pi(err[3])
     if noisy:
         lo, hi = _nis_bounds(len(nis), 6)
-        # Ad-form prediction at 10 Hz and Euler state steps: allow 15 % model error on top
-        assert lo * 0.85 < np.mean(nis) < hi * 1.15, np.mean(nis)
+        assert lo < np.mean(nis) < hi, np.mean(nis)
         assert abs(err[4]) < 1.0 and abs(err[5]) < 1.0
     else:
         assert np.all(np.abs(err) < [0.5, 0.5, 0.05, 0.005, 0.05, 0.05]), err
