@@ -99,9 +99,9 @@ def main(argv=None) -> int:
                             ("--airspeed", args.airspeed, 11.0, 22.0), ("--gps-latency", args.gps_latency, 0.0, 2.0)):
         if not (lo <= v <= hi):
             parser.error(f"{name} {v:g} outside [{lo:g}, {hi:g}]")
-    if abs(1e6 / args.physics_rate - round(1e6 / args.physics_rate)) > 1e-6 or \
-            round(1e6 / args.physics_rate) % round(1e6 / args.gps_rate) and round(1e6 / args.gps_rate) % round(1e6 / args.physics_rate):
-        parser.error("--gps-rate must divide --physics-rate")
+    dt_us, gps_us = 1e6 / args.physics_rate, 1e6 / args.gps_rate
+    if abs(dt_us - round(dt_us)) > 1e-6 or abs(gps_us / round(dt_us) - round(gps_us / round(dt_us))) > 1e-6:
+        parser.error("--physics-rate must be a whole number of µs per step and a multiple of --gps-rate")
     from .emitter import Emitter
     from .faults import FaultSet, parse_fault
     from .simulation import Simulation

@@ -35,10 +35,11 @@ class Wind:
         self.gust_b = (0.0, 0.0, 0.0)
         self.extra_ned = (0.0, 0.0, 0.0)
         """Set by faults: a discrete gust added in NED, m/s."""
-        if self.s_uv > 0:  # start in the filters' stationary distribution
-            g = rng.gauss
-            self.gu = self.s_uv * g(0, 1)
         self.steady = (p.wind_n, p.wind_e, p.wind_d)
+        if self.s_uv > 0 or self.s_w > 0:
+            # start in the filters' stationary distribution: run them 5 L/Va (~170 s) at cruise speed
+            for _ in range(int(5 * self.l_uv / 16.0 / 0.02)):
+                self.step(16.0, 0.02)
 
     def _second(self, x1, x2, a, b, k, dt):
         # H = k (s + b)/(s + a)^2 ; x1' = x2, x2' = -a² x1 - 2a x2 + n (unit PSD white noise)

@@ -171,3 +171,35 @@ def test_tlog_read_back_by_mavutil_and_same_seed_same_bytes(tmp_path):
             "NAMED_VALUE_FLOAT", "NAMED_VALUE_INT", "SYSTEM_TIME"} <= types
     assert last_ts == pytest.approx(EPOCH_US / 1e6 + 15.0, abs=0.02)
     assert n > 4000
+
+
+def test_scaled_imu2_and_gps_latency(tmp_path):
+    p = tmp_path / "l.tlog"
+    assert sitl_main(["--tlog", str(p), "--duration", "10", "--ideal-sensors", "--scaled-imu2",
+                      "--gps-latency", "0.2", "-q"]) == 0
+    mlog = mavutil.mavlink_connection(str(p))
+    raw, imu2, sims, gps = {}, {}, [], []
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        t = m.get_type()
+        if t == "RAW_IMU":
+            raw[m.time_usec] = m
+        elif t == "SCALED_IMU2":
+            imu2[m.time_boot_ms * 1000] = m
+        elif t == "SIM_STATE":
+            sims.append((round((m._timestamp - EPOCH_US / 1e6) * 1e6), m))
+        elif t == "GPS_RAW_INT":
+            gps.append(m)
+    assert len(imu2) == len(raw) == 1001
+    for k, m in imu2.items():   # ideal second IMU: same truth, same units
+        r = raw[k]
+        assert abs(m.zacc - r.zacc) <= 1 and abs(m.xgyro - r.xgyro) <= 1 and abs(m.xmag - r.xmag) <= 1
+    truth = dict(sims)
+    n = 0
+    for g in gps[5:]:
+        old = truth[g.time_usec - 200000]   # the fix describes the aircraft 0.2 s before it arrived
+        assert g.lat == pytest.approx(old.lat_int, abs=2) and g.alt / 1000 == pytest.approx(old.alt, abs=0.002)
+        n += 1
+    assert n > 40
