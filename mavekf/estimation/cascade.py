@@ -190,6 +190,11 @@ class CascadedEKF:
                 self._reject("imu_gap")
                 if dt > self.cfg.guards.reset_gap_s and self.att.initialised:
                     self._realign(s, f"IMU gap of {dt:.1f} s")
+                else:
+                    # the aircraft kept flying: dead-reckon stage 3 over the gap
+                    # (last turn rate) or the next GPS fixes look like a jump
+                    self._nav_dt += dt
+                    self._nav_pd += self._pd * dt
                 return
             self._t_imu = t
         if self._temp_imu and tc is not None and math.isfinite(tc):
@@ -483,7 +488,8 @@ class CascadedEKF:
             for k, v in nav.rejected.items():
                 if v != before.get(k, 0):
                     self._reject(k)
-            if nav.rejected.get("gps_north", 0) != before.get("gps_north", 0):
+            if (nav.rejected.get("gps_north", 0) != before.get("gps_north", 0)
+                    or nav.rejected.get("gps_east", 0) != before.get("gps_east", 0)):
                 nav.consecutive += 1
             else:
                 nav.consecutive = 0
