@@ -1,0 +1,291 @@
+"""ArduPilot DataFlash messages → SI samples (the DataFlash twin of ``mavlink_to_si``).
+
+DFReader already scales each field by its format's multiplier, so the values
+arrive in the log's documented units; this module is where they become the
+SI samples of :mod:`mavekf.samples` (ArduPilot LogStructure.h):
+
+=========  ==================================================  =================
+message    fields used                                         to SI
+=========  ==================================================  =================
+IMU        TimeUS / TimeMS, GyrX..Z rad/s, AccX..Z m/s², Temp  ImuSample as is
+           °C (body frame, calibrated; at rest AccZ ≈ -9.8)
+MAG        MagX..Z milligauss (offsets applied, body frame)    ×1e-3 → gauss,
+                                                               on the next IMU
+BARO       Press Pa, Temp °C                                   PressureSample
+ARSP       DiffPress Pa (only on a plane: see below)           PressureSample.diff_pa
+GPS        Status (fix type), Lat/Lng deg, Alt m, Spd m/s,     GpsFix (course in
+           GCrs deg, NSats, HDop; boot time T (old) / TimeUS   rad)
+GPA        HAcc, VAcc, SAcc m (accuracies of the same fix)     GpsFix accuracies
+ATT        Roll, Pitch, Yaw deg                                Reference "autopilot"
+AHR2       Roll, Pitch, Yaw deg, Alt m, Lat/Lng deg            Reference "autopilot2"
+POS        Lat/Lng deg, Alt m                                  Reference "autopilot"
+NKF2/XKF2  VWN, VWE m/s (EKF wind; core 0)                     Reference "autopilot"
+/EKF2
+=========  ==================================================  =================
+
+Time: ``TimeUS`` (µs since boot) or, in logs before ArduPilot 3.4, ``TimeMS``;
+GPS messages of those old logs carry boot time in ``T`` and GPS time of week
+in ``TimeMS``. Repeated or backwards stamps are dropped and counted.
+
+Airspeed: as on the MAVLink side, differential pressure is used only when the
+vehicle is a plane (the firmware banner in MSG says ArduPlane, or the log has
+ARSPD_* parameters set to a sensor type) and the reading is plausible.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from mavekf.decode.timebase import NEW, TimeBase
+from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
+
+DEG_RAD = math.pi / 180.0
+_EMPTY = ()
+
+IMU_TYPES = ("IMU", "IMU2", "IMU3")
+WANTED_TYPES = frozenset({
+    "IMU", "MAG", "BARO", "ARSP", "GPS", "GPA", "ATT", "AHR2", "POS", "NKF2", "XKF2", "EKF2",
+    "MSG", "PARM", "VER",
+})
+"""What the decoder reads (DataflashSource passes this to DFReader to skip the rest)."""
+
+
+def _time_s(m) -> Optional[float]:
+    tu = getattr(m, "TimeUS", None)
+    if tu is not None:
+        return tu * 1e-6
+    tm = getattr(m, "TimeMS", None)
+    return tm * 1e-3 if tm is not None else None
+
+
+class DataflashDecoder:
+    """DFReader messages → samples; the same duck type as ``MavlinkDecoder``
+    (``feed``, ``events``, ``pop_events``, ``now``, counters), so the pipeline,
+    the estimator and every sink run unchanged on DataFlash logs."""
+
+    def __init__(self, config=None):
+        from mavekf.config import InputConfig
+
+        self.config = cfg = config or InputConfig()
+        self.events: list = []
+        self.tb = TimeBase(cfg.reboot_back_s, cfg.max_time_jump_s, cfg.time_confirm)
+        self.tb.events = self.events
+        self.received: dict = {}
+        self.accepted = {"imu": 0, "pressure": 0, "gps": 0, "reference": 0}
+        self.rejected: dict = {}
+        self.ignored: dict = {}
+        self.fixed_wing = False
+        self.vehicle = None
+        self.sysid = None
+        self._mag = None
+        self._diff = None  # (time, Pa) of the latest ARSP
+        self._diff_seen = cfg.airspeed == "on"
+        self._last_gps = None
+        self._gpa = None
+        self._dispatch = {
+            "IMU": self._imu, "MAG": self._mag_msg, "BARO": self._baro, "ARSP": self._arsp,
+            "GPS": self._gps, "GPA": self._gpa_msg, "ATT": self._att, "AHR2": self._ahr2,
+            "POS": self._pos, "NKF2": self._wind, "XKF2": self._wind, "EKF2": self._wind,
+            "MSG": self._msg, "PARM": self._parm,
+        }
+
+    @property
+    def now(self):
+        return self.tb.now
+
+    @property
+    def boot(self) -> int:
+        return self.tb.boot
+
+    def pop_events(self) -> list:
+        ev = self.events[:]
+        self.events.clear()
+        return ev
+
+    def rejected_by_reason(self) -> dict:
+        out: dict = {}
+        for key, n in self.rejected.items():
+            reason = key.rsplit(".", 1)[-1]
+            out[reason] = out.get(reason, 0) + n
+        return out
+
+    def _reject(self, key):
+        self.rejected[key] = self.rejected.get(key, 0) + 1
+        return _EMPTY
+
+    def feed(self, m):
+        t = m.get_type()
+        h = self._dispatch.get(t)
+        if h is None:
+            return _EMPTY
+        self.received[t] = self.received.get(t, 0) + 1
+        return h(m)
+
+    # ------------------------------------------------------------ vehicle
+
+    def _msg(self, m):
+        text = str(getattr(m, "Message", ""))
+        if self.vehicle is None:
+            for name in ("ArduPlane", "APM:Plane", "ArduCopter", "APM:Copter", "ArduRover", "APM:Rover", "ArduSub", "PX4"):
+                if name in text:
+                    self.vehicle = name
+                    self.fixed_wing = "Plane" in name
+                    self.events.append(("vehicle", f"vehicle: {text.strip()} ({'fixed wing: airspeed sensor may be used' if self.fixed_wing else 'not a fixed wing: no airspeed'})"))
+                    break
+        return _EMPTY
+
+    def _parm(self, m):
+        name = getattr(m, "Name", "")
+        if name in ("ARSPD_TYPE", "ARSPD_ENABLE") and getattr(m, "Value", 0):
+            # An airspeed sensor configured: only planes have these parameters
+            if not self.fixed_wing:
+                self.fixed_wing = True
+                self.events.append(("vehicle", f"{name}={m.Value:g}: fixed wing with an airspeed sensor"))
+        elif name == "SYSID_THISMAV":
+            self.sysid = int(m.Value)
+        return _EMPTY
+
+    # ------------------------------------------------------------ sensors
+
+    def _imu(self, m):
+        t = _time_s(m)
+        if t is None:
+            return self._reject("IMU.no_time")
+        gx, gy, gz, ax, ay, az = m.GyrX, m.GyrY, m.GyrZ, m.AccX, m.AccY, m.AccZ
+        c = self.config
+        a, g = c.max_accel_mps2, c.max_rate_rps
+        if not (-a < ax < a and -a < ay < a and -a < az < a and -g < gx < g and -g < gy < g and -g < gz < g):
+            return self._reject("IMU.nonfinite" if not all(math.isfinite(v) for v in (gx, gy, gz, ax, ay, az)) else "IMU.absurd")
+        code = self.tb.stamp("IMU", t)
+        if code != NEW:
+            return self._reject("IMU.duplicate" if code == 1 else ("IMU.reordered" if code == 2 else "IMU.time_suspect"))
+        temp = getattr(m, "Temp", None)
+        if temp is not None and not (-80.0 < temp < 150.0):
+            temp = None
+        mag, self._mag = self._mag, None
+        self.accepted["imu"] += 1
+        return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot)]
+
+    def _mag_msg(self, m):
+        if getattr(m, "Health", 1) == 0:
+            return self._reject("MAG.unhealthy")
+        mx, my, mz = m.MagX * 1e-3, m.MagY * 1e-3, m.MagZ * 1e-3
+        k = self.config.max_mag_gauss
+        if not (-k < mx < k and -k < my < k and -k < mz < k) or (mx == 0 and my == 0 and mz == 0):
+            return self._reject("MAG.absurd")
+        self._mag = (mx, my, mz)  # rides on the next IMU sample, as RAW_IMU's field does
+        return _EMPTY
+
+    def _arsp(self, m):
+        t = _time_s(m)
+        d = getattr(m, "DiffPress", None)
+        if t is None or d is None:
+            return _EMPTY
+        self._diff = (t, d)
+        return _EMPTY
+
+    def _baro(self, m):
+        t = _time_s(m)
+        p = getattr(m, "Press", None)
+        if t is None or p is None:
+            return self._reject("BARO.no_field")
+        c = self.config
+        if not (c.min_static_pa < p < c.max_static_pa):
+            return self._reject("BARO.absurd")
+        code = self.tb.stamp("BARO", t)
+        if code != NEW:
+            return self._reject("BARO.duplicate" if code == 1 else "BARO.reordered")
+        temp = getattr(m, "Temp", None)
+        if temp is not None and not (-80.0 < temp < 150.0):
+            temp = None
+        diff = None
+        if self._diff is not None and c.airspeed != "off" and (self.fixed_wing or c.airspeed == "on"):
+            td, d = self._diff
+            if abs(t - td) < 0.5:
+                if not (c.min_diff_pa < d < c.max_diff_pa):
+                    self._reject("ARSP.diff_implausible")
+                elif d != 0.0 or self._diff_seen:
+                    self._diff_seen = True
+                    diff = d
+        self.accepted["pressure"] += 1
+        return [PressureSample(t, p, diff, temp, self.tb.boot)]
+
+    def _gpa_msg(self, m):
+        self._gpa = (getattr(m, "HAcc", None), getattr(m, "VAcc", None), getattr(m, "SAcc", None))
+        return _EMPTY
+
+    def _gps(self, m):
+        if getattr(m, "I", 0):
+            return _EMPTY  # a second receiver (newer logs: instance field)
+        tu = getattr(m, "TimeUS", None)
+        t = tu * 1e-6 if tu is not None else (m.T * 1e-3 if getattr(m, "T", None) is not None else None)
+        if t is None:
+            return self._reject("GPS.no_time")
+        key = (getattr(m, "GWk", getattr(m, "Week", 0)), getattr(m, "GMS", getattr(m, "TimeMS", 0)), m.Lat, m.Lng, m.Alt)
+        if key == self._last_gps:
+            return self._reject("GPS.duplicate")
+        self._last_gps = key
+        fix = int(m.Status)
+        lat, lon, alt = m.Lat, m.Lng, m.Alt
+        spd, crs = m.Spd, m.GCrs
+        if fix >= 2 and not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and -1000.0 < alt < 50000.0 and 0.0 <= spd < 300.0 and -360.0 <= crs <= 720.0):
+            return self._reject("GPS.absurd")
+        tt = self.tb.aux(t)
+        if tt is None:
+            return self._reject("GPS.no_clock")
+        h = v = s = None
+        if self._gpa is not None:
+            h, v, s = self._gpa
+            h = h if h and h > 0 else None
+            v = v if v and v > 0 else None
+            s = s if s and s > 0 else None
+            self._gpa = None
+        course = (crs % 360.0) * DEG_RAD
+        sats = getattr(m, "NSats", None)
+        self.accepted["gps"] += 1
+        return [GpsFix(tt, fix, lat, lon, alt, spd, course, h, v, s, sats, self.tb.boot)]
+
+    # --------------------------------------------------------- references
+
+    def _ref_time(self, m):
+        t = _time_s(m)
+        return self.tb.aux(t) if t is not None else self.tb.now
+
+    def _att(self, m):
+        t = self._ref_time(m)
+        if t is None:
+            return _EMPTY
+        self.accepted["reference"] += 1
+        return [Reference(t, "autopilot", m.Roll * DEG_RAD, m.Pitch * DEG_RAD, _wrap(m.Yaw * DEG_RAD), boot=self.tb.boot)]
+
+    def _ahr2(self, m):
+        t = self._ref_time(m)
+        if t is None:
+            return _EMPTY
+        lat, lon = getattr(m, "Lat", 0.0), getattr(m, "Lng", 0.0)
+        has = lat != 0.0 or lon != 0.0
+        self.accepted["reference"] += 1
+        return [Reference(t, "autopilot2", m.Roll * DEG_RAD, m.Pitch * DEG_RAD, _wrap(m.Yaw * DEG_RAD),
+                          lat if has else None, lon if has else None, m.Alt if has else None, boot=self.tb.boot)]
+
+    def _pos(self, m):
+        t = self._ref_time(m)
+        if t is None or (m.Lat == 0.0 and m.Lng == 0.0):
+            return _EMPTY
+        self.accepted["reference"] += 1
+        return [Reference(t, "autopilot", lat_deg=m.Lat, lon_deg=m.Lng, alt_m=m.Alt, boot=self.tb.boot)]
+
+    def _wind(self, m):
+        if getattr(m, "C", 0):
+            return _EMPTY  # EKF core 0 only
+        t = self._ref_time(m)
+        wn, we = getattr(m, "VWN", None), getattr(m, "VWE", None)
+        if t is None or wn is None or we is None:
+            return _EMPTY
+        self.accepted["reference"] += 1
+        return [Reference(t, "autopilot", wind_north_mps=wn, wind_east_mps=we, boot=self.tb.boot)]
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi

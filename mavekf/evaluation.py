@@ -1,0 +1,313 @@
+"""Error statistics of our estimate against truth and against the autopilot, per flight phase.
+
+:class:`Recorder` is a pipeline sink that keeps every estimate the pipeline
+hands out and every :class:`~mavekf.samples.Reference` the decoder found
+(simulator truth, the autopilot's ATTITUDE / AHRS2 / GLOBAL_POSITION_INT /
+WIND, DataFlash ATT / AHR2). :func:`evaluate` then compares them.
+
+How errors are formed
+=====================
+
+At each reference sample time the estimate is *interpolated* (linearly, angles
+unwrapped first) between the two estimates around it; reference samples
+outside the estimate's span, or in a gap of more than ``max_gap_s`` between
+estimates, or in another autopilot boot, are not compared. Quantities:
+
+``roll_deg, pitch_deg, yaw_deg``   ours − reference, wrapped to ±180°
+``hpos_m``                         horizontal distance between the two positions (≥ 0)
+``alt_m``                          ours − reference altitude (MSL)
+``groundspeed_mps``                ours − |reference (vn, ve)|
+``airspeed_mps``                   ours − reference airspeed (simulator truth)
+``wind_mps``                       ours − reference wind *speed*
+``wind_dir_deg``                   ours − reference direction the wind comes from, wrapped;
+                                   only where the reference wind exceeds 1 m/s
+
+Statistics per (phase, quantity): ``mean`` is the mean absolute deviation
+(the paper's "deviation"), ``var`` the variance of the signed error (of the
+distance for ``hpos_m``), ``rms`` the root mean square, ``bias`` the signed
+mean, ``n`` the number of compared samples. :class:`Moments` keeps the sums
+so that several runs (seeds) pool exactly.
+
+Phases come from the simulator's ``PHASE`` labels in the log (climb, cruise,
+loiter, descent); every sample also counts in ``all``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from mavekf.pipeline import Sink
+
+QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "airspeed_mps",
+              "groundspeed_mps", "wind_mps", "wind_dir_deg")
+PHASES = ("climb", "cruise", "loiter", "descent")
+EARTH_RADIUS_M = 6378137.0
+R2D = 180.0 / math.pi
+
+# Columns of the recorded estimate array (one row per estimate).
+EST_FIELDS = (
+    "log_time_s", "boot_time_s", "boot",
+    "roll", "pitch", "yaw", "roll_sd", "pitch_sd", "yaw_sd",
+    "north_m", "east_m", "alt_m", "north_sd", "east_sd", "alt_sd",
+    "lat_deg", "lon_deg", "groundspeed_mps", "course", "groundspeed_sd", "course_sd",
+    "wind_n", "wind_e", "wind_n_sd", "wind_e_sd", "airspeed", "airspeed_sd",
+    "climb_rate", "climb_rate_sd",
+    "att_ratio", "hdg_ratio", "nav_ratio",
+    "attitude_ok", "heading_ok", "navigation_ok", "gps_ok", "mag_used", "airspeed_measured",
+)
+_COL = {name: i for i, name in enumerate(EST_FIELDS)}
+
+REF_FIELDS = ("roll_rad", "pitch_rad", "yaw_rad", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps",
+              "vd_mps", "wind_north_mps", "wind_east_mps", "airspeed_mps")
+
+
+class Recorder(Sink):
+    """Keeps estimates (as flat tuples: cheap) and references for evaluation and plots."""
+
+    def __init__(self, boot_of=None):
+        self.rows: list = []
+        self.refs: dict = {}
+        self.phases: list = []  # (boot, time, phase)
+        self.events: list = []
+        self._boot_of = boot_of  # callable → the decoder's current boot counter
+
+    def on_estimate(self, est, due, log_time_s, boot_time_s):
+        h = est.health
+        self.rows.append((
+            log_time_s if log_time_s is not None else math.nan, boot_time_s, est_boot(est, self._boot_of),
+            est.roll_rad, est.pitch_rad, est.yaw_rad, est.roll_sd, est.pitch_sd, est.yaw_sd,
+            est.north_m, est.east_m, est.alt_m, est.north_sd, est.east_sd, est.alt_sd,
+            est.lat_deg, est.lon_deg, est.groundspeed_mps, est.course_rad, est.groundspeed_sd, est.course_sd,
+            est.wind_north_mps, est.wind_east_mps, est.wind_north_sd, est.wind_east_sd,
+            est.airspeed_mps, est.airspeed_sd, est.climb_rate_mps, est.climb_rate_sd,
+            h.attitude_test_ratio, h.heading_test_ratio, h.navigation_test_ratio,
+            h.attitude_ok, h.heading_ok, h.navigation_ok, h.gps_ok, h.mag_used, h.airspeed_measured,
+        ))
+
+    def on_reference(self, ref, log_time_s):
+        if ref.phase is not None:
+            self.phases.append((ref.boot, ref.time_s, ref.phase))
+        self.refs.setdefault(ref.source, []).append(ref)
+
+    def on_event(self, text, severity, log_time_s):
+        if len(self.events) < 1000:
+            self.events.append((log_time_s, severity, text))
+
+    # ------------------------------------------------------------ arrays
+
+    def estimates(self) -> np.ndarray:
+        if not self.rows:
+            return np.zeros((0, len(EST_FIELDS)))
+        return np.array(self.rows, dtype=float)
+
+    def reference_series(self, source: str, fields: tuple) -> Optional[np.ndarray]:
+        """Rows (boot, time, *fields) of the references of ``source`` that carry all ``fields``."""
+        refs = self.refs.get(source)
+        if not refs:
+            return None
+        out = [(r.boot, r.time_s, *(getattr(r, f) for f in fields)) for r in refs
+               if all(getattr(r, f) is not None for f in fields)]
+        return np.array(out, dtype=float) if out else None
+
+
+def est_boot(est, boot_of) -> int:
+    return boot_of() if boot_of is not None else 0
+
+
+@dataclass
+class Moments:
+    """Sums for pooled statistics: n, Σ|e|, Σe, Σe²."""
+
+    n: int = 0
+    s_abs: float = 0.0
+    s: float = 0.0
+    s2: float = 0.0
+
+    def add(self, errors: np.ndarray) -> None:
+        e = errors[np.isfinite(errors)]
+        self.n += int(e.size)
+        self.s_abs += float(np.abs(e).sum())
+        self.s += float(e.sum())
+        self.s2 += float((e * e).sum())
+
+    def merge(self, other: "Moments") -> None:
+        self.n += other.n
+        self.s_abs += other.s_abs
+        self.s += other.s
+        self.s2 += other.s2
+
+    def stats(self) -> Optional[dict]:
+        if self.n == 0:
+            return None
+        n = self.n
+        mean_sq = self.s2 / n
+        bias = self.s / n
+        return {"mean": self.s_abs / n, "var": max(0.0, mean_sq - bias * bias), "rms": math.sqrt(mean_sq),
+                "bias": bias, "n": n}
+
+    def to_list(self) -> list:
+        return [self.n, self.s_abs, self.s, self.s2]
+
+    @classmethod
+    def from_list(cls, v) -> "Moments":
+        return cls(int(v[0]), float(v[1]), float(v[2]), float(v[3]))
+
+
+def _wrap_deg(x: np.ndarray) -> np.ndarray:
+    return (x + 180.0) % 360.0 - 180.0
+
+
+def _interp(t_est, y_est, t_ref, angle=False, max_gap_s=0.5):
+    """``y_est`` at ``t_ref``, linearly between the finite estimates around each time;
+    nan outside their span or inside a gap longer than ``max_gap_s``."""
+    fin = np.isfinite(y_est)
+    t, y = t_est[fin], y_est[fin]
+    out = np.full(np.shape(t_ref), np.nan)
+    if t.size < 2:
+        return out
+    if angle:
+        y = np.unwrap(y)
+    ok = _valid_mask(t, t_ref, max_gap_s)
+    out[ok] = np.interp(t_ref[ok], t, y)
+    return out
+
+
+def _valid_mask(t_est: np.ndarray, t_ref: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """Reference times inside the estimate span and not inside a gap."""
+    if t_est.size < 2:
+        return np.zeros(t_ref.shape, dtype=bool)
+    i = np.searchsorted(t_est, t_ref)
+    ok = (i > 0) & (i < t_est.size)
+    i = np.clip(i, 1, t_est.size - 1)
+    gap = t_est[i] - t_est[i - 1]
+    return ok & (gap <= max_gap_s)
+
+
+def _phase_labels(phases: list, boot: float, t: np.ndarray) -> np.ndarray:
+    """Phase name per time (step function of the last label at or before it); '' where unknown."""
+    labels = np.full(t.shape, "", dtype=object)
+    pts = [(pt, name) for (pb, pt, name) in phases if pb == boot]
+    if not pts:
+        return labels
+    pts.sort()
+    pt = np.array([p[0] for p in pts])
+    names = np.array([p[1] for p in pts], dtype=object)
+    j = np.searchsorted(pt, t, side="right") - 1
+    has = j >= 0
+    labels[has] = names[j[has]]
+    return labels
+
+
+def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5) -> dict:
+    """{quantity: (errors, phase_labels)} of our estimate against reference ``source``."""
+    E = rec.estimates()
+    out: dict = {}
+    if E.shape[0] < 2:
+        return out
+
+    def add(q, err, labels):
+        if q in out:
+            out[q] = (np.concatenate([out[q][0], err]), np.concatenate([out[q][1], labels]))
+        else:
+            out[q] = (err, labels)
+
+    boots = np.unique(E[:, _COL["boot"]])
+    for boot in boots:
+        Eb = E[E[:, _COL["boot"]] == boot]
+        t_est = Eb[:, _COL["boot_time_s"]]
+        order = np.argsort(t_est, kind="stable")
+        Eb, t_est = Eb[order], t_est[order]
+        # keep strictly increasing times for interpolation
+        keep = np.concatenate([[True], np.diff(t_est) > 0])
+        Eb, t_est = Eb[keep], t_est[keep]
+        if t_est.size < 2:
+            continue
+        # a low-rate log (1-4 Hz IMU) has estimates 0.25-1 s apart: widen the gap allowance
+        max_gap_s = max(max_gap_s, 3.0 * float(np.median(np.diff(t_est))))
+
+        def series(fields, valid_col=None):
+            R = rec.reference_series(source, fields)
+            if R is None:
+                return None
+            R = R[R[:, 0] == boot]
+            if R.shape[0] == 0:
+                return None
+            return R
+
+        # attitude
+        R = series(("roll_rad", "pitch_rad", "yaw_rad"))
+        if R is not None:
+            tr = R[:, 1]
+            lab = _phase_labels(rec.phases, boot, tr)
+            ok_att = _interp(t_est, Eb[:, _COL["attitude_ok"]], tr, max_gap_s=max_gap_s) > 0.5
+            ok_hdg = _interp(t_est, Eb[:, _COL["heading_ok"]], tr, max_gap_s=max_gap_s) > 0.5
+            for q, col, rcol, okm in (("roll_deg", "roll", 2, ok_att), ("pitch_deg", "pitch", 3, ok_att), ("yaw_deg", "yaw", 4, ok_hdg)):
+                e = _wrap_deg((_interp(t_est, Eb[:, _COL[col]], tr, angle=True, max_gap_s=max_gap_s) - R[:, rcol]) * R2D)
+                add(q, e[okm], lab[okm])
+        # position
+        R = series(("lat_deg", "lon_deg"))
+        if R is not None:
+            tr = R[:, 1]
+            lat = _interp(t_est, Eb[:, _COL["lat_deg"]], tr, max_gap_s=max_gap_s)
+            lon = _interp(t_est, Eb[:, _COL["lon_deg"]], tr, max_gap_s=max_gap_s)
+            dn = np.radians(lat - R[:, 2]) * EARTH_RADIUS_M
+            de = np.radians(lon - R[:, 3]) * EARTH_RADIUS_M * np.cos(np.radians(R[:, 2]))
+            add("hpos_m", np.hypot(dn, de), _phase_labels(rec.phases, boot, tr))
+        R = series(("alt_m",))
+        if R is not None:
+            tr = R[:, 1]
+            add("alt_m", _interp(t_est, Eb[:, _COL["alt_m"]], tr, max_gap_s=max_gap_s) - R[:, 2], _phase_labels(rec.phases, boot, tr))
+        R = series(("vn_mps", "ve_mps"))
+        if R is not None:
+            tr = R[:, 1]
+            add("groundspeed_mps", _interp(t_est, Eb[:, _COL["groundspeed_mps"]], tr, max_gap_s=max_gap_s) - np.hypot(R[:, 2], R[:, 3]),
+                _phase_labels(rec.phases, boot, tr))
+        R = series(("airspeed_mps",))
+        if R is not None:
+            tr = R[:, 1]
+            add("airspeed_mps", _interp(t_est, Eb[:, _COL["airspeed"]], tr, max_gap_s=max_gap_s) - R[:, 2], _phase_labels(rec.phases, boot, tr))
+        # wind: north and east may come in separate references (simulator NAMED_VALUE_FLOATs)
+        Rn, Re = series(("wind_north_mps",)), series(("wind_east_mps",))
+        if Rn is not None and Re is not None and Re.shape[0] >= 1:
+            tr = Rn[:, 1]
+            wn = Rn[:, 2]
+            we = np.interp(tr, Re[:, 1], Re[:, 2]) if Re.shape[0] > 1 else np.full(tr.shape, Re[0, 2])
+            en = _interp(t_est, Eb[:, _COL["wind_n"]], tr, max_gap_s=max_gap_s)
+            ee = _interp(t_est, Eb[:, _COL["wind_e"]], tr, max_gap_s=max_gap_s)
+            lab = _phase_labels(rec.phases, boot, tr)
+            add("wind_mps", np.hypot(en, ee) - np.hypot(wn, we), lab)
+            strong = np.hypot(wn, we) > 1.0
+            d_ref = np.degrees(np.arctan2(-we, -wn))
+            d_est = np.degrees(np.arctan2(-ee, -en))
+            add("wind_dir_deg", _wrap_deg(d_est - d_ref)[strong], lab[strong])
+    return out
+
+
+def moments_by_phase(errors: dict) -> dict:
+    """{phase (incl. 'all'): {quantity: Moments}} from :func:`error_series` output."""
+    out: dict = {}
+    for q, (e, lab) in errors.items():
+        fin = np.isfinite(e)
+        e, lab = e[fin], lab[fin]
+        out.setdefault("all", {})[q] = m = Moments()
+        m.add(e)
+        for ph in PHASES:
+            sel = lab == ph
+            if sel.any():
+                mm = Moments()
+                mm.add(e[sel])
+                out.setdefault(ph, {})[q] = mm
+    return out
+
+
+def stats_by_phase(moments: dict) -> dict:
+    return {ph: {q: m.stats() for q, m in qs.items() if m.n} for ph, qs in moments.items()}
+
+
+def evaluate(rec: Recorder) -> dict:
+    """{source: {phase: {quantity: stats}}} for every reference source in the log."""
+    return {src: stats_by_phase(moments_by_phase(error_series(rec, src))) for src in sorted(rec.refs)}
