@@ -73,17 +73,34 @@ def test_imu_dropout_gap(faulty):
     assert len(gaps) == 1 and gaps[0][0] == pytest.approx(2.0, abs=0.02) and gaps[0][1] == pytest.approx(22.0, abs=0.02)
 
 
+def _field_body(s):
+    """The undisturbed field in body axes from the SIM_STATE quaternion and the WMM (independent of sitl)."""
+    from pygeomag import GeoMag
+    r = GeoMag().calculate(glat=34.03, glon=108.76, alt=0.5, time=1970.0 + EPOCH / (365.2425 * 86400.0),
+                           allow_date_outside_lifespan=True)
+    B = (r.x * 1e-2, r.y * 1e-2, r.z * 1e-2)   # mgauss
+    q0, q1, q2, q3 = s.q1, s.q2, s.q3, s.q4
+    R = [[q0*q0+q1*q1-q2*q2-q3*q3, 2*(q1*q2-q0*q3), 2*(q1*q3+q0*q2)],
+         [2*(q1*q2+q0*q3), q0*q0-q1*q1+q2*q2-q3*q3, 2*(q2*q3-q0*q1)],
+         [2*(q1*q3-q0*q2), 2*(q2*q3+q0*q1), q0*q0-q1*q1-q2*q2+q3*q3]]
+    return [sum(R[i][k] * B[i] for i in range(3)) for k in range(3)]
+
+
 def test_mag_disturbance_rotates_heading_30_degrees(faulty):
-    """The field seen about body z turns by 30° against the undisturbed one."""
-    raw = [(t, m) for t, m in faulty if m.get_type() == "RAW_IMU"]
-    def ang(m):
-        return math.degrees(math.atan2(-m.ymag, m.xmag))
-    before = [ang(m) for t, m in raw if 29.0 < t < 29.99]
-    during = [ang(m) for t, m in raw if 30.01 < t < 30.99]
-    # heading changes little in 1 s of straight flight; the jump is the disturbance
-    assert (sum(during) / len(during)) - (sum(before) / len(before)) == pytest.approx(30.0, abs=3.0)
-    after = [ang(m) for t, m in raw if 35.01 < t < 35.99]
-    assert abs(sum(after) / len(after) - sum(before) / len(before)) < 5.0
+    """In the window the measured field is the true one turned by -30° about
+    body z: a heading computed from it reads 30° too high."""
+    last, rot = None, {}
+    for t, m in faulty:
+        if m.get_type() == "SIM_STATE":
+            last = m
+        elif m.get_type() == "RAW_IMU" and last is not None and 28 < t < 37:
+            bx, by, _ = _field_body(last)
+            a = math.degrees(math.atan2(bx * m.ymag - by * m.xmag, bx * m.xmag + by * m.ymag))
+            rot[round(t, 2)] = a
+    during = [a for t, a in rot.items() if 30.05 < t < 34.95]
+    outside = [a for t, a in rot.items() if t < 29.95 or t > 35.05]
+    assert all(a == pytest.approx(-30.0, abs=1.0) for a in during)
+    assert all(abs(a) < 1.0 for a in outside)
 
 
 def test_accel_saturation_clips_at_16g(faulty):
