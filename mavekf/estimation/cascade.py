@@ -468,6 +468,18 @@ class CascadedEKF:
         )
         gs, chi = fix.groundspeed_mps, fix.course_rad
         nav = self.nav
+        # Latency (extension): the fix describes time_s, the state is at the
+        # last IMU time. Carry the measurement forward with its own velocity
+        # and the filter's turn rate (first order), up to max_gps_lag_s.
+        lag = self._t_imu - t if self._t_imu is not None else 0.0
+        if nc.compensate_gps_lag and 0.0 < lag <= nc.max_gps_lag_s:
+            n += gs * math.cos(chi) * lag
+            e += gs * math.sin(chi) * lag
+            if nav.initialised and gs >= nc.min_course_speed_mps:
+                x = nav.x
+                v = x[2] if x[2] > nc.min_groundspeed_mps else nc.min_groundspeed_mps
+                psi_l = self.hdg.psi if self.hdg.initialised else x[3]
+                chi += G0 / v * math.tan(self.att.phi) * math.cos(x[3] - psi_l) * lag
         gap = self._t_gps is not None and t - self._t_gps > self.cfg.guards.reset_gap_s
         if not nav.initialised or gap:
             if gap and nav.initialised:

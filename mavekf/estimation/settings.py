@@ -143,7 +143,7 @@ class NavigationConfig:
     predict_period_s: float = 0.02
     """Stage 3's state is predicted at this period with averaged inputs (and
     always just before a GPS fix); its dynamics are slow and smooth."""
-    covariance_period_s: float = 0.1
+    covariance_period_s: float = 0.2
     """Stage 3's covariance is propagated (second-order Ad form over the
     owed time) at this period and right before each GPS fix."""
     sequential_updates: bool = False
@@ -155,6 +155,12 @@ class NavigationConfig:
     initial_course_sd_rad: float = 0.3
     initial_wind_sd_mps: float = 4.0
     """σ of the wind at initialisation (the wind starts at 0), m/s."""
+    compensate_gps_lag: bool = True
+    """Carry each fix forward from its own time to the IMU time (position by
+    the fix's velocity, course by the estimated turn rate); an extension: a
+    NEO-M8N solution is ~0.1-0.2 s old when it arrives."""
+    max_gps_lag_s: float = 1.0
+    """Larger lags are not compensated (a clock problem, not latency)."""
     min_fix_type: int = 3
     """Minimum GPS fix type fused (3 = 3D)."""
     max_h_acc_m: float = 30.0

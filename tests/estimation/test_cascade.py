@@ -72,7 +72,7 @@ def test_cascade_converges_on_turn_with_wind(flight):
     # position relative to the origin fix
     tr0 = res[0][0]
     for tr, e in res[-20:]:
-        assert math.hypot(e.north_m - (tr[4] - tr0[4]), e.east_m - (tr[5] - tr0[5])) < 25.0  # origin noise + lag
+        assert math.hypot(e.north_m - (tr[4] - tr0[4]), e.east_m - (tr[5] - tr0[5])) < 5.0  # GPS noise 1 m + origin fix noise
     # standard deviations are plausible: errors within 4σ
     assert abs(math.degrees(e.roll_rad - res[-1][0][1])) < 4 * math.degrees(e.roll_sd) + 0.3
 
@@ -202,3 +202,33 @@ def test_reset_all_forgets_state_but_keeps_counts(flight):
     assert not ekf.initialised and ekf.estimate is None
     assert ekf.rejected.get("imu_nonfinite") == 1 and ekf.resets["all"] == 1
     assert "estimator reset: test" in ekf.pop_events()
+
+
+def test_gps_latency_is_compensated():
+    """Fixes that are 0.2 s old when they arrive: with compensation the
+    course error in the turn is much smaller than without."""
+    lag = 0.2
+    errs = {}
+    for comp in (False, True):
+        fl = make_flight(seed=4)
+        # each fix is delivered 0.2 s after the time it describes
+        keyed = [(s.time_s + (lag if k == "gps" else 0.0), i, k, s) for i, (k, s) in enumerate(fl.events())]
+        events = [(k, s) for _, _, k, s in sorted(keyed)]
+        c = _cfg()
+        c.navigation.compensate_gps_lag = comp
+        ekf = CascadedEKF(c)
+        ti, res = 0, []
+        for kind, smp in events:
+            getattr(ekf, "update_" + kind)(smp)
+            if kind == "imu":
+                ti += 1
+            elif ekf.estimate is not None:
+                res.append((fl.truth[ti - 1], ekf.estimate))
+        crs = [abs(wrap_pi(e.course_rad - math.atan2(tr[9] * math.sin(tr[3]) + tr[8], tr[9] * math.cos(tr[3]) + tr[7])))
+               for tr, e in res if 70 < tr[0] < 140]
+        tr0 = next(tr for tr in fl.truth if tr[0] >= fl.gps[0].time_s - 1e-9)  # the origin fix's truth
+        pos = [math.hypot(e.north_m - (tr[4] - tr0[4]), e.east_m - (tr[5] - tr0[5])) for tr, e in res if 70 < tr[0] < 140]
+        errs[comp] = (np.degrees(np.mean(crs)), np.mean(pos))
+    # in the turn a 0.2 s lag is ~3 m and ~3° of course; compensation removes most of it
+    assert errs[True][0] < 0.5 * errs[False][0], errs
+    assert errs[True][1] < errs[False][1], errs
