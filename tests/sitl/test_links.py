@@ -109,6 +109,11 @@ def test_imu_1khz_on_request_over_udpin():
     peer.addr = ("127.0.0.1", port)
     try:
         time.sleep(0.5)
+        import random
+        rnd = random.Random(1)
+        for _ in range(200):                                                # garbage is counted, never fatal
+            peer.sock.sendto(bytes(rnd.randrange(256) for _ in range(rnd.randrange(1, 300))), peer.addr)
+        peer.sock.sendto(b"\xfd\x09" + bytes(20), peer.addr)                 # a truncated v2 frame
         peer.send(peer.mav.heartbeat_encode(6, 8, 0, 0, 0))                # introduce ourselves
         assert peer.recv_for(0.5)
         peer.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 27, 1000)
