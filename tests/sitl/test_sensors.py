@@ -141,3 +141,28 @@ def test_default_unit_draws_follow_the_spreads():
     assert st.pstdev(u.gyro_tempco[1] for u in units) == pytest.approx(0.03 * DEG, rel=0.15)
     assert st.pstdev(u.baro_bias for u in units) == pytest.approx(75.0, rel=0.15)
     assert max(abs(u.baro_bias) for u in units) <= 150.0   # ±1.5 mbar absolute accuracy
+
+
+def test_dryden_turbulence_sd_and_scale():
+    """[BM] table 4.1 light at 600 m: σ = 1.5 m/s, L = 533 m; u is first order
+    (autocorrelation e^-1 at L/Va), v/w second order (e^-1/2 there)."""
+    from sitl.parameters import WindParams
+    from sitl.wind import Wind
+    w = Wind(WindParams(turbulence="light"), random.Random(11))
+    va, dt = 100.0, 0.05   # a fast "airspeed" packs ~1500 correlation times into the sample
+    u, wv = [], []
+    for _ in range(160000):
+        g = w.step(va, dt)
+        u.append(g[0]); wv.append(g[2])
+    assert st.pstdev(u) == pytest.approx(1.5, rel=0.12)
+    assert st.pstdev(wv) == pytest.approx(1.5, rel=0.12)
+    lag = int(533.0 / va / dt)
+    def rho(x):
+        m = st.fmean(x)
+        return sum((x[i] - m) * (x[i + lag] - m) for i in range(0, len(x) - lag, 4)) / \
+            sum((x[i] - m) ** 2 for i in range(0, len(x) - lag, 4))
+    assert rho(u) == pytest.approx(math.exp(-1.0), abs=0.05)
+    # Dryden v/w: R(τ) = σ² (1 - τ/(2L/Va)) e^{-τ Va/L} -> e^-1/2 at τ = L/Va
+    assert rho(wv) == pytest.approx(0.5 * math.exp(-1.0), abs=0.05)
+    none = Wind(WindParams(turbulence="none"), random.Random(1))
+    assert none.step(16.0, 0.01) == (0.0, 0.0, 0.0)
