@@ -1,0 +1,195 @@
+"""``mavekf bench accuracy``: the paper's Table 3, measured here, EKF against VGO.
+
+For each seed the default simulated mission (the paper's 15 kg flying wing and
+sensor set: climb, cruise, loiter, descent, with wind) is flown by the fake
+autopilot, **run as a separate process** (``mavekf-sitl --tlog FILE``: mavekf
+never imports the simulator, so the two cannot share a mistake), and the tlog
+is replayed through the cascaded EKF and through the VGO baseline with
+``mavekf.replay.replay_file`` — the same decoder and pipeline as ``mavekf run``.
+Errors against the simulator's truth (SIM_STATE, TRUE_WN/WE/VA) are pooled
+over all seeds per phase (the simulator's PHASE labels) and quantity; see
+:mod:`mavekf.evaluation` for their exact definitions: ``mean`` is the mean
+absolute deviation (the paper's "deviation"), ``var`` the variance of the
+error, ``rms`` its root mean square.
+
+Seeds run in two worker processes (the machine has two cores).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from mavekf.evaluation import PHASES, QUANTITIES
+
+# NOTES.md §3, paper Table 3 (cascaded EKF; deviation in the unit of the row, variance as printed).
+PAPER = {
+    "cruise": {
+        "roll_deg": {"mean": 0.38, "var": 1.19, "rms": None},
+        "pitch_deg": {"mean": 1.02, "var": 4.18, "rms": None},
+        "yaw_deg": {"mean": 1.41, "var": 0.29, "rms": None},
+        "hpos_m": {"mean": 23.5, "var": 39.6, "rms": None},
+        "alt_m": {"mean": 12.2, "var": 1.25, "rms": None},
+    },
+    "loiter": {
+        "roll_deg": {"mean": 0.45, "var": 5.31, "rms": None},
+        "pitch_deg": {"mean": 0.53, "var": 4.16, "rms": None},
+        "yaw_deg": {"mean": 3.10, "var": None, "rms": None},
+        "hpos_m": {"mean": 35.6, "var": 112.9, "rms": None},
+        "alt_m": {"mean": 12.0, "var": 0.4, "rms": None},
+    },
+}
+# Issue 5 targets: half of every printed deviation (both phases), wind RMS 0.5 m/s.
+TARGETS = {"roll_deg": 0.19, "pitch_deg": 0.26, "yaw_deg": 0.7, "hpos_m": 3.0, "alt_m": 4.0, "wind_mps": 0.5}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--seeds", type=int, default=5, help="number of simulated flights (seeds 1..N; default 5)")
+    parser.add_argument("--duration", type=float, default=None, help="flight time per seed, s (default: the simulator's full mission)")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--config", metavar="FILE", help="TOML configuration for the estimators")
+    parser.add_argument("--keep", metavar="DIR", help="keep the simulated tlogs in DIR")
+
+
+def sitl_command() -> list:
+    """The simulator's console script beside this Python, else on PATH (a separate process)."""
+    exe = Path(sys.executable).with_name("mavekf-sitl")
+    if exe.exists():
+        return [str(exe)]
+    found = shutil.which("mavekf-sitl")
+    if found:
+        return [found]
+    raise FileNotFoundError("mavekf-sitl not found (install the project: pip install -e .)")
+
+
+def simulate(tlog: Path, seed: int, duration=None, extra=()) -> float:
+    """Fly one seed into ``tlog`` with ``mavekf-sitl``; returns wall seconds."""
+    cmd = sitl_command() + ["--tlog", str(tlog), "--seed", str(seed), "-q", *extra]
+    if duration is not None:
+        cmd += ["--duration", f"{duration:g}"]
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({r.returncode}): {r.stderr.strip()[-500:]}")
+    return time.perf_counter() - t0
+
+
+def run_seed(job) -> dict:
+    """One seed: simulate, replay through EKF and VGO; pooled moments per estimator."""
+    seed, duration, workdir, cfg_path = job
+    from mavekf.evaluation import error_series, moments_by_phase
+    from mavekf.replay import _load_config, replay_file
+
+    cfg = _load_config(cfg_path)
+    tlog = Path(workdir) / f"mission_seed{seed}.tlog"
+    sim_s = simulate(tlog, seed, duration)
+    out = {"seed": seed, "sim_wall_s": sim_s}
+    for kind in ("ekf", "vgo"):
+        t0 = time.perf_counter()
+        s = replay_file(tlog, cfg, estimator=kind, keep_recorder=True)
+        rec = s.pop("recorder")
+        mom = moments_by_phase(error_series(rec, "truth"))
+        out[kind] = {ph: {q: m.to_list() for q, m in qs.items()} for ph, qs in mom.items()}
+        out[kind + "_wall_s"] = time.perf_counter() - t0
+        out[kind + "_notes"] = s["notes"]
+        out[kind + "_resets"] = s["resets"]
+    out["autopilot_time_s"] = s["autopilot_time_s"]
+    return out
+
+
+def pool(results: list, kind: str) -> dict:
+    from mavekf.evaluation import Moments
+
+    acc: dict = {}
+    for r in results:
+        for ph, qs in r[kind].items():
+            for q, v in qs.items():
+                acc.setdefault(ph, {}).setdefault(q, Moments()).merge(Moments.from_list(v))
+    table = {}
+    for ph in PHASES:
+        table[ph] = {}
+        for q in QUANTITIES:
+            m = acc.get(ph, {}).get(q)
+            st = m.stats() if m is not None else None
+            table[ph][q] = {"mean": st["mean"], "var": st["var"], "rms": st["rms"]} if st else {"mean": None, "var": None, "rms": None}
+    return table
+
+
+def run(seeds: int, duration=None, jobs: int = 2, cfg_path=None, keep=None) -> dict:
+    workdir = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="mavekf-bench-"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    jobs_list = [(seed, duration, str(workdir), cfg_path) for seed in range(1, seeds + 1)]
+    t0 = time.perf_counter()
+    try:
+        if jobs > 1 and seeds > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=min(jobs, seeds)) as ex:
+                results = list(ex.map(run_seed, jobs_list))
+        else:
+            results = [run_seed(j) for j in jobs_list]
+    finally:
+        if not keep:
+            shutil.rmtree(workdir, ignore_errors=True)
+    out = {"ekf": pool(results, "ekf"), "vgo": pool(results, "vgo"), "paper": PAPER, "seeds": seeds}
+    meta = {"wall_s": time.perf_counter() - t0, "duration_s": duration,
+            "autopilot_time_s_per_seed": [r["autopilot_time_s"] for r in results],
+            "notes": sorted({n for r in results for n in r["ekf_notes"] + r["vgo_notes"]}),
+            "resets": {r["seed"]: {"ekf": r["ekf_resets"], "vgo": r["vgo_resets"]} for r in results}}
+    return out, meta
+
+
+def _f(x, w=7, p=2):
+    return f"{x:{w}.{p}f}" if x is not None and math.isfinite(x) else " " * (w - 1) + "-"
+
+
+def format_table(res: dict, meta: dict) -> str:
+    L = [f"mavekf bench accuracy: {res['seeds']} seed(s), errors against the simulator's truth, pooled over seeds",
+         "mean = mean absolute deviation, var = variance of the error, rms = root mean square (units of the row);",
+         "paper = Table 3 (cascaded EKF: deviation / variance as printed); target = issue 5 (on our RMS).", ""]
+    head = f"{'quantity':16s} | {'EKF mean':>8s} {'var':>8s} {'rms':>7s} | {'VGO mean':>8s} {'var':>8s} {'rms':>7s} | {'paper dev':>9s} {'var':>7s} | {'target':>6s} {'':4s}"
+    for ph in PHASES:
+        L.append(f"[{ph}]")
+        L.append(head)
+        L.append("-" * len(head))
+        for q in QUANTITIES:
+            e, v = res["ekf"][ph][q], res["vgo"][ph][q]
+            p = res["paper"].get(ph, {}).get(q, {})
+            tgt = TARGETS.get(q)
+            verdict = ""
+            if tgt is not None and e["rms"] is not None and (ph in ("cruise", "loiter") or q == "wind_mps"):
+                verdict = "ok" if e["rms"] <= tgt else "MISS"
+            better = ""
+            if e["rms"] is not None and v["rms"] is not None:
+                better = "" if e["rms"] <= v["rms"] else " (VGO better)"
+            L.append(f"{q:16s} | {_f(e['mean'], 8)} {_f(e['var'], 8)} {_f(e['rms'])} | {_f(v['mean'], 8)} {_f(v['var'], 8)} {_f(v['rms'])} | "
+                     f"{_f(p.get('mean'), 9)} {_f(p.get('var'))} | {_f(tgt, 6)} {verdict:4s}{better}")
+        L.append("")
+    L.append(f"wall {meta['wall_s']:.0f} s; autopilot time per seed {', '.join(f'{t:.0f}' for t in meta['autopilot_time_s_per_seed'])} s")
+    for n in meta["notes"]:
+        L.append(f"note: {n}")
+    return "\n".join(L)
+
+
+def main(args) -> int:
+    if args.seeds < 1:
+        print("mavekf bench accuracy: --seeds must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        res, meta = run(args.seeds, args.duration, args.jobs, args.config, args.keep)
+    except (FileNotFoundError, RuntimeError) as exc:
+        print(f"mavekf bench accuracy: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        print(format_table(res, meta))
+    return 0

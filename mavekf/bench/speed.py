@@ -1,0 +1,215 @@
+"""``mavekf bench speed``: cost per IMU sample, replay throughput against two floors, memory.
+
+Figures (one run, same machine, same file):
+
+``us_per_imu_sample``
+    The whole cascade — stage-1 prediction and correction at every IMU sample
+    plus the amortised magnetometer (stage 2), pressure and GPS (stage 3)
+    updates — on samples decoded beforehand from a simulated log, so neither
+    parsing nor decoding is counted. The log is cut into blocks of 1000 IMU
+    samples (with the pressure and GPS samples between them); the median of
+    the per-block µs/IMU sample is reported (robust to a scheduler hiccup).
+``replay_msgs_per_s``
+    ``mavekf replay`` (the real code path: reader → decoder → pipeline →
+    estimator → recorder for the error statistics) on a 20-minute simulated
+    tlog, messages of the file per second of the replay loop.
+``parse_floor_msgs_per_s``
+    The same reader, configured as replay configures it (the decoder's message
+    types decoded, the others framed and counted), doing nothing else.
+``parse_floor_all_msgs_per_s``
+    The same reader decoding every message (what a generic tool must do).
+``mavutil_loop_msgs_per_s``
+    ``mavutil.mavlink_connection(file).recv_match()`` until the end: the loop of
+    mavlogdump and MAVExplorer.
+``peak_rss_mb``
+    Peak resident memory of a ``mavekf replay FILE --json`` child process
+    (``wait4`` rusage), i.e. the whole command including its imports.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--duration", type=float, default=1200.0, help="simulated flight for the throughput test, s (default 1200 = 20 min)")
+    parser.add_argument("--tlog", metavar="FILE", help="use this tlog instead of simulating one")
+    parser.add_argument("--estimator", choices=("ekf", "vgo"), default="ekf")
+    parser.add_argument("--repeat", type=int, default=3, help="floors: best of N runs (default 3)")
+
+
+def decode_samples(tlog: Path) -> list:
+    """The SI samples (no references) of a tlog, in order, via the real decoder."""
+    from mavekf.decode.mavlink_to_si import MavlinkDecoder
+    from mavekf.link.tlog_source import TlogSource
+    from mavekf.samples import Reference
+
+    dec = MavlinkDecoder()
+    src = TlogSource(tlog, decode_types=set(dec._dispatch), yield_raw=False)
+    out = []
+    for _, m in src:
+        for s in dec.feed(m):
+            if type(s) is not Reference:
+                out.append(s)
+        dec.pop_events()
+    return out
+
+
+def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
+    from mavekf.replay import make_estimator
+    from mavekf.config import MavekfConfig
+    from mavekf.samples import GpsFix, ImuSample, PressureSample
+
+    est = make_estimator(kind, MavekfConfig())
+    ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
+    per = []
+    n_imu = 0
+    perf = time.perf_counter
+    t0 = perf()
+    total0 = t0
+    for s in samples:
+        k = type(s)
+        if k is ImuSample:
+            ui(s)
+            n_imu += 1
+            if n_imu % block == 0:
+                t1 = perf()
+                per.append((t1 - t0) * 1e6 / block)
+                t0 = t1
+        elif k is PressureSample:
+            up(s)
+        elif k is GpsFix:
+            ug(s)
+    total = perf() - total0
+    # the first block holds initialisation; keep it (median is robust) but report both
+    return {"median": statistics.median(per) if per else None, "mean": total * 1e6 / max(1, n_imu),
+            "blocks": len(per), "imu_samples": n_imu, "initialised": bool(getattr(est, "initialised", False))}
+
+
+def parse_floor(tlog: Path, decode_types) -> tuple:
+    from mavekf.link.tlog_source import TlogSource
+
+    src = TlogSource(tlog, decode_types=decode_types, yield_raw=False)
+    t0 = time.perf_counter()
+    for _ in src:
+        pass
+    dt = time.perf_counter() - t0
+    return src.stats.packets / dt, src.stats.packets
+
+
+def mavutil_loop(tlog: Path) -> tuple:
+    from pymavlink import mavutil
+
+    t0 = time.perf_counter()
+    c = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    n = 0
+    recv = c.recv_match
+    while recv() is not None:
+        n += 1
+    dt = time.perf_counter() - t0
+    c.close()
+    return n / dt, n
+
+
+def child_rss(tlog: Path, kind: str) -> tuple:
+    """Peak RSS (MB) and wall time of ``mavekf replay FILE --json`` as a child process."""
+    cmd = [sys.executable, "-m", "mavekf.cli", "replay", str(tlog), "--json", "--estimator", kind]
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    out = p.stdout.read()
+    _, status, ru = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - t0
+    try:
+        summary = json.loads(out)
+    except ValueError:
+        summary = {}
+    return ru.ru_maxrss / 1024.0, wall, summary, p.returncode
+
+
+def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3) -> dict:
+    from mavekf.bench.accuracy import simulate
+    from mavekf.decode.mavlink_to_si import MavlinkDecoder
+    from mavekf.replay import replay_file
+
+    tmp = None
+    if tlog is None:
+        tmp = tempfile.TemporaryDirectory(prefix="mavekf-speed-")
+        tlog = Path(tmp.name) / "mission20.tlog"
+        simulate(tlog, seed=1, duration=duration)
+    tlog = Path(tlog)
+    try:
+        res: dict = {"file": str(tlog), "file_mb": round(tlog.stat().st_size / 1e6, 2), "estimator": kind}
+        samples = decode_samples(tlog)
+        r = us_per_imu(samples, kind)
+        res["us_per_imu_sample"] = round(r["median"], 2) if r["median"] else None
+        res["us_per_imu_sample_mean"] = round(r["mean"], 2)
+        res["imu_samples"] = r["imu_samples"]
+        del samples
+        wanted = set(MavlinkDecoder()._dispatch)
+        floor = max(parse_floor(tlog, wanted)[0] for _ in range(repeat))
+        floor_all = max(parse_floor(tlog, None)[0] for _ in range(repeat))
+        mav_rate, n_mav = mavutil_loop(tlog)
+        s = replay_file(tlog, estimator=kind)
+        rep = s["replay_msgs_per_s"]
+        res.update({
+            "messages": s["messages"],
+            "autopilot_time_s": s["autopilot_time_s"],
+            "replay_msgs_per_s": rep,
+            "replay_wall_s": s["wall_s"],
+            "parse_floor_msgs_per_s": round(floor),
+            "replay_to_floor_ratio": round(rep / floor, 3),
+            "parse_floor_all_msgs_per_s": round(floor_all),
+            "replay_to_floor_all_ratio": round(rep / floor_all, 3),
+            "mavutil_loop_msgs_per_s": round(mav_rate),
+            "mavutil_messages": n_mav,
+            "replay_to_mavutil_ratio": round(rep / mav_rate, 3),
+        })
+        rss, wall, child, rc = child_rss(tlog, kind)
+        res["peak_rss_mb"] = round(rss, 1)
+        res["child_replay_wall_s"] = round(wall, 2)
+        res["child_replay_msgs_per_s"] = child.get("replay_msgs_per_s")
+        res["child_exit_code"] = rc
+        res["targets"] = {"us_per_imu_sample": 15.0, "replay_to_floor_ratio": 0.7, "replay_to_mavutil_ratio": 1.5}
+        return res
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def format_result(r: dict) -> str:
+    t = r["targets"]
+
+    def mark(ok):
+        return "ok" if ok else "MISS"
+
+    us = r["us_per_imu_sample"]
+    L = [f"mavekf bench speed ({r['estimator']}): {r['file_mb']} MB tlog, {r['messages']} messages, {r['autopilot_time_s']:.0f} s of flight",
+         f"  cascade          {us:8.2f} µs per IMU sample (median of 1000-sample blocks; mean {r['us_per_imu_sample_mean']:.2f})   target ≤ {t['us_per_imu_sample']:g}: {mark(us <= t['us_per_imu_sample'])}",
+         f"  replay           {r['replay_msgs_per_s']:8.0f} msg/s (loop; whole command {r['replay_wall_s']:.1f} s)",
+         f"  parse floor      {r['parse_floor_msgs_per_s']:8.0f} msg/s (same reader, decoder's types)   ratio {r['replay_to_floor_ratio']:.2f}   target ≥ {t['replay_to_floor_ratio']}: {mark(r['replay_to_floor_ratio'] >= t['replay_to_floor_ratio'])}",
+         f"  parse floor all  {r['parse_floor_all_msgs_per_s']:8.0f} msg/s (same reader, every message decoded)   ratio {r['replay_to_floor_all_ratio']:.2f}",
+         f"  mavutil loop     {r['mavutil_loop_msgs_per_s']:8.0f} msg/s (recv_match)   ratio {r['replay_to_mavutil_ratio']:.2f}   target ≥ {t['replay_to_mavutil_ratio']}: {mark(r['replay_to_mavutil_ratio'] >= t['replay_to_mavutil_ratio'])}",
+         f"  peak RSS         {r['peak_rss_mb']:8.1f} MB (mavekf replay FILE --json, child process)"]
+    return "\n".join(L)
+
+
+def main(args) -> int:
+    try:
+        r = run(args.duration, args.tlog, args.estimator, max(1, args.repeat))
+    except (FileNotFoundError, RuntimeError) as exc:
+        print(f"mavekf bench speed: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(r, indent=1))
+    else:
+        print(format_result(r))
+    return 0
