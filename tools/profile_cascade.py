@@ -3,11 +3,11 @@
 
 Usage: python tools/profile_cascade.py [--seconds 180] [--imu-hz 100] [--profile]
 
-Feeds pre-built samples (IMU 100 Hz with mag at 50 Hz, pressure 20 Hz, GPS
-5 Hz by default) through CascadedEKF and VGO and prints the wall time per
+Feeds pre-built samples (IMU 100 Hz with a magnetometer reading on every
+sample as RAW_IMU carries it, pressure 20 Hz, GPS 5 Hz by default) through CascadedEKF and VGO and prints the wall time per
 IMU sample, *including* the amortised mag/pressure/GPS updates and one
-``estimate`` per GPS fix. Best of several repeats (the minimum is the figure
-least disturbed by other processes). ``--profile`` adds a cProfile table.
+``estimate`` per GPS fix. CPU time of this process (time.process_time), best of several repeats: the
+figures least disturbed by other processes on a shared machine. ``--profile`` adds a cProfile table.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def _synthetic():
 def run_once(cls, cfg, events):
     est = cls(cfg)
     ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # CPU time: less disturbed by the other processes on a shared machine
     for kind, s in events:
         if kind == 0:
             ui(s)
@@ -42,7 +42,7 @@ def run_once(cls, cfg, events):
         else:
             ug(s)
             est.estimate
-    return time.perf_counter() - t0, est
+    return time.process_time() - t0, est
 
 
 def main() -> int:
@@ -52,6 +52,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--two-stage", action="store_true")
+    ap.add_argument("--mag-every", type=int, default=1, help="a magnetometer reading on every Nth IMU sample (1 = RAW_IMU style)")
     a = ap.parse_args()
     from mavekf.estimation.cascade import CascadedEKF
     from mavekf.estimation.settings import EstimatorConfig
@@ -59,7 +60,7 @@ def main() -> int:
 
     syn = _synthetic()
     k = a.imu_hz / 100.0
-    fl = syn.make_flight(duration_s=a.seconds, imu_hz=a.imu_hz, mag_every=max(1, round(2 * k)),
+    fl = syn.make_flight(duration_s=a.seconds, imu_hz=a.imu_hz, mag_every=a.mag_every,
                          pressure_every=max(1, round(5 * k)), gps_every=max(1, round(20 * k)))
     code = {"imu": 0, "pressure": 1, "gps": 2}
     events = [(code[kind], s) for kind, s in fl.events()]

@@ -118,6 +118,10 @@ class CascadedEKF:
         self._att_maxrej = c.attitude.divergence_rejections
         self._nav_period = c.navigation.predict_period_s
         self._mag_timeout = c.heading.mag_timeout_s
+        self._mag_min_dt = 1.0 / c.heading.mag_max_rate_hz if c.heading.mag_max_rate_hz > 0 else 0.0
+        self._mag_lim = c.magnetics.max_field_gauss
+        self._hdg_maxvar = c.heading.max_sd_rad**2
+        self._hdg_maxrej = c.heading.divergence_rejections
         self._cov_period = c.navigation.covariance_period_s
 
     # ------------------------------------------------------------ public API
@@ -299,10 +303,13 @@ class CascadedEKF:
         except (TypeError, ValueError):
             self._reject("mag_invalid")
             return
-        lim = self.cfg.magnetics.max_field_gauss
+        lim = self._mag_lim
         if not (-lim < mx < lim and -lim < my < lim and -lim < mz < lim) or not (mx or my or mz):
             self._reject("mag_invalid")
             return
+        tm = self._t_mag
+        if tm is not None and 0.0 <= t - tm < self._mag_min_dt:
+            return  # decimated (mag_max_rate_hz): not an error, not counted
         mb = self.mag.correct((mx, my, mz))
         att, hdg = self.att, self.hdg
         if self._heading_source != "mag" and (self._t_mag is None or t - self._t_mag > self._mag_timeout):
@@ -316,8 +323,8 @@ class CascadedEKF:
             return
         self._heading_source = "mag"
         hdg.correct_mag(mb, self.mag.b0, att.phi, att.theta, att.p11, att.p12, att.p22)
-        hc = self.cfg.heading
-        if hdg.pp > hc.max_sd_rad**2 or hdg.consecutive > hc.divergence_rejections:
+        if hdg.pp > self._hdg_maxvar or hdg.consecutive > self._hdg_maxrej:
+            hc = self.cfg.heading
             psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
             hdg.initialise(psi, hc.initial_sd_rad)
             self._count_reset("heading", "magnetometer innovations diverged")

@@ -106,6 +106,12 @@ class HeadingConfig:
     """A yaw σ above this (rad) means the heading is unknown: reset the stage."""
     divergence_rejections: int = 150
     """This many consecutive gated magnetometer axes reset the stage."""
+    mag_max_rate_hz: float = 25.0
+    """Magnetometer samples are fused at most at this rate (0 = every one).
+    The heading error budget is dominated by slowly varying calibration
+    residuals and airframe fields, not white noise: fusing 100 Hz samples of
+    a correlated error with a white-noise R only makes the filter
+    overconfident, and costs CPU."""
     mag_timeout_s: float = 2.0
     """No magnetometer sample for this long (three-stage mode): fall back to
     heading from the GPS course and wind triangle until it returns."""
