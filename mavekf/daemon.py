@@ -86,6 +86,7 @@ class Daemon:
         self.started = None
         self._vehicle_known = False
         self._next_hb = 0.0
+        self._next_timers = 0.0
         self._req_time = None
         self._req_mode = None
         self._interval_acks = {"ok": 0, "bad": 0}
@@ -99,6 +100,13 @@ class Daemon:
     def run(self, duration: Optional[float] = None, until=None) -> int:
         """Loop until stopped (signal, ``request_stop``), ``duration`` seconds have
         passed, or ``until()`` returns true (checked every loop)."""
+        import gc
+
+        # Everything loaded so far (modules, numpy, the WMM coefficients) lives for
+        # the whole run: keep it out of the collector's full passes, which otherwise
+        # stall the loop for tens of milliseconds now and then.
+        gc.collect()
+        gc.freeze()
         self.started = time.monotonic()
         end = self.started + duration if duration else math.inf
         hb_timeout = self.cfg.link.heartbeat_timeout_s
@@ -123,28 +131,39 @@ class Daemon:
 
     def step(self, timeout: float) -> None:
         """Wait up to ``timeout`` for data, process all of it, run the timers."""
-        fds = [fd for fd in (link.fileno() for link in self.links) if fd is not None]
-        if fds:
+        fdmap = {}
+        for link in self.links:
+            fd = link.fileno()
+            if fd is not None:
+                fdmap[fd] = link
+        ready = ()
+        if fdmap:
             try:
-                select.select(fds, [], [], timeout)
+                ready, _, _ = select.select(list(fdmap), [], [], timeout)
             except (OSError, ValueError):
                 time.sleep(min(timeout, 0.01))
         else:
             time.sleep(timeout)
-        process = self.pipeline.process
-        handle = self.requests.handle
-        for m in self.master.recv():
-            process(m)
-            if m._type in _REQUEST_TYPES:
-                if m._type == "COMMAND_ACK":
-                    self._on_ack(m)
-                else:
-                    handle(m, self.master)
-        for link in self.outs:
-            for m in link.recv():
-                if m._type in _REQUEST_TYPES:
-                    handle(m, link)
-        self._timers()
+        master = self.master
+        for fd in ready:
+            link = fdmap[fd]
+            if link is master:
+                process = self.pipeline.process
+                for m in master.recv():
+                    process(m)
+                    if m._type in _REQUEST_TYPES:
+                        if m._type == "COMMAND_ACK":
+                            self._on_ack(m)
+                        else:
+                            self.requests.handle(m, master)
+            else:
+                for m in link.recv():
+                    if m._type in _REQUEST_TYPES:
+                        self.requests.handle(m, link)
+        now = time.monotonic()
+        if now >= self._next_timers or not ready:
+            self._next_timers = now + 0.02
+            self._timers()
 
     def _timers(self) -> None:
         now = time.monotonic()

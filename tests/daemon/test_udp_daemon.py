@@ -166,3 +166,25 @@ def test_crosscheck_warns_when_the_autopilot_disagrees():
     texts = [m.text for m in of(ap.received, "STATUSTEXT")]
     warn = [m for m in of(ap.received, "STATUSTEXT") if "disagrees" in m.text]
     assert warn and warn[0].severity == 4, texts
+
+
+def test_external_wind_estimate_only_when_enabled():
+    cfg = load_config()
+    cfg.output.external_wind_estimate = True
+    cfg.output.external_wind_period_s = 2.0
+    port = free_udp_port()
+    with DaemonThread(f"udpin:127.0.0.1:{port}", config=cfg):
+        ap = UdpAutopilot(port)
+        pump(ap, 500)  # 10 s
+    cmds = [m for m in of(ap.received, "COMMAND_LONG") if m.command == 43004]
+    assert 3 <= len(cmds) <= 6  # one per 2 s once navigation runs
+    c = cmds[-1]
+    assert (c.target_system, c.target_component) == (1, 1)
+    wind = of(ap.received, "WIND")[-1]
+    assert c.param1 == pytest.approx(wind.speed, abs=0.5) and 0.0 <= c.param3 < 360.0 and c.param2 > 0
+    # off by default
+    port = free_udp_port()
+    with DaemonThread(f"udpin:127.0.0.1:{port}"):
+        ap = UdpAutopilot(port)
+        pump(ap, 300)
+    assert not [m for m in of(ap.received, "COMMAND_LONG") if m.command == 43004]

@@ -1,0 +1,196 @@
+"""``mavekf bench latency``: RAW_IMU in → ATTITUDE out, and the daemon's CPU.
+
+Method (everything real, on UDP loopback):
+
+1. ``mavekf-sitl`` writes a flight (default mission, paper sensor set) to a tlog,
+   once with RAW_IMU at 100 Hz and once at 1 kHz.
+2. ``mavekf run`` starts as a separate process (default configuration: ATTITUDE
+   at 50 Hz) listening on ``udpin:127.0.0.1:P`` and publishing to our listener.
+3. This process plays the fake autopilot: it sends every packet of the tlog at
+   its recorded time (real time), noting ``perf_counter()`` just before each
+   RAW_IMU leaves, and in the same single-threaded ``select`` loop receives our
+   ATTITUDE packets, noting their arrival time. An ATTITUDE belongs to the
+   RAW_IMU whose ``time_usec`` rounds to its ``time_boot_ms`` (the daemon
+   stamps its output with the autopilot clock); the difference of the two
+   ``perf_counter()`` readings is the latency, on one clock, including both
+   kernel UDP hops, pymavlink parsing, decoding, the cascaded EKF update and
+   packing.
+4. CPU: ``psutil`` reads the daemon process's user+system CPU time over the
+   measurement window (after a warm-up); per IMU sample it is that time
+   divided by the RAW_IMU packets sent in the window — everything the daemon
+   does (the other 40-odd % of the messages, heartbeats, output) included.
+
+Targets (issue 4): median latency < 1 ms; CPU < 5 % of one core at 100 Hz.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="measurement window at 100 Hz, s (default 20; 1 kHz uses half)")
+    parser.add_argument("--warmup", type=float, default=5.0, metavar="S", help="seconds sent before measuring (default 5)")
+    parser.add_argument("--rates", default="100,1000", help="RAW_IMU rates to measure, Hz (default 100,1000)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def _sitl_tlog(path: str, imu_rate: float, duration: float) -> None:
+    from mavekf.demo import sitl_command
+
+    cmd = sitl_command(0, duration, 0, 1)
+    head = cmd[: cmd.index("--out")]
+    subprocess.run(head + ["--tlog", path, "--duration", f"{duration:g}", "--imu-rate", f"{imu_rate:g}", "-q"], check=True)
+
+
+def _packets(path: str) -> list:
+    """(time s from the first packet, bytes, RAW_IMU time_usec or None) from a tlog."""
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(path, dialect="ardupilotmega")
+    out = []
+    t0 = None
+    while True:
+        m = conn.recv_msg()
+        if m is None:
+            break
+        if m.get_type() == "BAD_DATA":
+            continue
+        if t0 is None:
+            t0 = m._timestamp
+        out.append((m._timestamp - t0, bytes(m.get_msgbuf()), m.time_usec if m.get_type() == "RAW_IMU" else None))
+    return out
+
+
+def measure(imu_rate: float, window_s: float, warmup_s: float) -> dict:
+    import psutil
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    total = warmup_s + window_s
+    with tempfile.TemporaryDirectory() as tmp:
+        tlog = os.path.join(tmp, f"imu{imu_rate:g}.tlog")
+        _sitl_tlog(tlog, imu_rate, total + 1.0)
+        packets = [p for p in _packets(tlog) if p[0] <= total]
+        cfg = os.path.join(tmp, "bench.toml")
+        with open(cfg, "w") as f:
+            f.write("[link]\nrequest_streams = false\n[logging]\nlevel = \"WARNING\"\nstatus_interval_s = 0.0\n")
+        p_daemon, p_listen = _free_port(), _free_port()
+        lsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        lsock.bind(("127.0.0.1", p_listen))
+        lsock.setblocking(False)
+        daemon = subprocess.Popen([sys.executable, "-m", "mavekf.cli", "run", "--master", f"udpin:127.0.0.1:{p_daemon}",
+                                   "--out", f"udpout:127.0.0.1:{p_listen}", "--config", cfg, "--duration", f"{total + 10:g}"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            proc = psutil.Process(daemon.pid)
+            time.sleep(1.0)  # imports, sockets
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            dest = ("127.0.0.1", p_daemon)
+            parser = mavlink.MAVLink(None)
+            parser.robust_parsing = True
+            sent = {}
+            latencies = []
+            cpu0 = cpu1 = None
+            imu_in_window = 0
+            start = time.perf_counter()
+            i = 0
+            n = len(packets)
+            while i < n:
+                now = time.perf_counter()
+                t_rel, data, t_us = packets[i]
+                due = start + t_rel
+                if now >= due:
+                    if t_us is not None:
+                        if cpu0 is None and t_rel >= warmup_s:
+                            c = proc.cpu_times()
+                            cpu0 = (c.user + c.system, time.perf_counter())
+                        if cpu0 is not None:
+                            imu_in_window += 1
+                        sent[int(t_us / 1000.0 + 0.5)] = time.perf_counter()
+                    sock.sendto(data, dest)
+                    i += 1
+                    continue
+                r, _, _ = select.select([lsock], [], [], due - now)
+                if r:
+                    _receive(lsock, parser, sent, latencies, cpu0 is not None)
+            c = proc.cpu_times()
+            cpu1 = (c.user + c.system, time.perf_counter())
+            end = time.perf_counter() + 0.3
+            while time.perf_counter() < end:
+                r, _, _ = select.select([lsock], [], [], 0.05)
+                if r:
+                    _receive(lsock, parser, sent, latencies, True)
+        finally:
+            daemon.terminate()
+            try:
+                _, err = daemon.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                daemon.kill()
+                _, err = daemon.communicate()
+            lsock.close()
+    if not latencies or cpu0 is None:
+        raise RuntimeError(f"no ATTITUDE came back from the daemon: {err.decode(errors='replace')[-1500:]}")
+    cpu_s = cpu1[0] - cpu0[0]
+    wall = cpu1[1] - cpu0[1]
+    lat = sorted(latencies)
+    return {
+        "imu_rate_hz": imu_rate,
+        "window_s": round(wall, 2),
+        "imu_samples": imu_in_window,
+        "attitude_received": len(lat),
+        "latency_median_ms": round(statistics.median(lat) * 1e3, 3),
+        "latency_p99_ms": round(lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3, 3),
+        "latency_max_ms": round(lat[-1] * 1e3, 3),
+        "cpu_percent_of_one_core": round(100.0 * cpu_s / wall, 2),
+        "cpu_us_per_imu_sample": round(1e6 * cpu_s / max(imu_in_window, 1), 1),
+    }
+
+
+def _receive(lsock, parser, sent, latencies, record: bool) -> None:
+    while True:
+        try:
+            data, _ = lsock.recvfrom(65535)
+        except BlockingIOError:
+            return
+        t = time.perf_counter()
+        for m in parser.parse_buffer(data) or []:
+            if record and m.get_type() == "ATTITUDE" and m.get_srcComponent() == 191:
+                t_send = sent.pop(m.time_boot_ms, None)
+                if t_send is not None:
+                    latencies.append(t - t_send)
+
+
+def main(args) -> int:
+    rates = [float(r) for r in args.rates.split(",") if r.strip()]
+    results = []
+    for r in rates:
+        window = args.duration if r <= 200 else args.duration / 2
+        if not args.json:
+            print(f"measuring at {r:g} Hz RAW_IMU for {window:g} s (+{args.warmup:g} s warm-up)...", flush=True)
+        results.append(measure(r, window, args.warmup))
+    if args.json:
+        print(json.dumps({"results": results, "cpu_count": os.cpu_count()}, indent=2))
+        return 0
+    print(f"{'IMU Hz':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11}")
+    for x in results:
+        print(f"{x['imu_rate_hz']:7g} {x['latency_median_ms']:10.3f} {x['latency_p99_ms']:8.3f} {x['latency_max_ms']:8.3f} "
+              f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f}")
+    print("targets: median < 1 ms; CPU < 5 % of one core at 100 Hz")
+    return 0
