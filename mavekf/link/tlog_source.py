@@ -40,6 +40,20 @@ _RESYNC_MAX_BACK_US = 3600 * 1_000_000
 _RESYNC_MAX_FWD_US = 7 * 86400 * 1_000_000
 
 
+def _next_record_plausible(buf, end: int, n: int, last_ts) -> bool:
+    """After a record whose CRC could not be checked (ending at ``end``): does a
+    record start there, i.e. a magic byte after a timestamp near ``last_ts``?"""
+    nxt = end + 8
+    if nxt >= n:
+        return True
+    if buf[nxt] != _V2 and buf[nxt] != _V1:
+        return False
+    if last_ts is None:
+        return True
+    ts = int.from_bytes(buf[end:nxt], "big")
+    return last_ts - _RESYNC_MAX_BACK_US <= ts <= last_ts + _RESYNC_MAX_FWD_US
+
+
 def load_dialect(name: str = "ardupilotmega"):
     """The pymavlink MAVLink 2 dialect module ``name`` (ardupilotmega by default:
     pymavlink's own default, ``all``, is slower to load and not what autopilots speak)."""
@@ -157,6 +171,9 @@ class TlogSource:
         MAVError = self.dialect.MAVError
         unknown_cls = self.dialect.MAVLink_unknown
         ts_unpack = struct.Struct(">Q").unpack_from
+        # longest payload of each known type: a longer one is damage (checked
+        # for the records we frame without decoding, whose CRC nobody checks)
+        max_len = {mid: cls.unpacker.size for mid, cls in mavlink_map.items()}
         last_ts = None
         resyncing = False
         buf = b""
@@ -207,15 +224,15 @@ class TlogSource:
                             break
                         ts = ts_unpack(buf, pos)[0]
                         msg = None
+                        verified = False
                         if resyncing and last_ts is not None and not (
                                 last_ts - _RESYNC_MAX_BACK_US <= ts <= last_ts + _RESYNC_MAX_FWD_US):
                             ok = False
                         elif decode_ids is not None and msgid not in decode_ids:
-                            if resyncing:
-                                # Unverifiable (no CRC check): only trust it if
-                                # the next record is framed where it should be.
-                                nxt = end + 8
-                                ok = nxt >= n or buf[nxt] == _V2 or buf[nxt] == _V1
+                            # Unverifiable (no CRC check): only trust it if the
+                            # next record is framed where it should be (always:
+                            # garbage claiming a long length would swallow good records).
+                            ok = buf[pos + 9] <= max_len.get(msgid, 255) and _next_record_plausible(buf, end, n, last_ts)
                             if ok and yield_raw:
                                 cls = mavlink_map.get(msgid)
                                 msg = RawPacket(msgid, buf[pos + 8:end],
@@ -229,18 +246,24 @@ class TlogSource:
                                 ok = False
                             else:
                                 if msg.__class__ is unknown_cls:
-                                    nxt = end + 8
-                                    if resyncing and not (nxt >= n or buf[nxt] == _V2 or buf[nxt] == _V1):
+                                    if not _next_record_plausible(buf, end, n, last_ts):
                                         ok = False
                                     else:
                                         stats.unknown_packets += 1
+                                else:
+                                    verified = True
                         if ok:
                             resyncing = False
                             counts[msgid] = counts.get(msgid, 0) + 1
                             stats.packets += 1
                             if last_ts is None:
                                 stats.first_time_s = ts * 1e-6
-                            last_ts = ts
+                                last_ts = ts
+                            elif verified and last_ts - _RESYNC_MAX_BACK_US <= ts <= last_ts + _RESYNC_MAX_FWD_US:
+                                # only a CRC-checked packet with a plausible stamp moves the
+                                # clock: one wild stamp would make every later record fail
+                                # the resynchronisation window and the rest of the file be skipped
+                                last_ts = ts
                             pos = end
                             if msg is not None:
                                 yield ts * 1e-6, msg
