@@ -55,6 +55,8 @@ class Autopilot:
         theta_c = self.theta_trim + gamma_ff + g.kp_climb * e_hd + g.ki_climb * self.i_climb
         if abs(theta_c) < g.max_pitch:
             self.i_climb = _sat(self.i_climb + e_hd * dt, -10.0, 10.0)
+        if va < g.min_airspeed:  # stall protection (as TECS does): trade height for speed
+            theta_c -= g.k_underspeed * (g.min_airspeed - va)
         theta_c = _sat(theta_c, -g.max_pitch, g.max_pitch)
         theta_c = self.theta_c = _sat(theta_c, self.theta_c - g.pitch_slew * dt, self.theta_c + g.pitch_slew * dt)
         e_th = theta_c - theta

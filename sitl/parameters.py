@@ -259,6 +259,10 @@ class AutopilotGains:
     """rad/s: roll-command rate limit (comfort, like ArduPilot's roll rate limits)."""
     pitch_slew: float = 4 * DEG
     """rad/s: pitch-command rate limit."""
+    min_airspeed: float = 12.5
+    """m/s: below it the pitch command is lowered (stall protection)."""
+    k_underspeed: float = 0.1
+    """rad of nose-down per m/s below ``min_airspeed``."""
     climb_accel: float = 0.5
     """m/s²: rate limit of the climb-rate command."""
 
