@@ -1,0 +1,71 @@
+"""Shapes and sanity of ``mavekf bench accuracy`` and ``mavekf bench speed`` on very short runs
+(the figures themselves come from the full benchmarks, docs/RESULTS.md)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from mavekf.evaluation import PHASES, QUANTITIES
+
+
+@pytest.mark.slow
+def test_bench_accuracy_json_shape(capsys):
+    from mavekf.cli import main
+
+    assert main(["bench", "accuracy", "--seeds", "2", "--duration", "64", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res) == {"ekf", "vgo", "paper", "seeds"}
+    assert res["seeds"] == 2
+    for kind in ("ekf", "vgo"):
+        assert set(res[kind]) == set(PHASES)
+        for ph in PHASES:
+            assert set(res[kind][ph]) == set(QUANTITIES)
+            for q in QUANTITIES:
+                assert set(res[kind][ph][q]) == {"mean", "var", "rms"}
+    # a 64-s mission (50 s of climb) still flies every phase; the attitude rows are filled and sane
+    for ph in PHASES:
+        for q in ("roll_deg", "pitch_deg", "hpos_m", "alt_m"):
+            st = res["ekf"][ph][q]
+            assert st["rms"] is not None and math.isfinite(st["rms"]), (ph, q)
+            assert st["rms"] >= st["mean"] - 1e-9 and st["var"] >= 0.0
+    assert res["paper"]["cruise"]["roll_deg"]["mean"] == 0.38
+    assert res["paper"]["loiter"]["hpos_m"]["var"] == 112.9
+
+
+def test_accuracy_pooling_is_exact():
+    """Pooling moments over seeds equals the statistics of the concatenated errors."""
+    import numpy as np
+
+    from mavekf.bench.accuracy import pool
+    from mavekf.evaluation import Moments
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(1.0, 2.0, 500), rng.normal(-0.5, 1.0, 300)
+    ma, mb = Moments(), Moments()
+    ma.add(a)
+    mb.add(b)
+    runs = [{"ekf": {"cruise": {"roll_deg": ma.to_list()}}}, {"ekf": {"cruise": {"roll_deg": mb.to_list()}}}]
+    st = pool(runs, "ekf")["cruise"]["roll_deg"]
+    e = np.concatenate([a, b])
+    assert st["mean"] == pytest.approx(np.mean(np.abs(e)))
+    assert st["var"] == pytest.approx(np.var(e))
+    assert st["rms"] == pytest.approx(np.sqrt(np.mean(e * e)))
+    assert pool(runs, "ekf")["loiter"]["roll_deg"] == {"mean": None, "var": None, "rms": None}
+
+
+@pytest.mark.slow
+def test_bench_speed_keys(bench_tlog):
+    from mavekf.bench.speed import format_result, run
+
+    r = run(tlog=bench_tlog, repeat=1)
+    for k in ("us_per_imu_sample", "replay_msgs_per_s", "parse_floor_msgs_per_s", "replay_to_floor_ratio",
+              "mavutil_loop_msgs_per_s", "replay_to_mavutil_ratio", "peak_rss_mb"):
+        assert isinstance(r[k], (int, float)) and r[k] > 0, k
+    assert r["child_exit_code"] == 0
+    assert r["mavutil_messages"] == r["messages"]  # all three read the same file completely
+    assert r["replay_to_floor_ratio"] == pytest.approx(r["replay_msgs_per_s"] / r["parse_floor_msgs_per_s"], rel=1e-2)
+    assert 20.0 < r["peak_rss_mb"] < 2000.0
+    assert "µs per IMU sample" in format_result(r)
