@@ -292,6 +292,9 @@ def _summary(path, dataflash, source, decoder, est, pipe, rec, estimator_kind) -
                 notes.append("no usable airspeed sensor reading: airspeed from the wind triangle")
     elif n_imu:
         notes.append("the estimator never initialised: no estimate to compare")
+    if pipe.errors:
+        notes.append("internal error(s) caught and the estimator reset: " + ", ".join(f"{k} {v}" for k, v in pipe.errors.items())
+                     + " (a bug: see the log)")
     reboots = [e for e in s["events"] if "reboot" in e or "jumped" in e]
     if reboots:
         notes.append(f"{len(reboots)} autopilot reboot(s) / time jump(s): the estimator was reset each time")
