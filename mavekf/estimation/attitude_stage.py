@@ -24,8 +24,12 @@ Accelerometer under the steady-flight assumption (u̇ = v̇ = ẇ = 0,
          [ −g cosφ cosθ  , −r Va sinθ − p Va cosθ + g sinφ sinθ ],
          [ g sinφ cosθ   , (q Va + g cosφ) sinθ                 ]]
 
-Eq 26 as a penalty: ``R_x = σ_a² + τ |q|`` (the printed ``R_x0 − τ q`` can go
-negative).
+Measurement noise per sample of period dt: ``R = σ_a² + S_m / dt`` — white
+sensor noise σ_a plus the steady-flight *model error* (gusts, turn entry,
+accelerating flight), which is correlated over ~0.5 s and so enters as a PSD
+``S_m = 2 σ_m² τ_m`` (the white-noise equivalent of a correlated error, and
+rate independent). Eq 26 as a penalty on top: ``R_x = R + τ |q|`` (the
+printed ``R_x0 − τ q`` can go negative).
 
 Hot path: :class:`AttitudeStage` is the same filter in plain floats (a numpy
 call costs more than the whole 2×2 algebra). The predict is one Euler step of
@@ -94,9 +98,11 @@ def C(x, u):
     )
 
 
-def R(u, cfg: AttitudeConfig):
-    """Measurement noise (diagonal) with the eq 26 penalty on the x axis."""
-    s2 = cfg.accel_noise_mps2**2
+def R(u, cfg: AttitudeConfig, dt: float):
+    """Measurement noise (diagonal) per IMU sample of period ``dt``: white
+    sensor noise plus the correlated model error as a PSD over dt, and the
+    eq 26 penalty on the x axis."""
+    s2 = cfg.accel_noise_mps2**2 + cfg.model_error_psd_m2ps3 / dt
     return np.diag([s2 + cfg.pitch_rate_penalty * abs(u[1]), s2, s2])
 
 
@@ -110,13 +116,14 @@ class AttitudeStage:
     covariance, rad²."""
 
     __slots__ = (
-        "phi", "theta", "p11", "p12", "p22", "qpsd", "r0", "tau", "gate",
+        "phi", "theta", "p11", "p12", "p22", "qpsd", "r0", "tau", "gate", "rpsd",
         "test_ratio", "rejected", "consecutive", "initialised",
     )
 
     def __init__(self, cfg: AttitudeConfig):
         self.qpsd = cfg.process_psd_rad2ps
         self.r0 = cfg.accel_noise_mps2**2
+        self.rpsd = cfg.model_error_psd_m2ps3
         self.tau = cfg.pitch_rate_penalty
         self.gate = cfg.gate_chi2
         self.initialised = False
@@ -161,7 +168,7 @@ class AttitudeStage:
             theta = -_THETA_LIMIT
         self.phi, self.theta = phi, theta
 
-    def correct(self, ax, ay, az, p, q, r, va, use_x=True, use_y=True, use_z=True) -> int:
+    def correct(self, ax, ay, az, p, q, r, va, dt, use_x=True, use_y=True, use_z=True) -> int:
         """Sequential scalar updates of the three accelerometer axes; returns
         how many were accepted (the rest were gated and are counted).
 
@@ -172,7 +179,7 @@ class AttitudeStage:
         st, ct = math.sin(theta0), math.cos(theta0)
         gct = G * ct
         pva, qva, rva = p * va, q * va, r * va
-        r0 = self.r0
+        r0 = self.r0 + self.rpsd / dt
         gate = self.gate
         dphi = dtheta = 0.0
         p11, p12, p22 = self.p11, self.p12, self.p22

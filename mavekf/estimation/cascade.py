@@ -236,7 +236,7 @@ class CascadedEKF:
             if not (ux and uy and uz):
                 self._reject("accel_saturated")
             if ux or uy or uz:
-                att.correct(ax, ay, az, pf, qf, rf, self._va_use, ux, uy, uz)
+                att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt, ux, uy, uz)
         if att.p11 > self._att_maxvar or att.p22 > self._att_maxvar or att.consecutive > self._att_maxrej:
             self._realign(s, "covariance or innovations diverged")
         # stage 2 predict with the corrected roll and pitch

@@ -62,12 +62,20 @@ class AttitudeConfig:
     noise (MPU-6050 ~0.005 °/s/√Hz, negligible) plus residual gyro bias and
     scale error, which dominate."""
     accel_noise_mps2: float = 0.5
-    """Accelerometer noise per axis, m/s² (1σ). The MPU-6050's own noise
-    (~400 µg/√Hz) is tiny; airframe vibration and the steady-flight model
-    error dominate."""
-    pitch_rate_penalty: float = 5.0
+    """White accelerometer noise per axis and sample, m/s² (1σ): airframe
+    vibration after the sensor's filter (the MPU-6050's own ~400 µg/√Hz is
+    negligible)."""
+    model_error_psd_m2ps3: float = 0.2
+    """PSD of the steady-flight model error, (m/s²)²·s: unmodelled
+    accelerations (gusts, turn entry, speed changes) of σ ≈ 0.5 m/s² for a
+    15 kg wing in light turbulence, correlated over τ ≈ 0.4 s, as the
+    white-noise equivalent ``2 σ² τ``. Per sample it adds ``psd / dt``
+    (≈ 20 (m/s²)² at 100 Hz): a correlated error must not be weighted like
+    independent samples, or the filter follows every gust (and its σ is
+    too small). Gives a roll/pitch crossover of ~15 s against the gyro."""
+    pitch_rate_penalty: float = 50.0
     """τ of eq 26 as ``R_x = R_x0 + τ |q|``; unit (m/s²)²·s/rad. At q = 0.2
-    rad/s the x-axis σ grows from 0.5 to ~1.1 m/s²."""
+    rad/s it adds 10 (m/s²)² to the x axis (+50 % at 100 Hz)."""
     gate_chi2: float = 25.0
     """Innovation gate per accelerometer axis (chi-square, 1 dof)."""
     initial_sd_rad: float = 0.1

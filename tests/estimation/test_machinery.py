@@ -78,19 +78,23 @@ def test_attitude_float_stage_equals_generic_filter():
         xg, Pg = ekf.predict(x, P, lambda xx: s1.f(xx, u), lambda xx: s1.A(xx, u), Q, dt)
         assert np.allclose([st.phi, st.theta], xg) and np.allclose([[st.p11, st.p12], [st.p12, st.p22]], Pg)
         z = s1.h(xg, u) + RNG.normal(0, 0.5, 3)
-        st.correct(z[0], z[1], z[2], *u)
-        xm, Pm, _, _ = ekf.matrix_update(xg, Pg, z - s1.h(xg, u), s1.C(xg, u), s1.R(u, cfg))
+        st.correct(z[0], z[1], z[2], *u, dt)
+        xm, Pm, _, _ = ekf.matrix_update(xg, Pg, z - s1.h(xg, u), s1.C(xg, u), s1.R(u, cfg, dt))
         assert np.allclose([st.phi, st.theta], xm, atol=1e-12)
         assert np.allclose([[st.p11, st.p12], [st.p12, st.p22]], Pm, atol=1e-15)
 
 
 def test_eq26_penalty_is_nonnegative_and_grows_with_abs_q():
-    cfg = AttitudeConfig(accel_noise_mps2=0.5, pitch_rate_penalty=5.0)
-    r0 = s1.R([0, 0.0, 0, 15], cfg)[0, 0]
+    cfg = AttitudeConfig(accel_noise_mps2=0.5, pitch_rate_penalty=5.0, model_error_psd_m2ps3=0.0)
+    r0 = s1.R([0, 0.0, 0, 15], cfg, 0.01)[0, 0]
     assert r0 == pytest.approx(0.25)
     for q in (-2.0, -0.3, 0.3, 2.0):
-        rq = s1.R([0, q, 0, 15], cfg)
+        rq = s1.R([0, q, 0, 15], cfg, 0.01)
         assert rq[0, 0] == pytest.approx(0.25 + 5.0 * abs(q)) and rq[1, 1] == pytest.approx(0.25)
+    # the model-error PSD makes R per sample scale with the rate
+    cfg = AttitudeConfig(accel_noise_mps2=0.0, model_error_psd_m2ps3=0.2)
+    assert s1.R([0, 0, 0, 15], cfg, 0.01)[1, 1] == pytest.approx(20.0)
+    assert s1.R([0, 0, 0, 15], cfg, 0.002)[1, 1] == pytest.approx(100.0)
     # the printed R_x0 − τ q would be negative here
     assert 0.25 - 5.0 * 2.0 < 0
 

@@ -29,7 +29,9 @@ def _inputs1(t):
 @pytest.mark.parametrize("noisy", [False, True])
 def test_stage1_own_model(noisy):
     rng = np.random.default_rng(3)
-    cfg = AttitudeConfig(gate_chi2=1e9)
+    # noise-free: white-noise R only, so the gain is high and the error
+    # vanishes quickly; noisy: the defaults (model-error PSD included)
+    cfg = AttitudeConfig(gate_chi2=1e9) if noisy else AttitudeConfig(gate_chi2=1e9, model_error_psd_m2ps3=0.0)
     st = s1.AttitudeStage(cfg)
     x = np.array([0.4, 0.1])
     st.initialise(x[0] + 0.09, x[1] - 0.09, 0.1)  # 5° off
@@ -39,7 +41,7 @@ def test_stage1_own_model(noisy):
         u = _inputs1(k * DT)
         x = x + s1.f(x, u) * DT + rng.normal(0, qn, 2)
         st.predict(u[0], u[1], u[2], DT)
-        R = s1.R(u, cfg)
+        R = s1.R(u, cfg, DT)
         z = s1.h(x, u) + (rng.normal(0, 1, 3) * np.sqrt(np.diag(R)) if noisy else 0.0)
         xe = np.array([st.phi, st.theta])
         P = np.array([[st.p11, st.p12], [st.p12, st.p22]])
@@ -47,7 +49,7 @@ def test_stage1_own_model(noisy):
         y = z - s1.h(xe, u)
         if k * DT > 10:
             nis.append(float(y @ np.linalg.solve(C @ P @ C.T + R, y)))
-        st.correct(z[0], z[1], z[2], *u)
+        st.correct(z[0], z[1], z[2], *u, DT)
     err = np.degrees(np.abs(np.array([st.phi, st.theta]) - x))
     if noisy:
         lo, hi = _nis_bounds(len(nis), 3)
