@@ -126,6 +126,7 @@ class Daemon:
                     log.error("no autopilot HEARTBEAT on %s within %.0f s", self.master.url, hb_timeout)
                     return 1
         finally:
+            self.final_status = self._status.line()
             self.close()
         return 0
 
@@ -178,6 +179,11 @@ class Daemon:
             self.out_sink.autopilot_target = (dec.sysid, dec.compid)
             log.info("autopilot found: sysid %d compid %d; publishing as %d/%d", dec.sysid, dec.compid, self.encoder.sysid, self.encoder.compid)
         if not self._vehicle_known:
+            # An autopilot (or router) listening with udpin / tcpin only learns
+            # where to send once we have sent something: announce ourselves.
+            if self.master.kind in ("udpout", "tcp") and now >= self._next_hb:
+                self._next_hb = now + 1.0
+                self.master.write(self.encoder.pack(self.encoder.heartbeat_msg(False, False)))
             return
         if now >= self._next_hb:
             self._next_hb = now + 1.0 / max(self.cfg.output.heartbeat_rate_hz, 0.01)
@@ -300,5 +306,5 @@ def main(args) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, daemon.request_stop)
     rc = daemon.run(args.duration)
-    log.info("stopped: %s", daemon._status.line())
+    log.info("stopped: %s", getattr(daemon, "final_status", ""))
     return rc

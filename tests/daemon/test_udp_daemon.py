@@ -188,3 +188,33 @@ def test_external_wind_estimate_only_when_enabled():
         ap = UdpAutopilot(port)
         pump(ap, 300)
     assert not [m for m in of(ap.received, "COMMAND_LONG") if m.command == 43004]
+
+
+def test_udpout_master_announces_itself_to_a_listening_autopilot():
+    """An autopilot or router on udpin learns our address only from what we send."""
+    import socket
+
+    from daemon_helpers import ScriptedAutopilot
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(5)
+    port = sock.getsockname()[1]
+    with DaemonThread(f"udpout:127.0.0.1:{port}"):
+        data, addr = sock.recvfrom(65535)  # our HEARTBEAT, before any autopilot is known
+        p = mavlink.MAVLink(None)
+        (hb,) = p.parse_buffer(data)
+        assert hb.get_type() == "HEARTBEAT" and hb.get_srcComponent() == 191
+        ap = ScriptedAutopilot()
+        got = []
+        sock.settimeout(0.002)
+        for _ in range(300):
+            for pkt in ap.step():
+                sock.sendto(pkt, addr)
+            try:
+                while True:
+                    got.extend(p.parse_buffer(sock.recvfrom(65535)[0]) or [])
+            except (socket.timeout, BlockingIOError):
+                pass
+    sock.close()
+    assert len(of(got, "ATTITUDE")) > 100
