@@ -35,6 +35,7 @@ loiter, descent); every sample also counts in ``all``.
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 from typing import Optional
 
@@ -66,19 +67,25 @@ REF_FIELDS = ("roll_rad", "pitch_rad", "yaw_rad", "lat_deg", "lon_deg", "alt_m",
 
 
 class Recorder(Sink):
-    """Keeps estimates (as flat tuples: cheap) and references for evaluation and plots."""
+    """Keeps estimates and references for evaluation and plots.
+
+    Rows are packed into ``array('d')`` buffers (8 bytes a value): a 20-minute
+    flight at 50 estimates/s and 100 truth samples/s stays at a few tens of MB,
+    where tuples of Python floats would take several times that."""
 
     def __init__(self, boot_of=None):
-        self.rows: list = []
-        self.refs: dict = {}
+        self._est = array("d")
+        self.n_estimates = 0
+        self._refs: dict = {}
         self.phases: list = []  # (boot, time, phase)
         self.events: list = []
         self._boot_of = boot_of  # callable → the decoder's current boot counter
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
         h = est.health
-        self.rows.append((
-            log_time_s if log_time_s is not None else math.nan, boot_time_s, est_boot(est, self._boot_of),
+        self._est.extend((
+            log_time_s if log_time_s is not None else math.nan, boot_time_s,
+            self._boot_of() if self._boot_of is not None else 0,
             est.roll_rad, est.pitch_rad, est.yaw_rad, est.roll_sd, est.pitch_sd, est.yaw_sd,
             est.north_m, est.east_m, est.alt_m, est.north_sd, est.east_sd, est.alt_sd,
             est.lat_deg, est.lon_deg, est.groundspeed_mps, est.course_rad, est.groundspeed_sd, est.course_sd,
@@ -87,11 +94,16 @@ class Recorder(Sink):
             h.attitude_test_ratio, h.heading_test_ratio, h.navigation_test_ratio,
             h.attitude_ok, h.heading_ok, h.navigation_ok, h.gps_ok, h.mag_used, h.airspeed_measured,
         ))
+        self.n_estimates += 1
 
     def on_reference(self, ref, log_time_s):
         if ref.phase is not None:
             self.phases.append((ref.boot, ref.time_s, ref.phase))
-        self.refs.setdefault(ref.source, []).append(ref)
+        buf = self._refs.get(ref.source)
+        if buf is None:
+            buf = self._refs[ref.source] = array("d")
+        nan = math.nan
+        buf.extend((ref.boot, ref.time_s, *(nan if v is None else v for v in ref[2:14])))
 
     def on_event(self, text, severity, log_time_s):
         if len(self.events) < 1000:
@@ -99,23 +111,32 @@ class Recorder(Sink):
 
     # ------------------------------------------------------------ arrays
 
+    @property
+    def sources(self) -> list:
+        return sorted(self._refs)
+
     def estimates(self) -> np.ndarray:
-        if not self.rows:
+        """One row per estimate, columns :data:`EST_FIELDS`."""
+        if not self._est:
             return np.zeros((0, len(EST_FIELDS)))
-        return np.array(self.rows, dtype=float)
+        return np.frombuffer(self._est, dtype=float).reshape(-1, len(EST_FIELDS)).copy()
+
+    def references(self, source: str) -> Optional[np.ndarray]:
+        """Rows (boot, time, *REF_FIELDS) of ``source``; nan where a message lacks the field."""
+        buf = self._refs.get(source)
+        if not buf:
+            return None
+        return np.frombuffer(buf, dtype=float).reshape(-1, 2 + len(REF_FIELDS))
 
     def reference_series(self, source: str, fields: tuple) -> Optional[np.ndarray]:
         """Rows (boot, time, *fields) of the references of ``source`` that carry all ``fields``."""
-        refs = self.refs.get(source)
-        if not refs:
+        R = self.references(source)
+        if R is None:
             return None
-        out = [(r.boot, r.time_s, *(getattr(r, f) for f in fields)) for r in refs
-               if all(getattr(r, f) is not None for f in fields)]
-        return np.array(out, dtype=float) if out else None
-
-
-def est_boot(est, boot_of) -> int:
-    return boot_of() if boot_of is not None else 0
+        cols = [0, 1] + [2 + REF_FIELDS.index(f) for f in fields]
+        R = R[:, cols]
+        keep = np.all(np.isfinite(R[:, 2:]), axis=1)
+        return R[keep] if keep.any() else None
 
 
 @dataclass
@@ -310,4 +331,4 @@ def stats_by_phase(moments: dict) -> dict:
 
 def evaluate(rec: Recorder) -> dict:
     """{source: {phase: {quantity: stats}}} for every reference source in the log."""
-    return {src: stats_by_phase(moments_by_phase(error_series(rec, src))) for src in sorted(rec.refs)}
+    return {src: stats_by_phase(moments_by_phase(error_series(rec, src))) for src in rec.sources}

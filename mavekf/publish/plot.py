@@ -37,11 +37,12 @@ def _offsets(rec: Recorder, E: np.ndarray) -> dict:
             sel = E[:, _COL["boot"]] == b
             see(b, float(E[sel, _COL["boot_time_s"]].min()))
             see(b, float(E[sel, _COL["boot_time_s"]].max()))
-    for refs in rec.refs.values():
-        for r in refs[:: max(1, len(refs) // 2000)]:
-            see(r.boot, r.time_s)
-        if refs:
-            see(refs[-1].boot, refs[-1].time_s)
+    for src in rec.sources:
+        R = rec.references(src)
+        for b in np.unique(R[:, 0]):
+            tb = R[R[:, 0] == b, 1]
+            see(b, float(tb.min()))
+            see(b, float(tb.max()))
     off, end = {}, None
     for b in sorted(spans):
         lo, hi = spans[b]
@@ -84,16 +85,26 @@ def make_report(rec: Recorder, path: str | Path, title: str = "") -> Path:
         ax_att.plot(x, E[:, _COL["pitch"]] * R2D, color="tab:cyan", lw=1.0, label="mavekf pitch")
     ax_att.set_ylabel("roll, pitch (deg)")
     ax_att.set_title("attitude (roll; pitch lighter)")
-    # --- heading
+    # --- heading, on a 360° window centred on the mean heading (so a flight
+    # around north does not jump between 0 and 360 all the time)
+    centre = 180.0
+    if E.shape[0]:
+        yv = E[:, _COL["yaw"]]
+        yv = yv[np.isfinite(yv)]
+        if yv.size:
+            centre = math.degrees(math.atan2(np.sin(yv).mean(), np.cos(yv).mean()))
+
+    def hdg(a_rad):
+        return (np.degrees(a_rad) - centre + 180.0) % 360.0 + centre - 180.0
+
     for src in ("truth", "autopilot", "autopilot2"):
         r = _ref_xy(rec, src, ("yaw_rad",), off)
         if r is not None:
-            ax_hdg.plot(r[0], np.degrees(r[1][:, 0]) % 360.0, ".", ms=1.5, color=STYLE[src]["color"], label=STYLE[src]["label"])
+            ax_hdg.plot(r[0], hdg(r[1][:, 0]), ".", ms=1.5, color=STYLE[src]["color"], label=STYLE[src]["label"])
     if E.shape[0]:
-        ax_hdg.plot(x, np.degrees(E[:, _COL["yaw"]]) % 360.0, ".", ms=1.5, color=STYLE["ours"]["color"], label="mavekf")
-        course = np.degrees(E[:, _COL["course"]]) % 360.0
-        ax_hdg.plot(x, course, ".", ms=1.0, color="tab:purple", alpha=0.4, label="mavekf course")
-    ax_hdg.set_ylim(0, 360)
+        ax_hdg.plot(x, hdg(E[:, _COL["yaw"]]), ".", ms=1.5, color=STYLE["ours"]["color"], label="mavekf")
+        ax_hdg.plot(x, hdg(E[:, _COL["course"]]), ".", ms=1.0, color="tab:purple", alpha=0.4, label="mavekf course")
+    ax_hdg.set_ylim(centre - 180.0, centre + 180.0)
     ax_hdg.set_ylabel("heading (deg)")
     ax_hdg.set_title("heading")
     # --- track
