@@ -83,7 +83,7 @@ class CascadedEKF:
         self._temp_imu = self.temp.imu_active
         self._two_stage = c.mode == "two_stage"
         self._t_imu = None
-        self._align = [0, 0.0, 0.0, 0.0]
+        self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
         fc = c.prefilter.gyro_cutoff_hz
         self._tau_g = 1.0 / (2.0 * math.pi * fc) if fc > 0 else 0.0
         self._alpha_dt = -1.0
@@ -137,6 +137,7 @@ class CascadedEKF:
         """Forget every state (counters survive): the decoder saw a reboot or
         a huge gap."""
         self.resets["all"] = self.resets.get("all", 0) + 1
+        self.rejected = self._rejected_all()  # keep the stages' gate counts
         self._setup()
         self._event(f"estimator reset: {reason}")
 
@@ -224,7 +225,7 @@ class CascadedEKF:
         pf, qf, rf = self._pf, self._qf, self._rf
         if not att.initialised:
             if acc_ok:
-                self._align_step(ax, ay, az)
+                self._align_step(ax, ay, az, p, q, r)
             return
         self._est_valid = False
         att.predict(pf, qf, rf, dt)
@@ -261,9 +262,13 @@ class CascadedEKF:
         if self._nav_dt >= self._nav_period:
             self._nav_step()
 
-    def _align_step(self, ax, ay, az) -> None:
+    def _align_step(self, ax, ay, az, p, q, r) -> None:
+        """Average the accelerometer and remove the centripetal term ω × v,
+        v ≈ [Va, 0, 0], with the airspeed known at the end of the average (it
+        is linear, so the mean of q and r suffices): a start in flight, e.g.
+        in a turn, then aligns to gravity, not to the apparent vertical."""
         n = math.sqrt(ax * ax + ay * ay + az * az)
-        if abs(n - G0) > self.cfg.attitude.align_tolerance_g * G0:
+        if abs(n - G0) > self.cfg.attitude.align_tolerance_g * G0 * 2.0:
             self._reject("align_accel")
             return
         al = self._align
@@ -271,16 +276,26 @@ class CascadedEKF:
         al[1] += ax
         al[2] += ay
         al[3] += az
+        al[4] += q
+        al[5] += r
         if al[0] >= max(1, self.cfg.attitude.align_samples):
-            phi, theta = accel_tilt(al[1] / al[0], al[2] / al[0], al[3] / al[0])
+            k = 1.0 / al[0]
+            va = self._va_use
+            gx, gy, gz = al[1] * k, al[2] * k - al[5] * k * va, al[3] * k + al[4] * k * va
+            if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) > self.cfg.attitude.align_tolerance_g * G0:
+                self._reject("align_accel")
+                self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
+                return
+            phi, theta = accel_tilt(gx, gy, gz)
             self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
             self._event(f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg")
 
     def _realign(self, s: ImuSample, reason: str) -> None:
         """Stage 1 (and the heading's trust) re-initialised from this sample."""
         ax, ay, az = s.ax_mps2, s.ay_mps2, s.az_mps2
-        if all(math.isfinite(v) for v in (ax, ay, az)) and (ax or ay or az):
-            phi, theta = accel_tilt(ax, ay, az)
+        if all(math.isfinite(v) for v in (ax, ay, az, s.q_rps, s.r_rps)) and (ax or ay or az):
+            va = self._va_use
+            phi, theta = accel_tilt(ax, ay - s.r_rps * va, az + s.q_rps * va)
         else:
             phi, theta = self.att.phi, self.att.theta
         self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
@@ -586,6 +601,15 @@ class CascadedEKF:
         g = np.array([0.0, 0.0, (dn * cc + de * sc) / nrm, vg * (-dn * sc + de * cc) / nrm, -dn / nrm, -de / nrm])
         return float(math.sqrt(max(g @ nav.P @ g, 0.0)))
 
+    def _rejected_all(self) -> dict:
+        """Input rejections plus the measurements the stages' gates refused."""
+        out = dict(self.rejected)
+        for name, n in (("accel_gated", self.att.rejected), ("mag_gated", self.hdg.rejected),
+                        ("altitude_gated", self.alt.rejected)):
+            if n:
+                out[name] = out.get(name, 0) + n
+        return out
+
     # ------------------------------------------------------------ estimate
     @property
     def estimate(self) -> Optional[Estimate]:
@@ -628,7 +652,7 @@ class CascadedEKF:
             attitude_test_ratio=att.test_ratio,
             heading_test_ratio=hdg.test_ratio,
             navigation_test_ratio=nav.test_ratio,
-            rejected=dict(self.rejected),
+            rejected=self._rejected_all(),
             resets=dict(self.resets),
         )
         est = Estimate(

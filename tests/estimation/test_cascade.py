@@ -232,3 +232,31 @@ def test_gps_latency_is_compensated():
     # in the turn a 0.2 s lag is ~3 m and ~3° of course; compensation removes most of it
     assert errs[True][0] < 0.5 * errs[False][0], errs
     assert errs[True][1] < errs[False][1], errs
+
+
+def test_gated_measurements_are_counted_in_health(flight):
+    ekf = CascadedEKF(_cfg())
+    for kind, s in flight.events()[:3000]:
+        getattr(ekf, "update_" + kind)(s)
+    s = next(x for x in flight.imu if x.time_s > ekf._t_imu)
+    # an accelerometer lie of 5 g on y and a magnetometer pointing backwards
+    ekf.update_imu(s._replace(ay_mps2=s.ay_mps2 + 5 * 9.81, mag_gauss=(-0.2, 0.0, 0.43)))
+    rej = ekf.estimate.health.rejected
+    assert rej.get("accel_gated", 0) >= 1
+    ekf.reset_all("test")
+    assert ekf.rejected.get("accel_gated", 0) >= 1  # counts survive a reset
+
+
+def test_in_flight_alignment_in_a_turn_removes_the_centripetal_term():
+    fl = make_flight(turn=(0.0, 100.0), noise=False)  # starts in a 25° banked turn
+    ekf = CascadedEKF(_cfg())
+    for kind, s in fl.events()[:60]:  # pressure first gives the airspeed
+        getattr(ekf, "update_" + kind)(s)
+        if ekf.initialised:
+            break
+    tr = fl.truth[0]
+    assert ekf.initialised
+    # ramping into the bank over the first 5 s: compare with the truth at alignment
+    t_al = ekf._t_imu
+    tr = next(x for x in fl.truth if x[0] >= t_al - 1e-9)
+    assert abs(math.degrees(ekf.att.phi - tr[1])) < 1.0
