@@ -190,6 +190,8 @@ class WindParams:
     wind_d: float = 0.0
     turbulence: str = "light"
     """Key of :data:`TURBULENCE`."""
+    gust_filter_length: float = 2.5
+    """m: gust-penetration lag length, half the span (time constant = this/Va)."""
 
 
 # ---------------------------------------------------------------------------

@@ -9,8 +9,11 @@ by unit white noise, with the speed-dependent bandwidth Va/L:
 H_u is integrated exactly (first-order Gauss-Markov with variance σ_u²); the
 second-order filters are stepped in controllable canonical form with the
 exact discrete input covariance approximated by forward Euler, which is
-accurate because Va Ts / L ≈ 3e-4 at 100 Hz. Plain floats: this runs at the
-physics rate.
+accurate because Va Ts / L ≈ 3e-4 at 100 Hz. The gusts the airframe feels
+are then lagged by (b/2)/Va (≈0.16 s, gust penetration along the span), which
+leaves the Dryden variance unchanged (its power is below 0.01 Hz-1 Hz) but
+removes the unphysical white-noise force of an unfiltered w gust. Plain
+floats: this runs at the physics rate.
 """
 
 from __future__ import annotations
@@ -62,5 +65,10 @@ class Wind:
         aw = va / self.l_w
         self.w1, self.w2, gw = self._second(self.w1, self.w2, aw, aw / math.sqrt(3.0),
                                              self.s_w * math.sqrt(3.0 * aw), dt)
-        self.gust_b = (self.gu, gv, gw)
+        # gust penetration: the wing averages gusts shorter than its span; without
+        # this lag Dryden's w (relative degree 1) would kick the accelerometer
+        # with a white-noise force every step
+        k = dt / (self.p.gust_filter_length / va + dt)
+        fu, fv, fw = self.gust_b
+        self.gust_b = (fu + k * (self.gu - fu), fv + k * (gv - fv), fw + k * (gw - fw))
         return self.gust_b
