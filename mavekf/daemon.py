@@ -266,7 +266,10 @@ class StatusLine:
         if top:
             rej_txt += " (" + ", ".join(f"{k} {v}" for k, v in top) + ")"
         est = d.pipeline.last_estimate
-        if est is None:
+        stale = d._last_imu_wall is None or now - d._last_imu_wall > 2.0
+        if est is not None and stale:
+            health = "estimator: no IMU data"
+        elif est is None:
             health = "estimator: not initialised"
         else:
             h = est.health

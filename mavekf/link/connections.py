@@ -102,7 +102,8 @@ class Link:
             if self.kind == "serial":
                 conn = mavutil.mavserial(self.address, baud=self.baud, source_system=255, source_component=0)
             else:
-                conn = mavutil.mavlink_connection(f"{self.kind}:{self.address}", source_system=255, source_component=0, dialect=self.dialect)
+                conn = mavutil.mavlink_connection(f"{self.kind}:{self.address}", source_system=255, source_component=0, dialect=self.dialect,
+                                                  retries=0)  # one attempt: Link.poll retries without blocking the loop
                 if self.kind == "tcp":
                     conn.autoreconnect = False
         except Exception as exc:  # SerialException, OSError, ...
@@ -163,7 +164,7 @@ class Link:
         udp = self.kind.startswith("udp")
         try:
             for _ in range(limit):
-                data = c.recv(65535 if udp else 4096)
+                data = self._tcp_recv(c) if self.kind == "tcp" else c.recv(65535 if udp else 4096)
                 if not data:
                     if self.kind == "serial" and getattr(c, "portdead", False):
                         raise OSError("serial port dead")
@@ -177,6 +178,18 @@ class Link:
         except Exception as exc:
             self._lost(exc)
         return out
+
+    @staticmethod
+    def _tcp_recv(c) -> bytes:
+        # pymavlink's mavtcp would print "EOF on TCP socket" and return b"" forever
+        # (a busy loop) or block in its own reconnect loop; a closed peer is a lost link
+        try:
+            data = c.port.recv(4096)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        if not data:
+            raise OSError("connection closed by the peer")
+        return data
 
     def write(self, data: bytes) -> bool:
         c = self.conn
