@@ -40,6 +40,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="measurement window at 100 Hz, s (default 20; 1 kHz uses half)")
     parser.add_argument("--warmup", type=float, default=5.0, metavar="S", help="seconds sent before measuring (default 5)")
     parser.add_argument("--rates", default="100,1000", help="RAW_IMU rates to measure, Hz (default 100,1000)")
+    parser.add_argument("--no-truth", action="store_true", help="the simulator without its truth messages (SIMSTATE, SIM_STATE, NAMED_VALUE_*): the stream a real ArduPilot sends")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -51,12 +52,12 @@ def _free_port() -> int:
     return p
 
 
-def _sitl_tlog(path: str, imu_rate: float, duration: float) -> None:
+def _sitl_tlog(path: str, imu_rate: float, duration: float, truth: bool = True) -> None:
     from mavekf.demo import sitl_command
 
     cmd = sitl_command(0, duration, 0, 1)
     head = cmd[: cmd.index("--out")]
-    subprocess.run(head + ["--tlog", path, "--duration", f"{duration:g}", "--imu-rate", f"{imu_rate:g}", "-q"], check=True)
+    subprocess.run(head + ["--tlog", path, "--duration", f"{duration:g}", "--imu-rate", f"{imu_rate:g}", "-q"] + ([] if truth else ["--no-truth"]), check=True)
 
 
 def _packets(path: str) -> list:
@@ -79,14 +80,14 @@ def _packets(path: str) -> list:
     return out
 
 
-def measure(imu_rate: float, window_s: float, warmup_s: float) -> dict:
+def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = True) -> dict:
     import psutil
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     total = warmup_s + window_s
     with tempfile.TemporaryDirectory() as tmp:
         tlog = os.path.join(tmp, f"imu{imu_rate:g}.tlog")
-        _sitl_tlog(tlog, imu_rate, total + 1.0)
+        _sitl_tlog(tlog, imu_rate, total + 1.0, truth)
         packets = [p for p in _packets(tlog) if p[0] <= total]
         cfg = os.path.join(tmp, "bench.toml")
         with open(cfg, "w") as f:
@@ -152,6 +153,8 @@ def measure(imu_rate: float, window_s: float, warmup_s: float) -> dict:
     lat = sorted(latencies)
     return {
         "imu_rate_hz": imu_rate,
+        "truth_messages": truth,
+        "messages_per_s": round(len(packets) / total, 1),
         "window_s": round(wall, 2),
         "imu_samples": imu_in_window,
         "attitude_received": len(lat),
@@ -184,13 +187,14 @@ def main(args) -> int:
         window = args.duration if r <= 200 else args.duration / 2
         if not args.json:
             print(f"measuring at {r:g} Hz RAW_IMU for {window:g} s (+{args.warmup:g} s warm-up)...", flush=True)
-        results.append(measure(r, window, args.warmup))
+        results.append(measure(r, window, args.warmup, not args.no_truth))
     if args.json:
-        print(json.dumps({"results": results, "cpu_count": os.cpu_count()}, indent=2))
+        print(json.dumps({"results": results, "cpu_count": os.cpu_count(), "load_average": os.getloadavg()}, indent=2))
         return 0
-    print(f"{'IMU Hz':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11}")
+    print(f"input: the simulator's stream {'without' if args.no_truth else 'with'} its truth messages; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11}")
     for x in results:
-        print(f"{x['imu_rate_hz']:7g} {x['latency_median_ms']:10.3f} {x['latency_p99_ms']:8.3f} {x['latency_max_ms']:8.3f} "
+        print(f"{x['imu_rate_hz']:7g} {x['messages_per_s']:7.0f} {x['latency_median_ms']:10.3f} {x['latency_p99_ms']:8.3f} {x['latency_max_ms']:8.3f} "
               f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f}")
     print("targets: median < 1 ms; CPU < 5 % of one core at 100 Hz")
     return 0
