@@ -92,9 +92,12 @@ class Link:
         self.bytes_in = 0
         self._next_try = 0.0
         self._down_logged = False
-        self.open()
+        self.open(first=True)
 
-    def open(self) -> bool:
+    def open(self, first: bool = False) -> bool:
+        """(Re)open the connection. A serial device or TCP server that is not
+        there yet is waited for; a UDP port we cannot bind is a configuration
+        error, raised as ``OSError`` on the first attempt."""
         setup_dialect(self.dialect)
         from pymavlink import mavutil
 
@@ -107,6 +110,8 @@ class Link:
                 if self.kind == "tcp":
                     conn.autoreconnect = False
         except Exception as exc:  # SerialException, OSError, ...
+            if first and self.kind in ("udpin", "udpout", "udpbcast", "tcpin"):
+                raise OSError(f"{self.url}: {exc}") from None
             if not self._down_logged:
                 log.warning("%s: cannot open (%s); retrying every %.1f s", self.name, exc, self.reconnect_delay_s)
                 self._down_logged = True

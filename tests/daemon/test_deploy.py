@@ -42,3 +42,21 @@ def test_url_forms():
             assert bad.split(":")[0] in str(exc)
         else:
             raise AssertionError(bad)
+
+
+def test_cli_errors_are_clear():
+    import socket
+    import subprocess
+    import sys
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    try:
+        for url, words in ((f"udpin:127.0.0.1:{port}", "in use"), ("localhost:14550", "not a serial device"), ("udp:1.2.3.4:5", "udpin")):
+            r = subprocess.run([sys.executable, "-m", "mavekf.cli", "run", "--master", url], capture_output=True, text=True, timeout=30)
+            assert r.returncode == 2 and words in r.stderr, (url, r.stderr)
+        r = subprocess.run([sys.executable, "-m", "mavekf.cli", "run"], capture_output=True, text=True, timeout=30)
+        assert r.returncode == 2 and "--master" in r.stderr
+    finally:
+        s.close()
