@@ -1,0 +1,185 @@
+"""One test per fault scenario of issue 6, asserting the expected behaviour
+qualitatively (rejected, counted, flagged, recovered); the numbers belong to
+``mavekf bench faults``.
+
+Three real flights of ``mavekf-sitl`` (subprocesses, two at a time) are
+replayed through the production reader → decoder → pipeline → CascadedEKF:
+``nav`` (link damage, GPS glitch, two 60 s GPS outages, IMU dropout, accel
+saturation, reboot, spaced so each has settled before the next), ``mag``
+(a 30° magnetometer disturbance) and ``temp`` (a 40 °C avionics temperature
+ramp). Tests marked ``xfail`` state behaviour the issue asks for that the
+estimator does not have yet (reason given); they are not skipped, they run.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+from flights import FLIGHTS, counts_at, events_between, fly, increase, max_err, window
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def flights():
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        out = {f["name"]: f for f in pool.map(fly, FLIGHTS)}
+    for f in out.values():
+        assert f["sim"]["returncode"] == 0, f["sim"]["stderr"]
+    return out
+
+
+def _never_fatal(f):
+    assert f["crash"] is None
+    assert f["pipe_errors"] == {}  # no exception caught inside the pipeline either
+    assert f["publish_errors"] == 0 and f["nonfinite_published"] == 0
+    assert f["nonfinite_claimed_valid"] == 0, f["examples"]
+
+
+def _outputs_continue(f, a, b, min_rate_hz=25.0):
+    n = int(window(f, a, b).sum())
+    assert n >= min_rate_hz * (b - a), f"only {n} estimates in [{a}, {b}] s"
+
+
+def _attitude_ok(f, a, b, bound_deg=3.0):
+    for k in ("roll_deg", "pitch_deg"):
+        assert max_err(f, k, a, b) < bound_deg, (k, a, b, max_err(f, k, a, b))
+
+
+def test_every_flight_survives_without_nan(flights):
+    for f in flights.values():
+        _never_fatal(f)
+
+
+def test_corrupted_bytes_rejected_counted_never_fatal(flights):
+    f = flights["nav"]  # 1 % of bytes flipped in [55, 70] s
+    assert f["tlog"]["bad_packets"] > 100 and f["tlog"]["bytes_skipped"] > 1000
+    _never_fatal(f)
+    _outputs_continue(f, 55, 70)  # fewer IMU samples get through, outputs keep coming
+    _attitude_ok(f, 55, 75)
+    assert max_err(f, "hpos_m", 55, 75) < 10.0
+
+
+def test_duplicated_and_reordered_packets_dropped_and_counted(flights):
+    f = flights["nav"]  # bursts of duplicated / swapped packets in [55, 70] s
+    rej = f["decoder_rejected"]
+    assert rej.get("RAW_IMU.duplicate", 0) > 20 and rej.get("RAW_IMU.reordered", 0) > 5
+    # none reached the filter as a backwards time step
+    assert counts_at(f, 75)[0].get("imu_dt", 0) == 0
+    _attitude_ok(f, 55, 75)
+
+
+def test_gps_glitch_rejected_counted_heading_held_accepted_again(flights):
+    f = flights["nav"]  # position +50 m for [80, 85] s
+    assert increase(f, "gps_north", 79, 82) + increase(f, "gps_east", 79, 82) >= 4  # gated and counted
+    assert max_err(f, "hpos_m", 80, 81.5) < 10.0  # the first fixes of the jump do not move the estimate
+    assert max_err(f, "yaw_deg", 80, 90) < max_err(f, "yaw_deg", 40, 80) + 2.0  # heading held
+    # accepted again once consistent: fused, no more rejections, position back
+    assert increase(f, "gps_north", 92, 99) + increase(f, "gps_east", 92, 99) == 0
+    assert f["flags"][window(f, 92, 99)][:, 0].all()
+    assert max_err(f, "hpos_m", 92, 99) < 6.0
+
+
+@pytest.mark.xfail(reason="navigation resets onto the glitched GPS after divergence_rejections=10 "
+                          "consecutive gated fixes (2 s at 5 Hz): a 5 s glitch is adopted for 3 s", strict=False)
+def test_gps_glitch_never_adopted(flights):
+    f = flights["nav"]
+    assert max_err(f, "hpos_m", 80, 95) < 10.0
+
+
+def _outage(f, a, b, phase):
+    # degraded state reported within the GPS timeout, GPS not claimed during the outage
+    assert any("GPS lost" in e for e in events_between(f, a, a + 5)), events_between(f, a, a + 5)
+    assert not f["flags"][window(f, a + 4, b)][:, 0].any()
+    assert increase(f, "gps_nofix", a, b) > 200  # every no-fix message counted
+    # dead reckoning: the navigation output goes on, and moves with the aircraft
+    # (a frozen position would be ~60 s x 16 m/s = 960 m off at the end)
+    _outputs_continue(f, a, b)
+    lat = f["lat"][window(f, a + 4, b)]
+    assert np.isfinite(lat).all() and np.ptp(lat) > 0
+    assert max_err(f, "hpos_m", b - 1, b) < 400.0, phase
+    # GPS back: fused and reported, converged, without a jump in attitude
+    assert any("GPS fused" in e for e in events_between(f, b, b + 3))
+    assert max_err(f, "hpos_m", b + 2, b + 10) < 6.0
+    t = f["t"][1:]
+    around = (t > b - 1) & (t < b + 5)
+    for k in ("roll", "pitch"):
+        step = np.degrees(np.abs(np.diff(f[k])))[around]
+        assert np.nanmax(step) < 1.0, (k, np.nanmax(step))  # largest change between 50 Hz outputs
+    _attitude_ok(f, b, b + 10)
+
+
+def test_gps_outage_cruise_dead_reckons_and_reconverges(flights):
+    _outage(flights["nav"], 100, 160, "cruise")
+
+
+def test_gps_outage_loiter_dead_reckons_and_reconverges(flights):
+    _outage(flights["nav"], 200, 260, "loiter")
+
+
+def test_imu_dropout_no_nan_counted_and_recovered(flights):
+    f = flights["nav"]  # no RAW_IMU for [280, 282] s
+    assert increase(f, "imu_gap", 279, 284) >= 1  # the gap is seen and counted, never integrated
+    assert window(f, 280.1, 281.9).sum() == 0  # nothing invented while there is no IMU
+    _outputs_continue(f, 282.2, 290)
+    _never_fatal(f)
+    _attitude_ok(f, 282, 292)
+    assert max_err(f, "hpos_m", 285, 292) < 6.0
+
+
+def test_accel_saturation_no_nan_counted_and_recovered(flights):
+    f = flights["nav"]  # strong gust + 25 g shock at 295 s: accelerometers clip
+    rej = counts_at(f, 300)[0]
+    assert rej.get("accel_saturated", 0) - counts_at(f, 294)[0].get("accel_saturated", 0) >= 1
+    _outputs_continue(f, 295, 297)
+    _never_fatal(f)
+    _attitude_ok(f, 299, 310)
+
+
+def test_reboot_detected_reinitialised_reported(flights):
+    f = flights["nav"]  # autopilot silent [345, 348] s, then its clocks restart from 0
+    ev = events_between(f, 345, 352)
+    assert any("rebooted" in e for e in ev), ev
+    assert any("estimator reset" in e for e in ev)
+    assert any("attitude aligned" in e for e in ev) and any("navigation initialised" in e for e in ev)
+    _outputs_continue(f, 348.5, 352)
+    _never_fatal(f)
+    assert max_err(f, "hpos_m", 350, 360) < 6.0
+    _attitude_ok(f, 358, 370)
+
+
+def test_mag_disturbance_gated_and_counted(flights):
+    f = flights["mag"]  # field rotated 30° about body z for [70, 90] s
+    assert increase(f, "mag_gated", 69, 72) > 5
+    _never_fatal(f)
+    assert max_err(f, "yaw_deg", 120, 200) < 3.0  # eventually back
+
+
+@pytest.mark.xfail(reason="the heading stage gates each magnetometer axis separately: the axes whose "
+                          "innovation stays small pass and pull yaw to the disturbed field (~23° off), "
+                          "then the true field is gated for ~20 s after the disturbance ends", strict=False)
+def test_mag_disturbance_heading_held_and_accepted_again(flights):
+    f = flights["mag"]
+    assert max_err(f, "yaw_deg", 70, 90) < 5.0
+    assert max_err(f, "yaw_deg", 100, 120) < 3.0
+
+
+def test_temperature_swing_survived(flights):
+    f = flights["temp"]  # avionics +40 °C over [0, 150] s
+    _never_fatal(f)
+    _outputs_continue(f, 10, 200, min_rate_hz=45.0)
+    assert f["flags"][window(f, 10, 200)][:, 1].all()  # navigation kept throughout
+    for k in ("roll_deg", "pitch_deg", "yaw_deg"):
+        assert math.isfinite(max_err(f, k, 10, 200)) and max_err(f, k, 10, 200) < 45.0
+
+
+@pytest.mark.xfail(reason="no gyro-bias state and no temperature coefficients in the default config: "
+                          "the MPU-6050 bias drift over 40 °C grows roll/pitch/yaw errors to ~10-20°", strict=False)
+def test_temperature_swing_attitude_held(flights):
+    f = flights["temp"]
+    _attitude_ok(f, 100, 200, bound_deg=3.0)
+    assert max_err(f, "yaw_deg", 100, 200) < 5.0
