@@ -102,8 +102,8 @@ SCENARIOS = {s.name: s for s in (
     _sc("reboot", "reboot", 130, 3, "cruise", "autopilot silent 3 s, then its clocks restart from 0"),
     _sc("corrupt_bytes", "corrupt_bytes", 80, 120, "cruise", "1 % of link bytes flipped for 120 s", 0.01),
     _sc("duplicate_reorder", "duplicate_reorder", 80, 120, "cruise", "bursts of duplicated and pairwise swapped packets for 120 s", 0.02),
-    _sc("temperature_swing", "temperature_swing", 0, DURATION_S, "all", "avionics temperature rises 40 °C over the flight", 40,
-        after_s=0.0),
+    _sc("temperature_swing", "temperature_swing", 0, 300, "all",
+        "avionics temperature rises 40 °C over 300 s, then stays (recovery: the 40 s at the new temperature)", 40),
 )}
 
 
@@ -222,28 +222,23 @@ class Recorder(Sink):
         pass
 
 
-def make_estimator(kind: str = "ekf"):
-    from mavekf.estimation.settings import EstimatorConfig
-
-    if kind == "vgo":
-        from mavekf.estimation.vgo import VGO
-
-        return VGO(EstimatorConfig())
-    from mavekf.estimation.cascade import CascadedEKF
-
-    return CascadedEKF(EstimatorConfig())
-
-
-def replay(tlog: Path, estimator: str = "ekf"):
-    """Replay ``tlog`` through the production reader, decoder, pipeline and
-    estimator; returns ``(recorder, pipeline, source, crash_text_or_None)``."""
+def replay(tlog: Path, estimator: str = "ekf", config=None):
+    """Replay ``tlog`` exactly as ``mavekf replay`` builds its pipeline (same
+    config objects, reader, decoder, estimator factory, output schedule and
+    cross-check), with a :class:`Recorder` as the sink; returns
+    ``(recorder, pipeline, source, crash_text_or_None)``."""
+    from mavekf.config import MavekfConfig
     from mavekf.decode.mavlink_to_si import MavlinkDecoder
     from mavekf.link.tlog_source import TlogSource
     from mavekf.pipeline import Pipeline
+    from mavekf.replay import make_estimator
 
+    cfg = config or MavekfConfig()
+    oc = cfg.output
     rec = Recorder()
-    src = TlogSource(tlog)
-    pipe = Pipeline(MavlinkDecoder(), make_estimator(estimator), [rec])
+    decoder = MavlinkDecoder(cfg.input, own_compid=oc.compid)
+    src = TlogSource(tlog, decode_types=set(getattr(decoder, "_dispatch", {})) or None, yield_raw=False)
+    pipe = Pipeline(decoder, make_estimator(estimator, cfg), [rec], oc, cfg.crosscheck)
     crash = None
     try:
         for log_t, msg in src:
@@ -251,7 +246,7 @@ def replay(tlog: Path, estimator: str = "ekf"):
     except Exception as exc:  # the point of the benchmark: report it, do not hide it
         import traceback
 
-        crash = "".join(traceback.format_exception_only(type(exc), exc)).strip() + " | " + traceback.format_exc(limit=3).replace("\n", " ")
+        crash = f"{type(exc).__name__}: {exc} | " + traceback.format_exc(limit=4).replace("\n", " ")
     pipe.close()
     return rec, pipe, src, crash
 
@@ -373,8 +368,11 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
     rel = lambda xs: [x - t0 for x in xs]  # noqa: E731
     t, err = errors_vs_truth(rel(rec.est_t), rec.est, rel(rec.truth_t), rec.truth)
     a, b = sc.start_s, sc.end_s
+    # baseline: the minute before the fault, after the start-up transient
+    # (the first 40 s); for a fault from take-off (temperature), 40-80 s
     base_a = max(40.0, a - 60.0)
-    baseline = window_stats(t, err, base_a, a) if a - base_a >= 10.0 else window_stats(t, err, 40.0, DURATION_S)
+    base_b = a if a - base_a >= 10.0 else base_a + 40.0
+    baseline = window_stats(t, err, base_a, base_b)
     during = window_stats(t, err, a, b)
     after = window_stats(t, err, b, b + sc.after_s) if sc.after_s > 0 else None
     thr = {}
@@ -396,6 +394,7 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
     res.update({
         "phase_at_start": phase,
         "phase_intended": sc.phase,
+        "baseline_window_s": [base_a, base_b],
         "baseline": baseline,
         "during": during,
         "after": after,
