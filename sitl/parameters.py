@@ -113,7 +113,8 @@ class AircraftParams:
     cl_beta: float = -0.05
     """Dihedral effect (Zagi -0.029); some polyhedral is usual on solar wings."""
     cl_p: float = -0.50
-    """Roll damping: strip theory ≈ -CLα/12·(A/(A+4))·... ≈ -0.5 at A = 10 (Zagi -0.32 at A = 7.8)."""
+    """Roll damping: strip theory with elliptic loading gives -CLα/8 = -0.64;
+    the Zagi's ratio Clp/CLα = -0.09 gives -0.47; -0.5 between them."""
     cl_r: float = 0.10
     """≈ CL/4 at cruise CL 0.4 (strip theory)."""
     cl_da: float = 0.17
