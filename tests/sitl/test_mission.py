@@ -6,7 +6,7 @@ import math
 import pytest
 
 from sitl.mission import CLIMB, CRUISE, DESCENT, LOITER, schedule
-from sitl.parameters import MissionParams, SimParams
+from sitl.parameters import MissionParams, SimParams, WindParams
 from sitl.simulation import Simulation
 
 
@@ -88,3 +88,31 @@ def test_atmosphere_and_temperatures(flight):
     T = sim.truth
     assert atm.temperature_k(600.0, 3600.0) - atm.temperature_k(600.0, 0.0) == pytest.approx(2.0)
     assert T.die_c - T.air_c == pytest.approx(sim.p.sensors.imu_self_heating_c, abs=2.0)
+
+
+def test_specific_force_is_what_the_accelerometer_should_see():
+    """d(v_ned)/dt = R_b^n f + [0, 0, g]: the truth's specific force has the
+    accelerometer's sign (level flight f_z ≈ -g) and is consistent with the motion."""
+    # no turbulence: Dryden's w gust has a white-noise derivative, so the force jumps every step
+    sim = Simulation(SimParams(wind=WindParams(turbulence="none")), seed=2, duration=40.0)
+    prev = None
+    worst = 0.0
+    fz = []
+    while not sim.done:
+        sim.step()
+        T = sim.truth
+        q0, q1, q2, q3 = T.quat
+        R = [[q0*q0+q1*q1-q2*q2-q3*q3, 2*(q1*q2-q0*q3), 2*(q1*q3+q0*q2)],
+             [2*(q1*q2+q0*q3), q0*q0-q1*q1+q2*q2-q3*q3, 2*(q2*q3-q0*q1)],
+             [2*(q1*q3-q0*q2), 2*(q2*q3+q0*q1), q0*q0-q1*q1-q2*q2+q3*q3]]
+        a = [sum(R[i][k] * T.sf[k] for k in range(3)) for i in range(3)]
+        a[2] += 9.80665
+        if prev is not None:
+            pa, pv = prev
+            fd = [(T.vn - pv[0]) / sim.dt, (T.ve - pv[1]) / sim.dt, (T.vd - pv[2]) / sim.dt]
+            mid = [(x + y) / 2 for x, y in zip(a, pa)]
+            worst = max(worst, max(abs(x - y) for x, y in zip(fd, mid)))
+        prev = (a, (T.vn, T.ve, T.vd))
+        fz.append(T.sf[2])
+    assert worst < 0.05
+    assert sum(fz) / len(fz) == pytest.approx(-9.8, abs=0.3)
