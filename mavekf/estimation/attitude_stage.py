@@ -300,6 +300,160 @@ class AttitudeStage:
         self.phi, self.theta = phi, theta
         return accepted
 
+    def step(self, p, q, r, dt, ax, ay, az, va, use_x=True, use_y=True, use_z=True) -> int:
+        """:meth:`predict` then :meth:`correct` in one call (the hot path:
+        saves a call and the state's round trip through attributes; a test
+        checks it equals the two calls)."""
+        phi, theta = self.phi, self.theta
+        sf, cf = math.sin(phi), math.cos(phi)
+        ct = math.cos(theta)
+        tt = math.sin(theta) / ct
+        qs_rc = q * sf + r * cf
+        a11 = (q * cf - r * sf) * tt
+        a12 = qs_rc / (ct * ct)
+        a21 = -q * sf - r * cf
+        p11, p12, p22 = self.p11, self.p12, self.p22
+        qd = self.qpsd
+        p11, p12, p22 = (p11 + (2.0 * (a11 * p11 + a12 * p12) + qd) * dt,
+                         p12 + (a11 * p12 + a12 * p22 + a21 * p11) * dt,
+                         p22 + (2.0 * a21 * p12 + qd) * dt)
+        phi += (p + qs_rc * tt) * dt
+        theta += (q * cf - r * sf) * dt
+        if phi > math.pi:
+            phi -= 2.0 * math.pi
+        elif phi <= -math.pi:
+            phi += 2.0 * math.pi
+        if theta > _THETA_LIMIT:
+            theta = _THETA_LIMIT
+        elif theta < -_THETA_LIMIT:
+            theta = -_THETA_LIMIT
+
+        phi0, theta0 = phi, theta
+        sf, cf = math.sin(phi0), math.cos(phi0)
+        st, ct = math.sin(theta0), math.cos(theta0)
+        gct = G * ct
+        pva, qva, rva = p * va, q * va, r * va
+        r0 = self.r0 + self.rpsd / dt
+        gate = self.gate
+        dphi = dtheta = 0.0
+        ratio = 0.0
+        accepted = 0
+        rej = 0
+        # the three axes, unrolled (x with the eq 26 penalty, then y, z)
+        if use_x:
+            c1 = 0.0
+            c2 = (qva + G) * ct
+            rr = r0 + self.tau * abs(q)
+            y = (ax - (qva + G) * st) - c1 * dphi - c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            e = y * y / (s * gate)
+            if e > ratio:
+                ratio = e
+            if e > 1.0:
+                rej += 1
+            else:
+                k1 = pc1 / s
+                k2 = pc2 / s
+                dphi += k1 * y
+                dtheta += k2 * y
+                # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
+                m11 = 1.0 - k1 * c1
+                m12 = -k1 * c2
+                m21 = -k2 * c1
+                m22 = 1.0 - k2 * c2
+                n11 = m11 * p11 + m12 * p12
+                n12 = m11 * p12 + m12 * p22
+                n21 = m21 * p11 + m22 * p12
+                n22 = m21 * p12 + m22 * p22
+                p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+                p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+                p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+                accepted += 1
+        if use_y:
+            c1 = -gct * cf
+            c2 = -rva * st - pva * ct + G * sf * st
+            rr = r0
+            y = (ay - (rva * ct - pva * st - gct * sf)) - c1 * dphi - c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            e = y * y / (s * gate)
+            if e > ratio:
+                ratio = e
+            if e > 1.0:
+                rej += 1
+            else:
+                k1 = pc1 / s
+                k2 = pc2 / s
+                dphi += k1 * y
+                dtheta += k2 * y
+                # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
+                m11 = 1.0 - k1 * c1
+                m12 = -k1 * c2
+                m21 = -k2 * c1
+                m22 = 1.0 - k2 * c2
+                n11 = m11 * p11 + m12 * p12
+                n12 = m11 * p12 + m12 * p22
+                n21 = m21 * p11 + m22 * p12
+                n22 = m21 * p12 + m22 * p22
+                p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+                p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+                p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+                accepted += 1
+        if use_z:
+            c1 = gct * sf
+            c2 = (qva + G * cf) * st
+            rr = r0
+            y = (az + qva * ct + gct * cf) - c1 * dphi - c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            e = y * y / (s * gate)
+            if e > ratio:
+                ratio = e
+            if e > 1.0:
+                rej += 1
+            else:
+                k1 = pc1 / s
+                k2 = pc2 / s
+                dphi += k1 * y
+                dtheta += k2 * y
+                # Joseph form: M = I - k c; P = M P Mᵀ + r k kᵀ
+                m11 = 1.0 - k1 * c1
+                m12 = -k1 * c2
+                m21 = -k2 * c1
+                m22 = 1.0 - k2 * c2
+                n11 = m11 * p11 + m12 * p12
+                n12 = m11 * p12 + m12 * p22
+                n21 = m21 * p11 + m22 * p12
+                n22 = m21 * p12 + m22 * p22
+                p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+                p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+                p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+                accepted += 1
+        if rej:
+            self.rejected += rej
+            self.consecutive += rej
+        if accepted:
+            self.consecutive = 0
+        self.p11, self.p12, self.p22 = p11, p12, p22
+        self.test_ratio = ratio
+        phi = phi0 + dphi
+        if phi > math.pi:
+            phi -= 2.0 * math.pi
+        elif phi <= -math.pi:
+            phi += 2.0 * math.pi
+        theta = theta0 + dtheta
+        if theta > _THETA_LIMIT:
+            theta = _THETA_LIMIT
+        elif theta < -_THETA_LIMIT:
+            theta = -_THETA_LIMIT
+        self.phi, self.theta = phi, theta
+        return accepted
+
+
     def healthy(self, max_var: float, max_consecutive: int) -> bool:
         return (
             self.p11 < max_var and self.p22 < max_var and self.p11 > 0.0 and self.p22 > 0.0

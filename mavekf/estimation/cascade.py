@@ -228,16 +228,18 @@ class CascadedEKF:
                 self._align_step(ax, ay, az, p, q, r)
             return
         self._est_valid = False
-        att.predict(pf, qf, rf, dt)
-        if acc_ok:
-            sat = self._sat
-            ux = -sat < ax < sat
-            uy = -sat < ay < sat
-            uz = -sat < az < sat
-            if not (ux and uy and uz):
+        sat = self._sat
+        if acc_ok and -sat < ax < sat and -sat < ay < sat and -sat < az < sat:
+            att.step(pf, qf, rf, dt, ax, ay, az, self._va_use)
+        else:
+            att.predict(pf, qf, rf, dt)
+            if acc_ok:  # saturated axes are not fused, the others are
+                ux = -sat < ax < sat
+                uy = -sat < ay < sat
+                uz = -sat < az < sat
                 self._reject("accel_saturated")
-            if ux or uy or uz:
-                att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt, ux, uy, uz)
+                if ux or uy or uz:
+                    att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt, ux, uy, uz)
         if att.p11 > self._att_maxvar or att.p22 > self._att_maxvar or att.consecutive > self._att_maxrej:
             self._realign(s, "covariance or innovations diverged")
         # stage 2 predict with the corrected roll and pitch

@@ -210,7 +210,7 @@ def test_gps_latency_is_compensated():
     lag = 0.2
     errs = {}
     for comp in (False, True):
-        fl = make_flight(seed=4)
+        fl = make_flight(seed=4, duration_s=135.0)
         # each fix is delivered 0.2 s after the time it describes
         keyed = [(s.time_s + (lag if k == "gps" else 0.0), i, k, s) for i, (k, s) in enumerate(fl.events())]
         events = [(k, s) for _, _, k, s in sorted(keyed)]
