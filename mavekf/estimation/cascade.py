@@ -628,10 +628,10 @@ class CascadedEKF:
             yaw = yaw_sd = NAN
         gps_ok = self._gps_ok and self._t_gps is not None and (t - self._t_gps) <= self.cfg.navigation.gps_timeout_s
         if nav.initialised:
-            x, d = nav.x, np.sqrt(np.maximum(np.diag(nav.P), 0.0))
+            x = nav.x
             lat, lon = self._frame.to_latlon(x[0], x[1])
             north, east, vg, chi, wn, we = x
-            n_sd, e_sd, vg_sd, chi_sd, wn_sd, we_sd = (float(v) for v in d)
+            n_sd, e_sd, vg_sd, chi_sd, wn_sd, we_sd = [math.sqrt(v) if v > 0.0 else 0.0 for v in nav.P.diagonal().tolist()]
         else:
             north = east = vg = chi = wn = we = lat = lon = NAN
             n_sd = e_sd = vg_sd = chi_sd = wn_sd = we_sd = NAN

@@ -260,3 +260,26 @@ def test_in_flight_alignment_in_a_turn_removes_the_centripetal_term():
     t_al = ekf._t_imu
     tr = next(x for x in fl.truth if x[0] >= t_al - 1e-9)
     assert abs(math.degrees(ekf.att.phi - tr[1])) < 1.0
+
+
+def test_temperature_compensation_in_the_cascade_removes_a_drifting_gyro_bias():
+    """A gyro x bias of 3e-4 rad/s/°C over a 10→50 °C ramp (±0.34 °/s):
+    with the coefficients in the config the roll error stays small."""
+    fl = make_flight(seed=6, duration_s=150.0)
+    n = len(fl.imu)
+    slope = 3e-4
+    imu = []
+    for k, s in enumerate(fl.imu):
+        T = 10.0 + 40.0 * k / n
+        imu.append(s._replace(p_rps=s.p_rps + slope * (T - 25.0), temperature_c=T))
+    fl.imu = imu
+    worst = {}
+    for comp in (False, True):
+        c = _cfg()
+        if comp:
+            c.temperature.reference_c = 25.0
+            c.temperature.gyro_rps = ((0.0, slope), (0.0,), (0.0,))
+        res = run(CascadedEKF(c), fl)
+        err = _errors(res, 40.0)
+        worst[comp] = float(np.max(np.abs(err[:, 0])))
+    assert worst[True] < 1.0 and worst[True] < 0.6 * worst[False], worst
