@@ -261,7 +261,8 @@ class StatusLine:
         short = {"RAW_IMU": "imu", "HIGHRES_IMU": "imu", "SCALED_IMU": "imu1", "SCALED_IMU2": "imu2", "SCALED_PRESSURE": "baro", "GPS_RAW_INT": "gps", "ATTITUDE": "ap_att"}
         ins = " ".join(f"{short[k]} {rates[k]:.0f}" for k in short if k in rates)
         rej = sum(d.decoder.rejected.values())
-        rej_txt = f"rejected {rej}"
+        bad = sum(link.bad_frames for link in d.links)
+        rej_txt = f"rejected {rej}" + (f", bad frames {bad}" if bad else "")
         top = sorted(d.decoder.rejected.items(), key=lambda kv: -kv[1])[:3]
         if top:
             rej_txt += " (" + ", ".join(f"{k} {v}" for k, v in top) + ")"

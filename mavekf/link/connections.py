@@ -90,6 +90,8 @@ class Link:
         self.reconnects = 0
         self.errors = 0
         self.bytes_in = 0
+        self.bad_frames = 0
+        """Garbage, CRC failures and unknown message ids seen (dropped here)."""
         self._next_try = 0.0
         self._down_logged = False
         self.open(first=True)
@@ -179,7 +181,12 @@ class Link:
                     # MAVLink packets never span datagrams: a partial frame left
                     # over from the last one is garbage, not the start of this one
                     drop_partial(c.mav)
-                out.extend(parse_all(c.mav, data))
+                for m in parse_all(c.mav, data):
+                    if m._type == "BAD_DATA":
+                        # line noise, a corrupt or truncated frame, an unknown message id
+                        self.bad_frames += 1
+                    else:
+                        out.append(m)
         except Exception as exc:
             self._lost(exc)
         return out

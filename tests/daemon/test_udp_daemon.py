@@ -71,6 +71,7 @@ def test_garbage_corrupt_and_absurd_packets_mixed_with_good_data():
         ap = UdpAutopilot(port)
         pump(ap, 600, extra=extra)
         assert d.decoder.accepted["imu"] == 600  # no good RAW_IMU lost among the garbage
+        assert d.master.bad_frames >= n_bad["corrupt"]  # each corrupt packet counted (and pieces of the random bytes)
         rej = d.decoder.rejected_by_reason()
         assert rej.get("nonfinite", 0) >= 2 * (600 // 7) and rej.get("absurd", 0) >= 600 // 7
         est = d.pipeline.last_estimate
