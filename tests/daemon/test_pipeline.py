@@ -1,0 +1,100 @@
+"""The Pipeline and its Sink interface (shared by run and replay), with the real
+decoder and the real CascadedEKF on a scripted stream."""
+
+from __future__ import annotations
+
+import pytest
+from daemon_helpers import ScriptedAutopilot
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavekf.config import load_config
+from mavekf.decode.mavlink_to_si import MavlinkDecoder
+from mavekf.estimation.cascade import CascadedEKF
+from mavekf.pipeline import ATTITUDE, POSITION, STATUS, WIND, Pipeline, Sink
+
+
+class Recorder(Sink):
+    def __init__(self):
+        self.inputs = 0
+        self.estimates = []
+        self.refs = []
+        self.events = []
+
+    def on_input(self, msg, log_time_s):
+        self.inputs += 1
+
+    def on_estimate(self, est, due, log_time_s, boot_time_s):
+        self.estimates.append((boot_time_s, due, log_time_s))
+
+    def on_reference(self, ref, log_time_s):
+        self.refs.append(ref)
+
+    def on_event(self, text, severity, log_time_s):
+        self.events.append((text, severity))
+
+
+class OnlyEstimates(Sink):
+    def __init__(self):
+        self.n = 0
+
+    def on_estimate(self, est, due, log_time_s, boot_time_s):
+        self.n += 1
+
+
+class Broken(Sink):
+    def on_estimate(self, est, due, log_time_s, boot_time_s):
+        raise RuntimeError("a broken plot")
+
+
+def messages(ap, steps):
+    parser = mavlink.MAVLink(None)
+    out = []
+    for _ in range(steps):
+        for data in ap.step():
+            out.extend(parser.parse_buffer(data))
+    return out
+
+
+def make(cfg=None, sinks=()):
+    cfg = cfg or load_config()
+    return Pipeline(MavlinkDecoder(cfg.input), CascadedEKF(cfg.estimator), sinks, cfg.output, cfg.crosscheck)
+
+
+def test_output_schedule_on_the_autopilot_clock_and_sink_hooks():
+    rec, only, broken = Recorder(), OnlyEstimates(), Broken()
+    p = make(sinks=[broken, rec, only])
+    msgs = messages(ScriptedAutopilot(imu_hz=100), 1000)  # 10 s at 100 Hz
+    for i, m in enumerate(msgs):
+        p.process(m, log_time_s=1000.0 + i)
+    assert rec.inputs == len(msgs)
+    assert only.n == len(rec.estimates)  # a broken sink does not starve the others
+    assert p.errors  # ... but is counted
+    att = [t for t, due, _ in rec.estimates if due & ATTITUDE]
+    wind = [t for t, due, _ in rec.estimates if due & WIND]
+    pos = [t for t, due, _ in rec.estimates if due & POSITION]
+    status = [t for t, due, _ in rec.estimates if due & STATUS]
+    span = att[-1] - att[0]
+    assert len(att) / span == pytest.approx(50, rel=0.03)  # 50 Hz out of a 100 Hz IMU
+    assert len(wind) / span == pytest.approx(5, rel=0.1) and len(pos) / span == pytest.approx(5, rel=0.1)
+    assert len(status) / span == pytest.approx(1, rel=0.2)
+    assert all(lt is not None and lt >= 1000.0 for _, _, lt in rec.estimates)  # the source's time is passed through
+    assert {r.source for r in rec.refs} == {"autopilot"}
+    assert any("aligned" in t or "initialised" in t for t, _ in rec.events)
+
+
+def test_every_sample_and_reboot_resets_the_schedule():
+    cfg = load_config()
+    cfg.output.attitude_every_sample = True
+    rec = Recorder()
+    p = make(cfg, [rec])
+    ap = ScriptedAutopilot(imu_hz=100, boot_offset_s=100.0)
+    for m in messages(ap, 300):
+        p.process(m)
+    n1 = len([1 for _, due, _ in rec.estimates if due & ATTITUDE])
+    assert n1 >= 290  # one per IMU sample once aligned
+    ap.reboot(boot_offset_s=0.5)
+    for m in messages(ap, 300):
+        p.process(m)
+    assert any("rebooted" in t and sev == 4 for t, sev in rec.events)
+    after = [t for t, due, _ in rec.estimates if t < 10.0]
+    assert len(after) >= 280 and after == sorted(after)
