@@ -91,6 +91,7 @@ class MavlinkOutSink(Sink):
                 self.send(msg)
 
     def heartbeat(self, initialised: bool) -> None:
+        self.enc.refresh_signing_clock()
         est = self.last_estimate
         healthy = est is not None and est.health.attitude_ok
         self.send(self.enc.heartbeat_msg(initialised, healthy))

@@ -109,13 +109,21 @@ class MavlinkEncoder:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.sign_outgoing = True
             self.mav.signing.link_id = 0
-            import time
-
-            # MAVLink signing timestamps: 10 µs units since 2015-01-01
-            self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+            self.refresh_signing_clock()
         self.skipped: dict = {}
         self.sent: dict = {}
         self._home_alt = None
+
+    def refresh_signing_clock(self) -> None:
+        """Keep the signing timestamp (10 µs units since 2015-01-01) near the wall
+        clock: pymavlink only adds 1 per packet, and a receiver rejects a new
+        stream whose timestamps lag its own clock by more than a minute."""
+        if self.mav.signing.sign_outgoing:
+            import time
+
+            now = int((time.time() - 1420070400) * 1e5)
+            if now > self.mav.signing.timestamp:
+                self.mav.signing.timestamp = now
 
     @property
     def sysid(self) -> int:

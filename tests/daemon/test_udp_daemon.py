@@ -144,6 +144,10 @@ def test_signed_output_with_key_file(tmp_path):
     ours = [m for m in ap.received if m.get_srcComponent() == 191]
     assert len(of(ours, "ATTITUDE")) > 50
     assert all(m._signed for m in ours)
+    import time
+
+    # signing timestamps (10 µs since 2015) stay near the wall clock, as receivers require
+    assert abs(ap.parser.signing.stream_timestamps[(0, 1, 191)] / 1e5 + 1420070400 - time.time()) < 60
     wrong = mavlink.MAVLink(None)
     wrong.signing.secret_key = bytes(32)
     wrong.robust_parsing = True
