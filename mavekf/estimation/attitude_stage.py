@@ -280,10 +280,10 @@ class AttitudeStage:
                 p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
                 p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
                 accepted += 1
-        if rej:
+        if rej:  # consecutive *updates* with a gated axis (divergence test)
             self.rejected += rej
-            self.consecutive += rej
-        if accepted:
+            self.consecutive += 1
+        else:
             self.consecutive = 0
         self.p11, self.p12, self.p22 = p11, p12, p22
         self.test_ratio = ratio
@@ -433,10 +433,10 @@ class AttitudeStage:
                 p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
                 p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
                 accepted += 1
-        if rej:
+        if rej:  # consecutive *updates* with a gated axis (divergence test)
             self.rejected += rej
-            self.consecutive += rej
-        if accepted:
+            self.consecutive += 1
+        else:
             self.consecutive = 0
         self.p11, self.p12, self.p22 = p11, p12, p22
         self.test_ratio = ratio
@@ -453,6 +453,14 @@ class AttitudeStage:
         self.phi, self.theta = phi, theta
         return accepted
 
+
+    def reopen(self, sd: float) -> None:
+        """Soft reset: widen the covariance by ``sd²`` (the gate re-opens and
+        the accelerometer can pull a wrong state back) without throwing the
+        state away."""
+        self.p11 += sd * sd
+        self.p22 += sd * sd
+        self.consecutive = 0
 
     def healthy(self, max_var: float, max_consecutive: int) -> bool:
         return (

@@ -106,6 +106,7 @@ class CascadedEKF:
         self._frame = None
         self._nav_dt = 0.0
         self._nav_pd = 0.0
+        self._t_nav_dr = None
         self._pd = 0.0
         self._est = None
         self._est_valid = False
@@ -197,9 +198,16 @@ class CascadedEKF:
                     self._realign(s, f"IMU gap of {dt:.1f} s")
                 else:
                     # the aircraft kept flying: dead-reckon stage 3 over the gap
-                    # (last turn rate) or the next GPS fixes look like a jump
-                    self._nav_dt += dt
-                    self._nav_pd += self._pd * dt
+                    # (last turn rate) or the next GPS fixes look like a jump;
+                    # fixes during the gap already carried it to _t_nav_dr
+                    dr = self._t_nav_dr
+                    span = t - dr if dr is not None and dr > tp else dt
+                    self._t_nav_dr = None
+                    if span > 0.0:
+                        self._nav_dt += span
+                        self._nav_pd += self._pd * span
+                    if self.att.initialised:
+                        self._inflate_for_gap(dt)
                 return
             self._t_imu = t
         if self._temp_imu and tc is not None and math.isfinite(tc):
@@ -240,8 +248,11 @@ class CascadedEKF:
                 self._reject("accel_saturated")
                 if ux or uy or uz:
                     att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt, ux, uy, uz)
-        if att.p11 > self._att_maxvar or att.p22 > self._att_maxvar or att.consecutive > self._att_maxrej:
-            self._realign(s, "covariance or innovations diverged")
+        if att.consecutive > self._att_maxrej:
+            att.reopen(self.cfg.attitude.initial_sd_rad)
+            self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
+        if not (att.p11 < self._att_maxvar and att.p22 < self._att_maxvar):  # also catches NaN
+            self._realign(s, "covariance diverged")
         # stage 2 predict with the corrected roll and pitch
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
@@ -292,6 +303,24 @@ class CascadedEKF:
             self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
             self._event(f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg")
 
+    def _inflate_for_gap(self, dt: float) -> None:
+        """A gap that was not integrated: the vehicle may have rotated by up
+        to ``gap_rate_rps · dt`` meanwhile, so widen the covariances by that
+        (roll/pitch capped at the alignment σ); a heading that became
+        unknown (> 30°) is re-acquired from the next magnetometer or course."""
+        g = self.cfg.guards.gap_rate_rps * dt
+        cap = self.cfg.attitude.initial_sd_rad**2
+        att = self.att
+        att.p11 = min(att.p11 + g * g, max(att.p11, cap))
+        att.p22 = min(att.p22 + g * g, max(att.p22, cap))
+        hdg = self.hdg
+        if hdg.initialised:
+            hdg.pp += g * g
+            if hdg.pp > 0.5**2:
+                hdg.initialised = False
+                self._heading_source = None
+                self._count_reset("heading", f"IMU gap of {dt:.1f} s: heading to be re-acquired")
+
     def _realign(self, s: ImuSample, reason: str) -> None:
         """Stage 1 (and the heading's trust) re-initialised from this sample."""
         ax, ay, az = s.ax_mps2, s.ay_mps2, s.az_mps2
@@ -340,11 +369,14 @@ class CascadedEKF:
             return
         self._heading_source = "mag"
         hdg.correct_mag(mb, self.mag.b0, att.phi, att.theta, att.p11, att.p12, att.p22)
-        if hdg.pp > self._hdg_maxvar or hdg.consecutive > self._hdg_maxrej:
-            hc = self.cfg.heading
+        if hdg.consecutive > self._hdg_maxrej:
+            hdg.pp += self.cfg.heading.initial_sd_rad**2
+            hdg.consecutive = 0
+            self._count_reset("heading", "magnetometer persistently gated: covariance re-opened")
+        if not hdg.pp < self._hdg_maxvar or hdg.psi != hdg.psi:
             psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
-            hdg.initialise(psi, hc.initial_sd_rad)
-            self._count_reset("heading", "magnetometer innovations diverged")
+            hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
+            self._count_reset("heading", "covariance diverged: re-aligned from the magnetometer")
 
     # ------------------------------------------------------------ stage 3
     def _airspeed_now(self) -> float:
@@ -512,6 +544,8 @@ class CascadedEKF:
         else:
             if self._nav_dt > 0.0:
                 self._nav_step()
+            if self._t_imu is not None and t - self._t_imu > self._max_dt:
+                self._nav_dead_reckon(t)  # no IMU lately: carry the state to the fix
             va = self._airspeed_now()
             psi = self.hdg.psi
             heading_known = self.hdg.initialised and self._heading_source == "mag"
@@ -552,6 +586,19 @@ class CascadedEKF:
                 if alt.consecutive > 10:
                     alt.initialise(self._baro_alt if math.isfinite(self._baro_alt) else fix.alt_m, t, sd, ac.initial_bias_sd_m)
                     self._count_reset("altitude", "GPS altitude persistently rejected")
+
+    def _nav_dead_reckon(self, t: float) -> None:
+        """Predict stage 3 to time ``t`` with the last inputs (IMU silent)."""
+        t0 = self._t_nav_dr if self._t_nav_dr is not None and self._t_nav_dr > self._t_imu else self._t_imu
+        dt = t - t0
+        if not dt > 0.0:
+            return
+        self._t_nav_dr = t
+        nav = self.nav
+        psi = self.hdg.psi if self.hdg.initialised else nav.x[3]
+        n = max(1, int(dt / self._nav_period))
+        for _ in range(n):
+            nav.predict_state(dt / n, self._va_use, self.att.phi, psi, self._pd)
 
     def _nav_init(self, n, e, gs, chi, sd_pos) -> None:
         nc = self.cfg.navigation

@@ -214,10 +214,10 @@ class HeadingStage:
             m = 1.0 - k * ci
             pp = m * m * pp + k * k * rr  # Joseph form, scalar
             accepted += 1
-        if rej:
+        if rej:  # consecutive *updates* with a gated axis (divergence test)
             self.rejected += rej
-            self.consecutive += rej
-        if accepted:
+            self.consecutive += 1
+        else:
             self.consecutive = 0
         self.test_ratio = ratio
         self.pp = pp

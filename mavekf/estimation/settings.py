@@ -88,8 +88,10 @@ class AttitudeConfig:
     in steady flight)."""
     max_sd_rad: float = 0.6
     """A roll or pitch σ above this (rad) means divergence: reset the stage."""
-    divergence_rejections: int = 200
-    """This many consecutive gated accelerometer axes reset the stage."""
+    divergence_rejections: int = 300
+    """This many consecutive updates with a gated accelerometer axis (3 s at
+    100 Hz) re-open the covariance (a soft reset, counted and reported); a
+    covariance beyond ``max_sd_rad`` re-aligns from the accelerometer."""
 
 
 @dataclass
@@ -112,8 +114,10 @@ class HeadingConfig:
     """Yaw σ when aligned from the GPS course instead (sideslip and wind), rad."""
     max_sd_rad: float = 1.5
     """A yaw σ above this (rad) means the heading is unknown: reset the stage."""
-    divergence_rejections: int = 150
-    """This many consecutive gated magnetometer axes reset the stage."""
+    divergence_rejections: int = 50
+    """This many consecutive updates with a gated magnetometer axis (2 s at
+    25 Hz) re-open the heading covariance (soft reset, counted, reported); a
+    σ beyond ``max_sd_rad`` re-aligns from the magnetometer."""
     mag_max_rate_hz: float = 25.0
     """Magnetometer samples are fused at most at this rate (0 = every one).
     The heading error budget is dominated by slowly varying calibration
@@ -312,6 +316,11 @@ class GuardConfig:
     """Body rates beyond ±2000 °/s (the MPU-6050 range) are rejected."""
     max_accel_mps2: float = 156.0
     """Specific force beyond ±16 g (saturation) is rejected."""
+    gap_rate_rps: float = 0.3
+    """Rotation rate assumed during an IMU gap that was not integrated
+    (between ``max_imu_dt_s`` and ``reset_gap_s``): the attitude and heading
+    covariances grow by (rate · gap)² (a 15 kg wing turns and rolls at up
+    to ~0.3 rad/s)."""
     accel_saturation_fraction: float = 0.98
     """An axis at or beyond this fraction of ``max_accel_mps2`` counts as
     saturated: the accelerometer update is skipped, the gyro still used."""

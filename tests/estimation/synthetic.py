@@ -139,11 +139,14 @@ def run(est, flight, on_step=None):
     (truth, estimate) pairs at each GPS fix time after initialisation."""
     out = []
     ti = 0
+    truth = flight.truth
     for kind, s in flight.events():
         if kind == "imu":
             est.update_imu(s)
+            while ti < len(truth) - 1 and truth[ti][0] < s.time_s - 1e-9:  # samples may be missing
+                ti += 1
             if on_step is not None:
-                on_step(est, flight.truth[ti])
+                on_step(est, truth[ti])
             ti += 1
         elif kind == "pressure":
             est.update_pressure(s)

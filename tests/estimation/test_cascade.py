@@ -283,3 +283,35 @@ def test_temperature_compensation_in_the_cascade_removes_a_drifting_gyro_bias():
         err = _errors(res, 40.0)
         worst[comp] = float(np.max(np.abs(err[:, 0])))
     assert worst[True] < 1.0 and worst[True] < 0.6 * worst[False], worst
+
+
+def test_heading_recovers_after_an_imu_gap_in_a_turn():
+    """1.5 s without IMU in a 0.29 rad/s turn (25° of heading change, less
+    than the magnetometer timeout): the gap is not integrated, so the
+    covariances must grow with it; otherwise the magnetometer samples after
+    the gap are gated until the divergence test re-opens the stage."""
+    fl = make_flight(seed=7, duration_s=120.0)
+    fl.imu = [s for s in fl.imu if not 75.0 < s.time_s < 76.5]
+    ekf = CascadedEKF(_cfg())
+    res = run(ekf, fl)
+    err = _errors(res, 77.0)
+    assert np.max(np.abs(err[:, 2])) < 3.0, np.max(np.abs(err[:, 2]))
+    assert np.max(np.abs(err[:, 0])) < 3.0
+    assert ekf.estimate.health.rejected.get("imu_gap") == 1
+
+
+def test_persistent_magnetometer_rejection_reopens_the_heading(flight):
+    ekf = CascadedEKF(_cfg())
+    evs = flight.events()
+    k = 0
+    for k, (kind, s) in enumerate(evs):
+        getattr(ekf, "update_" + kind)(s)
+        if s.time_s > 30.0:
+            break
+    ekf.pop_events()
+    ekf.hdg.psi = wrap_pi(ekf.hdg.psi + 1.5)  # a heading 86° wrong and confident
+    for kind, s in evs[k + 1: k + 1500]:
+        getattr(ekf, "update_" + kind)(s)
+    assert any("heading stage reset" in e for e in ekf.pop_events())
+    tr = next(x for x in flight.truth if x[0] >= ekf._t_imu - 1e-9)
+    assert abs(math.degrees(wrap_pi(ekf.hdg.psi - tr[3]))) < 3.0
