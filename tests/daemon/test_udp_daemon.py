@@ -223,3 +223,18 @@ def test_udpout_master_announces_itself_to_a_listening_autopilot():
                 pass
     sock.close()
     assert len(of(got, "ATTITUDE")) > 100
+
+
+def test_signing_clock_refresh_catches_up_with_the_wall_clock():
+    import time
+
+    from mavekf.publish.si_to_mavlink import MavlinkEncoder
+
+    enc = MavlinkEncoder(1, 191, signing_key=bytes(32))
+    enc.mav.signing.timestamp -= 120 * 100_000  # two minutes behind, as after ~10^7 packets
+    enc.refresh_signing_clock()
+    assert abs(enc.mav.signing.timestamp / 1e5 + 1420070400 - time.time()) < 2
+    ahead = enc.mav.signing.timestamp + 10**9
+    enc.mav.signing.timestamp = ahead
+    enc.refresh_signing_clock()
+    assert enc.mav.signing.timestamp == ahead  # never backwards
