@@ -92,7 +92,9 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
 
         decoder = MavlinkDecoder(cfg.input, own_compid=oc.compid)
         wanted = set(getattr(decoder, "_dispatch", {})) or None
-        source = TlogSource(path, dialect=dialect, decode_types=wanted, yield_raw=bool(out))
+        # with a progress bar, read in ~1/200 of the file at a time so the bar moves smoothly
+        chunk = max(1 << 16, path.stat().st_size // 200) if progress else 1 << 22
+        source = TlogSource(path, dialect=dialect, decode_types=wanted, yield_raw=bool(out), chunk_size=chunk)
     notes = []
     if not dataflash:
         cfg, note = _adapt_to_imu_rate(path, cfg, dialect)
@@ -118,6 +120,7 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
     pipe = Pipeline(decoder, est, sinks, oc, cfg.crosscheck)
     process = pipe.process
     n_in = 0
+    t_loop0, c_loop0 = time.perf_counter(), time.process_time()
     try:
         if progress:
             from tqdm import tqdm
@@ -128,9 +131,8 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
                 for lt, msg in source:
                     process(msg, lt)
                     n_in += 1
-                    if not n_in & 0x3FFF:
-                        b = getattr(getattr(source, "stats", None), "bytes_read", None)
-                        b = b if b is not None else min(size, done + 16384 * 40)
+                    if not n_in & 0x7FF:
+                        b = source.bytes_read if dataflash else source.stats.bytes_read
                         bar.update(max(0, b - done))
                         done = max(done, b)
                 bar.update(max(0, size - done))
@@ -140,13 +142,16 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
             n_in = pipe.n_messages
     finally:
         pipe.close()
-    t_loop = time.perf_counter() - t_wall
+    t_loop = time.perf_counter() - t_loop0
+    c_loop = time.process_time() - c_loop0
     summary = _summary(path, dataflash, source, decoder, est, pipe, recorder, estimator)
     summary["notes"][:0] = notes
     summary["errors"] = evaluate(recorder)
     _reference_notes(summary, recorder)
     summary["wall_s"] = round(time.perf_counter() - t_wall, 3)
     summary["replay_msgs_per_s"] = round(summary["messages"] / t_loop) if t_loop > 0 else None
+    summary["replay_loop_cpu_s"] = round(c_loop, 4)
+    summary["replay_loop_wall_s"] = round(t_loop, 4)
     if writer is not None:
         summary["out"] = {"file": str(out), "input_packets": writer.input_packets, "our_packets": writer.our_packets}
     if csv_sink is not None:

@@ -43,7 +43,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=1200.0, help="simulated flight for the throughput test, s (default 1200 = 20 min)")
     parser.add_argument("--tlog", metavar="FILE", help="use this tlog instead of simulating one")
     parser.add_argument("--estimator", choices=("ekf", "vgo"), default="ekf")
-    parser.add_argument("--repeat", type=int, default=3, help="floors: best of N runs (default 3)")
+    parser.add_argument("--repeat", type=int, default=3, help="best of N interleaved runs of each measurement (default 3)")
 
 
 def decode_samples(tlog: Path) -> list:
@@ -72,7 +72,7 @@ def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
     ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
     per = []
     n_imu = 0
-    perf = time.perf_counter
+    perf = clock
     t0 = perf()
     total0 = t0
     for s in samples:
@@ -94,45 +94,153 @@ def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
             "blocks": len(per), "imu_samples": n_imu, "initialised": bool(getattr(est, "initialised", False))}
 
 
+# Throughputs are messages per second of *CPU time* of this (single-threaded)
+# process: on an idle machine that equals wall time, and on a shared one
+# (other jobs on the two cores) it is not inflated by time spent waiting for a core.
+clock = time.process_time
+
+
 def parse_floor(tlog: Path, decode_types) -> tuple:
     from mavekf.link.tlog_source import TlogSource
 
     src = TlogSource(tlog, decode_types=decode_types, yield_raw=False)
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in src:
         pass
-    dt = time.perf_counter() - t0
+    dt = clock() - t0
     return src.stats.packets / dt, src.stats.packets
 
 
 def mavutil_loop(tlog: Path) -> tuple:
     from pymavlink import mavutil
 
-    t0 = time.perf_counter()
+    t0 = clock()
     c = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
     n = 0
     recv = c.recv_match
     while recv() is not None:
         n += 1
-    dt = time.perf_counter() - t0
+    dt = clock() - t0
     c.close()
     return n / dt, n
 
 
+_CHILD = """
+import sys
+from mavekf.cli import main
+rc = main(["replay", sys.argv[1], "--json", "--estimator", sys.argv[2]])
+sys.stdout.flush()
+# VmHWM belongs to this process image only; ru_maxrss would include the
+# parent's pages copied by fork() before exec (the benchmark's own memory).
+with open("/proc/self/status") as f:
+    hwm = [l for l in f if l.startswith("VmHWM")]
+print(hwm[0].split()[1] if hwm else "", file=sys.stderr)
+sys.exit(rc)
+"""
+
+
 def child_rss(tlog: Path, kind: str) -> tuple:
-    """Peak RSS (MB) and wall time of ``mavekf replay FILE --json`` as a child process."""
-    cmd = [sys.executable, "-m", "mavekf.cli", "replay", str(tlog), "--json", "--estimator", kind]
+    """Peak RSS (MB) and wall time of ``mavekf replay FILE --json`` in a fresh process."""
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-    out = p.stdout.read()
-    _, status, ru = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
+    p = subprocess.run([sys.executable, "-c", _CHILD, str(tlog), kind], capture_output=True, text=True)
     wall = time.perf_counter() - t0
     try:
-        summary = json.loads(out)
+        summary = json.loads(p.stdout)
     except ValueError:
         summary = {}
-    return ru.ru_maxrss / 1024.0, wall, summary, p.returncode
+    lines = p.stderr.strip().splitlines()
+    try:
+        rss_mb = int(lines[-1]) / 1024.0
+    except (IndexError, ValueError):
+        import resource
+
+        rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    return rss_mb, wall, summary, p.returncode
+
+
+def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
+    """Where the replay's time goes, per message of the file (first ``limit``
+    messages, held in memory so that each stage is timed alone):
+    reader, decoder, pipeline + recorder with a do-nothing estimator, the
+    estimator's updates, and its ``estimate`` property (read by the pipeline
+    whenever an output is due, 50 Hz by default)."""
+    import itertools
+
+    from mavekf.config import MavekfConfig
+    from mavekf.decode.mavlink_to_si import MavlinkDecoder
+    from mavekf.evaluation import Recorder
+    from mavekf.link.tlog_source import TlogSource
+    from mavekf.pipeline import Pipeline
+    from mavekf.replay import make_estimator
+    from mavekf.samples import GpsFix, ImuSample, PressureSample
+
+    cfg = MavekfConfig()
+    wanted = set(MavlinkDecoder()._dispatch)
+    perf = clock
+    t0 = perf()
+    src = TlogSource(tlog, decode_types=wanted, yield_raw=False)
+    msgs = list(itertools.islice(src, limit))
+    n = len(msgs)
+    t_read = perf() - t0
+    dec = MavlinkDecoder(cfg.input)
+    samples = []
+    t0 = perf()
+    for _, m in msgs:
+        out = dec.feed(m)
+        if out:
+            samples.extend(out)
+        if dec.events:
+            dec.pop_events()
+    t_dec = perf() - t0
+
+    class _Null:
+        estimate = None
+        initialised = False
+
+        def update_imu(self, s):
+            pass
+
+        update_pressure = update_gps = update_imu
+
+        def reset_all(self, reason):
+            pass
+
+        def pop_events(self):
+            return []
+
+    pipe = Pipeline(MavlinkDecoder(cfg.input), _Null(), [Recorder()], cfg.output, cfg.crosscheck)
+    t0 = perf()
+    for lt, m in msgs:
+        pipe.process(m, lt)
+    t_pipe = perf() - t0
+    est = make_estimator(kind, cfg)
+    ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
+    n_imu = 0
+    t0 = perf()
+    for s in samples:
+        k = type(s)
+        if k is ImuSample:
+            ui(s)
+            n_imu += 1
+        elif k is PressureSample:
+            up(s)
+        elif k is GpsFix:
+            ug(s)
+    t_est = perf() - t0
+    reps = 2000
+    t0 = perf()
+    for _ in range(reps):
+        est.estimate
+    t_prop = (perf() - t0) / reps
+    return {
+        "messages": n,
+        "imu_per_message": round(n_imu / n, 3) if n else None,
+        "reader_us_per_msg": round(t_read * 1e6 / n, 2),
+        "decoder_us_per_msg": round(t_dec * 1e6 / n, 2),
+        "pipeline_null_estimator_us_per_msg": round(t_pipe * 1e6 / n, 2),
+        "estimator_updates_us_per_msg": round(t_est * 1e6 / n, 2),
+        "estimate_property_us_per_call": round(t_prop * 1e6, 2),
+    }
 
 
 def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3) -> dict:
@@ -155,15 +263,20 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3)
         res["imu_samples"] = r["imu_samples"]
         del samples
         wanted = set(MavlinkDecoder()._dispatch)
-        floor = max(parse_floor(tlog, wanted)[0] for _ in range(repeat))
-        floor_all = max(parse_floor(tlog, None)[0] for _ in range(repeat))
-        mav_rate, n_mav = mavutil_loop(tlog)
-        s = replay_file(tlog, estimator=kind)
-        rep = s["replay_msgs_per_s"]
+        # interleaved, best of N each: the machine is shared, and a slow run
+        # of one side must not decide a ratio
+        floor = floor_all = mav_rate = rep = 0.0
+        for _ in range(repeat):
+            floor = max(floor, parse_floor(tlog, wanted)[0])
+            floor_all = max(floor_all, parse_floor(tlog, None)[0])
+            r_m, n_mav = mavutil_loop(tlog)
+            mav_rate = max(mav_rate, r_m)
+            s = replay_file(tlog, estimator=kind)
+            rep = max(rep, s["messages"] / s["replay_loop_cpu_s"])
         res.update({
             "messages": s["messages"],
             "autopilot_time_s": s["autopilot_time_s"],
-            "replay_msgs_per_s": rep,
+            "replay_msgs_per_s": round(rep),
             "replay_wall_s": s["wall_s"],
             "parse_floor_msgs_per_s": round(floor),
             "replay_to_floor_ratio": round(rep / floor, 3),
@@ -173,6 +286,8 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3)
             "mavutil_messages": n_mav,
             "replay_to_mavutil_ratio": round(rep / mav_rate, 3),
         })
+        res["breakdown"] = b = breakdown(tlog, kind)
+        b["estimate_calls_per_msg"] = round(s["estimates"] / max(1, s["messages"]), 3)
         rss, wall, child, rc = child_rss(tlog, kind)
         res["peak_rss_mb"] = round(rss, 1)
         res["child_replay_wall_s"] = round(wall, 2)
@@ -198,7 +313,13 @@ def format_result(r: dict) -> str:
          f"  parse floor      {r['parse_floor_msgs_per_s']:8.0f} msg/s (same reader, decoder's types)   ratio {r['replay_to_floor_ratio']:.2f}   target ≥ {t['replay_to_floor_ratio']}: {mark(r['replay_to_floor_ratio'] >= t['replay_to_floor_ratio'])}",
          f"  parse floor all  {r['parse_floor_all_msgs_per_s']:8.0f} msg/s (same reader, every message decoded)   ratio {r['replay_to_floor_all_ratio']:.2f}",
          f"  mavutil loop     {r['mavutil_loop_msgs_per_s']:8.0f} msg/s (recv_match)   ratio {r['replay_to_mavutil_ratio']:.2f}   target ≥ {t['replay_to_mavutil_ratio']}: {mark(r['replay_to_mavutil_ratio'] >= t['replay_to_mavutil_ratio'])}",
-         f"  peak RSS         {r['peak_rss_mb']:8.1f} MB (mavekf replay FILE --json, child process)"]
+         f"  peak RSS         {r['peak_rss_mb']:8.1f} MB (mavekf replay FILE --json, fresh process, VmHWM)"]
+    b = r.get("breakdown")
+    if b:
+        L.append(f"  where the time goes (µs per message of the file, first {b['messages']} messages, {b['imu_per_message']} IMU samples per message):")
+        L.append(f"    reader {b['reader_us_per_msg']:.2f} | decoder {b['decoder_us_per_msg']:.2f} | pipeline+recorder with a null estimator "
+                 f"{b['pipeline_null_estimator_us_per_msg']:.2f} (incl. decoder) | estimator updates {b['estimator_updates_us_per_msg']:.2f} | "
+                 f"Estimate property {b['estimate_property_us_per_call']:.2f} µs per call × {b['estimate_calls_per_msg']} calls per message")
     return "\n".join(L)
 
 

@@ -73,5 +73,11 @@ class DataflashSource:
             with contextlib.suppress(Exception):
                 reader.close()
 
+    @property
+    def bytes_read(self) -> int:
+        """How far DFReader has got in the file (for a progress bar)."""
+        r = self._reader
+        return int(getattr(r, "offset", 0)) if r is not None else 0
+
     def type_counts(self) -> dict:
         return dict(sorted(self.counts.items()))

@@ -136,8 +136,11 @@ class TlogSource:
     """
 
     def __init__(self, path: str | Path, dialect: str = "ardupilotmega",
-                 decode_types: Optional[Iterable[str]] = None, yield_raw: bool = True):
+                 decode_types: Optional[Iterable[str]] = None, yield_raw: bool = True,
+                 chunk_size: int = _CHUNK):
         self.path = Path(path)
+        self.chunk_size = max(4096, int(chunk_size))
+        """Bytes per read; ``stats.bytes_read`` advances by this much (a progress bar uses smaller chunks)."""
         self.dialect = load_dialect(dialect)
         self.stats = TlogStats()
         self._mav = self.dialect.MAVLink(None)
@@ -174,6 +177,7 @@ class TlogSource:
         # longest payload of each known type: a longer one is damage (checked
         # for the records we frame without decoding, whose CRC nobody checks)
         max_len = {mid: cls.unpacker.size for mid, cls in mavlink_map.items()}
+        chunk_size = self.chunk_size
         last_ts = None
         resyncing = False
         buf = b""
@@ -183,7 +187,7 @@ class TlogSource:
             while True:
                 # Refill when fewer than a maximal record (8 + 280 bytes) remain.
                 if not eof and len(buf) - pos <= 300:
-                    chunk = f.read(_CHUNK)
+                    chunk = f.read(chunk_size)
                     stats.bytes_read += len(chunk)
                     if not chunk:
                         eof = True
