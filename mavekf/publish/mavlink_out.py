@@ -52,16 +52,34 @@ class MavlinkOutSink(Sink):
         self._next_ext_wind = 0.0
         self.bytes_out = 0
         self.statustexts = 0
+        self._batch = None
 
     def send(self, msg) -> None:
         if msg is None:
             return
         data = self.enc.pack(msg)
+        if self._batch is not None:
+            self._batch.append(data)
+            return
         self.bytes_out += len(data)
         for link in self.links:
             link.write(data)
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
+        # everything due now leaves in one write per link (one UDP datagram: half
+        # the system calls of ATTITUDE + ATTITUDE_QUATERNION sent separately)
+        self._batch = []
+        try:
+            self._estimate(est, due, boot_time_s)
+        finally:
+            batch, self._batch = self._batch, None
+        if batch:
+            data = b"".join(batch)
+            self.bytes_out += len(data)
+            for link in self.links:
+                link.write(data)
+
+    def _estimate(self, est, due, boot_time_s):
         c = self.cfg
         enc = self.enc
         self.last_estimate = est
