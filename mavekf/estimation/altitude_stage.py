@@ -64,6 +64,21 @@ class AltitudeStage:
         self.initialised = True
         self.consecutive = 0
 
+    def reference(self, h: float, h_sd: float, baro: float, baro_sd: float, t: float) -> None:
+        """Set the state from an absolute altitude ``h`` (GPS) and a baro
+        altitude taken at the same time: ``b = baro − h``, with
+        Var(h) = h_sd², Var(b) = h_sd² + baro_sd², Cov(h, b) = −h_sd².
+        The offset between pressure altitude and MSL is weather (±30 hPa is
+        ±250 m): it must be measured, not assumed small."""
+        self.h, self.b = h, baro - h
+        v = self.v if self.initialised else 0.0
+        self.v = v
+        hv = h_sd * h_sd
+        self.P = [hv, 0.0, -hv, self.P[3] if self.initialised else 1.0, 0.0, hv + baro_sd * baro_sd]
+        self.t = t
+        self.initialised = True
+        self.consecutive = 0
+
     def predict_to(self, t: float) -> bool:
         """Propagate to time ``t``; False (and nothing done) if t is not later."""
         dt = t - self.t

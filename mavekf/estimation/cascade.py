@@ -107,6 +107,7 @@ class CascadedEKF:
         self._nav_dt = 0.0
         self._nav_pd = 0.0
         self._t_nav_dr = None
+        self._alt_gps_ref = False
         self._pd = 0.0
         self._est = None
         self._est_valid = False
@@ -456,11 +457,16 @@ class CascadedEKF:
         temp_c = tc if tc is not None and -80.0 < tc < 80.0 else ad.default_temperature_c
         self._rho = rho = air_data.density(ps_f, temp_c)
         h = air_data.baro_altitude(ps_f, ad.qnh_pa)
+        self._baro_first = not math.isfinite(self._baro_alt)
         self._baro_alt = h
         alt = self.alt
         ac = self.cfg.altitude
         if not alt.initialised:
             alt.initialise(h, t, ac.baro_noise_m, ac.initial_bias_sd_m)
+        elif self._baro_first:
+            # GPS came first: this first baro sample measures the offset
+            alt.predict_to(t)
+            alt.reference(alt.h, math.sqrt(max(alt.P[0], 0.0)), h, ac.baro_noise_m, t)
         else:
             alt.predict_to(t)
             alt.update(h, ac.baro_noise_m**2, True)
@@ -578,14 +584,24 @@ class CascadedEKF:
             sd = fix.v_acc_m if fix.v_acc_m is not None and math.isfinite(fix.v_acc_m) else ac.gps_alt_noise_m
             sd = max(sd, 0.3) * ac.gps_alt_weight
             alt = self.alt
-            if not alt.initialised:
-                alt.initialise(fix.alt_m, t, sd, 0.0)
+            baro_ok = math.isfinite(self._baro_alt) and self._t_press is not None and t - self._t_press < 2.0
+            if not self._alt_gps_ref:
+                # first GPS altitude: measure the baro offset instead of gating against it
+                if baro_ok:
+                    alt.reference(fix.alt_m, sd, self._baro_alt, ac.baro_noise_m, t)
+                    self._event(f"baro offset from GPS altitude: {alt.b:+.1f} m")
+                else:
+                    alt.initialise(fix.alt_m, t, sd, ac.initial_bias_sd_m)
+                self._alt_gps_ref = True
             else:
                 alt.predict_to(t)
                 alt.update(fix.alt_m, sd * sd, False)
                 if alt.consecutive > 10:
-                    alt.initialise(self._baro_alt if math.isfinite(self._baro_alt) else fix.alt_m, t, sd, ac.initial_bias_sd_m)
-                    self._count_reset("altitude", "GPS altitude persistently rejected")
+                    if baro_ok:
+                        alt.reference(fix.alt_m, sd, self._baro_alt, ac.baro_noise_m, t)
+                    else:
+                        alt.initialise(fix.alt_m, t, sd, ac.initial_bias_sd_m)
+                    self._count_reset("altitude", "GPS altitude persistently rejected: baro offset re-measured")
 
     def _nav_dead_reckon(self, t: float) -> None:
         """Predict stage 3 to time ``t`` with the last inputs (IMU silent)."""

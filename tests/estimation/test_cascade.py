@@ -315,3 +315,21 @@ def test_persistent_magnetometer_rejection_reopens_the_heading(flight):
     assert any("heading stage reset" in e for e in ekf.pop_events())
     tr = next(x for x in flight.truth if x[0] >= ekf._t_imu - 1e-9)
     assert abs(math.degrees(wrap_pi(ekf.hdg.psi - tr[3]))) < 3.0
+
+
+@pytest.mark.parametrize("offset_m", [10.0, 180.0])
+def test_altitude_stage_learns_the_baro_offset_from_gps(offset_m):
+    """Pressure altitude differs from MSL by weather (±30 hPa ≈ ±250 m): the
+    first GPS altitude measures the offset; afterwards the altitude is GPS-
+    accurate with baro smoothness. The paper's baro-only altitude keeps the
+    full offset (our altitude stage disabled reproduces that)."""
+    fl = make_flight(seed=8, duration_s=100.0, baro_bias_m=offset_m)
+    ekf = CascadedEKF(_cfg())
+    res = run(ekf, fl)
+    err = _errors(res, 40.0)
+    assert np.max(np.abs(err[:, 6])) < 3.0, np.max(np.abs(err[:, 6]))
+    assert ekf.estimate.health.rejected.get("altitude_gated", 0) == 0
+    c = _cfg()
+    c.altitude.enabled = False
+    err_off = _errors(run(CascadedEKF(c), fl), 40.0)
+    assert abs(np.mean(err_off[:, 6]) - offset_m) < 3.0
