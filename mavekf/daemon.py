@@ -87,6 +87,7 @@ class Daemon:
         self._vehicle_known = False
         self._next_hb = 0.0
         self._next_timers = 0.0
+        self._boot_seen = 0
         self._req_time = None
         self._req_mode = None
         self._interval_acks = {"ok": 0, "bad": 0}
@@ -188,6 +189,10 @@ class Daemon:
         if now >= self._next_hb:
             self._next_hb = now + 1.0 / max(self.cfg.output.heartbeat_rate_hz, 0.01)
             self.out_sink.heartbeat(bool(getattr(self.estimator, "initialised", False)))
+        if dec.boot != self._boot_seen:
+            # the autopilot rebooted: its stream rates are back to its defaults
+            self._boot_seen = dec.boot
+            self._req_time = None
         n_imu = dec.accepted["imu"]
         if n_imu != self._imu_count_seen:
             self._imu_count_seen = n_imu

@@ -97,6 +97,8 @@ def test_autopilot_reboot_mid_stream_is_survived():
     assert abs(att[-1].roll) < 0.05
     texts = [m.text for m in of(ap.received, "STATUSTEXT")]
     assert any("rebooted" in t for t in texts)
+    # a rebooted autopilot is back at its default stream rates: asked again
+    assert [m for m in of(ap.received, "COMMAND_LONG") if m.command == 511]
 
 
 def test_answers_requests_and_ignores_the_rest():
