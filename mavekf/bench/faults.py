@@ -16,7 +16,8 @@ compared with the simulator's truth (SIMSTATE) on the log's own time line:
   baseline RMS). ``None`` when it never comes back within the window;
 * **samples rejected**: what the decoder rejected (by reason), what the
   estimator gated (``EstimatorHealth.rejected``, counted from the fault's
-  start), what the tlog reader skipped; the estimator's and decoder's events
+  start to the end of the after-window), what the tlog reader rejected
+  (whole flight); the estimator's and decoder's events
   (state changes, resets) during and after the fault;
 * **crashes and non-finite outputs**: an exception escaping the replay, one
   caught by the pipeline (it resets the filter and carries on: still counted
@@ -401,6 +402,8 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
         "recovery_thresholds": thr,
         "recovery_s": rec_s,
         "hpos_at_end_m": value_at(t, err["hpos_m"], b),
+        "samples_rejected": {"estimator": sum(d_rej.values()), "decoder": sum(pipe.decoder.rejected.values()),
+                             "reader_bad_packets": ts.bad_packets},
         "rejected_by_estimator": d_rej,
         "resets": d_res,
         "rejected_by_decoder": dict(pipe.decoder.rejected),
@@ -489,7 +492,7 @@ def _fmt(x, nd=1):
 
 def _table(results: dict) -> str:
     lines = [f"{'scenario':20s} {'pass':4s} {'phase':8s} | {'during: roll pitch yaw(max°) hpos(max m)':42s} | "
-             f"{'after: yaw° hpos m':18s} | {'recov s':7s} | rejected (estimator) / notes"]
+             f"{'after: yaw° hpos m':18s} | {'recov s':7s} | rejected (estimator, from the fault on; decoder and reader, whole flight)"]
     for name, r in results.items():
         d = r.get("during") or {}
         a = r.get("after") or {}
@@ -500,6 +503,9 @@ def _table(results: dict) -> str:
 
         rej = r.get("rejected_by_estimator") or {}
         rej_s = ", ".join(f"{k} {v}" for k, v in sorted(rej.items())) or "none"
+        sr = r.get("samples_rejected") or {}
+        if sr.get("decoder") or sr.get("reader_bad_packets"):
+            rej_s += f"; decoder {sr.get('decoder', 0)}, reader {sr.get('reader_bad_packets', 0)} bad packets"
         lines.append(
             f"{name:20s} {'PASS' if r.get('pass') else 'FAIL':4s} {str(r.get('phase_at_start')):8s} | "
             f"{_fmt(mx(d, 'roll_deg')):>6s} {_fmt(mx(d, 'pitch_deg')):>5s} {_fmt(mx(d, 'yaw_deg')):>5s} {_fmt(mx(d, 'hpos_m')):>8s}{'':15s} | "
