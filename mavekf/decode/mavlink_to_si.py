@@ -53,7 +53,7 @@ import time as _time
 from typing import Optional
 
 from mavekf.config import InputConfig
-from mavekf.decode.timebase import DUPLICATE, NEW, REORDERED, TimeBase
+from mavekf.decode.timebase import DUPLICATE, REORDERED, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 log = logging.getLogger("mavekf.decode")

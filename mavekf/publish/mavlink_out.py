@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
-from typing import Optional
 
 from mavekf.pipeline import ATTITUDE, POSITION, STATUS, WIND, Sink
 from mavekf.publish.si_to_mavlink import MavlinkEncoder
