@@ -140,3 +140,12 @@ def test_real_tlog_with_two_reboots(shared_data):
                 last[s.boot] = s.time_s
     assert dec.boot == 2
     assert sorted(last) == [0, 1, 2]
+
+
+def test_reordered_gps_fix_dropped():
+    dec, w = MavlinkDecoder(), Wire()
+    msgs = [heartbeat(1), raw_imu(10_000_000), gps_raw(9_800_000, lat=1), raw_imu(10_100_000), gps_raw(10_000_000, lat=3),
+            gps_raw(9_900_000, lat=2), raw_imu(10_200_000), gps_raw(10_200_000, lat=4)]
+    fixes = [s for s in run(dec, w, msgs) if isinstance(s, GpsFix)]
+    assert [round(f.time_s, 3) for f in fixes] == [9.8, 10.0, 10.2]
+    assert dec.rejected["GPS_RAW_INT.reordered"] == 1
