@@ -240,3 +240,49 @@ def test_signing_clock_refresh_catches_up_with_the_wall_clock():
     enc.mav.signing.timestamp = ahead
     enc.refresh_signing_clock()
     assert enc.mav.signing.timestamp == ahead  # never backwards
+
+
+def test_old_firmware_gets_request_data_stream_and_px4_gets_highres_imu():
+    """An autopilot that ignores SET_MESSAGE_INTERVAL and streams nothing until
+    asked with REQUEST_DATA_STREAM (ArduPilot before 4.0)."""
+    import socket
+    import time
+
+    from daemon_helpers import ScriptedAutopilot
+
+    from mavekf.link.connections import stream_plan
+
+    port = free_udp_port()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.settimeout(0.01)
+    ap = ScriptedAutopilot()
+    hb = mavlink.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1))
+    parser = mavlink.MAVLink(None)
+    got, streaming, t_rds = [], False, None
+    with DaemonThread(f"udpin:127.0.0.1:{port}"):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 8:
+            if streaming:
+                for pkt in ap.step():
+                    sock.sendto(pkt, ("127.0.0.1", port))
+            else:
+                sock.sendto(hb, ("127.0.0.1", port))
+                time.sleep(0.05)
+            try:
+                while True:
+                    for m in parser.parse_buffer(sock.recvfrom(65535)[0]) or []:
+                        got.append(m)
+                        if m.get_type() == "REQUEST_DATA_STREAM" and not streaming:
+                            streaming, t_rds = True, time.monotonic() - t0
+            except socket.timeout:
+                pass
+            if streaming and len(of(got, "ATTITUDE")) > 50:
+                break
+    kinds = [m.get_type() for m in got if m.get_type() in ("COMMAND_LONG", "REQUEST_DATA_STREAM")]
+    assert kinds[0] == "COMMAND_LONG" and "REQUEST_DATA_STREAM" in kinds  # SET_MESSAGE_INTERVAL first, then the fallback
+    assert t_rds is not None and 1.5 < t_rds < 5.0
+    streams = {m.req_stream_id: m.req_message_rate for m in got if m.get_type() == "REQUEST_DATA_STREAM"}
+    assert streams[1] == 100 and streams[2] == 5  # RAW_SENSORS at the IMU rate, EXTENDED_STATUS (GPS) at 5 Hz
+    assert len(of(got, "ATTITUDE")) > 50
+    names = [n for n, _ in stream_plan(load_config().link, 12)]
+    assert "HIGHRES_IMU" in names and "RAW_IMU" not in names and "AHRS2" not in names
