@@ -57,6 +57,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration for the estimators")
     parser.add_argument("--keep", metavar="DIR", help="keep the simulated tlogs in DIR")
+    parser.add_argument("--sitl-args", default="", metavar="ARGS",
+                        help="extra mavekf-sitl arguments for a diagnosis, e.g. --sitl-args='--ideal-sensors' or --sitl-args='--turbulence none' "
+                             "(the default mission and datasheet sensors are the benchmark)")
 
 
 def sitl_command() -> list:
@@ -84,13 +87,16 @@ def simulate(tlog: Path, seed: int, duration=None, extra=()) -> float:
 
 def run_seed(job) -> dict:
     """One seed: simulate, replay through EKF and VGO; pooled moments per estimator."""
-    seed, duration, workdir, cfg_path = job
+    seed, duration, workdir, cfg_path, sitl_args = job
+    import logging
+
+    logging.getLogger("mavekf").setLevel(logging.ERROR)  # cross-check warnings are not results
     from mavekf.evaluation import error_series, moments_by_phase
     from mavekf.replay import _load_config, replay_file
 
     cfg = _load_config(cfg_path)
     tlog = Path(workdir) / f"mission_seed{seed}.tlog"
-    sim_s = simulate(tlog, seed, duration)
+    sim_s = simulate(tlog, seed, duration, extra=tuple(sitl_args.split()))
     out = {"seed": seed, "sim_wall_s": sim_s}
     for kind in ("ekf", "vgo"):
         t0 = time.perf_counter()
@@ -123,10 +129,10 @@ def pool(results: list, kind: str) -> dict:
     return table
 
 
-def run(seeds: int, duration=None, jobs: int = 2, cfg_path=None, keep=None) -> dict:
+def run(seeds: int, duration=None, jobs: int = 2, cfg_path=None, keep=None, sitl_args: str = "") -> dict:
     workdir = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="mavekf-bench-"))
     workdir.mkdir(parents=True, exist_ok=True)
-    jobs_list = [(seed, duration, str(workdir), cfg_path) for seed in range(1, seeds + 1)]
+    jobs_list = [(seed, duration, str(workdir), cfg_path, sitl_args) for seed in range(1, seeds + 1)]
     t0 = time.perf_counter()
     try:
         if jobs > 1 and seeds > 1:
@@ -140,7 +146,7 @@ def run(seeds: int, duration=None, jobs: int = 2, cfg_path=None, keep=None) -> d
         if not keep:
             shutil.rmtree(workdir, ignore_errors=True)
     out = {"ekf": pool(results, "ekf"), "vgo": pool(results, "vgo"), "paper": PAPER, "seeds": seeds}
-    meta = {"wall_s": time.perf_counter() - t0, "duration_s": duration,
+    meta = {"wall_s": time.perf_counter() - t0, "duration_s": duration, "sitl_args": sitl_args,
             "autopilot_time_s_per_seed": [r["autopilot_time_s"] for r in results],
             "notes": sorted({n for r in results for n in r["ekf_notes"] + r["vgo_notes"]}),
             "resets": {r["seed"]: {"ekf": r["ekf_resets"], "vgo": r["vgo_resets"]} for r in results}}
@@ -152,7 +158,8 @@ def _f(x, w=7, p=2):
 
 
 def format_table(res: dict, meta: dict) -> str:
-    L = [f"mavekf bench accuracy: {res['seeds']} seed(s), errors against the simulator's truth, pooled over seeds",
+    L = [f"mavekf bench accuracy: {res['seeds']} seed(s), errors against the simulator's truth, pooled over seeds"
+         + (f" [mavekf-sitl {meta['sitl_args']}]" if meta.get("sitl_args") else ""),
          "mean = mean absolute deviation, var = variance of the error, rms = root mean square (units of the row);",
          "paper = Table 3 (cascaded EKF: deviation / variance as printed); target = issue 5 (on our RMS).", ""]
     head = f"{'quantity':16s} | {'EKF mean':>8s} {'var':>8s} {'rms':>7s} | {'VGO mean':>8s} {'var':>8s} {'rms':>7s} | {'paper dev':>9s} {'var':>7s} | {'target':>6s} {'':4s}"
@@ -168,8 +175,8 @@ def format_table(res: dict, meta: dict) -> str:
             if tgt is not None and e["rms"] is not None and (ph in ("cruise", "loiter") or q == "wind_mps"):
                 verdict = "ok" if e["rms"] <= tgt else "MISS"
             better = ""
-            if e["rms"] is not None and v["rms"] is not None:
-                better = "" if e["rms"] <= v["rms"] else " (VGO better)"
+            if e["rms"] is not None and v["rms"] is not None and v["rms"] < e["rms"]:
+                better = " (VGO better)" if v["rms"] < 0.98 * e["rms"] else " (VGO equal within 2%)"
             L.append(f"{q:16s} | {_f(e['mean'], 8)} {_f(e['var'], 8)} {_f(e['rms'])} | {_f(v['mean'], 8)} {_f(v['var'], 8)} {_f(v['rms'])} | "
                      f"{_f(p.get('mean'), 9)} {_f(p.get('var'))} | {_f(tgt, 6)} {verdict:4s}{better}")
         L.append("")
@@ -184,7 +191,7 @@ def main(args) -> int:
         print("mavekf bench accuracy: --seeds must be at least 1", file=sys.stderr)
         return 2
     try:
-        res, meta = run(args.seeds, args.duration, args.jobs, args.config, args.keep)
+        res, meta = run(args.seeds, args.duration, args.jobs, args.config, args.keep, args.sitl_args)
     except (FileNotFoundError, RuntimeError) as exc:
         print(f"mavekf bench accuracy: {exc}", file=sys.stderr)
         return 1
