@@ -177,11 +177,7 @@ class Link:
                         raise OSError("serial port dead")
                     break
                 self.bytes_in += len(data)
-                if udp:
-                    # MAVLink packets never span datagrams: a partial frame left
-                    # over from the last one is garbage, not the start of this one
-                    drop_partial(c.mav)
-                for m in parse_all(c.mav, data):
+                for m in (parse_datagram(c.mav, data) if udp else parse_all(c.mav, data)):
                     if m._type == "BAD_DATA":
                         # line noise, a corrupt or truncated frame, an unknown message id
                         self.bad_frames += 1
@@ -292,6 +288,22 @@ def parse_all(mav, data: bytes) -> list:
     elif mav.buf_index > 65536:
         del mav.buf[:mav.buf_index]
         mav.buf_index = 0
+    return out
+
+
+def parse_datagram(mav, data: bytes) -> list:
+    """All messages in one UDP datagram. MAVLink packets never span datagrams,
+    so a frame still incomplete at the datagram's end is a false start (a
+    stray magic byte, a corrupted length), not the beginning of the next
+    datagram: the parser restarts one byte after it until the datagram is
+    used up, so the good packets the false length covered are not lost
+    (dropping the partial frame would drop them with it)."""
+    drop_partial(mav)
+    out = parse_all(mav, data)
+    while len(mav.buf) - mav.buf_index > 0:
+        mav.buf_index += 1
+        mav.expected_length = 8
+        out.extend(parse_all(mav, b""))
     return out
 
 

@@ -40,9 +40,15 @@ class Collect(Sink):
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
         self.n += 1
-        att = (est.roll_rad, est.pitch_rad, est.yaw_rad, est.p_rps, est.q_rps, est.r_rps)
-        if not all(math.isfinite(v) for v in att):
+        h = est.health
+        # unknown is NaN inside the program (never published); known must be finite
+        att = (est.roll_rad, est.pitch_rad, est.p_rps, est.q_rps, est.r_rps)
+        if h.attitude_ok and not all(math.isfinite(v) for v in att):
             self.bad.append((est.time_s, "attitude", att))
+        if h.heading_ok and not math.isfinite(est.yaw_rad):
+            self.bad.append((est.time_s, "heading", est.yaw_rad))
+        if not all(math.isfinite(v) for v in (est.p_rps, est.q_rps, est.r_rps)):
+            self.bad.append((est.time_s, "rates", att))
         if est.health.navigation_ok:
             self.nav_seen = True
             nav = (est.lat_deg, est.lon_deg, est.north_m, est.east_m, est.groundspeed_mps, est.course_rad,
@@ -198,3 +204,76 @@ def test_fuzz_tlog_reader(tmp_path):
         assert len(set(got)) == len(got) and set(got) <= set(sent_t)
         assert len(got) >= 0.995 * len(sent_t), (len(got), len(sent_t))
     assert max(dec.out["imu"]) == imu_t[-1]
+
+
+def _free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_fuzz_over_real_udp_link():
+    """Datagrams of good and hostile frames over a real UDP socket into the
+    daemon's :class:`~mavekf.link.connections.Link` (``udpin:``), as a router
+    or a noisy radio bridge delivers them. Garbage never spans datagrams here
+    in a way that could hide a good frame: each datagram ends on a frame
+    boundary, as a MAVLink sender's datagrams do."""
+    import socket
+    import time
+
+    from faultgen import BadFrames
+    from mavekf.link.connections import Link
+
+    seed, dur, n_bad = 13, 60.0, 20_000
+    stream = FlightStream(seed)
+    bad = BadFrames(seed, stream)
+    rng = random.Random(seed)
+    goods = list(stream.frames(dur))
+    slots = [0] * len(goods)
+    for _ in range(n_bad):
+        slots[rng.randrange(1, len(goods))] += 1
+    datagrams, cur = [], []
+    for frame, nb in zip(goods, slots):
+        for _ in range(nb):
+            cur.append(bad.make(frame.time_s).data)
+        cur.append(frame.data)
+        if frame.kind != "heartbeat":
+            bad.note_good(frame.data)
+        if rng.random() < 0.3 or sum(map(len, cur)) > 1000:
+            datagrams.append(b"".join(cur))
+            cur = []
+    datagrams.append(b"".join(cur))
+
+    port = _free_udp_port()
+    link = Link(f"udpin:127.0.0.1:{port}")
+    assert link.up
+    link.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    dec = CountingDecoder(MavekfConfig().input)
+    sink = Collect()
+    pipe = Pipeline(dec, CascadedEKF(MavekfConfig().estimator), [sink])
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for i in range(0, len(datagrams), 32):
+            for d in datagrams[i:i + 32]:
+                tx.sendto(d, ("127.0.0.1", port))
+            idle = 0
+            while idle < 3:  # drain what loopback has delivered
+                msgs = link.recv()
+                if msgs:
+                    idle = 0
+                    for m in msgs:
+                        pipe.process(m)
+                else:
+                    idle += 1
+                    time.sleep(0.0005)
+    finally:
+        tx.close()
+        link.close()
+    assert pipe.errors == {} and sink.bad == [] and sink.nav_seen
+    assert link.up is False or link.errors == 0
+    imu_t, p_t, g_t = _good_times(dur)
+    assert sorted(dec.out["imu"]) == imu_t
+    assert sorted(t for t, d in dec.out["pressure"] if d) == p_t
+    assert sorted(t for t, f in dec.out["gps"] if f >= 3) == g_t
