@@ -462,7 +462,7 @@ class AttitudeStage:
         self.p22 += sd * sd
         self.consecutive = 0
 
-    def healthy(self, max_var: float, max_consecutive: int) -> bool:
+    def healthy(self, max_var: float, max_consecutive: float = math.inf) -> bool:
         return (
             self.p11 < max_var and self.p22 < max_var and self.p11 > 0.0 and self.p22 > 0.0
             and self.p11 * self.p22 >= self.p12 * self.p12 * (1.0 - 1e-9)

@@ -108,6 +108,9 @@ class CascadedEKF:
         self._nav_pd = 0.0
         self._t_nav_dr = None
         self._alt_gps_ref = False
+        self._att_gated_since = None
+        self._hdg_gated_since = None
+        self._nav_gated_since = None
         self._pd = 0.0
         self._est = None
         self._est_valid = False
@@ -117,13 +120,13 @@ class CascadedEKF:
         self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
         self._max_acc = g.max_accel_mps2
         self._att_maxvar = c.attitude.max_sd_rad**2
-        self._att_maxrej = c.attitude.divergence_rejections
+        self._att_maxrej = c.attitude.divergence_time_s
         self._nav_period = c.navigation.predict_period_s
         self._mag_timeout = c.heading.mag_timeout_s
         self._mag_min_dt = 1.0 / c.heading.mag_max_rate_hz if c.heading.mag_max_rate_hz > 0 else 0.0
         self._mag_lim = c.magnetics.max_field_gauss
         self._hdg_maxvar = c.heading.max_sd_rad**2
-        self._hdg_maxrej = c.heading.divergence_rejections
+        self._hdg_maxrej = c.heading.divergence_time_s
         self._cov_period = c.navigation.covariance_period_s
 
     # ------------------------------------------------------------ public API
@@ -249,9 +252,16 @@ class CascadedEKF:
                 self._reject("accel_saturated")
                 if ux or uy or uz:
                     att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt, ux, uy, uz)
-        if att.consecutive > self._att_maxrej:
-            att.reopen(self.cfg.attitude.initial_sd_rad)
-            self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
+        if att.consecutive:
+            since = self._att_gated_since
+            if since is None:
+                self._att_gated_since = t
+            elif t - since > self._att_maxrej:
+                att.reopen(self.cfg.attitude.initial_sd_rad)
+                self._att_gated_since = None
+                self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
+        elif self._att_gated_since is not None:
+            self._att_gated_since = None
         if not (att.p11 < self._att_maxvar and att.p22 < self._att_maxvar):  # also catches NaN
             self._realign(s, "covariance diverged")
         # stage 2 predict with the corrected roll and pitch
@@ -370,10 +380,16 @@ class CascadedEKF:
             return
         self._heading_source = "mag"
         hdg.correct_mag(mb, self.mag.b0, att.phi, att.theta, att.p11, att.p12, att.p22)
-        if hdg.consecutive > self._hdg_maxrej:
-            hdg.pp += self.cfg.heading.initial_sd_rad**2
-            hdg.consecutive = 0
-            self._count_reset("heading", "magnetometer persistently gated: covariance re-opened")
+        if not hdg.consecutive:
+            self._hdg_gated_since = None
+        elif self._hdg_gated_since is None:
+            self._hdg_gated_since = t
+        elif t - self._hdg_gated_since > self._hdg_maxrej:
+            # gated for so long that the state, not the field, is the suspect
+            psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
+            hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
+            self._hdg_gated_since = None
+            self._count_reset("heading", "magnetometer persistently gated: re-aligned from it")
         if not hdg.pp < self._hdg_maxvar or hdg.psi != hdg.psi:
             psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
@@ -566,10 +582,15 @@ class CascadedEKF:
                     self._reject(k)
             if (nav.rejected.get("gps_north", 0) != before.get("gps_north", 0)
                     or nav.rejected.get("gps_east", 0) != before.get("gps_east", 0)):
-                nav.consecutive += 1
+                if self._nav_gated_since is None:
+                    self._nav_gated_since = t
             else:
-                nav.consecutive = 0
+                self._nav_gated_since = None
+            # a glitch is held off for divergence_time_s; longer means the state is wrong
+            nav.consecutive = (self._nav_gated_since is not None
+                               and t - self._nav_gated_since > nc.divergence_time_s)
             if not nav.healthy():
+                self._nav_gated_since = None
                 self._count_reset("navigation", "covariance or innovations diverged")
                 self._nav_init(n, e, gs, chi, sd_pos)
         self._t_gps = t
@@ -708,7 +729,7 @@ class CascadedEKF:
         else:
             va = va_sd = NAN
         health = EstimatorHealth(
-            attitude_ok=att.healthy(self._att_maxvar, self._att_maxrej),
+            attitude_ok=att.healthy(self._att_maxvar),
             heading_ok=hdg.initialised and hdg.pp < 0.35**2,
             navigation_ok=nav.initialised and gps_ok,
             gps_ok=gps_ok,

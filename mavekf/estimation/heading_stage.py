@@ -105,7 +105,7 @@ class HeadingStage:
 
     __slots__ = (
         "psi", "pp", "qpsd", "r0", "gate", "test_ratio", "rejected", "consecutive",
-        "initialised", "normalise",
+        "initialised", "normalise", "vector_gate", "nis_vector",
     )
 
     def __init__(self, cfg: HeadingConfig):
@@ -113,6 +113,8 @@ class HeadingStage:
         self.r0 = cfg.mag_noise_gauss**2
         self.gate = cfg.gate_chi2
         self.normalise = cfg.normalise_field
+        self.vector_gate = cfg.vector_gate_chi2
+        self.nis_vector = 0.0
         self.initialised = False
         self.psi = 0.0
         self.pp = math.pi**2
@@ -161,12 +163,31 @@ class HeadingStage:
         h2 = sf * a + cf * E
         h3 = cf * a - sf * E
         pp = self.pp
+        r0 = self.r0
+        # joint gate on the 3-vector (chi-square, 3 dof) at the prior:
+        # S = D + pp c cᵀ (D diagonal), so by Sherman-Morrison
+        # yᵀS⁻¹y = Σ y²/d − pp (Σ c y/d)² / (1 + pp Σ c²/d)
+        c1, c2, c3 = ct * E, sf * st * E - cf * H, cf * st * E + sf * H
+        f2, f3 = h3, -h2
+        t1, t2, t3 = -st * H - ct * b0d, sf * b, cf * b
+        d1 = r0 + t1 * t1 * p22
+        d2 = r0 + f2 * f2 * p11 + 2.0 * f2 * t2 * p12 + t2 * t2 * p22
+        d3 = r0 + f3 * f3 * p11 + 2.0 * f3 * t3 * p12 + t3 * t3 * p22
+        y1, y2, y3 = bx - h1, by - h2, bz - h3
+        a = y1 * c1 / d1 + y2 * c2 / d2 + y3 * c3 / d3
+        nis3 = (y1 * y1 / d1 + y2 * y2 / d2 + y3 * y3 / d3
+                - pp * a * a / (1.0 + pp * (c1 * c1 / d1 + c2 * c2 / d2 + c3 * c3 / d3)))
+        self.nis_vector = nis3
+        if nis3 > self.vector_gate:
+            self.rejected += 3
+            self.consecutive += 1
+            self.test_ratio = nis3 / self.vector_gate
+            return 0
         dpsi = 0.0
         ratio = 0.0
         accepted = 0
         rej = 0
         gate = self.gate
-        r0 = self.r0
         # three axes, unrolled; C = (ct E, sf st E − cf H, cf st E + sf H),
         # ∂h/∂φ = (0, h3, −h2), ∂h/∂θ = (−st H − ct B0d, sf b, cf b)
         ci, fi, ti = ct * E, 0.0, -st * H - ct * b0d

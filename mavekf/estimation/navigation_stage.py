@@ -378,7 +378,7 @@ class NavigationStage:
         return (
             tot == tot and abs(tot) < 1e30 and float(P.diagonal().min()) > 0.0
             and P[0, 0] < m and P[1, 1] < m and abs(sum(x)) < 1e30
-            and self.consecutive < self.cfg.divergence_rejections
+            and not self.consecutive  # set by the cascade: gated for longer than divergence_time_s
         )
 
 

@@ -25,8 +25,8 @@ the IMU rate: the same values work at 50 Hz and at 1 kHz.
 
 **Gates** are chi-square thresholds on the normalised innovation squared of a
 *scalar* update, ``y²/S`` (1 degree of freedom): 9 ≈ 3σ, 16 = 4σ, 25 = 5σ.
-A rejected measurement is counted in ``EstimatorHealth.rejected``; a run of
-``divergence_rejections`` consecutive rejections (or a covariance above the
+A rejected measurement is counted in ``EstimatorHealth.rejected``; rejection
+at every update for a stage's ``divergence_time_s`` (or a covariance above the
 stage's ``max_sd``) resets the stage and reports it.
 """
 
@@ -88,10 +88,11 @@ class AttitudeConfig:
     in steady flight)."""
     max_sd_rad: float = 0.6
     """A roll or pitch σ above this (rad) means divergence: reset the stage."""
-    divergence_rejections: int = 300
-    """This many consecutive updates with a gated accelerometer axis (3 s at
-    100 Hz) re-open the covariance (a soft reset, counted and reported); a
-    covariance beyond ``max_sd_rad`` re-aligns from the accelerometer."""
+    divergence_time_s: float = 5.0
+    """An accelerometer axis gated at every update for this long re-opens
+    the covariance (a soft reset, counted and reported: the state may be
+    wrong); a covariance beyond ``max_sd_rad`` re-aligns from the
+    accelerometer."""
 
 
 @dataclass
@@ -114,10 +115,18 @@ class HeadingConfig:
     """Yaw σ when aligned from the GPS course instead (sideslip and wind), rad."""
     max_sd_rad: float = 1.5
     """A yaw σ above this (rad) means the heading is unknown: reset the stage."""
-    divergence_rejections: int = 50
-    """This many consecutive updates with a gated magnetometer axis (2 s at
-    25 Hz) re-open the heading covariance (soft reset, counted, reported); a
-    σ beyond ``max_sd_rad`` re-aligns from the magnetometer."""
+    divergence_time_s: float = 30.0
+    """A magnetometer gated at every update for this long re-aligns the
+    heading from it (reset, counted, reported), as does a σ beyond
+    ``max_sd_rad``. Long, because the gyro
+    holds heading to < 1° over 30 s while a local field disturbance (payload
+    currents, hangar) can last that long; gaps are handled separately
+    (``guards.gap_rate_rps``)."""
+    vector_gate_chi2: float = 16.3
+    """Joint gate on the three magnetometer axes (chi-square, 3 dof,
+    p = 0.001): a disturbed field is rejected as a whole, so the axes it
+    happens to leave plausible cannot pull the heading. With the default σ
+    a 30° field rotation gives a NIS of ~27."""
     mag_max_rate_hz: float = 25.0
     """Magnetometer samples are fused at most at this rate (0 = every one).
     The heading error budget is dominated by slowly varying calibration
@@ -189,8 +198,9 @@ class NavigationConfig:
     """``gps_ok`` drops this long after the last fused fix."""
     max_position_sd_m: float = 500.0
     """Position σ above this means divergence: re-initialise at the next fix."""
-    divergence_rejections: int = 10
-    """This many consecutive gated GPS fixes re-initialise the stage."""
+    divergence_time_s: float = 10.0
+    """GPS positions gated for this long re-initialise the stage at the
+    fix; a shorter glitch (multipath, a receiver jump) is held off."""
 
 
 @dataclass

@@ -310,8 +310,11 @@ def test_persistent_magnetometer_rejection_reopens_the_heading(flight):
             break
     ekf.pop_events()
     ekf.hdg.psi = wrap_pi(ekf.hdg.psi + 1.5)  # a heading 86° wrong and confident
-    for kind, s in evs[k + 1: k + 1500]:
+    t_bad = ekf._t_imu
+    for kind, s in evs[k + 1:]:
         getattr(ekf, "update_" + kind)(s)
+        if s.time_s > t_bad + 35.0:  # re-opened after divergence_time_s = 30 s
+            break
     assert any("heading stage reset" in e for e in ekf.pop_events())
     tr = next(x for x in flight.truth if x[0] >= ekf._t_imu - 1e-9)
     assert abs(math.degrees(wrap_pi(ekf.hdg.psi - tr[3]))) < 3.0
@@ -333,3 +336,52 @@ def test_altitude_stage_learns_the_baro_offset_from_gps(offset_m):
     c.altitude.enabled = False
     err_off = _errors(run(CascadedEKF(c), fl), 40.0)
     assert abs(np.mean(err_off[:, 6]) - offset_m) < 3.0
+
+
+def test_magnetic_disturbance_is_rejected_as_a_whole(flight):
+    """The field rotated by 30° for 20 s (a local disturbance): the joint
+    3-axis gate rejects it, the gyro holds heading, and afterwards the true
+    field is accepted again."""
+    from .synthetic import dcm
+
+    rot = np.array([[math.cos(0.52), -math.sin(0.52), 0], [math.sin(0.52), math.cos(0.52), 0], [0, 0, 1]])
+    b0 = np.array(B0)
+    by_time = {round(tr[0], 4): tr for tr in flight.truth}
+    imu = []
+    for smp in flight.imu:
+        if smp.mag_gauss is not None and 50.0 < smp.time_s < 70.0:
+            tr = by_time[round(smp.time_s, 4)]
+            smp = smp._replace(mag_gauss=tuple(dcm(tr[1], tr[2], tr[3]) @ rot @ b0))
+        imu.append(smp)
+    import copy
+
+    fl = copy.copy(flight)
+    fl.imu = imu
+    ekf = CascadedEKF(_cfg())
+    res = run(ekf, fl)
+    assert np.max(np.abs(_errors(res, 50.0)[:, 2][: 100])) < 3.0  # held during the disturbance
+    err = _errors(res, 75.0)
+    assert np.max(np.abs(err[:, 2])) < 2.0  # and back on the true field afterwards
+    assert ekf.estimate.health.rejected.get("mag_gated", 0) > 100
+
+
+def test_joint_magnetometer_gate_equals_the_explicit_nis():
+    from mavekf.estimation import heading_stage as s2
+    from mavekf.estimation.settings import HeadingConfig
+
+    rng = np.random.default_rng(12)
+    b0 = np.array([0.2, 0.03, 0.42])
+    for _ in range(30):
+        st = s2.HeadingStage(HeadingConfig(normalise_field=False, vector_gate_chi2=1e12))
+        psi, phi, theta = rng.uniform(-3, 3), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5)
+        st.initialise(psi, 0.1)
+        Patt = np.array([[0.003, 0.0005], [0.0005, 0.002]])
+        z = s2.h([psi + 0.2], [phi, theta, 0, 0], b0) + rng.normal(0, 0.02, 3)
+        x, u = np.array([psi]), np.array([phi, theta, 0, 0])
+        C = s2.C(x, u, b0)
+        J = s2.input_jacobian(x, u, b0)
+        D = np.diag(st.r0 + np.einsum("ij,jk,ik->i", J, Patt, J))
+        S = 0.01 * C @ C.T + D
+        y = z - s2.h(x, u, b0)
+        st.correct_mag(z, b0, phi, theta, Patt[0, 0], Patt[0, 1], Patt[1, 1])
+        assert st.nis_vector == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-9)
