@@ -31,11 +31,23 @@ Data flow per sample:
   pseudo-measurement from the wind triangle for stage 2.
 
 Guards: non-finite or out-of-range inputs are rejected and counted by name
-in ``health.rejected``; dt ≤ 0 is skipped, a gap above ``max_imu_dt_s`` is
-not integrated, a gap above ``reset_gap_s`` re-initialises; a change of
-``boot`` resets everything. A stage whose covariance grows beyond its limit
-or whose gate rejects persistently is reset, counted in ``health.resets``
-and reported through :meth:`pop_events`.
+in ``health.rejected`` (gated measurements too: ``accel_gated``,
+``mag_gated``, ``gps_north``, ...); dt ≤ 0 is skipped; a gap above
+``max_imu_dt_s`` is not integrated but widens the attitude and heading
+covariances by (``gap_rate_rps`` · gap)² while stage 3 dead-reckons across it;
+a gap above ``reset_gap_s`` re-aligns; a change of ``boot`` resets everything.
+A stage gated at every update for its ``divergence_time_s`` (attitude 5 s:
+covariance re-opened; heading 30 s: re-aligned from the magnetometer;
+navigation 10 s: re-initialised at the fix), or whose covariance exceeds its
+limit, is reset, counted in ``health.resets`` and reported through
+:meth:`pop_events`. Short GPS glitches and magnetic disturbances are thereby
+held off rather than adopted.
+
+Extensions beyond the paper (each documented where it is implemented):
+altitude stage with the baro offset measured by GPS; wind pseudo-measurements
+in heading axes; two-stage and no-airspeed variants of the wind triangle;
+GPS latency compensation; in-flight alignment without the centripetal term;
+joint 3-axis magnetometer gate; accelerometer model-error PSD.
 """
 
 from __future__ import annotations
