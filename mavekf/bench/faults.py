@@ -478,6 +478,7 @@ def run_scenario(name: str, seed: int = 1, workdir: Optional[str] = None, keep: 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print {\"scenarios\": {NAME: {\"pass\": bool, ...}}}")
+    parser.add_argument("--markdown", action="store_true", help="print the results as a Markdown table")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--only", action="append", metavar="NAME", choices=sorted(SCENARIOS),
@@ -515,6 +516,30 @@ def _table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown(summary: dict) -> str:
+    """The results as a Markdown table (for docs/RESULTS.md)."""
+
+    def mx(r, part, k):
+        s = r.get(part) or {}
+        v = s.get(k)
+        return _fmt(v["max"]) if v else "-"
+
+    lines = ["| scenario | phase | pass | during: roll / pitch / yaw max ° | during: hpos max m | after: roll / pitch / yaw max ° "
+             "| after: hpos max m | hpos at end m | recovery s | rejected: estimator / decoder / reader | why not |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, r in summary["scenarios"].items():
+        sr = r.get("samples_rejected") or {}
+        lines.append(
+            f"| {name} | {r.get('phase_at_start')} | {'**pass**' if r.get('pass') else 'FAIL'} "
+            f"| {mx(r, 'during', 'roll_deg')} / {mx(r, 'during', 'pitch_deg')} / {mx(r, 'during', 'yaw_deg')} "
+            f"| {mx(r, 'during', 'hpos_m')} "
+            f"| {mx(r, 'after', 'roll_deg')} / {mx(r, 'after', 'pitch_deg')} / {mx(r, 'after', 'yaw_deg')} "
+            f"| {mx(r, 'after', 'hpos_m')} | {_fmt(r.get('hpos_at_end_m'))} | {_fmt(r.get('recovery_s'), 2)} "
+            f"| {sr.get('estimator', '-')} / {sr.get('decoder', '-')} / {sr.get('reader_bad_packets', '-')} "
+            f"| {'; '.join(r.get('why') or []) or '-'} |")
+    return "\n".join(lines)
+
+
 def main(args) -> int:
     from concurrent.futures import ProcessPoolExecutor
 
@@ -544,6 +569,8 @@ def main(args) -> int:
                "wall_s": round(time.perf_counter() - t0, 1)}
     if args.json:
         print(json.dumps(summary, indent=1, default=str))
+    elif getattr(args, "markdown", False):
+        print(markdown(summary))
     else:
         print(_table(results))
         print(f"{summary['passed']}/{summary['total']} scenarios pass (seed {args.seed}, {DURATION_S:g} s missions, "
