@@ -227,11 +227,26 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
         elif k is GpsFix:
             ug(s)
     t_est = perf() - t0
-    reps = 2000
+    # the Estimate is built when the pipeline asks for it (once an output is
+    # due: every 2nd IMU sample at 50 Hz out of 100 Hz); a repeated read is
+    # cached, so time it the way the pipeline uses it: after an update.
+    est2 = make_estimator(kind, cfg)
+    ui, up, ug = est2.update_imu, est2.update_pressure, est2.update_gps
+    n_imu2 = n_calls = 0
     t0 = perf()
-    for _ in range(reps):
-        est.estimate
-    t_prop = (perf() - t0) / reps
+    for s in samples:
+        k = type(s)
+        if k is ImuSample:
+            ui(s)
+            n_imu2 += 1
+            if n_imu2 & 1:
+                est2.estimate
+                n_calls += 1
+        elif k is PressureSample:
+            up(s)
+        elif k is GpsFix:
+            ug(s)
+    t_prop = max(0.0, (perf() - t0) - t_est) / max(1, n_calls)
     return {
         "messages": n,
         "imu_per_message": round(n_imu / n, 3) if n else None,
@@ -319,7 +334,7 @@ def format_result(r: dict) -> str:
         L.append(f"  where the time goes (µs per message of the file, first {b['messages']} messages, {b['imu_per_message']} IMU samples per message):")
         L.append(f"    reader {b['reader_us_per_msg']:.2f} | decoder {b['decoder_us_per_msg']:.2f} | pipeline+recorder with a null estimator "
                  f"{b['pipeline_null_estimator_us_per_msg']:.2f} (incl. decoder) | estimator updates {b['estimator_updates_us_per_msg']:.2f} | "
-                 f"Estimate property {b['estimate_property_us_per_call']:.2f} µs per call × {b['estimate_calls_per_msg']} calls per message")
+                 f"building the Estimate {b['estimate_property_us_per_call']:.2f} µs per call × {b['estimate_calls_per_msg']} calls per message")
     return "\n".join(L)
 
 
