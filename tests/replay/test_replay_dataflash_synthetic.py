@@ -1,0 +1,90 @@
+"""DataFlash logs written here (FMT + messages, read back by pymavlink's DFReader):
+a plane's ARSP becomes airspeed, a copter's never does."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+
+from mavekf.replay import replay_file
+
+HEAD = b"\xa3\x95"
+# name -> (type id, format, columns); DataFlash format letters as in ArduPilot's LogStructure.h
+FORMATS = {
+    "MSG": (129, "QZ", "TimeUS,Message"),
+    "IMU": (130, "Qfffffff", "TimeUS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,Temp"),
+    "BARO": (131, "Qff", "TimeUS,Press,Temp"),
+    "ARSP": (132, "Qfff", "TimeUS,Airspeed,DiffPress,Temp"),
+    "GPS": (133, "QBIHBLLfff", "TimeUS,Status,GMS,GWk,NSats,Lat,Lng,Alt,Spd,GCrs"),
+    "MAG": (134, "Qhhh", "TimeUS,MagX,MagY,MagZ"),
+    "ATT": (135, "Qfff", "TimeUS,Roll,Pitch,Yaw"),
+}
+STRUCT = {"Q": "Q", "f": "f", "B": "B", "I": "I", "H": "H", "h": "h", "L": "i", "Z": "64s"}
+
+
+class DataflashWriter:
+    def __init__(self, path):
+        self.f = open(path, "wb")
+        self.structs = {}
+        for name, (tid, fmt, cols) in FORMATS.items():
+            st = struct.Struct("<" + "".join(STRUCT[c] for c in fmt))
+            self.structs[name] = (tid, st, fmt)
+            body = struct.pack("<BB4s16s64s", tid, 3 + st.size, name.encode(), fmt.encode(), cols.encode())
+            self.f.write(HEAD + bytes([128]) + body)
+
+    def write(self, name, *values):
+        tid, st, fmt = self.structs[name]
+        vals = [int(round(v * 1e7)) if c == "L" else v for c, v in zip(fmt, values)]
+        self.f.write(HEAD + bytes([tid]) + st.pack(*vals))
+
+    def close(self):
+        self.f.close()
+
+
+def _flight(path, banner: str, seconds: float = 120.0, airspeed: float = 20.0):
+    """Straight and level towards north at ``airspeed`` in still air, 100 Hz IMU."""
+    w = DataflashWriter(path)
+    w.write("MSG", 0, banner.encode())
+    rho = 1.225 * 0.95
+    lat0, lon0, alt = 47.0, 8.0, 500.0
+    n = int(seconds * 100)
+    for i in range(n):
+        t = 1.0 + i * 0.01
+        tu = int(t * 1e6)
+        w.write("IMU", tu, 0.0, 0.0, 0.0, 0.0, 0.0, -9.80665, 30.0)
+        if i % 10 == 0:
+            w.write("MAG", tu + 100, 210, 0, 420)
+            w.write("BARO", tu + 200, 95461.0, 28.0)
+            w.write("ARSP", tu + 300, airspeed, 0.5 * rho * airspeed ** 2, 28.0)
+            w.write("ATT", tu + 400, 0.0, 0.0, 0.0)
+        if i % 20 == 0:
+            north = airspeed * (t - 1.0)
+            lat = lat0 + math.degrees(north / 6378137.0)
+            w.write("GPS", tu + 500, 3, 200_000_000 + int(t * 1000), 2200, 14, lat, lon0, alt, airspeed, 0.0)
+    w.close()
+    return path
+
+
+@pytest.mark.parametrize("banner,plane", [("ArduPlane V4.5.7 (abcdef12)", True), ("ArduCopter V4.5.7 (abcdef12)", False)])
+def test_arsp_is_airspeed_only_on_a_plane(tmp_path, banner, plane):
+    path = _flight(tmp_path / "f.bin", banner)
+    s = replay_file(path, keep_recorder=True)
+    assert s["format"] == "dataflash"
+    assert 95.0 < s["imu_rate_hz"] < 105.0
+    assert s["samples"]["gps"] > 500 and s["samples"]["pressure"] > 1000
+    assert s["vehicle"]["fixed_wing"] is plane
+    text = " | ".join(s["notes"])
+    if plane:
+        from mavekf.evaluation import _COL
+
+        assert s["sensors"]["airspeed_measured"] > 0.9
+        E = s["recorder"].estimates()
+        assert abs(E[-1, _COL["airspeed"]] - 20.0) < 1.5  # from the 245 Pa of DiffPress
+        assert "not a fixed wing" not in text
+    else:
+        assert s["sensors"]["airspeed_measured"] == 0.0
+        assert "not a fixed wing" in text
+    a = s["errors"]["autopilot"]["all"]
+    assert a["roll_deg"]["rms"] < 1.0 and a["pitch_deg"]["rms"] < 1.0
