@@ -104,8 +104,8 @@ class Daemon:
         import gc
 
         # Everything loaded so far (modules, numpy, the WMM coefficients) lives for
-        # the whole run: keep it out of the collector's full passes, which otherwise
-        # stall the loop for tens of milliseconds now and then.
+        # the whole run: keep it out of the collector's full passes, so that those
+        # (which hold up the loop while they run) stay short.
         gc.collect()
         gc.freeze()
         self.started = time.monotonic()
