@@ -103,6 +103,10 @@ class Recorder(Sink):
         if buf is None:
             buf = self._refs[ref.source] = array("d")
         nan = math.nan
+        if ref.lat_deg == 0.0 and ref.lon_deg == 0.0:
+            # lat = lon = 0 is how autopilots say "no position yet" (GLOBAL_POSITION_INT,
+            # AHRS2 before the EKF origin is set): not a reference for position or altitude
+            ref = ref._replace(lat_deg=None, lon_deg=None, alt_m=None)
         buf.extend((ref.boot, ref.time_s, *(nan if v is None else v for v in ref[2:14])))
 
     def on_event(self, text, severity, log_time_s):
