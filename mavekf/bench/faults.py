@@ -13,7 +13,8 @@ compared with the simulator's truth (SIMSTATE) on the log's own time line:
 * **time to recover**: how long after the fault's end the error last exceeds
   its threshold within the after-window (threshold per quantity: the larger
   of an absolute floor, 2° roll/pitch, 3° yaw, 5 m position, and 3× the
-  baseline RMS). ``None`` when it never comes back within the window;
+  baseline RMS; the floor alone for the temperature swing, whose baseline
+  already drifts). ``None`` when it never comes back within the window;
 * **samples rejected**: what the decoder rejected (by reason), what the
   estimator gated (``EstimatorHealth.rejected``, counted from the fault's
   start to the end of the after-window), what the tlog reader rejected
@@ -86,11 +87,14 @@ class Scenario:
     """The flight phase the fault is meant to hit."""
     description: str
     after_s: float = AFTER_S
+    relative_thresholds: bool = True
+    """False: recovery thresholds are the absolute floors only (for a fault
+    present from take-off, whose "baseline" would already carry it)."""
 
 
-def _sc(name, fault, start, dur, phase, desc, value=None, after_s=AFTER_S):
+def _sc(name, fault, start, dur, phase, desc, value=None, after_s=AFTER_S, relative=True):
     spec = f"{fault}@{start:g}+{dur:g}" + (f":{value:g}" if value is not None else "")
-    return Scenario(name, (spec,), start, start + dur, phase, desc, after_s)
+    return Scenario(name, (spec,), start, start + dur, phase, desc, after_s, relative)
 
 
 SCENARIOS = {s.name: s for s in (
@@ -104,7 +108,8 @@ SCENARIOS = {s.name: s for s in (
     _sc("corrupt_bytes", "corrupt_bytes", 80, 120, "cruise", "1 % of link bytes flipped for 120 s", 0.01),
     _sc("duplicate_reorder", "duplicate_reorder", 80, 120, "cruise", "bursts of duplicated and pairwise swapped packets for 120 s", 0.02),
     _sc("temperature_swing", "temperature_swing", 0, 300, "all",
-        "avionics temperature rises 40 °C over 300 s, then stays (recovery: the 40 s at the new temperature)", 40),
+        "avionics temperature rises 40 °C over 300 s, then stays (recovery: the 40 s at the new temperature)", 40,
+        relative=False),
 )}
 
 
@@ -379,7 +384,7 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
     thr = {}
     for k, floor in FLOOR.items():
         rms = (baseline.get(k) or {}).get("rms")
-        thr[k] = round(max(floor, BASELINE_K * rms) if rms is not None else floor, 3)
+        thr[k] = round(max(floor, BASELINE_K * rms) if rms is not None and sc.relative_thresholds else floor, 3)
     rec_s = recovery_time(t, err, b, sc.after_s, thr) if sc.after_s > 0 else 0.0
     # phase at the fault start, from the log's labels
     phase = None
@@ -402,6 +407,9 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
         "recovery_thresholds": thr,
         "recovery_s": rec_s,
         "hpos_at_end_m": value_at(t, err["hpos_m"], b),
+        # how the error grows through a long fault: first and last minute of the window
+        "first_minute": window_stats(t, err, max(a, 40.0), max(a, 40.0) + 60.0) if b - a >= 180.0 else None,
+        "last_minute": window_stats(t, err, b - 60.0, b) if b - a >= 180.0 else None,
         "samples_rejected": {"estimator": sum(d_rej.values()), "decoder": sum(pipe.decoder.rejected.values()),
                              "reader_bad_packets": ts.bad_packets},
         "rejected_by_estimator": d_rej,
@@ -431,7 +439,13 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
     if rec.nonfinite or rec.nonfinite_published:
         why.append(f"{rec.nonfinite} non-finite values claimed valid, {rec.nonfinite_published} published")
     if sc.after_s > 0 and (rec_s is None or rec_s > RECOVERY_TARGET_S):
-        why.append(f"recovery {rec_s} s > {RECOVERY_TARGET_S:g} s")
+        # which quantities were beyond their threshold last (what did not recover)
+        late = (t >= b) & (t < b + sc.after_s)
+        culprits = [k for k, v in thr.items()
+                    if (~(np.abs(err[k][late]) <= v)).any()
+                    and (rec_s is None or (~(np.abs(err[k][late & (t >= b + RECOVERY_TARGET_S)]) <= v)).any())]
+        why.append(f"recovery {'not within ' + format(sc.after_s, 'g') + ' s' if rec_s is None else str(rec_s) + ' s'}"
+                   f" > {RECOVERY_TARGET_S:g} s ({', '.join(culprits)} beyond {', '.join(str(thr[k]) for k in culprits)})")
     if sc.name.startswith("gps_outage"):
         h = res["hpos_at_end_m"]
         if h is None or h > OUTAGE_HPOS_TARGET_M:
