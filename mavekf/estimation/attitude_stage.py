@@ -117,7 +117,7 @@ class AttitudeStage:
 
     __slots__ = (
         "phi", "theta", "p11", "p12", "p22", "qpsd", "r0", "tau", "gate", "rpsd",
-        "test_ratio", "rejected", "consecutive", "initialised",
+        "test_ratio", "rejected", "consecutive", "initialised", "dphi", "dtheta",
     )
 
     def __init__(self, cfg: AttitudeConfig):
@@ -133,6 +133,7 @@ class AttitudeStage:
         self.test_ratio = 0.0
         self.rejected = 0
         self.consecutive = 0
+        self.dphi = self.dtheta = 0.0  # the last correction (for the gyro-bias integral)
 
     def initialise(self, phi: float, theta: float, sd: float) -> None:
         self.phi, self.theta = phi, theta
@@ -143,6 +144,7 @@ class AttitudeStage:
         self.initialised = True
 
     def predict(self, p: float, q: float, r: float, dt: float) -> None:
+        self.dphi = self.dtheta = 0.0
         phi, theta = self.phi, self.theta
         sf, cf = math.sin(phi), math.cos(phi)
         ct = math.cos(theta)
@@ -287,6 +289,7 @@ class AttitudeStage:
             self.consecutive = 0
         self.p11, self.p12, self.p22 = p11, p12, p22
         self.test_ratio = ratio
+        self.dphi, self.dtheta = dphi, dtheta
         phi = phi0 + dphi
         if phi > math.pi:
             phi -= 2.0 * math.pi
@@ -440,6 +443,7 @@ class AttitudeStage:
             self.consecutive = 0
         self.p11, self.p12, self.p22 = p11, p12, p22
         self.test_ratio = ratio
+        self.dphi, self.dtheta = dphi, dtheta
         phi = phi0 + dphi
         if phi > math.pi:
             phi -= 2.0 * math.pi

@@ -122,6 +122,13 @@ class CascadedEKF:
         self._alt_gps_ref = False
         self._att_gated_since = None
         self._hdg_gated_since = None
+        tb = c.attitude.gyro_bias_time_constant_s
+        self._bias_k = 1.0 / tb if tb > 0.0 else 0.0
+        self._bias_lim = c.attitude.gyro_bias_limit_rps
+        self._bias_w2 = c.attitude.gyro_bias_max_rate_rps**2
+        self._bp = self._bq = self._br = 0.0
+        self._bias_from_t = math.inf  # set at alignment: no learning from the initial transient
+        self._bias_hdg_from_t = math.inf
         self._nav_gated_since = None
         self._pd = 0.0
         self._est = None
@@ -234,6 +241,9 @@ class CascadedEKF:
             ax -= b[3]
             ay -= b[4]
             az -= b[5]
+        p -= self._bp  # learnt residual gyro bias (0 when disabled)
+        q -= self._bq
+        r -= self._br
         att = self.att
         # gyro prefilter (one alpha for the three axes; cached while dt repeats)
         if att.initialised and self._tau_g > 0.0:
@@ -280,6 +290,19 @@ class CascadedEKF:
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
         pd = (qf * sf + rf * cf) / math.cos(theta)
+        kb = self._bias_k
+        if kb and t >= self._bias_from_t and pf * pf + qf * qf + rf * rf < self._bias_w2:
+            # bias integral: a correction δφ, δθ per step means the gyro drifts the
+            # other way; Euler-rate to body-rate mapping p = φ' − ψ' sθ,
+            # q = θ' cφ + ψ' sφ cθ, r = −θ' sφ + ψ' cφ cθ (the ψ part at mag updates)
+            dth = att.dtheta
+            lim = self._bias_lim
+            b = self._bp - kb * att.dphi
+            self._bp = lim if b > lim else (-lim if b < -lim else b)
+            b = self._bq - kb * dth * cf
+            self._bq = lim if b > lim else (-lim if b < -lim else b)
+            b = self._br + kb * dth * sf
+            self._br = lim if b > lim else (-lim if b < -lim else b)
         self._pd = pd
         hdg = self.hdg
         if hdg.initialised:  # stage 2 predict, inline: ψ += ψ' dt, P += Q dt
@@ -324,7 +347,34 @@ class CascadedEKF:
                 return
             phi, theta = accel_tilt(gx, gy, gz)
             self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
+            self._bias_hold(self._t_imu)
             self._event(f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg")
+
+    def _bias_hold(self, t: float, heading: bool = False) -> None:
+        """No bias learning for a while after a stage (re)initialises: its
+        convergence corrections are not a gyro bias."""
+        hold = 2.0 * self.cfg.attitude.gyro_bias_time_constant_s
+        if heading:
+            self._bias_hdg_from_t = t + hold
+        else:
+            self._bias_from_t = t + hold
+
+    def _bias_steady(self) -> bool:
+        return self._pf * self._pf + self._qf * self._qf + self._rf * self._rf < self._bias_w2
+
+    def _bias_from_heading(self, dpsi: float) -> None:
+        """The ψ part of the gyro-bias integral (see update_imu)."""
+        phi, theta = self.att.phi, self.att.theta
+        kb, lim = self._bias_k * dpsi, self._bias_lim
+        st, ct = math.sin(theta), math.cos(theta)
+        self._bp = max(-lim, min(lim, self._bp + kb * st))
+        self._bq = max(-lim, min(lim, self._bq - kb * math.sin(phi) * ct))
+        self._br = max(-lim, min(lim, self._br - kb * math.cos(phi) * ct))
+
+    @property
+    def gyro_bias(self) -> tuple:
+        """The learnt residual gyro bias (p, q, r), rad/s."""
+        return (self._bp, self._bq, self._br)
 
     def _inflate_for_gap(self, dt: float) -> None:
         """A gap that was not integrated: the vehicle may have rotated by up
@@ -333,6 +383,7 @@ class CascadedEKF:
         unknown (> 30°) is re-acquired from the next magnetometer or course."""
         g = self.cfg.guards.gap_rate_rps * dt
         cap = self.cfg.attitude.initial_sd_rad**2
+        self._bias_hold(self._t_imu)  # the re-convergence corrections are not a bias
         att = self.att
         att.p11 = min(att.p11 + g * g, max(att.p11, cap))
         att.p22 = min(att.p22 + g * g, max(att.p22, cap))
@@ -353,6 +404,7 @@ class CascadedEKF:
         else:
             phi, theta = self.att.phi, self.att.theta
         self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
+        self._bias_hold(s.time_s)
         self._pf, self._qf, self._rf = s.p_rps, s.q_rps, s.r_rps
         self._count_reset("attitude", reason)
         if self.hdg.initialised and reason.startswith("IMU gap"):
@@ -387,11 +439,14 @@ class CascadedEKF:
         if not hdg.initialised:
             psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
+            self._bias_hold(self._t_imu, heading=True)
             self._heading_source = "mag"
             self._event(f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg")
             return
         self._heading_source = "mag"
-        hdg.correct_mag(mb, self.mag.b0, att.phi, att.theta, att.p11, att.p12, att.p22)
+        if hdg.correct_mag(mb, self.mag.b0, att.phi, att.theta, att.p11, att.p12, att.p22) and self._bias_k \
+                and t >= self._bias_from_t and t >= self._bias_hdg_from_t and self._bias_steady():
+            self._bias_from_heading(hdg.dpsi)
         if not hdg.consecutive:
             self._hdg_gated_since = None
         elif self._hdg_gated_since is None:
@@ -400,11 +455,13 @@ class CascadedEKF:
             # gated for so long that the state, not the field, is the suspect
             psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
+            self._bias_hold(self._t_imu, heading=True)
             self._hdg_gated_since = None
             self._count_reset("heading", "magnetometer persistently gated: re-aligned from it")
         if not hdg.pp < self._hdg_maxvar or hdg.psi != hdg.psi:
             psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
+            self._bias_hold(self._t_imu, heading=True)
             self._count_reset("heading", "covariance diverged: re-aligned from the magnetometer")
 
     # ------------------------------------------------------------ stage 3
@@ -675,13 +732,17 @@ class CascadedEKF:
         hdg = self.hdg
         if not hdg.initialised or self._heading_source != "course":
             hdg.initialise(psi, max(hc.course_initial_sd_rad, math.sqrt(var)))
+            self._bias_hold(self._t_imu, heading=True)
             if self._heading_source != "course":
                 self._event(f"heading from GPS course and wind triangle: {math.degrees(psi):.1f} deg")
             self._heading_source = "course"
             return
-        hdg.correct_heading(psi, var)
+        if (hdg.correct_heading(psi, var) and self._bias_k and t >= self._bias_from_t
+                and t >= self._bias_hdg_from_t and self._bias_steady()):
+            self._bias_from_heading(hdg.dpsi)
         if hdg.consecutive > 5:
             hdg.initialise(psi, hc.course_initial_sd_rad)
+            self._bias_hold(self._t_imu, heading=True)
             self._count_reset("heading", "course-derived heading persistently rejected")
 
     def _airspeed_sd(self) -> float:

@@ -105,7 +105,7 @@ class HeadingStage:
 
     __slots__ = (
         "psi", "pp", "qpsd", "r0", "gate", "test_ratio", "rejected", "consecutive",
-        "initialised", "normalise", "vector_gate", "nis_vector",
+        "initialised", "normalise", "vector_gate", "nis_vector", "dpsi",
     )
 
     def __init__(self, cfg: HeadingConfig):
@@ -115,6 +115,7 @@ class HeadingStage:
         self.normalise = cfg.normalise_field
         self.vector_gate = cfg.vector_gate_chi2
         self.nis_vector = 0.0
+        self.dpsi = 0.0  # the last correction (for the gyro-bias integral)
         self.initialised = False
         self.psi = 0.0
         self.pp = math.pi**2
@@ -242,6 +243,7 @@ class HeadingStage:
             self.consecutive = 0
         self.test_ratio = ratio
         self.pp = pp
+        self.dpsi = dpsi
         psi = psi0 + dpsi
         self.psi = math.atan2(math.sin(psi), math.cos(psi))
         return accepted
@@ -259,6 +261,7 @@ class HeadingStage:
             self.consecutive += 1
             return False
         k = self.pp / s
+        self.dpsi = k * y
         psi = self.psi + k * y
         self.psi = math.atan2(math.sin(psi), math.cos(psi))
         self.pp = (1.0 - k) ** 2 * self.pp + k * k * r

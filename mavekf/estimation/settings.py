@@ -80,6 +80,23 @@ class AttitudeConfig:
     """Innovation gate per accelerometer axis (chi-square, 1 dof)."""
     initial_sd_rad: float = 0.1
     """Roll and pitch σ right after the accelerometer alignment, rad."""
+    gyro_bias_time_constant_s: float = 20.0
+    """Extension: the residual gyro bias is learnt as the integral of the
+    stage 1 and 2 corrections mapped to body rates (the integral term of a
+    Mahony-style complementary filter; a constant bias makes the
+    accelerometer/magnetometer correct the same way every step), with this
+    time constant; 0 disables it (the paper's filter). With the ~15 s
+    attitude crossover the loop has ζ ≈ 0.6 and settles in ~60 s; a 1 °/s
+    bias is then removed, where the paper's filter keeps bias × crossover
+    (≈ 15°) of roll/pitch error."""
+    gyro_bias_max_rate_rps: float = 0.2
+    """The bias is learnt only while |ω| is below this (straight flight and
+    gentle turns): in manoeuvres the corrections are dominated by the
+    steady-flight model error, not by the bias. Learning also pauses for
+    2 × the time constant after a stage (re)initialises or an IMU gap."""
+    gyro_bias_limit_rps: float = 0.05
+    """Clamp of the learnt gyro bias per axis, rad/s (~3 °/s: MPU-6050
+    zero-rate offset over temperature after the autopilot's calibration)."""
     align_samples: int = 10
     """Accelerometer samples averaged for the initial roll/pitch (a reset
     re-aligns from one sample, so the estimate never disappears)."""

@@ -385,3 +385,22 @@ def test_joint_magnetometer_gate_equals_the_explicit_nis():
         y = z - s2.h(x, u, b0)
         st.correct_mag(z, b0, phi, theta, Patt[0, 0], Patt[0, 1], Patt[1, 1])
         assert st.nis_vector == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-9)
+
+
+def test_gyro_bias_integral_removes_a_constant_gyro_bias():
+    """A residual gyro bias of ~1 °/s per axis: with the bias integral the
+    attitude and heading errors shrink to the unbiased level; with it
+    disabled (the paper's filter) roll/pitch sit at bias × crossover."""
+    fl = make_flight(seed=9, duration_s=300.0)
+    bias = (0.02, -0.015, 0.012)
+    fl.imu = [s._replace(p_rps=s.p_rps + bias[0], q_rps=s.q_rps + bias[1], r_rps=s.r_rps + bias[2]) for s in fl.imu]
+    out = {}
+    for tb in (0.0, 20.0):
+        c = _cfg()
+        c.attitude.gyro_bias_time_constant_s = tb
+        ekf = CascadedEKF(c)
+        err = _errors(run(ekf, fl), 250.0)
+        out[tb] = (np.max(np.abs(err[:, 0])), np.max(np.abs(err[:, 1])), np.max(np.abs(err[:, 2])), ekf.gyro_bias)
+    assert out[20.0][0] < 1.0 and out[20.0][1] < 1.0 and out[20.0][2] < 3.0, out  # yaw: mag tilt coupling
+    assert out[0.0][0] > 5.0 * out[20.0][0] and out[0.0][2] > 5.0 * out[20.0][2], out
+    assert np.allclose(out[20.0][3], bias, atol=0.004), out
