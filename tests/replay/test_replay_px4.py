@@ -34,6 +34,10 @@ def test_px4_highres_imu_log(tmp_path):
             mk.write(gps, t)
         if i % 5 == 0:
             mk.write(mavlink.MAVLink_attitude_message(int(t * 1000) + 5, roll, 0.0, 0.0, 0.0, 0.0, 0.0), t)
+            # simulator truth as PX4 SITL / HIL sends it: attitude quaternion, position, speeds
+            q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+            mk.write(mavlink.MAVLink_hil_state_quaternion_message(tu, q, 0.0, 0.0, 0.0, 473977420, 85455940, 500000,
+                                                                  0, 0, 0, 0, 0, 0, 0, -1000), t)
     mk.close()
     s = replay_file(tmp_path / "px4.tlog")
     assert s["samples"]["imu"] == 3000
@@ -43,3 +47,6 @@ def test_px4_highres_imu_log(tmp_path):
     assert a["roll_deg"]["n"] > 400
     assert a["roll_deg"]["rms"] < 1.0 and a["pitch_deg"]["rms"] < 1.0
     assert s["vehicle"]["fixed_wing"]
+    t = s["errors"]["truth"]["all"]
+    assert t["roll_deg"]["n"] > 400 and t["roll_deg"]["rms"] < 1.0
+    assert t["hpos_m"]["n"] > 400 and t["hpos_m"]["rms"] < 10.0
