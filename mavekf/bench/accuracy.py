@@ -55,6 +55,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="flight time per seed, s (default: the simulator's full mission)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--markdown", action="store_true", help="print the tables as Markdown (for docs/RESULTS.md)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration for the estimators")
     parser.add_argument("--keep", metavar="DIR", help="keep the simulated tlogs in DIR")
     parser.add_argument("--sitl-args", default="", metavar="ARGS",
@@ -186,6 +187,32 @@ def format_table(res: dict, meta: dict) -> str:
     return "\n".join(L)
 
 
+def format_markdown(res: dict, meta: dict) -> str:
+    def c(x, p=2):
+        return f"{x:.{p}f}" if x is not None and math.isfinite(x) else "–"
+
+    L = []
+    for ph in PHASES:
+        L.append(f"**{ph}** (EKF | VGO | paper Table 3; mean = mean absolute deviation, var = variance, rms)")
+        L.append("")
+        L.append("| quantity | EKF mean | EKF var | EKF rms | VGO mean | VGO var | VGO rms | paper dev | paper var | target (rms) |")
+        L.append("|---|---|---|---|---|---|---|---|---|---|")
+        for q in QUANTITIES:
+            e, v = res["ekf"][ph][q], res["vgo"][ph][q]
+            p = res["paper"].get(ph, {}).get(q, {})
+            tgt = TARGETS.get(q) if (ph in ("cruise", "loiter") or q == "wind_mps") else None
+            verdict = ""
+            if tgt is not None and e["rms"] is not None:
+                verdict = " met" if e["rms"] <= tgt else " **missed**"
+            ev = f"**{c(e['rms'])}**" if e["rms"] is not None and v["rms"] is not None and e["rms"] <= v["rms"] else c(e["rms"])
+            L.append(f"| {q} | {c(e['mean'])} | {c(e['var'])} | {ev} | {c(v['mean'])} | {c(v['var'])} | {c(v['rms'])} | "
+                     f"{c(p.get('mean'))} | {c(p.get('var'))} | {c(tgt)}{verdict} |")
+        L.append("")
+    L.append(f"{res['seeds']} seeds, autopilot time per seed {', '.join(f'{t:.0f}' for t in meta['autopilot_time_s_per_seed'])} s, "
+             f"wall {meta['wall_s']:.0f} s. Bold EKF rms: EKF at least as good as VGO on that row.")
+    return "\n".join(L)
+
+
 def main(args) -> int:
     if args.seeds < 1:
         print("mavekf bench accuracy: --seeds must be at least 1", file=sys.stderr)
@@ -197,6 +224,8 @@ def main(args) -> int:
         return 1
     if args.json:
         print(json.dumps(res, indent=1))
+    elif args.markdown:
+        print(format_markdown(res, meta))
     else:
         print(format_table(res, meta))
     return 0

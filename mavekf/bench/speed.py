@@ -40,6 +40,7 @@ from pathlib import Path
 
 def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--markdown", action="store_true", help="print a Markdown table (for docs/RESULTS.md)")
     parser.add_argument("--duration", type=float, default=1200.0, help="simulated flight for the throughput test, s (default 1200 = 20 min)")
     parser.add_argument("--tlog", metavar="FILE", help="use this tlog instead of simulating one")
     parser.add_argument("--estimator", choices=("ekf", "vgo"), default="ekf")
@@ -182,16 +183,20 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
     msgs = list(itertools.islice(src, limit))
     n = len(msgs)
     t_read = perf() - t0
-    dec = MavlinkDecoder(cfg.input)
-    samples = []
-    t0 = perf()
-    for _, m in msgs:
-        out = dec.feed(m)
-        if out:
-            samples.extend(out)
-        if dec.events:
-            dec.pop_events()
-    t_dec = perf() - t0
+    def decode_all(collect: bool) -> tuple:
+        dec = MavlinkDecoder(cfg.input)
+        out_samples = []
+        t0 = perf()
+        for _, m in msgs:
+            out = dec.feed(m)
+            if collect and out:
+                out_samples.extend(out)
+            if dec.events:
+                dec.pop_events()
+        return perf() - t0, out_samples
+
+    t_dec = min(decode_all(False)[0], decode_all(False)[0])
+    samples = decode_all(True)[1]
 
     class _Null:
         estimate = None
@@ -208,45 +213,40 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
         def pop_events(self):
             return []
 
-    pipe = Pipeline(MavlinkDecoder(cfg.input), _Null(), [Recorder()], cfg.output, cfg.crosscheck)
-    t0 = perf()
-    for lt, m in msgs:
-        pipe.process(m, lt)
-    t_pipe = perf() - t0
-    est = make_estimator(kind, cfg)
-    ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
-    n_imu = 0
-    t0 = perf()
-    for s in samples:
-        k = type(s)
-        if k is ImuSample:
-            ui(s)
-            n_imu += 1
-        elif k is PressureSample:
-            up(s)
-        elif k is GpsFix:
-            ug(s)
-    t_est = perf() - t0
-    # the Estimate is built when the pipeline asks for it (once an output is
-    # due: every 2nd IMU sample at 50 Hz out of 100 Hz); a repeated read is
-    # cached, so time it the way the pipeline uses it: after an update.
-    est2 = make_estimator(kind, cfg)
-    ui, up, ug = est2.update_imu, est2.update_pressure, est2.update_gps
-    n_imu2 = n_calls = 0
-    t0 = perf()
-    for s in samples:
-        k = type(s)
-        if k is ImuSample:
-            ui(s)
-            n_imu2 += 1
-            if n_imu2 & 1:
-                est2.estimate
-                n_calls += 1
-        elif k is PressureSample:
-            up(s)
-        elif k is GpsFix:
-            ug(s)
-    t_prop = max(0.0, (perf() - t0) - t_est) / max(1, n_calls)
+    def pipe_all() -> float:
+        pipe = Pipeline(MavlinkDecoder(cfg.input), _Null(), [Recorder()], cfg.output, cfg.crosscheck)
+        t0 = perf()
+        for lt, m in msgs:
+            pipe.process(m, lt)
+        return perf() - t0
+
+    t_pipe = min(pipe_all(), pipe_all())
+    def feed(with_estimate: bool) -> tuple:
+        e = make_estimator(kind, cfg)
+        ui, up, ug = e.update_imu, e.update_pressure, e.update_gps
+        n_i = n_c = 0
+        t0 = perf()
+        for s in samples:
+            k = type(s)
+            if k is ImuSample:
+                ui(s)
+                n_i += 1
+                # the Estimate is built when the pipeline asks for it (an output
+                # due: every 2nd IMU sample at 50 Hz out of 100 Hz); a repeated
+                # read is cached, so time it the way the pipeline uses it
+                if with_estimate and n_i & 1:
+                    e.estimate
+                    n_c += 1
+            elif k is PressureSample:
+                up(s)
+            elif k is GpsFix:
+                ug(s)
+        return perf() - t0, n_i, n_c
+
+    # best of two each: the difference of two timings is sensitive to noise
+    t_est, n_imu, _ = min(feed(False), feed(False))
+    t_both, _, n_calls = min(feed(True), feed(True))
+    t_prop = max(0.0, t_both - t_est) / max(1, n_calls)
     return {
         "messages": n,
         "imu_per_message": round(n_imu / n, 3) if n else None,
@@ -338,6 +338,37 @@ def format_result(r: dict) -> str:
     return "\n".join(L)
 
 
+def format_markdown(r: dict) -> str:
+    t = r["targets"]
+    b = r.get("breakdown", {})
+
+    def v(ok):
+        return "met" if ok else "**missed**"
+
+    L = ["| figure | value | target |", "|---|---|---|",
+         f"| µs per IMU sample, whole cascade (median of 1000-sample blocks) | {r['us_per_imu_sample']:.2f} (mean {r['us_per_imu_sample_mean']:.2f}) | ≤ {t['us_per_imu_sample']:g}: {v(r['us_per_imu_sample'] <= t['us_per_imu_sample'])} |",
+         f"| replay, msg/s (reader → decoder → pipeline → {r['estimator'].upper()} → recorder) | {r['replay_msgs_per_s']:.0f} | |",
+         f"| parse floor, same reader as replay configures it, msg/s | {r['parse_floor_msgs_per_s']:.0f} | |",
+         f"| replay / parse floor | {r['replay_to_floor_ratio']:.2f} | ≥ {t['replay_to_floor_ratio']}: {v(r['replay_to_floor_ratio'] >= t['replay_to_floor_ratio'])} |",
+         f"| parse floor, same reader decoding every message, msg/s | {r['parse_floor_all_msgs_per_s']:.0f} | |",
+         f"| `mavutil.mavlink_connection(file).recv_match()` loop, msg/s | {r['mavutil_loop_msgs_per_s']:.0f} | |",
+         f"| replay / mavutil loop | {r['replay_to_mavutil_ratio']:.2f} | ≥ {t['replay_to_mavutil_ratio']}: {v(r['replay_to_mavutil_ratio'] >= t['replay_to_mavutil_ratio'])} |",
+         f"| peak RSS of `mavekf replay FILE --json` (VmHWM), MB | {r['peak_rss_mb']:.1f} | |",
+         "",
+         f"File: {r['file_mb']} MB, {r['messages']} messages, {r['autopilot_time_s']:.0f} s of flight, {r['imu_samples']} IMU samples.",
+         ]
+    if b:
+        L += ["", "Where a replay's time goes, µs per message of the file (each stage timed alone on the first "
+              f"{b['messages']} messages; {b['imu_per_message']} IMU samples per message):", "",
+              "| stage (owner) | µs per message |", "|---|---|",
+              f"| reader: pymavlink `MAVLink.decode` + tlog framing (replay) | {b['reader_us_per_msg']:.2f} (includes holding the messages in a list) |",
+              f"| `MavlinkDecoder.feed` (daemon) | {b['decoder_us_per_msg']:.2f} |",
+              f"| decoder + `Pipeline.process` + recorder, null estimator (daemon, replay) | {b['pipeline_null_estimator_us_per_msg']:.2f} |",
+              f"| estimator updates (estimator) | {b['estimator_updates_us_per_msg']:.2f} |",
+              f"| building the `Estimate` when an output is due (estimator) | {b['estimate_property_us_per_call']:.2f} µs × {b['estimate_calls_per_msg']} per message |"]
+    return "\n".join(L)
+
+
 def main(args) -> int:
     try:
         r = run(args.duration, args.tlog, args.estimator, max(1, args.repeat))
@@ -346,6 +377,8 @@ def main(args) -> int:
         return 1
     if args.json:
         print(json.dumps(r, indent=1))
+    elif args.markdown:
+        print(format_markdown(r))
     else:
         print(format_result(r))
     return 0
