@@ -177,8 +177,9 @@ def test_temperature_swing_survived(flights):
         assert math.isfinite(max_err(f, k, 10, 200)) and max_err(f, k, 10, 200) < 45.0
 
 
-@pytest.mark.xfail(reason="no gyro-bias state and no temperature coefficients in the default config: "
-                          "the MPU-6050 bias drift over 40 °C grows roll/pitch/yaw errors to ~10-20°", strict=False)
+@pytest.mark.xfail(reason="no temperature coefficients in the default config; the gyro-bias integral "
+                          "(tau 20 s) trails a bias that keeps drifting: roll/pitch/yaw errors reach 3-5° "
+                          "during the 40 °C ramp (about 1° without it)", strict=False)
 def test_temperature_swing_attitude_held(flights):
     f = flights["temp"]
     _attitude_ok(f, 100, 200, bound_deg=3.0)
