@@ -81,6 +81,7 @@ class CascadedEKF:
         self.resets: dict = {}
         self._events: list = []
         self._boot = None
+        self._n_rej = self._n_resets = 0
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -133,6 +134,8 @@ class CascadedEKF:
         self._pd = 0.0
         self._est = None
         self._est_valid = False
+        self._counts_key = None
+        self._counts = ({}, {})
         g = c.guards
         self._max_rate = g.max_rate_rps
         self._max_dt = g.max_imu_dt_s
@@ -161,6 +164,7 @@ class CascadedEKF:
         """Forget every state (counters survive): the decoder saw a reboot or
         a huge gap."""
         self.resets["all"] = self.resets.get("all", 0) + 1
+        self._n_resets += 1
         self.rejected = self._rejected_all()  # keep the stages' gate counts
         self._setup()
         self._event(f"estimator reset: {reason}")
@@ -173,9 +177,11 @@ class CascadedEKF:
 
     def _reject(self, name: str) -> None:
         self.rejected[name] = self.rejected.get(name, 0) + 1
+        self._n_rej += 1
 
     def _count_reset(self, stage: str, reason: str) -> None:
         self.resets[stage] = self.resets.get(stage, 0) + 1
+        self._n_resets += 1
         self._event(f"{stage} stage reset: {reason}")
 
     def _check_boot(self, boot: int) -> None:
@@ -801,51 +807,32 @@ class CascadedEKF:
             va, va_sd = self._airspeed_now(), self._airspeed_sd()
         else:
             va = va_sd = NAN
+        key = (self._n_rej, att.rejected, hdg.rejected, alt.rejected, self._n_resets)
+        if key != self._counts_key:  # the dicts only change when something was counted
+            self._counts_key = key
+            self._counts = (self._rejected_all(), dict(self.resets))
+        rejected, resets = self._counts
         health = EstimatorHealth(
-            attitude_ok=att.healthy(self._att_maxvar),
-            heading_ok=hdg.initialised and hdg.pp < 0.35**2,
-            navigation_ok=nav.initialised and gps_ok,
-            gps_ok=gps_ok,
-            mag_used=self._heading_source == "mag",
-            airspeed_measured=self._va_measured,
-            attitude_test_ratio=att.test_ratio,
-            heading_test_ratio=hdg.test_ratio,
-            navigation_test_ratio=nav.test_ratio,
-            rejected=self._rejected_all(),
-            resets=dict(self.resets),
+            att.healthy(self._att_maxvar),
+            hdg.initialised and hdg.pp < 0.1225,  # σ_ψ < 0.35 rad
+            nav.initialised and gps_ok,
+            gps_ok,
+            self._heading_source == "mag",
+            self._va_measured,
+            att.test_ratio,
+            hdg.test_ratio,
+            nav.test_ratio,
+            rejected,
+            resets,
         )
+        p11, p22 = att.p11, att.p22
+        # positional (field order of mavekf.samples.Estimate): about twice as fast as keywords
         est = Estimate(
-            time_s=t,
-            roll_rad=att.phi,
-            pitch_rad=att.theta,
-            yaw_rad=yaw,
-            roll_sd=math.sqrt(max(att.p11, 0.0)),
-            pitch_sd=math.sqrt(max(att.p22, 0.0)),
-            yaw_sd=yaw_sd,
-            north_m=north,
-            east_m=east,
-            alt_m=h,
-            north_sd=n_sd,
-            east_sd=e_sd,
-            alt_sd=h_sd,
-            lat_deg=lat,
-            lon_deg=lon,
-            groundspeed_mps=vg,
-            course_rad=chi,
-            groundspeed_sd=vg_sd,
-            course_sd=chi_sd,
-            wind_north_mps=wn,
-            wind_east_mps=we,
-            wind_north_sd=wn_sd,
-            wind_east_sd=we_sd,
-            airspeed_mps=va,
-            airspeed_sd=va_sd,
-            climb_rate_mps=vz,
-            climb_rate_sd=vz_sd,
-            p_rps=self._pf,
-            q_rps=self._qf,
-            r_rps=self._rf,
-            health=health,
+            t, att.phi, att.theta, yaw,
+            math.sqrt(p11) if p11 > 0.0 else 0.0, math.sqrt(p22) if p22 > 0.0 else 0.0, yaw_sd,
+            north, east, h, n_sd, e_sd, h_sd, lat, lon,
+            vg, chi, vg_sd, chi_sd, wn, we, wn_sd, we_sd,
+            va, va_sd, vz, vz_sd, self._pf, self._qf, self._rf, health,
         )
         self._est = est
         self._est_valid = True
