@@ -158,3 +158,20 @@ def test_cli_missing_file(tmp_path, capsys):
 
     assert main(["replay", str(tmp_path / "nope.tlog")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_replaying_the_output_tlog_reproduces_the_estimates(replayed):
+    """Our compid-191 messages in est.tlog are ignored by the decoder (own output):
+    replaying it gives exactly the estimates of the original log."""
+    s, d = replayed
+    again = replay_file(d / "est.tlog", keep_recorder=True)
+    assert again["estimates"] == s["estimates"]
+    # every one of ours the decoder handles is ignored as own output (ATTITUDE_QUATERNION is not even decoded)
+    n_quat = again["messages_by_type"]["ATTITUDE_QUATERNION"]["count"]
+    assert "ATTITUDE_QUATERNION" not in s["messages_by_type"]
+    assert again["ignored"].get("own_output", 0) == s["out"]["our_packets"] - n_quat
+    a, b = s["recorder"].estimates(), again["recorder"].estimates()
+    import numpy as np
+
+    assert np.array_equal(a[:, 1:], b[:, 1:], equal_nan=True)  # all but log_time_s (same too, but float-rounded)
+    assert np.allclose(a[:, 0], b[:, 0], atol=1e-6)
