@@ -120,6 +120,7 @@ class CascadedEKF:
         self._nav_dt = 0.0
         self._nav_pd = 0.0
         self._t_nav_dr = None
+        self._t_dr_fuse = -math.inf
         self._alt_gps_ref = False
         self._att_gated_since = None
         self._hdg_gated_since = None
@@ -507,6 +508,20 @@ class CascadedEKF:
                 nav.predict_state(h, va, phi, psi, pd)
         if nav.cov_dt >= self._cov_period:
             nav.predict_covariance(va, phi, psi, pd)
+        nc = self.cfg.navigation
+        if (not self._gps_ok and nc.dead_reckon_period_s > 0.0 and self._va_measured
+                and self.hdg.initialised and self._heading_source == "mag"
+                and t - self._t_dr_fuse >= nc.dead_reckon_period_s):
+            # GPS lost: dead-reckon on the measured airspeed, the heading and
+            # the last wind (eq 36 rows, as at a fix, without the GPS rows)
+            self._t_dr_fuse = t
+            rows = nav.wind_rows(va, self._airspeed_sd(), psi, math.sqrt(self.hdg.pp), True, True)
+            nav.predict_covariance(va, phi, psi, pd)
+            before = dict(nav.rejected)
+            nav.correct(rows, nc.sequential_updates)
+            for k, v in nav.rejected.items():
+                if v != before.get(k, 0):
+                    self._reject(k)
 
     # ------------------------------------------------------------ pressure
     def update_pressure(self, s: PressureSample) -> None:

@@ -213,6 +213,12 @@ class NavigationConfig:
     """Absurd-value guard on the GPS ground speed."""
     gps_timeout_s: float = 3.0
     """``gps_ok`` drops this long after the last fused fix."""
+    dead_reckon_period_s: float = 0.2
+    """While GPS is lost (and airspeed is measured, heading from the
+    magnetometer) the wind-triangle pseudo-measurements are fused at this
+    period, so ground speed and course follow the airspeed, the heading and
+    the last wind instead of drifting on their own dynamics (issue 6's dead
+    reckoning). 0 turns it off."""
     max_position_sd_m: float = 500.0
     """Position σ above this means divergence: re-initialise at the next fix."""
     divergence_time_s: float = 10.0
