@@ -8,7 +8,7 @@ SI samples of :mod:`mavekf.samples` (ArduPilot LogStructure.h):
 message    fields used                                         to SI
 =========  ==================================================  =================
 IMU        TimeUS / TimeMS, GyrX..Z rad/s, AccX..Z m/s², Temp  ImuSample as is
-           °C (body frame, calibrated; at rest AccZ ≈ -9.8)
+           or T °C (body frame, calibrated; at rest AccZ ≈ -9.8)
 MAG        MagX..Z milligauss (offsets applied, body frame)    ×1e-3 → gauss,
                                                                on the next IMU
 BARO       Press Pa, Temp °C                                   PressureSample
@@ -22,6 +22,11 @@ POS        Lat/Lng deg, Alt m                                  Reference "autopi
 NKF2/XKF2  VWN, VWE m/s (EKF wind; core 0)                     Reference "autopilot"
 /EKF2
 =========  ==================================================  =================
+
+Instances: ArduPilot 4.x logs every IMU / BARO / MAG / ARSP / GPS as one
+message name with an instance field ``I``; the first sensor (``I`` = 0) is
+used, like the first of IMU/IMU2/IMU3 in older logs; the others are counted
+in :attr:`DataflashDecoder.ignored`.
 
 Time: ``TimeUS`` (µs since boot) or, in logs before ArduPilot 3.4, ``TimeMS``;
 GPS messages of those old logs carry boot time in ``T`` and GPS time of week
@@ -110,6 +115,10 @@ class DataflashDecoder:
             out[reason] = out.get(reason, 0) + n
         return out
 
+    def _ignore(self, key):
+        self.ignored[key] = self.ignored.get(key, 0) + 1
+        return _EMPTY
+
     def _reject(self, key):
         self.rejected[key] = self.rejected.get(key, 0) + 1
         return _EMPTY
@@ -149,6 +158,8 @@ class DataflashDecoder:
     # ------------------------------------------------------------ sensors
 
     def _imu(self, m):
+        if getattr(m, "I", 0):
+            return self._ignore("IMU.other_instance")
         t = _time_s(m)
         if t is None:
             return self._reject("IMU.no_time")
@@ -160,7 +171,9 @@ class DataflashDecoder:
         code = self.tb.stamp("IMU", t)
         if code != NEW:
             return self._reject("IMU.duplicate" if code == 1 else ("IMU.reordered" if code == 2 else "IMU.time_suspect"))
-        temp = getattr(m, "Temp", None)
+        temp = getattr(m, "Temp", None)  # ArduPilot < 4.0; "T" since
+        if temp is None:
+            temp = getattr(m, "T", None)
         if temp is not None and not (-80.0 < temp < 150.0):
             temp = None
         mag, self._mag = self._mag, None
@@ -168,6 +181,8 @@ class DataflashDecoder:
         return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot)]
 
     def _mag_msg(self, m):
+        if getattr(m, "I", 0):
+            return self._ignore("MAG.other_instance")
         if getattr(m, "Health", 1) == 0:
             return self._reject("MAG.unhealthy")
         mx, my, mz = m.MagX * 1e-3, m.MagY * 1e-3, m.MagZ * 1e-3
@@ -178,6 +193,8 @@ class DataflashDecoder:
         return _EMPTY
 
     def _arsp(self, m):
+        if getattr(m, "I", 0):
+            return self._ignore("ARSP.other_instance")
         t = _time_s(m)
         d = getattr(m, "DiffPress", None)
         if t is None or d is None:
@@ -186,6 +203,8 @@ class DataflashDecoder:
         return _EMPTY
 
     def _baro(self, m):
+        if getattr(m, "I", 0):
+            return self._ignore("BARO.other_instance")
         t = _time_s(m)
         p = getattr(m, "Press", None)
         if t is None or p is None:

@@ -25,10 +25,10 @@ STRUCT = {"Q": "Q", "f": "f", "B": "B", "I": "I", "H": "H", "h": "h", "L": "i", 
 
 
 class DataflashWriter:
-    def __init__(self, path):
+    def __init__(self, path, formats=FORMATS):
         self.f = open(path, "wb")
         self.structs = {}
-        for name, (tid, fmt, cols) in FORMATS.items():
+        for name, (tid, fmt, cols) in formats.items():
             st = struct.Struct("<" + "".join(STRUCT[c] for c in fmt))
             self.structs[name] = (tid, st, fmt)
             body = struct.pack("<BB4s16s64s", tid, 3 + st.size, name.encode(), fmt.encode(), cols.encode())
@@ -88,3 +88,42 @@ def test_arsp_is_airspeed_only_on_a_plane(tmp_path, banner, plane):
         assert "not a fixed wing" in text
     a = s["errors"]["autopilot"]["all"]
     assert a["roll_deg"]["rms"] < 1.0 and a["pitch_deg"]["rms"] < 1.0
+
+
+# ArduPilot 4.x: one message name per sensor kind, instance field I, IMU temperature in T
+FORMATS_4X = {
+    "MSG": (129, "QZ", "TimeUS,Message"),
+    "IMU": (130, "QBfffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,T"),
+    "BARO": (131, "QBff", "TimeUS,I,Press,Temp"),
+    "ATT": (135, "Qfff", "TimeUS,Roll,Pitch,Yaw"),
+}
+
+
+def test_ardupilot_4x_instances_first_sensor_only(tmp_path):
+    """Two IMUs in one IMU message stream: only I = 0 is fused (I = 1 reads a 10° bank)."""
+    w = DataflashWriter(tmp_path / "4x.bin", FORMATS_4X)
+    w.write("MSG", 0, b"ArduPlane V4.5.7 (abcdef12)")
+    g, bank = 9.80665, math.radians(10.0)
+    for i in range(3000):
+        tu = int((1.0 + i * 0.01) * 1e6)
+        w.write("IMU", tu, 0, 0.0, 0.0, 0.0, 0.0, 0.0, -g, 31.5)
+        w.write("IMU", tu + 50, 1, 0.0, 0.0, 0.0, 0.0, -g * math.sin(bank), -g * math.cos(bank), 40.0)
+        if i % 10 == 0:
+            w.write("BARO", tu + 100, 0, 95461.0, 28.0)
+            w.write("BARO", tu + 150, 1, 90000.0, 28.0)
+            w.write("ATT", tu + 200, 0.0, 0.0, 0.0)
+    w.close()
+    from mavekf.decode.dataflash_to_si import WANTED_TYPES, DataflashDecoder
+    from mavekf.link.dataflash_source import DataflashSource
+    from mavekf.samples import ImuSample, PressureSample
+
+    dec = DataflashDecoder()
+    imu, press = [], []
+    for _, m in DataflashSource(tmp_path / "4x.bin", WANTED_TYPES):
+        for smp in dec.feed(m):
+            (imu if type(smp) is ImuSample else press if type(smp) is PressureSample else []).append(smp)
+    assert len(imu) == 3000 and all(x.temperature_c == 31.5 and x.ay_mps2 == 0.0 for x in imu)
+    assert len(press) == 300 and all(p.static_pa == 95461.0 for p in press)
+    assert dec.ignored == {"IMU.other_instance": 3000, "BARO.other_instance": 300}
+    s = replay_file(tmp_path / "4x.bin")
+    assert s["errors"]["autopilot"]["all"]["roll_deg"]["rms"] < 0.5
