@@ -231,6 +231,8 @@ class DataflashDecoder:
         return [PressureSample(t, p, diff, temp, self.tb.boot)]
 
     def _gpa_msg(self, m):
+        if getattr(m, "I", 0):
+            return _EMPTY
         self._gpa = (getattr(m, "HAcc", None), getattr(m, "VAcc", None), getattr(m, "SAcc", None))
         return _EMPTY
 
