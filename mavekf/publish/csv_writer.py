@@ -17,12 +17,19 @@ from pathlib import Path
 from mavekf.pipeline import Sink
 
 R2D = 180.0 / math.pi
+_DEG_PER_M = 180.0 / (math.pi * 6378137.0)
+"""Degrees of latitude per metre north (spherical Earth: the sd columns are 1σ, not survey grade)."""
+
+
+def _lon_sd_deg(est):
+    c = math.cos(math.radians(est.lat_deg)) if -90.0 < est.lat_deg < 90.0 else float("nan")
+    return est.east_sd * _DEG_PER_M / c if c > 1e-6 else None
 
 COLUMNS = (
     "log_time_s", "boot_time_s",
     "roll_deg", "roll_deg_sd", "pitch_deg", "pitch_deg_sd", "yaw_deg", "yaw_deg_sd",
     "north_m", "north_m_sd", "east_m", "east_m_sd", "alt_m", "alt_m_sd",
-    "lat_deg", "lon_deg",
+    "lat_deg", "lat_deg_sd", "lon_deg", "lon_deg_sd",
     "groundspeed_mps", "groundspeed_mps_sd", "course_deg", "course_deg_sd",
     "airspeed_mps", "airspeed_mps_sd",
     "wind_n_mps", "wind_n_mps_sd", "wind_e_mps", "wind_e_mps_sd",
@@ -61,7 +68,8 @@ class CsvWriterSink(Sink):
             _deg(est.yaw_rad), _deg(est.yaw_sd),
             _f(est.north_m, "%.3f"), _f(est.north_sd, "%.3f"), _f(est.east_m, "%.3f"), _f(est.east_sd, "%.3f"),
             _f(est.alt_m, "%.3f"), _f(est.alt_sd, "%.3f"),
-            _f(est.lat_deg, "%.8f"), _f(est.lon_deg, "%.8f"),
+            _f(est.lat_deg, "%.8f"), _f(est.north_sd * _DEG_PER_M, "%.9f"),
+            _f(est.lon_deg, "%.8f"), _f(_lon_sd_deg(est), "%.9f"),
             _f(est.groundspeed_mps, "%.3f"), _f(est.groundspeed_sd, "%.3f"), _deg(course), _deg(est.course_sd),
             _f(est.airspeed_mps, "%.3f"), _f(est.airspeed_sd, "%.3f"),
             _f(est.wind_north_mps, "%.3f"), _f(est.wind_north_sd, "%.3f"),
