@@ -11,10 +11,13 @@ compared with the simulator's truth (SIMSTATE) on the log's own time line:
   ``after_s`` seconds following its end): max and RMS of roll, pitch, yaw
   (degrees) and horizontal position (m);
 * **time to recover**: how long after the fault's end the error last exceeds
-  its threshold within the after-window (threshold per quantity: the larger
-  of an absolute floor, 2° roll/pitch, 3° yaw, 5 m position, and 3× the
-  baseline RMS; the floor alone for the temperature swing, whose baseline
-  already drifts). ``None`` when it never comes back within the window;
+  its threshold within the after-window. Threshold per quantity: the larger
+  of an absolute floor (2° roll/pitch, 3° yaw, 5 m position) and 3× the RMS
+  error of the *same seconds of the same flight without the fault* (one
+  extra no-fault flight per run, so a loiter's normal error is not mistaken
+  for a fault's); without that reference, 3× the RMS of the minute before
+  the fault (the floor alone for the temperature swing). ``None`` when it
+  never comes back within the window;
 * **samples rejected**: what the decoder rejected (by reason), what the
   estimator gated (``EstimatorHealth.rejected``, counted from the fault's
   start to the end of the after-window), what the tlog reader rejected
@@ -361,7 +364,10 @@ def _counts_between(snaps, a, b):
     return d_rej, d_res
 
 
-def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
+def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict, ref=None) -> dict:
+    """Figures and pass/fail of one scenario. ``ref``: ``(t, err)`` of the same
+    seed flown without the fault, which sets the recovery thresholds (what
+    "normal" is at that moment of the flight) and is reported beside."""
     import numpy as np
 
     res: dict = {"description": sc.description, "faults": list(sc.faults), "window_s": [sc.start_s, sc.end_s]}
@@ -381,10 +387,19 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
     baseline = window_stats(t, err, base_a, base_b)
     during = window_stats(t, err, a, b)
     after = window_stats(t, err, b, b + sc.after_s) if sc.after_s > 0 else None
+    ref_during = ref_after = None
+    if ref is not None:
+        ref_during = window_stats(ref[0], ref[1], a, b)
+        ref_after = window_stats(ref[0], ref[1], b, b + sc.after_s) if sc.after_s > 0 else None
     thr = {}
     for k, floor in FLOOR.items():
-        rms = (baseline.get(k) or {}).get("rms")
-        thr[k] = round(max(floor, BASELINE_K * rms) if rms is not None and sc.relative_thresholds else floor, 3)
+        if ref_after is not None:
+            # normal = the same seconds of the same flight without the fault
+            rms = (ref_after.get(k) or {}).get("rms")
+            thr[k] = round(max(floor, BASELINE_K * rms) if rms is not None else floor, 3)
+        else:
+            rms = (baseline.get(k) or {}).get("rms")
+            thr[k] = round(max(floor, BASELINE_K * rms) if rms is not None and sc.relative_thresholds else floor, 3)
     rec_s = recovery_time(t, err, b, sc.after_s, thr) if sc.after_s > 0 else 0.0
     # phase at the fault start, from the log's labels
     phase = None
@@ -404,6 +419,8 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
         "baseline": baseline,
         "during": during,
         "after": after,
+        "no_fault_during": ref_during,
+        "no_fault_after": ref_after,
         "recovery_thresholds": thr,
         "recovery_s": rec_s,
         "hpos_at_end_m": value_at(t, err["hpos_m"], b),
@@ -465,9 +482,39 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict) -> dict:
     return res
 
 
+def reference_errors(seed: int, estimator: str = "ekf", out: Optional[str] = None) -> str:
+    """Fly the same mission and seed without any fault, replay it, and save
+    its errors against truth (``.npz``: t, roll_deg, pitch_deg, yaw_deg,
+    hpos_m); returns the file's path."""
+    import numpy as np
+
+    tmp = Path(tempfile.mkdtemp(prefix="mavekf-fault-reference-"))
+    tlog = tmp / "no_fault.tlog"
+    sim = run_sitl(tlog, (), DURATION_S, seed)
+    if sim["returncode"] != 0:
+        raise RuntimeError(f"simulator failed without faults: {sim['stderr'][-300:]}")
+    rec, pipe, src, crash = replay(tlog, estimator)
+    t0 = min(rec.truth_t[0], rec.est_t[0])
+    t, err = errors_vs_truth([x - t0 for x in rec.est_t], rec.est, [x - t0 for x in rec.truth_t], rec.truth)
+    path = Path(out) if out else tmp / "no_fault_errors.npz"
+    np.savez(path, t=t, **err)
+    tlog.unlink()
+    return str(path)
+
+
+def _load_reference(path):
+    import numpy as np
+
+    if not path:
+        return None
+    z = np.load(path)
+    return z["t"], {k: z[k] for k in ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m")}
+
+
 def run_scenario(name: str, seed: int = 1, workdir: Optional[str] = None, keep: bool = False,
-                 estimator: str = "ekf") -> dict:
-    """Fly, replay and analyse one scenario (runs in a worker process)."""
+                 estimator: str = "ekf", reference: Optional[str] = None) -> dict:
+    """Fly, replay and analyse one scenario (runs in a worker process);
+    ``reference``: the no-fault errors file of :func:`reference_errors`."""
     sc = SCENARIOS[name]
     tmp = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix=f"mavekf-fault-{name}-"))
     tmp.mkdir(parents=True, exist_ok=True)
@@ -479,7 +526,7 @@ def run_scenario(name: str, seed: int = 1, workdir: Optional[str] = None, keep: 
                "sim": {"returncode": sim["returncode"], "cmd": " ".join(sim["cmd"])}, "crashes": 1}
     else:
         rec, pipe, src, crash = replay(tlog, estimator)
-        res = analyse(sc, rec, pipe, src, crash, sim)
+        res = analyse(sc, rec, pipe, src, crash, sim, _load_reference(reference))
     res["replay_wall_s"] = round(time.perf_counter() - t0, 2)
     res["sim_cmd"] = " ".join(Path(c).name if i == 0 else c for i, c in enumerate(sim["cmd"]) if not str(c).endswith(".tlog"))
     if not keep and not workdir:
@@ -567,17 +614,28 @@ def main(args) -> int:
     def workdir(n):
         return os.path.join(keep, n) if keep else None
 
+    ref = None
     if jobs == 1 or len(names) == 1:
+        try:
+            ref = reference_errors(args.seed, est)
+        except Exception as exc:
+            print(f"mavekf bench faults: no no-fault reference ({exc}); thresholds from the minute before", file=sys.stderr)
         for n in names:
-            results[n] = run_scenario(n, args.seed, workdir(n), bool(keep), est)
+            results[n] = run_scenario(n, args.seed, workdir(n), bool(keep), est, ref)
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = {n: pool.submit(run_scenario, n, args.seed, workdir(n), bool(keep), est) for n in names}
+            try:
+                ref = pool.submit(reference_errors, args.seed, est).result()
+            except Exception as exc:
+                print(f"mavekf bench faults: no no-fault reference ({exc}); thresholds from the minute before", file=sys.stderr)
+            futs = {n: pool.submit(run_scenario, n, args.seed, workdir(n), bool(keep), est, ref) for n in names}
             for n in names:
                 try:
                     results[n] = futs[n].result()
                 except Exception as exc:  # a crash of the whole scenario: report it as a failure
                     results[n] = {"pass": False, "why": [f"scenario crashed: {type(exc).__name__}: {exc}"], "crashes": 1}
+    if ref:
+        shutil.rmtree(Path(ref).parent, ignore_errors=True)
     summary = {"scenarios": results, "seed": args.seed, "duration_s": DURATION_S, "estimator": est,
                "passed": sum(1 for r in results.values() if r.get("pass")), "total": len(results),
                "wall_s": round(time.perf_counter() - t0, 1)}
