@@ -80,15 +80,18 @@ class AttitudeConfig:
     """Innovation gate per accelerometer axis (chi-square, 1 dof)."""
     initial_sd_rad: float = 0.1
     """Roll and pitch σ right after the accelerometer alignment, rad."""
-    gyro_bias_time_constant_s: float = 20.0
+    gyro_bias_time_constant_s: float = 100.0
     """Extension: the residual gyro bias is learnt as the integral of the
     stage 1 and 2 corrections mapped to body rates (the integral term of a
     Mahony-style complementary filter; a constant bias makes the
     accelerometer/magnetometer correct the same way every step), with this
-    time constant; 0 disables it (the paper's filter). With the ~15 s
-    attitude crossover the loop has ζ ≈ 0.6 and settles in ~60 s; a 1 °/s
-    bias is then removed, where the paper's filter keeps bias × crossover
-    (≈ 15°) of roll/pitch error."""
+    time constant; 0 disables it (the paper's filter). MEMS gyro bias drifts
+    with temperature over minutes, so the integral can be slow: with the
+    ~15 s attitude crossover, 100 s gives an overdamped loop (ζ ≈ 1.3) that
+    removes a 1 °/s bias within ~5 min (where the paper's filter keeps
+    bias × crossover ≈ 15° of roll/pitch error) while leaking little of
+    the turn-entry model error into the bias (20 s learns 5× faster but
+    leaks 5× more)."""
     gyro_bias_max_rate_rps: float = 0.2
     """The bias is learnt only while |ω| is below this (straight flight and
     gentle turns): in manoeuvres the corrections are dominated by the
