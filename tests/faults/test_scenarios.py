@@ -177,9 +177,9 @@ def test_temperature_swing_survived(flights):
         assert math.isfinite(max_err(f, k, 10, 200)) and max_err(f, k, 10, 200) < 45.0
 
 
-@pytest.mark.xfail(reason="no temperature coefficients in the default config; the gyro-bias integral "
-                          "(tau 20 s) trails a bias that keeps drifting: roll/pitch/yaw errors reach 3-5° "
-                          "during the 40 °C ramp (about 1° without it)", strict=False)
+@pytest.mark.xfail(reason="no temperature coefficients in the default config, and the gyro-bias integral "
+                          "trails a bias that keeps drifting: roll/pitch/yaw errors reach 3-6° during the "
+                          "40 °C ramp (1-2° without it)", strict=False)
 def test_temperature_swing_attitude_held(flights):
     f = flights["temp"]
     _attitude_ok(f, 100, 200, bound_deg=3.0)
