@@ -252,6 +252,7 @@ class CascadedEKF:
         q -= self._bq
         r -= self._br
         att = self.att
+        p0, q0, r0 = self._pf, self._qf, self._rf  # the previous sample's rates
         # gyro prefilter (one alpha for the three axes; cached while dt repeats)
         if att.initialised and self._tau_g > 0.0:
             if dt != self._alpha_dt:
@@ -269,11 +270,28 @@ class CascadedEKF:
                 self._align_step(ax, ay, az, p, q, r)
             return
         self._est_valid = False
+        # Sampled body rates, integrated over dt: trapezoid (mean of this and
+        # the previous sample) for the state, and the input-discretisation
+        # error as process noise. The rate path between two samples is not
+        # measured; its integral differs from the trapezoid by up to
+        # ±½|Δω|dt (a change at one end of the interval), so the variance
+        # (½|Δω|dt)² is added to roll, pitch and heading. At 100 Hz this is
+        # ~dt⁴ω̇²/4 (1e-9 rad² at ω̇ = 1 rad/s²: nothing); at a tlog's 1-4 Hz
+        # it is degrees per step, so the accelerometer and magnetometer
+        # dominate where gyro integration is that coarse.
+        dp, dq, dr = pf - p0, qf - q0, rf - r0
+        vd = 0.25 * dt * dt * (dp * dp + dq * dq + dr * dr)
+        pm, qm, rm = pf - 0.5 * dp, qf - 0.5 * dq, rf - 0.5 * dr
+        att.p11 += vd
+        att.p22 += vd
         sat = self._sat
         if acc_ok and -sat < ax < sat and -sat < ay < sat and -sat < az < sat:
-            att.step(pf, qf, rf, dt, ax, ay, az, self._va_use)
+            # predict on the interval's mean rates; the accelerometer model's
+            # centripetal terms use the rates at the sample's own instant
+            att.predict(pm, qm, rm, dt)
+            att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt)
         else:
-            att.predict(pf, qf, rf, dt)
+            att.predict(pm, qm, rm, dt)
             if acc_ok:  # saturated axes are not fused, the others are
                 ux = -sat < ax < sat
                 uy = -sat < ay < sat
@@ -296,7 +314,7 @@ class CascadedEKF:
         # stage 2 predict with the corrected roll and pitch
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
-        pd = (qf * sf + rf * cf) / math.cos(theta)
+        pd = (qm * sf + rm * cf) / math.cos(theta)
         kb = self._bias_k
         if kb and t >= self._bias_from_t and pf * pf + qf * qf + rf * rf < self._bias_w2:
             # bias integral: a correction δφ, δθ per step means the gyro drifts the
@@ -319,7 +337,7 @@ class CascadedEKF:
             elif psi <= -math.pi:
                 psi += 2.0 * math.pi
             hdg.psi = psi
-            hdg.pp += hdg.qpsd * dt
+            hdg.pp += hdg.qpsd * dt + vd
         if m is not None:
             self._mag_update(m, t)
         # stage 3 input accumulation

@@ -1,0 +1,47 @@
+"""Accuracy on the public logs of ../shared/data (README there), against
+the reference each log carries. Bounds are the figures measured after each
+fix with margin (the figures before the fix in each docstring), so a
+regression of that fix fails here.
+
+The logs are low-rate ground-station tlogs (RAW_IMU at 1-4 Hz): the gyro
+alone cannot give a good attitude there, but the accelerometer and the
+magnetometer must keep it sane.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from mavekf.replay import replay_file
+
+
+def _rms(summary, ref, q):
+    return summary["errors"][ref]["all"][q]["rms"]
+
+
+@pytest.fixture(scope="module")
+def vtol(shared_data):
+    return replay_file(shared_data / "ArduPilot__UAVLogViewer__vtol.tlog")
+
+
+def test_vtol_attitude_vs_truth(vtol):
+    """ArduPlane SITL quadplane, RAW_IMU at 3.9 Hz, SIMSTATE truth.
+
+    Input discretisation (rectangle rule on 0.25 s gyro samples, no process
+    noise for it) left roll 10.9°, pitch 10.6° RMS; with the trapezoid and
+    the (½|Δω|dt)² process noise 4.0-4.2°, 4.9-5.1°."""
+    assert _rms(vtol, "truth", "roll_deg") < 6.5
+    assert _rms(vtol, "truth", "pitch_deg") < 7.5
+
+
+@pytest.mark.slow
+def test_one_hz_copter_stays_sane(shared_data):
+    """Real ArduCopter 4.1, RAW_IMU at ~1 Hz, vs the autopilot's ATTITUDE.
+
+    Before the discretisation fix: roll 64.7°, pitch 25.9°, yaw 83.7° and 33
+    attitude resets; after: ~5°, ~9°, ~12°, ≤ 2 attitude resets."""
+    s = replay_file(shared_data / "brunoolivieri__mavlink-logs__20211202-132614.tlog")
+    assert _rms(s, "autopilot", "roll_deg") < 10.0
+    assert _rms(s, "autopilot", "pitch_deg") < 15.0
+    assert _rms(s, "autopilot", "yaw_deg") < 25.0
+    assert s["resets"].get("attitude", 0) <= 5
