@@ -136,6 +136,8 @@ class AttitudeStage:
         self.dphi = self.dtheta = 0.0  # the last correction (for the gyro-bias integral)
 
     def initialise(self, phi: float, theta: float, sd: float) -> None:
+        phi = math.atan2(math.sin(phi), math.cos(phi))
+        theta = max(-_THETA_LIMIT, min(_THETA_LIMIT, theta))
         self.phi, self.theta = phi, theta
         self.p11 = self.p22 = sd * sd
         self.p12 = 0.0
@@ -160,10 +162,8 @@ class AttitudeStage:
         self.p22 = p22 + (2.0 * a21 * p12 + qd) * dt
         phi += (p + qs_rc * tt) * dt
         theta += (q * cf - r * sf) * dt
-        if phi > math.pi:
-            phi -= 2.0 * math.pi
-        elif phi <= -math.pi:
-            phi += 2.0 * math.pi
+        if phi > math.pi or phi <= -math.pi:
+            phi = math.atan2(math.sin(phi), math.cos(phi))  # any size of step
         if theta > _THETA_LIMIT:
             theta = _THETA_LIMIT
         elif theta < -_THETA_LIMIT:
@@ -291,10 +291,8 @@ class AttitudeStage:
         self.test_ratio = ratio
         self.dphi, self.dtheta = dphi, dtheta
         phi = phi0 + dphi
-        if phi > math.pi:
-            phi -= 2.0 * math.pi
-        elif phi <= -math.pi:
-            phi += 2.0 * math.pi
+        if phi > math.pi or phi <= -math.pi:
+            phi = math.atan2(math.sin(phi), math.cos(phi))  # any size of step
         theta = theta0 + dtheta
         if theta > _THETA_LIMIT:
             theta = _THETA_LIMIT
@@ -322,10 +320,8 @@ class AttitudeStage:
                          p22 + (2.0 * a21 * p12 + qd) * dt)
         phi += (p + qs_rc * tt) * dt
         theta += (q * cf - r * sf) * dt
-        if phi > math.pi:
-            phi -= 2.0 * math.pi
-        elif phi <= -math.pi:
-            phi += 2.0 * math.pi
+        if phi > math.pi or phi <= -math.pi:
+            phi = math.atan2(math.sin(phi), math.cos(phi))  # any size of step
         if theta > _THETA_LIMIT:
             theta = _THETA_LIMIT
         elif theta < -_THETA_LIMIT:
@@ -445,10 +441,8 @@ class AttitudeStage:
         self.test_ratio = ratio
         self.dphi, self.dtheta = dphi, dtheta
         phi = phi0 + dphi
-        if phi > math.pi:
-            phi -= 2.0 * math.pi
-        elif phi <= -math.pi:
-            phi += 2.0 * math.pi
+        if phi > math.pi or phi <= -math.pi:
+            phi = math.atan2(math.sin(phi), math.cos(phi))  # any size of step
         theta = theta0 + dtheta
         if theta > _THETA_LIMIT:
             theta = _THETA_LIMIT

@@ -148,6 +148,8 @@ class CascadedEKF:
         self._mag_timeout = c.heading.mag_timeout_s
         self._mag_min_dt = 1.0 / c.heading.mag_max_rate_hz if c.heading.mag_max_rate_hz > 0 else 0.0
         self._mag_lim = c.magnetics.max_field_gauss
+        m = c.magnetics
+        self._b0_configured = None not in (m.declination_deg, m.inclination_deg, m.intensity_gauss)
         self._hdg_maxvar = c.heading.max_sd_rad**2
         self._hdg_maxrej = c.heading.divergence_time_s
         self._cov_period = c.navigation.covariance_period_s
@@ -332,10 +334,8 @@ class CascadedEKF:
         hdg = self.hdg
         if hdg.initialised:  # stage 2 predict, inline: ψ += ψ' dt, P += Q dt
             psi = hdg.psi + pd * dt
-            if psi > math.pi:
-                psi -= 2.0 * math.pi
-            elif psi <= -math.pi:
-                psi += 2.0 * math.pi
+            if psi > math.pi or psi <= -math.pi:
+                psi = math.atan2(math.sin(psi), math.cos(psi))  # any size of step
             hdg.psi = psi
             hdg.pp += hdg.qpsd * dt + vd
         if m is not None:
@@ -423,11 +423,12 @@ class CascadedEKF:
     def _realign(self, s: ImuSample, reason: str) -> None:
         """Stage 1 (and the heading's trust) re-initialised from this sample."""
         ax, ay, az = s.ax_mps2, s.ay_mps2, s.az_mps2
-        if all(math.isfinite(v) for v in (ax, ay, az, s.q_rps, s.r_rps)) and (ax or ay or az):
+        phi, theta = self.att.phi, self.att.theta  # kept if this sample is no tilt sensor
+        if all(math.isfinite(v) for v in (ax, ay, az, s.q_rps, s.r_rps)):
             va = self._va_use
-            phi, theta = accel_tilt(ax, ay - s.r_rps * va, az + s.q_rps * va)
-        else:
-            phi, theta = self.att.phi, self.att.theta
+            gx, gy, gz = ax, ay - s.r_rps * va, az + s.q_rps * va
+            if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) < self.cfg.attitude.align_tolerance_g * G0:
+                phi, theta = accel_tilt(gx, gy, gz)
         self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
         self._bias_hold(s.time_s)
         self._pf, self._qf, self._rf = s.p_rps, s.q_rps, s.r_rps
@@ -440,6 +441,26 @@ class CascadedEKF:
         self._nav_dt = self._nav_pd = 0.0
 
     # ------------------------------------------------------------ stage 2
+    def _b0_measured(self, mb, b0) -> tuple:
+        """Model field before B0 is known (no GPS fix yet, nothing
+        configured): the default inclination (+60°) is wrong by ~130° in the
+        southern hemisphere, and its vertical component alone makes the joint
+        gate refuse every sample (heading then drifts on the gyro, or locks
+        out). The vertical part and the intensity carry no heading
+        information, so take them from this sample, levelled with the
+        stage 1 roll/pitch, and keep only the declination of ``b0``: the
+        update is then a tilt-compensated heading update."""
+        phi, theta = self.att.phi, self.att.theta
+        sf, cf = math.sin(phi), math.cos(phi)
+        st, ct = math.sin(theta), math.cos(theta)
+        u = sf * mb[1] + cf * mb[2]
+        mhx = ct * mb[0] + st * u
+        mhy = cf * mb[1] - sf * mb[2]
+        md = -st * mb[0] + ct * u
+        bh = math.hypot(mhx, mhy)
+        d = math.atan2(b0[1], b0[0])
+        return (bh * math.cos(d), bh * math.sin(d), md)
+
     def _mag_update(self, m, t: float) -> None:
         if self._two_stage:
             return
@@ -461,15 +482,18 @@ class CascadedEKF:
         if self._heading_source != "mag" and (self._t_mag is None or t - self._t_mag > self._mag_timeout):
             self._event("magnetometer in use for heading")
         self._t_mag = t
+        b0 = self.mag.b0
+        if self.mag.source == "default" and not self._b0_configured:
+            b0 = self._b0_measured(mb, b0)
         if not hdg.initialised:
-            psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
+            psi = tilt_compensated_heading(mb, att.phi, att.theta, b0)
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
             self._bias_hold(self._t_imu, heading=True)
             self._heading_source = "mag"
             self._event(f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg")
             return
         self._heading_source = "mag"
-        if hdg.correct_mag(mb, self.mag.b0, att.phi, att.theta, att.p11, att.p12, att.p22) and self._bias_k \
+        if hdg.correct_mag(mb, b0, att.phi, att.theta, att.p11, att.p12, att.p22) and self._bias_k \
                 and t >= self._bias_from_t and t >= self._bias_hdg_from_t and self._bias_steady():
             self._bias_from_heading(hdg.dpsi)
         if not hdg.consecutive:
@@ -478,13 +502,13 @@ class CascadedEKF:
             self._hdg_gated_since = t
         elif t - self._hdg_gated_since > self._hdg_maxrej:
             # gated for so long that the state, not the field, is the suspect
-            psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
+            psi = tilt_compensated_heading(mb, att.phi, att.theta, b0)
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
             self._bias_hold(self._t_imu, heading=True)
             self._hdg_gated_since = None
             self._count_reset("heading", "magnetometer persistently gated: re-aligned from it")
         if not hdg.pp < self._hdg_maxvar or hdg.psi != hdg.psi:
-            psi = tilt_compensated_heading(mb, att.phi, att.theta, self.mag.b0)
+            psi = tilt_compensated_heading(mb, att.phi, att.theta, b0)
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
             self._bias_hold(self._t_imu, heading=True)
             self._count_reset("heading", "covariance diverged: re-aligned from the magnetometer")
@@ -643,7 +667,17 @@ class CascadedEKF:
         self._est_valid = False
         if self._frame is None:
             self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
+            b0_old = self.mag.b0
             self._event(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+            b0 = self.mag.b0
+            dd = math.atan2(b0[1], b0[0]) - math.atan2(b0_old[1], b0_old[0])
+            if dd and self.hdg.initialised and self._heading_source == "mag":
+                # the heading was referenced to the old declination: move it by
+                # the change instead of letting the gate refuse the new field
+                hdg = self.hdg
+                hdg.psi = math.atan2(math.sin(hdg.psi + dd), math.cos(hdg.psi + dd))
+                self._hdg_gated_since = None
+                self._event(f"heading moved {math.degrees(dd):+.1f} deg to the local declination")
             self._event(f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m")
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
         sd_pos = max(fix.h_acc_m, 0.3) if fix.h_acc_m is not None else nc.gps_position_noise_m

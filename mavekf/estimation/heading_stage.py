@@ -132,10 +132,8 @@ class HeadingStage:
 
     def predict(self, psidot: float, dt: float) -> None:
         psi = self.psi + psidot * dt
-        if psi > math.pi:
-            psi -= TWO_PI
-        elif psi <= -math.pi:
-            psi += TWO_PI
+        if psi > math.pi or psi <= -math.pi:
+            psi = math.atan2(math.sin(psi), math.cos(psi))  # any size of step
         self.psi = psi
         self.pp += self.qpsd * dt
 

@@ -233,16 +233,17 @@ class NavigationStage:
         sp, cp = math.sin(psi), math.cos(psi)
         cc, sc = math.cos(chi), math.sin(chi)
         vgdot = ((va * cp + wn) * (-va * pd * sp) + (va * sp + we) * (va * pd * cp)) / v
-        chidot = G / v * math.tan(phi) * math.cos(chi - psi)
+        tf = math.tan(phi)
+        if tf > 6.0 or tf < -6.0:  # |φ| > 80°: no coordinated turn, keep χ' bounded
+            tf = 6.0 if tf > 0.0 else -6.0
+        chidot = G / v * tf * math.cos(chi - psi)
         x[0] += vg * cc * dt
         x[1] += vg * sc * dt
         vg += vgdot * dt
         x[2] = vg if vg > 0.0 else 0.0
         chi += chidot * dt
-        if chi > math.pi:
-            chi -= 2.0 * math.pi
-        elif chi <= -math.pi:
-            chi += 2.0 * math.pi
+        if chi > math.pi or chi <= -math.pi:
+            chi = math.atan2(math.sin(chi), math.cos(chi))  # any size of step
         x[3] = chi
         self.cov_dt += dt
 
