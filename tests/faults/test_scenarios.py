@@ -178,8 +178,8 @@ def test_temperature_swing_survived(flights):
 
 
 @pytest.mark.xfail(reason="no temperature coefficients in the default config, and the gyro-bias integral "
-                          "trails a bias that keeps drifting: roll/pitch/yaw errors reach 3-6° during the "
-                          "40 °C ramp (1-2° without it)", strict=False)
+                          "trails a bias that keeps drifting: roll/pitch/yaw errors of several degrees during "
+                          "the 40 °C ramp, against 1-2° without it (figures: mavekf bench faults)", strict=False)
 def test_temperature_swing_attitude_held(flights):
     f = flights["temp"]
     _attitude_ok(f, 100, 200, bound_deg=3.0)
