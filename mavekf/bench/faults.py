@@ -7,9 +7,10 @@ flight phase. The tlog is replayed through the same reader, decoder, pipeline
 and estimator as ``mavekf replay`` / ``mavekf run``, and the estimate is
 compared with the simulator's truth (SIMSTATE) on the log's own time line:
 
-* error **before** the fault (baseline), **during** it and **after** it (the
-  ``after_s`` seconds following its end): max and RMS of roll, pitch, yaw
-  (degrees) and horizontal position (m);
+* error **before** the fault (baseline), **during** it (from 40 s on: the
+  start-up transient is nobody's fault) and **after** it (the ``after_s``
+  seconds following its end): max and RMS of roll, pitch, yaw (degrees) and
+  horizontal position (m), and the same windows of the no-fault flight;
 * **time to recover**: how long after the fault's end the error last exceeds
   its threshold within the after-window. Threshold per quantity: the larger
   of an absolute floor (2° roll/pitch, 3° yaw, 5 m position) and 3× the RMS
@@ -385,11 +386,12 @@ def analyse(sc: Scenario, rec: Recorder, pipe, src, crash, sim: dict, ref=None) 
     base_a = max(40.0, a - 60.0)
     base_b = a if a - base_a >= 10.0 else base_a + 40.0
     baseline = window_stats(t, err, base_a, base_b)
-    during = window_stats(t, err, a, b)
+    # (the start-up transient, alignment and first fixes, is nobody's fault)
+    during = window_stats(t, err, max(a, 40.0), b)
     after = window_stats(t, err, b, b + sc.after_s) if sc.after_s > 0 else None
     ref_during = ref_after = None
     if ref is not None:
-        ref_during = window_stats(ref[0], ref[1], a, b)
+        ref_during = window_stats(ref[0], ref[1], max(a, 40.0), b)
         ref_after = window_stats(ref[0], ref[1], b, b + sc.after_s) if sc.after_s > 0 else None
     thr = {}
     for k, floor in FLOOR.items():
