@@ -285,6 +285,9 @@ class Pipeline:
                 for text2 in self.estimator.pop_events():
                     self._emit(text2, _severity(text2), self._log_time)
             else:
+                if kind == "vehicle" and hasattr(self.estimator, "set_vehicle"):
+                    # the accelerometer model's centripetal term is a fixed-wing model
+                    self.estimator.set_vehicle(bool(getattr(self.decoder, "fixed_wing", True)))
                 self._emit(text, SEV_INFO, self._log_time)
 
     def _emit(self, text: str, severity: int, log_time_s) -> None:

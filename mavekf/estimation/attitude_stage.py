@@ -156,10 +156,16 @@ class AttitudeStage:
         a12 = qs_rc / (ct * ct)
         a21 = -q * sf - r * cf
         p11, p12, p22 = self.p11, self.p12, self.p22
-        qd = self.qpsd
-        self.p11 = p11 + (2.0 * (a11 * p11 + a12 * p12) + qd) * dt
-        self.p12 = p12 + (a11 * p12 + a12 * p22 + a21 * p11) * dt
-        self.p22 = p22 + (2.0 * a21 * p12 + qd) * dt
+        qd = self.qpsd * dt
+        # P = Φ P Φᵀ + Q dt with Φ = I + A dt: the first-order form
+        # P + (AP + PAᵀ) dt drops A P Aᵀ dt², and without it a long dt (1 Hz
+        # tlog IMU) at high rates leaves P indefinite (then σ² < 0 downstream)
+        f11, f12, f21 = 1.0 + a11 * dt, a12 * dt, a21 * dt
+        n11 = f11 * p11 + f12 * p12
+        n12 = f11 * p12 + f12 * p22
+        self.p11 = n11 * f11 + n12 * f12 + qd
+        self.p12 = n11 * f21 + n12
+        self.p22 = (f21 * p11 + p12) * f21 + f21 * p12 + p22 + qd
         phi += (p + qs_rc * tt) * dt
         theta += (q * cf - r * sf) * dt
         if phi > math.pi or phi <= -math.pi:
@@ -314,10 +320,13 @@ class AttitudeStage:
         a12 = qs_rc / (ct * ct)
         a21 = -q * sf - r * cf
         p11, p12, p22 = self.p11, self.p12, self.p22
-        qd = self.qpsd
-        p11, p12, p22 = (p11 + (2.0 * (a11 * p11 + a12 * p12) + qd) * dt,
-                         p12 + (a11 * p12 + a12 * p22 + a21 * p11) * dt,
-                         p22 + (2.0 * a21 * p12 + qd) * dt)
+        qd = self.qpsd * dt
+        f11, f12, f21 = 1.0 + a11 * dt, a12 * dt, a21 * dt  # P = Φ P Φᵀ + Q dt (see predict)
+        n11 = f11 * p11 + f12 * p12
+        n12 = f11 * p12 + f12 * p22
+        p11, p12, p22 = (n11 * f11 + n12 * f12 + qd,
+                         n11 * f21 + n12,
+                         (f21 * p11 + p12) * f21 + f21 * p12 + p22 + qd)
         phi += (p + qs_rc * tt) * dt
         theta += (q * cf - r * sf) * dt
         if phi > math.pi or phi <= -math.pi:

@@ -82,6 +82,7 @@ class CascadedEKF:
         self._events: list = []
         self._boot = None
         self._n_rej = self._n_resets = 0
+        self._wing = True  # the paper's platform; set_vehicle() says otherwise
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -143,6 +144,7 @@ class CascadedEKF:
         self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
         self._max_acc = g.max_accel_mps2
         self._att_maxvar = c.attitude.max_sd_rad**2
+        self._vd_cap = min(math.radians(20.0), c.attitude.max_sd_rad) ** 2
         self._att_maxrej = c.attitude.divergence_time_s
         self._nav_period = c.navigation.predict_period_s
         self._mag_timeout = c.heading.mag_timeout_s
@@ -171,6 +173,20 @@ class CascadedEKF:
         self.rejected = self._rejected_all()  # keep the stages' gate counts
         self._setup()
         self._event(f"estimator reset: {reason}")
+
+    def set_vehicle(self, fixed_wing: bool) -> None:
+        """Tell the estimator whether the vehicle flies on a wing (the
+        decoder knows it from HEARTBEAT or the firmware banner). Stage 1's
+        accelerometer model takes the body velocity as ``Va`` along the x
+        axis, so a yaw rate means a centripetal acceleration ``r Va``: true
+        for a wing, false for a multirotor, which flies in any direction
+        relative to its nose and whose "airspeed" from the wind triangle
+        (no pitot) can read 25 m/s at take-off. For a non-wing vehicle the
+        model uses ``Va = 0`` (the accelerometer as a tilt sensor)."""
+        if fixed_wing != self._wing:
+            self._wing = fixed_wing
+            self._event("accelerometer model: " + ("fixed wing (centripetal term on the airspeed)"
+                                                   if fixed_wing else "not a fixed wing (no centripetal term)"))
 
     # ------------------------------------------------------------- helpers
     def _event(self, text: str) -> None:
@@ -276,22 +292,31 @@ class CascadedEKF:
         # the previous sample) for the state, and the input-discretisation
         # error as process noise. The rate path between two samples is not
         # measured; its integral differs from the trapezoid by up to
-        # ±½|Δω|dt (a change at one end of the interval), so the variance
-        # (½|Δω|dt)² is added to roll, pitch and heading. At 100 Hz this is
-        # ~dt⁴ω̇²/4 (1e-9 rad² at ω̇ = 1 rad/s²: nothing); at a tlog's 1-4 Hz
+        # ±½|Δω|dt (a change at one end of the interval); for a change at a
+        # uniformly distributed instant the variance is (|Δω|dt)²/12, added
+        # to roll, pitch and heading. At 100 Hz this is ~dt⁴ω̇²/12 (3e-10
+        # rad² at ω̇ = 1 rad/s²: nothing); at a tlog's 1-4 Hz
         # it is degrees per step, so the accelerometer and magnetometer
         # dominate where gyro integration is that coarse.
         dp, dq, dr = pf - p0, qf - q0, rf - r0
-        vd = 0.25 * dt * dt * (dp * dp + dq * dq + dr * dr)
+        vd = dt * dt * (dp * dp + dq * dq + dr * dr) * (1.0 / 12.0)
         pm, qm, rm = pf - 0.5 * dp, qf - 0.5 * dq, rf - 0.5 * dr
-        att.p11 += vd
-        att.p22 += vd
+        if vd:
+            # ...up to (20°)², where the accelerometer model's small-angle
+            # linearisation still holds (sin 20° = 0.342): a larger σ would let
+            # one update jump to the wrong branch (roll through 180°) instead
+            # of converging; beyond it the gate and resets handle real errors
+            cap = self._vd_cap
+            v = att.p11 + vd
+            att.p11 = v if v < cap else (att.p11 if att.p11 > cap else cap)
+            v = att.p22 + vd
+            att.p22 = v if v < cap else (att.p22 if att.p22 > cap else cap)
         sat = self._sat
         if acc_ok and -sat < ax < sat and -sat < ay < sat and -sat < az < sat:
             # predict on the interval's mean rates; the accelerometer model's
             # centripetal terms use the rates at the sample's own instant
             att.predict(pm, qm, rm, dt)
-            att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt)
+            att.correct(ax, ay, az, pf, qf, rf, self._va_use if self._wing else 0.0, dt)
         else:
             att.predict(pm, qm, rm, dt)
             if acc_ok:  # saturated axes are not fused, the others are
@@ -300,7 +325,7 @@ class CascadedEKF:
                 uz = -sat < az < sat
                 self._reject("accel_saturated")
                 if ux or uy or uz:
-                    att.correct(ax, ay, az, pf, qf, rf, self._va_use, dt, ux, uy, uz)
+                    att.correct(ax, ay, az, pf, qf, rf, self._va_use if self._wing else 0.0, dt, ux, uy, uz)
         if att.consecutive:
             since = self._att_gated_since
             if since is None:
@@ -364,7 +389,7 @@ class CascadedEKF:
         al[5] += r
         if al[0] >= max(1, self.cfg.attitude.align_samples):
             k = 1.0 / al[0]
-            va = self._va_use
+            va = self._va_use if self._wing else 0.0
             gx, gy, gz = al[1] * k, al[2] * k - al[5] * k * va, al[3] * k + al[4] * k * va
             if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) > self.cfg.attitude.align_tolerance_g * G0:
                 self._reject("align_accel")
@@ -425,7 +450,7 @@ class CascadedEKF:
         ax, ay, az = s.ax_mps2, s.ay_mps2, s.az_mps2
         phi, theta = self.att.phi, self.att.theta  # kept if this sample is no tilt sensor
         if all(math.isfinite(v) for v in (ax, ay, az, s.q_rps, s.r_rps)):
-            va = self._va_use
+            va = self._va_use if self._wing else 0.0
             gx, gy, gz = ax, ay - s.r_rps * va, az + s.q_rps * va
             if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) < self.cfg.attitude.align_tolerance_g * G0:
                 phi, theta = accel_tilt(gx, gy, gz)

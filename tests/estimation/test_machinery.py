@@ -75,7 +75,9 @@ def test_attitude_float_stage_equals_generic_filter():
         dt = 0.01
         st.predict(u[0], u[1], u[2], dt)
         Q = np.eye(2) * cfg.process_psd_rad2ps
-        xg, Pg = ekf.predict(x, P, lambda xx: s1.f(xx, u), lambda xx: s1.A(xx, u), Q, dt)
+        xg, _ = ekf.predict(x, P, lambda xx: s1.f(xx, u), lambda xx: s1.A(xx, u), Q, dt)
+        F = np.eye(2) + s1.A(x, u) * dt  # the float stage: P = Φ P Φᵀ + Q dt, PSD for any dt
+        Pg = F @ P @ F.T + Q * dt
         assert np.allclose([st.phi, st.theta], xg) and np.allclose([[st.p11, st.p12], [st.p12, st.p22]], Pg)
         z = s1.h(xg, u) + RNG.normal(0, 0.5, 3)
         st.correct(z[0], z[1], z[2], *u, dt)
@@ -172,3 +174,14 @@ def test_attitude_step_equals_predict_then_correct():
         b.step(*u, 0.01, *z, 15.0, *use)
         assert (a.phi, a.theta, a.p11, a.p12, a.p22, a.rejected, a.test_ratio) == \
             (b.phi, b.theta, b.p11, b.p12, b.p22, b.rejected, b.test_ratio)
+
+
+def test_attitude_predict_keeps_covariance_psd_at_long_dt():
+    """1 Hz tlog IMU at high rates: the first-order P + (AP + PAᵀ) dt went
+    indefinite (a σ² < 0 crashed the heading stage downstream)."""
+    st = s1.AttitudeStage(AttitudeConfig())
+    for _ in range(200):
+        st.initialise(RNG.uniform(-1.2, 1.2), RNG.uniform(-1.3, 1.3), RNG.uniform(0.01, 0.5))
+        st.p12 = RNG.uniform(-0.9, 0.9) * st.p11
+        st.predict(*RNG.uniform(-4, 4, 3), RNG.uniform(0.5, 1.5))
+        assert st.p11 > 0 and st.p22 > 0 and st.p11 * st.p22 >= st.p12**2 * (1 - 1e-12)

@@ -45,3 +45,14 @@ def test_one_hz_copter_stays_sane(shared_data):
     assert _rms(s, "autopilot", "pitch_deg") < 15.0
     assert _rms(s, "autopilot", "yaw_deg") < 25.0
     assert s["resets"].get("attitude", 0) <= 5
+
+
+def test_heading_before_b0_is_known_southern_hemisphere(shared_data):
+    """ArduPlane on the bench, no GPS fix ever: B0 stays the default (+60°
+    inclination) while the real field points up (~-66°). With the default
+    vertical component the joint gate refused 813 of 813 samples and yaw
+    was 8.6-8.8° RMS vs ATTITUDE; with the levelled measured field (only the
+    declination from B0) none is refused and yaw is ~5.9°."""
+    s = replay_file(shared_data / "MarcusUWA__EAICS__flight.tlog")
+    assert s["rejected"]["estimator"].get("mag_gated", 0) < 50
+    assert _rms(s, "autopilot", "yaw_deg") < 7.5
