@@ -29,9 +29,11 @@ def test_vtol_attitude_vs_truth(vtol):
 
     Input discretisation (rectangle rule on 0.25 s gyro samples, no process
     noise for it) left roll 10.9°, pitch 10.6° RMS; with the trapezoid and
-    the (½|Δω|dt)² process noise 4.0-4.2°, 4.9-5.1°."""
-    assert _rms(vtol, "truth", "roll_deg") < 6.5
-    assert _rms(vtol, "truth", "pitch_deg") < 7.5
+    the (|Δω|dt)²/12 process noise 3.4°, 4.1°; yaw 10.1° -> 6.8° (the
+    magnetometer is no longer refused for the tilt error: 672 -> 45 gated)."""
+    assert _rms(vtol, "truth", "roll_deg") < 5.5
+    assert _rms(vtol, "truth", "pitch_deg") < 6.5
+    assert _rms(vtol, "truth", "yaw_deg") < 9.0
 
 
 @pytest.mark.slow
