@@ -27,19 +27,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(prog="mavekf", description="mavekf: a MAVLink companion-computer state estimator (three-stage cascaded EKF)")
     parser.add_argument("--version", action="version", version=f"mavekf {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, (module_name, help_text) in COMMANDS.items():
+    add_subcommands(parser, COMMANDS, dest="command", metavar="COMMAND", prefix="")
+    return parser
+
+
+def add_subcommands(parser, table: dict, dest: str, metavar: str, prefix: str) -> None:
+    """One sub-parser per ``name -> (module, help)`` of ``table``; each module
+    fills its own arguments. Sets ``<prefix>_main`` to the module's ``main``,
+    or ``<prefix>_missing`` to its name when the module is not installed."""
+    sub = parser.add_subparsers(dest=dest, metavar=metavar)
+    for name, (module_name, help_text) in table.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
             if exc.name != module_name:
                 raise
-            p.set_defaults(_missing=module_name)
+            p.set_defaults(**{f"{prefix}_missing": module_name})
             continue
         module.add_arguments(p)
-        p.set_defaults(_main=module.main)
-    return parser
+        p.set_defaults(**{f"{prefix}_main": module.main})
 
 
 def main(argv: list[str] | None = None) -> int:

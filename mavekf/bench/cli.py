@@ -6,7 +6,6 @@ Each kind lives in its own module exposing ``add_arguments(parser)`` and
 
 from __future__ import annotations
 
-import importlib
 import sys
 
 KINDS = {
@@ -18,18 +17,9 @@ KINDS = {
 
 
 def add_arguments(parser) -> None:
-    sub = parser.add_subparsers(dest="bench_kind", metavar="KIND")
-    for name, (module_name, help_text) in KINDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name != module_name:
-                raise
-            p.set_defaults(_bench_missing=module_name)
-            continue
-        module.add_arguments(p)
-        p.set_defaults(_bench_main=module.main)
+    from mavekf.cli import add_subcommands
+
+    add_subcommands(parser, KINDS, dest="bench_kind", metavar="KIND", prefix="_bench")
 
 
 def main(args) -> int:
