@@ -285,9 +285,14 @@ class Pipeline:
                 for text2 in self.estimator.pop_events():
                     self._emit(text2, _severity(text2), self._log_time)
             else:
-                if kind == "vehicle" and hasattr(self.estimator, "set_vehicle"):
-                    # the accelerometer model's centripetal term is a fixed-wing model
-                    self.estimator.set_vehicle(bool(getattr(self.decoder, "fixed_wing", True)))
+                dec = self.decoder
+                if (kind == "vehicle" and hasattr(self.estimator, "set_vehicle")
+                        and (getattr(dec, "vehicle_type", None) is not None or getattr(dec, "vehicle", None) is not None
+                             or getattr(dec, "fixed_wing", False))):
+                    # the vehicle type is known (HEARTBEAT, firmware banner or a
+                    # plane parameter): the accelerometer's centripetal term is a
+                    # fixed-wing model
+                    self.estimator.set_vehicle(bool(getattr(dec, "fixed_wing", True)))
                 self._emit(text, SEV_INFO, self._log_time)
 
     def _emit(self, text: str, severity: int, log_time_s) -> None:

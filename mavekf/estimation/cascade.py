@@ -627,9 +627,15 @@ class CascadedEKF:
             if dp is not None:
                 dp -= self.temp.diff_bias(tc)
         ps_f = self._lp_static(ps, dt)
-        temp_c = tc if tc is not None and -80.0 < tc < 80.0 else ad.default_temperature_c
-        self._rho = rho = air_data.density(ps_f, temp_c)
         h = air_data.baro_altitude(ps_f, ad.qnh_pa)
+        if ad.density_temperature == "sample":
+            temp_c = tc if tc is not None and -80.0 < tc < 80.0 else ad.default_temperature_c
+        else:
+            # ISA at the pressure altitude (+ the day's offset): the sample's
+            # temperature is the baro die on a heated board, not the air
+            hp = h if ad.qnh_pa == air_data.P0_PA else air_data.baro_altitude(ps_f)
+            temp_c = air_data.T0_K - 273.15 - air_data.LAPSE_K_PER_M * hp + ad.isa_offset_c
+        self._rho = rho = air_data.density(ps_f, temp_c)
         self._baro_first = not math.isfinite(self._baro_alt)
         self._baro_alt = h
         alt = self.alt

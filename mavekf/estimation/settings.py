@@ -274,7 +274,19 @@ class AirDataConfig:
     """Airspeed assumed before any is known (no sensor, no GPS yet): 0, as
     the estimator normally starts on the ground."""
     default_temperature_c: float = 15.0
-    """Air temperature when no sample carries one, °C."""
+    """Air temperature when no sample carries one, °C (``density_temperature
+    = "sample"``)."""
+    density_temperature: str = "isa"
+    """Temperature for the air density ρ = p / (R T) of the airspeed:
+    ``"isa"`` — the standard atmosphere at the pressure altitude plus
+    ``isa_offset_c``, because the temperature an autopilot reports with the
+    pressure (MAVLink SCALED_PRESSURE.temperature, DataFlash BARO.Temp) is
+    the barometer's die on a heated board, typically 5-15 °C above the air
+    (12 °C: ρ 4 % low, Va 2 % high, 0.3 m/s at 15 m/s); ``"sample"`` — the
+    pressure sample's temperature is the outside air (an OAT probe)."""
+    isa_offset_c: float = 0.0
+    """The day's temperature minus ISA, °C (e.g. +15 on a hot summer day at
+    sea level), for ``density_temperature = "isa"``."""
     airspeed_timeout_s: float = 1.0
     """A measured airspeed older than this is stale: fall back to the wind
     triangle."""
@@ -402,3 +414,5 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         if self.mode not in ("three_stage", "two_stage"):
             raise ValueError(f"mode: expected 'three_stage' or 'two_stage', got {self.mode!r}")
+        if self.air_data.density_temperature not in ("isa", "sample"):
+            raise ValueError(f"air_data.density_temperature: expected 'isa' or 'sample', got {self.air_data.density_temperature!r}")
