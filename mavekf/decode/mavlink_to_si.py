@@ -81,9 +81,14 @@ TRUTH_TYPES = frozenset({"SIMSTATE", "SIM_STATE", "HIL_STATE_QUATERNION", "NAMED
 class _Selector:
     """Chooses one stream of a kind (IMU, pressure, GPS): the configured one, or
     in ``auto`` the most preferred seen, falling back to another when the chosen
-    one has been silent for ``silence_s`` of autopilot time."""
+    one has been silent for ``silence_s`` of autopilot time *and the other kept
+    sending meanwhile*: a gap common to every stream (the telemetry link lost
+    packets: a 4 Hz tlog has 2-4 s holes in all its IMU messages at once) is
+    no reason to switch, and switching to another IMU with its own biases and
+    calibration residuals, then back when the first resumes, is worse for the
+    estimator than waiting."""
 
-    __slots__ = ("kind", "priority", "auto", "selected", "last_t", "silence_s", "events")
+    __slots__ = ("kind", "priority", "auto", "selected", "last_t", "silence_s", "events", "seen")
 
     def __init__(self, kind: str, priority: tuple, choice: str, silence_s: float, events: list):
         self.kind = kind
@@ -97,6 +102,7 @@ class _Selector:
         self.last_t = None
         self.silence_s = silence_s
         self.events = events
+        self.seen: dict = {}  # last time of each stream not selected
 
     def take(self, name: str, t: float) -> bool:
         """Slow path, called when ``name`` is not the selected stream."""
@@ -104,8 +110,14 @@ class _Selector:
             return False
         sel = self.selected
         if sel is not None and self.priority[name] > self.priority[sel]:
+            prev = self.seen.get(name)
+            self.seen[name] = t
             last = self.last_t
             if last is None or not (t - last > self.silence_s):
+                return False
+            if prev is None or not (prev > last) or t - prev > self.silence_s:
+                # this stream was silent too (a common gap), or is only now
+                # appearing after a silence of its own: wait for a second sample
                 return False
         self.selected = name
         self.last_t = t

@@ -225,6 +225,23 @@ def test_auto_imu_prefers_raw_imu_and_falls_back_when_silent(wire):
     assert t == sorted(t)
 
 
+def test_auto_imu_keeps_its_source_through_a_gap_common_to_all_streams(wire):
+    """A 4 Hz tlog: the link loses 3.5 s of every message; SCALED_IMU2 happens
+    to resume 0.1 s before RAW_IMU. Switching there (and back 0.1 s later)
+    mixed two IMUs with their own residuals into the estimator."""
+    dec = plane()
+    msgs = [heartbeat(1)]
+    for i in range(20):
+        tms = 1000 + 250 * i + (3500 if i >= 10 else 0)
+        pair = [raw_imu(tms * 1000),
+                mavlink.MAVLink_scaled_imu2_message(tms - (100 if i == 10 else 0), 0, 0, -1000, 0, 0, 0, 0, 0, 0, 0)]
+        msgs += pair[::-1] if i == 10 else pair
+    out = feed_all(dec, wire, msgs)
+    assert dec.imu.selected == "RAW_IMU"
+    assert len(out) == 20
+    assert [k for k, text in dec.pop_events() if "imu source" in text] == ["source"]
+
+
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf"), 1e6])
 def test_nonfinite_and_absurd_floats_rejected(wire, bad):
     dec = plane()
