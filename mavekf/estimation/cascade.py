@@ -578,7 +578,7 @@ class CascadedEKF:
         nc = self.cfg.navigation
         if (not self._gps_ok and nc.dead_reckon_period_s > 0.0 and self._va_measured
                 and self.hdg.initialised and self._heading_source == "mag"
-                and t - self._t_dr_fuse >= nc.dead_reckon_period_s):
+                and t - self._t_dr_fuse >= nc.dead_reckon_period_s and self._triangle_valid()):
             # GPS lost: dead-reckon on the measured airspeed, the heading and
             # the last wind (eq 36 rows, as at a fix, without the GPS rows)
             self._t_dr_fuse = t
@@ -746,7 +746,8 @@ class CascadedEKF:
             heading_known = self.hdg.initialised and self._heading_source == "mag"
             rows = nav.gps_rows(n, e, gs, chi, sd_pos, sd_v)
             sd_va = self._airspeed_sd() if self._va_measured else 0.0
-            rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp), self._va_measured, heading_known)
+            if self._triangle_valid():
+                rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp), self._va_measured, heading_known)
             nav.predict_covariance(self._va_use, self.att.phi, psi if self.hdg.initialised else nav.x[3], self._pd)
             before = dict(nav.rejected)
             nav.correct(rows, nc.sequential_updates)
@@ -810,11 +811,27 @@ class CascadedEKF:
         for _ in range(n):
             nav.predict_state(dt / n, self._va_use, self.att.phi, psi, self._pd)
 
+    def _triangle_valid(self) -> bool:
+        """Whether the wind triangle (eq 36) describes the vehicle now: the
+        air-relative velocity along the nose (no sideslip) holds for a wing
+        in flight, not for a multirotor, nor for a wing below a flying
+        airspeed (on the ground, taxiing, a quadplane hovering: prop wash and
+        pitot noise read a few m/s in any direction, and the triangle then
+        makes a wind of several m/s out of nothing)."""
+        if not self._wing:
+            return False
+        if self._va_measured:
+            return self._va_meas >= self.cfg.navigation.min_triangle_airspeed_mps
+        return True
+
     def _nav_init(self, n, e, gs, chi, sd_pos) -> None:
         nc = self.cfg.navigation
         wn = we = 0.0
         wsd = nc.initial_wind_sd_mps
-        if self._va_measured and self.hdg.initialised and self._heading_source == "mag":
+        # wind from the triangle only with a trusted airspeed and heading;
+        # otherwise 0 with initial_wind_sd_mps (the rows then learn it)
+        if (self._va_measured and self.hdg.initialised and self._heading_source == "mag"
+                and self._triangle_valid()):
             psi = self.hdg.psi
             wn = gs * math.cos(chi) - self._va_meas * math.cos(psi)
             we = gs * math.sin(chi) - self._va_meas * math.sin(psi)

@@ -185,6 +185,13 @@ class NavigationConfig:
     """No course fusion, and no heading from course, below this ground speed."""
     min_groundspeed_mps: float = 1.0
     """Floor for Vg in every division."""
+    min_triangle_airspeed_mps: float = 7.0
+    """The wind-triangle rows (eq 36: air velocity along the heading, no
+    sideslip) are fused only at a measured airspeed of at least this, m/s:
+    below the stall speed of small fixed wings (the paper's 15 kg wing
+    cruises at 12-20 m/s) the vehicle is not flying on its wing (ground,
+    VTOL hover), and prop wash or pitot noise of a few m/s would become
+    wind. Never for a vehicle that is not a fixed wing (``set_vehicle``)."""
     gate_chi2: float = 25.0
     """Innovation gate per GPS axis (chi-square, 1 dof)."""
     predict_period_s: float = 0.02

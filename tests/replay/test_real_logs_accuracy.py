@@ -58,3 +58,13 @@ def test_heading_before_b0_is_known_southern_hemisphere(shared_data):
     s = replay_file(shared_data / "MarcusUWA__EAICS__flight.tlog")
     assert s["rejected"]["estimator"].get("mag_gated", 0) < 50
     assert _rms(s, "autopilot", "yaw_deg") < 7.5
+
+
+def test_vtol_navigation_through_hover_and_transition(vtol):
+    """The quadplane hovers (pitot reads prop wash, ~4 m/s) then transitions:
+    the wind triangle (no sideslip, air velocity along the nose) fused in the
+    hover made a 6 m/s wind out of nothing, GPS was gated for 10 s and the
+    position ran 270 m off (hpos 42.9 m RMS, a navigation reset); with the
+    rows only at a flying airspeed: 4.3 m, no reset."""
+    assert _rms(vtol, "truth", "hpos_m") < 12.0
+    assert vtol["resets"].get("navigation", 0) == 0
