@@ -124,6 +124,7 @@ class CascadedEKF:
         self._t_dr_fuse = -math.inf
         self._alt_gps_ref = False
         self._att_gated_since = None
+        self._att_reopened = False
         self._hdg_gated_since = None
         tb = c.attitude.gyro_bias_time_constant_s
         self._bias_k = 1.0 / tb if tb > 0.0 else 0.0
@@ -145,6 +146,7 @@ class CascadedEKF:
         self._max_acc = g.max_accel_mps2
         self._att_maxvar = c.attitude.max_sd_rad**2
         self._vd_cap = min(math.radians(20.0), c.attitude.max_sd_rad) ** 2
+        self._vd_bw = 2.0 * c.attitude.motion_bandwidth_hz
         self._att_maxrej = c.attitude.divergence_time_s
         self._nav_period = c.navigation.predict_period_s
         self._mag_timeout = c.heading.mag_timeout_s
@@ -297,9 +299,16 @@ class CascadedEKF:
         # to roll, pitch and heading. At 100 Hz this is ~dt⁴ω̇²/12 (3e-10
         # rad² at ω̇ = 1 rad/s²: nothing); at a tlog's 1-4 Hz
         # it is degrees per step, so the accelerometer and magnetometer
-        # dominate where gyro integration is that coarse.
+        # dominate where gyro integration is that coarse. Weighted by
+        # min(1, (2 f_b dt)²), f_b the airframe's rotational bandwidth: when
+        # the sampling resolves the motion (Nyquist 1/(2dt) ≫ f_b, e.g. a
+        # 50 Hz DataFlash log) what changes between samples is vibration
+        # and noise, which aliases to a bounded error (and is in the process
+        # PSD), not unresolved motion that accumulates.
         dp, dq, dr = pf - p0, qf - q0, rf - r0
-        vd = dt * dt * (dp * dp + dq * dq + dr * dr) * (1.0 / 12.0)
+        kb = self._vd_bw * dt
+        kb = kb * kb if kb < 1.0 else 1.0
+        vd = dt * dt * (dp * dp + dq * dq + dr * dr) * kb * (1.0 / 12.0)
         pm, qm, rm = pf - 0.5 * dp, qf - 0.5 * dq, rf - 0.5 * dr
         if vd:
             # ...up to (20°)², where the accelerometer model's small-angle
@@ -331,11 +340,20 @@ class CascadedEKF:
             if since is None:
                 self._att_gated_since = t
             elif t - since > self._att_maxrej:
-                att.reopen(self.cfg.attitude.initial_sd_rad)
                 self._att_gated_since = None
-                self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
+                if self._att_reopened:
+                    # re-opening did not let the accelerometer back in: the
+                    # state is off by more than a few σ (the vehicle tumbled,
+                    # or lies upside down after a crash): re-align from it
+                    self._att_reopened = False
+                    self._realign(s, "accelerometer gated after re-opening: re-aligned from it")
+                else:
+                    att.reopen(self.cfg.attitude.initial_sd_rad)
+                    self._att_reopened = True
+                    self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
         elif self._att_gated_since is not None:
             self._att_gated_since = None
+            self._att_reopened = False
         if not (att.p11 < self._att_maxvar and att.p22 < self._att_maxvar):  # also catches NaN
             self._realign(s, "covariance diverged")
         # stage 2 predict with the corrected roll and pitch

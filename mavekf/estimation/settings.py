@@ -78,6 +78,13 @@ class AttitudeConfig:
     rad/s it adds 10 (m/s²)² to the x axis (+50 % at 100 Hz)."""
     gate_chi2: float = 25.0
     """Innovation gate per accelerometer axis (chi-square, 1 dof)."""
+    motion_bandwidth_hz: float = 3.0
+    """Highest frequency of the airframe's rotational motion, Hz (the
+    paper's 15 kg wing: 1-3 Hz). Gyro samples further apart than the
+    Nyquist interval 1/(2 f_b) do not resolve the motion: the integration
+    of the sampled rates then carries the discretisation variance
+    (|Δω| dt)²/12 per step, weighted by min(1, (2 f_b dt)²) (see
+    ``CascadedEKF.update_imu``)."""
     initial_sd_rad: float = 0.1
     """Roll and pitch σ right after the accelerometer alignment, rad."""
     gyro_bias_time_constant_s: float = 100.0

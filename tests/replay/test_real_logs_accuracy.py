@@ -68,3 +68,32 @@ def test_vtol_navigation_through_hover_and_transition(vtol):
     rows only at a flying airspeed: 4.3 m, no reset."""
     assert _rms(vtol, "truth", "hpos_m") < 12.0
     assert vtol["resets"].get("navigation", 0) == 0
+
+
+@pytest.mark.slow
+def test_dataflash_copter_49hz_and_its_crash(shared_data):
+    """Real ArduCopter 3.3 DataFlash, IMU 49 Hz, vs the autopilot's ATT. The
+    flight ends in a crash, the copter upside down (ATT roll ~180°).
+
+    Before the crash (t < 236 s): with the discretisation variance at full
+    weight at 49 Hz (vibration, not unresolved motion) pitch was 4.4° RMS;
+    weighted by the motion bandwidth ~2.0° (roll ~1.9°). After the crash the
+    accelerometer, gated, was only re-opened every 5 s and never let back in;
+    now the attitude is re-aligned from it and ends upside down, like ATT."""
+    import math
+
+    import numpy as np
+
+    from mavekf.evaluation import _COL
+
+    s = replay_file(shared_data / "dronekit__dronekit-la-testdata__log171.bin", keep_recorder=True)
+    rec = s["recorder"]
+    E = rec.estimates()
+    R = rec.reference_series("autopilot", ("roll_rad", "pitch_rad"))
+    t_est = E[:, _COL["boot_time_s"]]
+    pre = R[R[:, 1] < 236.0]
+    for col, rc, bound in (("roll", 2, 3.0), ("pitch", 3, 3.0)):
+        y = np.interp(pre[:, 1], t_est, E[:, _COL[col]])
+        err = (np.degrees(y - pre[:, rc]) + 180.0) % 360.0 - 180.0
+        assert math.sqrt(np.mean(err**2)) < bound, col
+    assert abs(math.degrees(E[-1, _COL["roll"]])) > 150.0
