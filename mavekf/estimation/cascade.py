@@ -98,6 +98,7 @@ class CascadedEKF:
         self._two_stage = c.mode == "two_stage"
         self._t_imu = None
         self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        self._align_rot = 0.0  # gyro rotation during the alignment window, rad
         fc = c.prefilter.gyro_cutoff_hz
         self._tau_g = 1.0 / (2.0 * math.pi * fc) if fc > 0 else 0.0
         self._alpha_dt = -1.0
@@ -287,7 +288,7 @@ class CascadedEKF:
         pf, qf, rf = self._pf, self._qf, self._rf
         if not att.initialised:
             if acc_ok:
-                self._align_step(ax, ay, az, p, q, r)
+                self._align_step(ax, ay, az, p, q, r, dt)
             return
         self._est_valid = False
         # Sampled body rates, integrated over dt: trapezoid (mean of this and
@@ -389,23 +390,38 @@ class CascadedEKF:
         if self._nav_dt >= self._nav_period:
             self._nav_step()
 
-    def _align_step(self, ax, ay, az, p, q, r) -> None:
+    def _align_step(self, ax, ay, az, p, q, r, dt=0.0) -> None:
         """Average the accelerometer and remove the centripetal term ω × v,
         v ≈ [Va, 0, 0], with the airspeed known at the end of the average (it
         is linear, so the mean of q and r suffices): a start in flight, e.g.
-        in a turn, then aligns to gravity, not to the apparent vertical."""
+        in a turn, then aligns to gravity, not to the apparent vertical.
+
+        The average is only a tilt if the vehicle did not rotate meanwhile:
+        once the gyro says it turned by more than the alignment σ
+        (``initial_sd_rad``) since the window began (a board turned by hand,
+        ten samples at 4 Hz = 2.5 s), the window restarts at this sample and
+        aligns from it alone (one sample's tilt, σ ≈ σ_a / g ≈ 3°, is within
+        that σ)."""
         n = math.sqrt(ax * ax + ay * ay + az * az)
         if abs(n - G0) > self.cfg.attitude.align_tolerance_g * G0 * 2.0:
             self._reject("align_accel")
             return
         al = self._align
+        need = max(1, self.cfg.attitude.align_samples)
+        if al[0]:
+            self._align_rot += math.sqrt(p * p + q * q + r * r) * dt
+            if self._align_rot > self.cfg.attitude.initial_sd_rad:
+                al[:] = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
+                need = 1
+        else:
+            self._align_rot = 0.0
         al[0] += 1
         al[1] += ax
         al[2] += ay
         al[3] += az
         al[4] += q
         al[5] += r
-        if al[0] >= max(1, self.cfg.attitude.align_samples):
+        if al[0] >= need:
             k = 1.0 / al[0]
             va = self._va_use if self._wing else 0.0
             gx, gy, gz = al[1] * k, al[2] * k - al[5] * k * va, al[3] * k + al[4] * k * va
