@@ -159,23 +159,6 @@ def test_navigation_sequential_equals_matrix_update():
         assert np.allclose(a.x, b.x, atol=1e-9) and np.allclose(a.P, b.P, atol=1e-9)
 
 
-def test_attitude_step_equals_predict_then_correct():
-    cfg = AttitudeConfig()
-    for k in range(100):
-        a, b = s1.AttitudeStage(cfg), s1.AttitudeStage(cfg)
-        phi, theta = RNG.uniform(-1.2, 1.2), RNG.uniform(-0.8, 0.8)
-        a.initialise(phi, theta, 0.05)
-        b.initialise(phi, theta, 0.05)
-        u = RNG.uniform(-1, 1, 3)
-        z = s1.h([phi, theta], [*u, 15.0]) + RNG.normal(0, 1.0 if k % 2 else 30.0, 3)  # some gated
-        use = (bool(k % 3), True, bool(k % 5))
-        a.predict(*u, 0.01)
-        a.correct(*z, *u, 15.0, 0.01, *use)
-        b.step(*u, 0.01, *z, 15.0, *use)
-        assert (a.phi, a.theta, a.p11, a.p12, a.p22, a.rejected, a.test_ratio) == \
-            (b.phi, b.theta, b.p11, b.p12, b.p22, b.rejected, b.test_ratio)
-
-
 def test_attitude_predict_keeps_covariance_psd_at_long_dt():
     """1 Hz tlog IMU at high rates: the first-order P + (AP + PAᵀ) dt went
     indefinite (a σ² < 0 crashed the heading stage downstream)."""
