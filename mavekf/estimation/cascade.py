@@ -536,6 +536,7 @@ class CascadedEKF:
         tm = self._t_mag
         if tm is not None and 0.0 <= t - tm < self._mag_min_dt:
             return  # decimated (mag_max_rate_hz): not an error, not counted
+        dtm = t - tm if tm is not None and t > tm else 0.0
         mb = self.mag.correct((mx, my, mz))
         att, hdg = self.att, self.hdg
         if self._heading_source != "mag" and (self._t_mag is None or t - self._t_mag > self._mag_timeout):
@@ -552,7 +553,7 @@ class CascadedEKF:
             self._event(f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg")
             return
         self._heading_source = "mag"
-        if hdg.correct_mag(mb, b0, att.phi, att.theta, att.p11, att.p12, att.p22) and self._bias_k \
+        if hdg.correct_mag(mb, b0, att.phi, att.theta, att.p11, att.p12, att.p22, dtm) and self._bias_k \
                 and t >= self._bias_from_t and t >= self._bias_hdg_from_t and self._bias_steady():
             self._bias_from_heading(hdg.dpsi)
         if not hdg.consecutive:

@@ -106,6 +106,7 @@ class HeadingStage:
     __slots__ = (
         "psi", "pp", "qpsd", "r0", "gate", "test_ratio", "rejected", "consecutive",
         "initialised", "normalise", "vector_gate", "nis_vector", "dpsi",
+        "nis_mean", "held", "readmit", "readmit_tau",
     )
 
     def __init__(self, cfg: HeadingConfig):
@@ -115,6 +116,10 @@ class HeadingStage:
         self.normalise = cfg.normalise_field
         self.vector_gate = cfg.vector_gate_chi2
         self.nis_vector = 0.0
+        self.readmit = cfg.readmit_nis_mean
+        self.readmit_tau = cfg.readmit_time_constant_s
+        self.nis_mean = 0.0  # running mean of nis_vector (time constant readmit_tau)
+        self.held = False  # gated: refused until nis_mean <= readmit
         self.dpsi = 0.0  # the last correction (for the gyro-bias integral)
         self.initialised = False
         self.psi = 0.0
@@ -128,6 +133,8 @@ class HeadingStage:
         self.pp = sd * sd
         self.consecutive = 0
         self.test_ratio = 0.0
+        self.nis_mean = 0.0
+        self.held = False
         self.initialised = True
 
     def predict(self, psidot: float, dt: float) -> None:
@@ -137,9 +144,17 @@ class HeadingStage:
         self.psi = psi
         self.pp += self.qpsd * dt
 
-    def correct_mag(self, mb, b0, phi, theta, p11, p12, p22) -> int:
+    def correct_mag(self, mb, b0, phi, theta, p11, p12, p22, dt=0.0) -> int:
         """Scalar updates of the three magnetometer axes (body axes, gauss).
-        ``p11 p12 p22`` is stage 1's covariance (handed down)."""
+        ``p11 p12 p22`` is stage 1's covariance (handed down); ``dt`` the
+        time since the previous magnetometer sample, s (for the running NIS
+        mean; 0 = unknown: the mean is not updated).
+
+        Once the joint gate has refused a sample the magnetometer stays
+        refused (``held``) until the running mean of the joint NIS is back
+        to ``readmit_nis_mean``: a field disturbance is persistent, and the
+        single samples that its geometry lets through the gate (in a turn)
+        are still wrong."""
         bx, by, bz = mb
         b0n, b0e, b0d = b0
         if self.normalise:
@@ -177,11 +192,16 @@ class HeadingStage:
         nis3 = (y1 * y1 / d1 + y2 * y2 / d2 + y3 * y3 / d3
                 - pp * a * a / (1.0 + pp * (c1 * c1 / d1 + c2 * c2 / d2 + c3 * c3 / d3)))
         self.nis_vector = nis3
-        if nis3 > self.vector_gate:
+        if dt > 0.0:
+            w = dt / self.readmit_tau
+            self.nis_mean += (w if w < 1.0 else 1.0) * (nis3 - self.nis_mean)
+        if nis3 > self.vector_gate or (self.held and self.nis_mean > self.readmit):
+            self.held = self.readmit > 0.0
             self.rejected += 3
             self.consecutive += 1
             self.test_ratio = nis3 / self.vector_gate
             return 0
+        self.held = False
         dpsi = 0.0
         ratio = 0.0
         accepted = 0

@@ -154,6 +154,20 @@ class HeadingConfig:
     p = 0.001): a disturbed field is rejected as a whole, so the axes it
     happens to leave plausible cannot pull the heading. With the default σ
     a 30° field rotation gives a NIS of ~27."""
+    readmit_nis_mean: float = 3.0
+    """After the joint gate has refused a sample, the magnetometer is fused
+    again only once the running mean of its 3-axis NIS (at the prior) is back
+    to at most this: 3 is the mean of a chi-square with 3 dof, i.e. the
+    innovations are back to the size the noise model predicts. A field
+    disturbance (currents, ferrous payload) is a persistent error: in a turn
+    the bank tilts body z towards B, a rotation about body z becomes nearly
+    invisible and single samples pass the gate (NIS 4-15 for 1-2 s at 30°
+    bank with a 30° disturbance) while each still pulls the heading; their
+    mean stays well above 3, that of a clean field (white noise) does not."""
+    readmit_time_constant_s: float = 1.0
+    """Time constant of that running mean, s: long against the 25 Hz fusion
+    rate (it averages ~25 samples), short against a disturbance (seconds)
+    so a clean field is back within ~3 s of the disturbance's end."""
     mag_max_rate_hz: float = 25.0
     """Magnetometer samples are fused at most at this rate (0 = every one).
     The heading error budget is dominated by slowly varying calibration
