@@ -31,9 +31,9 @@ def test_public_log_replays(shared_data, name):
     for n in notes:
         assert n in text, (n, s["notes"])
     assert s["estimates"] > 50, s["notes"]
-    # an internal estimator error must cost a sample, not the replay; it is reported, never silent
-    if s["pipeline_errors"]:
-        assert "internal error" in text
+    # the pipeline survives an internal estimator error (counted, reported, reset), but on
+    # these logs one would be a bug: none may occur
+    assert not s["pipeline_errors"], s["notes"]
     for src in refs:
         st = s["errors"][src]["all"]["roll_deg"]
         assert st["n"] > 20 and math.isfinite(st["rms"])
