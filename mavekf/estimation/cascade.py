@@ -115,6 +115,8 @@ class CascadedEKF:
         self._va_use = c.air_data.default_airspeed_mps
         self._baro_alt = NAN
         self._t_mag = None
+        self._wind_mean = None  # running mean of the wind estimate while GPS is fused
+        self._t_wind_mean = None
         self._heading_source = None
         self._t_gps = None
         self._gps_ok = False
@@ -617,6 +619,16 @@ class CascadedEKF:
             # GPS lost: dead-reckon on the measured airspeed, the heading and
             # the last wind (eq 36 rows, as at a fix, without the GPS rows)
             self._t_dr_fuse = t
+            wm = self._wind_mean
+            if wm is not None and nc.gust_length_m > 0.0 and va > 0.0:
+                # the gust part of the wind decays towards the mean over L/Va
+                # (Gauss-Markov gust; the fixes no longer observe it)
+                tw = self._t_wind_mean
+                a = 1.0 - math.exp(-max(0.0, t - tw) * va / nc.gust_length_m) if tw is not None else 0.0
+                self._t_wind_mean = t
+                x = nav.x
+                x[4] += a * (wm[0] - x[4])
+                x[5] += a * (wm[1] - x[5])
             rows = nav.wind_rows(va, self._airspeed_sd(), psi, math.sqrt(self.hdg.pp), True, True)
             nav.predict_covariance(va, phi, psi, pd)
             before = dict(nav.rejected)
@@ -802,6 +814,16 @@ class CascadedEKF:
                 self._nav_gated_since = None
                 self._count_reset("navigation", "covariance or innovations diverged")
                 self._nav_init(n, e, gs, chi, sd_pos)
+        if nav.initialised:  # the mean wind (for dead-reckoning, see _nav_step)
+            tw = self._t_wind_mean
+            wm = self._wind_mean
+            if wm is None or tw is None or not t > tw:
+                self._wind_mean = (nav.x[4], nav.x[5])
+            else:
+                a = (t - tw) / nc.wind_mean_time_constant_s
+                a = a if a < 1.0 else 1.0
+                self._wind_mean = (wm[0] + a * (nav.x[4] - wm[0]), wm[1] + a * (nav.x[5] - wm[1]))
+            self._t_wind_mean = t
         self._t_gps = t
         if not self._gps_ok:
             self._event("GPS fused")

@@ -228,6 +228,19 @@ class NavigationConfig:
     initial_position_sd_m: float = 3.0
     initial_speed_sd_mps: float = 1.0
     initial_course_sd_rad: float = 0.3
+    gust_length_m: float = 200.0
+    """Longitudinal turbulence length scale, m (Dryden, low altitude: 200 m,
+    Beard & McLain table 4.1). The wind the filter tracks is the mean wind
+    plus gusts that decorrelate over L/Va (~13 s at 15 m/s); dead-reckoning
+    without GPS relaxes the wind towards the mean with that time constant
+    (first-order Gauss-Markov gust) instead of freezing the gust of the
+    moment the fixes stopped, whose error would grow the position error
+    linearly for the whole outage."""
+    wind_mean_time_constant_s: float = 60.0
+    """Time constant of the mean wind (running mean of the estimated wind
+    while GPS is fused), s: several gust correlation times (L/Va ~13 s), so
+    the mean's gust residual is ~σ_g √(2 L/Va / τ) ≈ 0.65 σ_g, and short
+    against weather changes (minutes)."""
     initial_wind_sd_mps: float = 4.0
     """σ of the wind at initialisation (the wind starts at 0), m/s."""
     compensate_gps_lag: bool = True
