@@ -102,6 +102,7 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
         cfg, note = _adapt_to_imu_rate(path, cfg, dialect)
         if note:
             notes.append(note)
+        cfg = _field_model_at_log_date(path, cfg)
     est = make_estimator(estimator, cfg)
     recorder = Recorder(boot_of=lambda: decoder.boot)
     sinks = [recorder]
@@ -201,6 +202,33 @@ def _imu_interval(path, dialect: str, n: int = 64) -> Optional[float]:
             med = d[len(d) // 2]
             best = med if best is None else min(best, med)
     return best
+
+
+def _field_model_at_log_date(path, cfg):
+    """The magnetic field model at the date the tlog was recorded, not today's:
+    declination drifts by up to ~0.2°/year, and a replay must not depend on
+    the day it is run. A tlog's first record carries its UNIX time (µs)."""
+    import copy
+    import datetime as dt
+    import struct
+
+    mag = getattr(getattr(cfg, "estimator", None), "magnetics", None)
+    if mag is None or getattr(mag, "wmm_decimal_year", 0) is not None:
+        return cfg  # set in the config: the user's choice wins
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+        (usec,) = struct.unpack(">Q", head)
+        when = dt.datetime.fromtimestamp(usec * 1e-6, tz=dt.timezone.utc)
+    except (OSError, struct.error, ValueError, OverflowError):
+        return cfg
+    if not 2000 <= when.year <= 2100:  # not a wall-clock stamp: keep the default (today)
+        return cfg
+    from mavekf.estimation.magnetics import decimal_year
+
+    cfg = copy.deepcopy(cfg)
+    cfg.estimator.magnetics.wmm_decimal_year = round(decimal_year(when), 3)
+    return cfg
 
 
 def _adapt_to_imu_rate(path, cfg, dialect):
