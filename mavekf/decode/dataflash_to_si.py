@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 from typing import Optional
 
-from mavekf.decode.timebase import NEW, TimeBase
+from mavekf.decode.timebase import NEW, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 DEG_RAD = math.pi / 180.0
@@ -64,7 +64,7 @@ def _time_s(m) -> Optional[float]:
     return tm * 1e-3 if tm is not None else None
 
 
-class DataflashDecoder:
+class DataflashDecoder(DecoderBookkeeping):
     """DFReader messages → samples; the same duck type as ``MavlinkDecoder``
     (``feed``, ``events``, ``pop_events``, ``now``, counters), so the pipeline,
     the estimator and every sink run unchanged on DataFlash logs."""
@@ -94,26 +94,6 @@ class DataflashDecoder:
             "POS": self._pos, "NKF2": self._wind, "XKF2": self._wind, "EKF2": self._wind,
             "MSG": self._msg, "PARM": self._parm,
         }
-
-    @property
-    def now(self):
-        return self.tb.now
-
-    @property
-    def boot(self) -> int:
-        return self.tb.boot
-
-    def pop_events(self) -> list:
-        ev = self.events[:]
-        self.events.clear()
-        return ev
-
-    def rejected_by_reason(self) -> dict:
-        out: dict = {}
-        for key, n in self.rejected.items():
-            reason = key.rsplit(".", 1)[-1]
-            out[reason] = out.get(reason, 0) + n
-        return out
 
     def _ignore(self, key):
         self.ignored[key] = self.ignored.get(key, 0) + 1

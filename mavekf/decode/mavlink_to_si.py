@@ -53,7 +53,7 @@ import time as _time
 from typing import Optional
 
 from mavekf.config import InputConfig
-from mavekf.decode.timebase import DUPLICATE, REORDERED, TimeBase
+from mavekf.decode.timebase import DUPLICATE, REORDERED, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 log = logging.getLogger("mavekf.decode")
@@ -126,7 +126,7 @@ class _Selector:
         return True
 
 
-class MavlinkDecoder:
+class MavlinkDecoder(DecoderBookkeeping):
     """Turns pymavlink messages from one autopilot into SI samples.
 
     ``feed(msg)`` returns a sequence of samples (an empty tuple when the message
@@ -214,27 +214,6 @@ class MavlinkDecoder:
         t = msg._type
         self.received[t] = self.received.get(t, 0) + 1
         return handler(msg)
-
-    @property
-    def boot(self) -> int:
-        return self.tb.boot
-
-    @property
-    def now(self) -> Optional[float]:
-        """Latest autopilot time, s (for stamping what we publish)."""
-        return self.tb.now
-
-    def pop_events(self) -> list:
-        ev = self.events[:]
-        self.events.clear()
-        return ev
-
-    def rejected_by_reason(self) -> dict:
-        out: dict = {}
-        for key, n in self.rejected.items():
-            reason = key.rsplit(".", 1)[-1]
-            out[reason] = out.get(reason, 0) + n
-        return out
 
     # --------------------------------------------------------- sender choice
 

@@ -126,3 +126,31 @@ class TimeBase:
     def forget(self, key) -> None:
         """Drop the last stamp of one stream (so its next stamp is accepted)."""
         self._last.pop(key, None)
+
+
+class DecoderBookkeeping:
+    """What every decoder exposes besides ``feed``: the autopilot clock and
+    boot counter of its :class:`TimeBase` (``self.tb``), its event queue
+    (``self.events``) and its rejection counters (``self.rejected``, keyed
+    ``"MESSAGE.reason"``)."""
+
+    @property
+    def boot(self) -> int:
+        return self.tb.boot
+
+    @property
+    def now(self):
+        """Latest autopilot time, s (for stamping what we publish)."""
+        return self.tb.now
+
+    def pop_events(self) -> list:
+        ev = self.events[:]
+        self.events.clear()
+        return ev
+
+    def rejected_by_reason(self) -> dict:
+        out: dict = {}
+        for key, n in self.rejected.items():
+            reason = key.rsplit(".", 1)[-1]
+            out[reason] = out.get(reason, 0) + n
+        return out
