@@ -99,9 +99,6 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
         source = TlogSource(path, dialect=dialect, decode_types=wanted, yield_raw=bool(out), chunk_size=chunk)
     notes = []
     if not dataflash:
-        cfg, note = _adapt_to_imu_rate(path, cfg, dialect)
-        if note:
-            notes.append(note)
         cfg = _field_model_at_log_date(path, cfg)
     est = make_estimator(estimator, cfg)
     recorder = Recorder(boot_of=lambda: decoder.boot)
@@ -181,29 +178,6 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
     return summary
 
 
-def _imu_interval(path, dialect: str, n: int = 64) -> Optional[float]:
-    """Median interval (s) of the first ``n`` IMU messages of a tlog, on the
-    autopilot's clock: a quick pre-scan with the same reader."""
-    from mavekf.link.tlog_source import TlogSource
-
-    times: dict = {}
-    src = TlogSource(path, dialect=dialect, decode_types=("RAW_IMU", "SCALED_IMU", "HIGHRES_IMU"), yield_raw=False)
-    for _, m in src:
-        t = m.time_usec * 1e-6 if hasattr(m, "time_usec") else m.time_boot_ms * 1e-3
-        lst = times.setdefault(m._type, [])
-        if not lst or t != lst[-1]:
-            lst.append(t)
-        if len(lst) >= n:
-            break
-    best = None
-    for lst in times.values():
-        d = sorted(b - a for a, b in zip(lst, lst[1:]) if 0 < b - a < 10.0)
-        if d:
-            med = d[len(d) // 2]
-            best = med if best is None else min(best, med)
-    return best
-
-
 def _field_model_at_log_date(path, cfg):
     """The magnetic field model at the date the tlog was recorded, not today's:
     declination drifts by up to ~0.2°/year, and a replay must not depend on
@@ -229,25 +203,6 @@ def _field_model_at_log_date(path, cfg):
     cfg = copy.deepcopy(cfg)
     cfg.estimator.magnetics.wmm_decimal_year = round(decimal_year(when), 3)
     return cfg
-
-
-def _adapt_to_imu_rate(path, cfg, dialect):
-    """Ground-station tlogs carry RAW_IMU at 1-4 Hz, slower than the estimator's
-    IMU-gap guard allows (it would skip every sample): for such a log, widen
-    the guard to the log's own IMU interval and say so."""
-    import copy
-
-    guard = getattr(getattr(cfg, "estimator", None), "guards", None)
-    if guard is None or not hasattr(guard, "max_imu_dt_s"):
-        return cfg, None
-    dt = _imu_interval(path, dialect)
-    if dt is None or dt * 1.5 <= guard.max_imu_dt_s:
-        return cfg, None
-    new = min(2.5 * dt, max(guard.reset_gap_s * 0.9, guard.max_imu_dt_s)) if hasattr(guard, "reset_gap_s") else 2.5 * dt
-    cfg = copy.deepcopy(cfg)
-    cfg.estimator.guards.max_imu_dt_s = new
-    return cfg, (f"IMU messages {dt:.2f} s apart ({1.0 / dt:.1f} Hz): estimator.guards.max_imu_dt_s widened from "
-                 f"{guard.max_imu_dt_s:g} s to {new:.2f} s for this log so the samples are integrated at all")
 
 
 def _summary(path, dataflash, source, decoder, est, pipe, rec, estimator_kind) -> dict:
@@ -342,6 +297,7 @@ def _summary(path, dataflash, source, decoder, est, pipe, rec, estimator_kind) -
     if pipe.errors:
         notes.append("internal error(s) caught and the estimator reset: " + ", ".join(f"{k} {v}" for k, v in pipe.errors.items())
                      + " (a bug: see the log)")
+    notes.extend(e for e in s["events"] if e.startswith("IMU at "))  # the gap guard followed a slow IMU
     reboots = [e for e in s["events"] if "reboot" in e or "jumped" in e]
     if reboots:
         notes.append(f"{len(reboots)} autopilot reboot(s) / time jump(s): the estimator was reset each time")

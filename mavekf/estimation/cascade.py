@@ -63,6 +63,7 @@ from . import air_data
 from .altitude_stage import AltitudeStage
 from .attitude_stage import AttitudeStage, accel_tilt
 from .heading_stage import HeadingStage
+from .imu_rate import ImuRateGuard
 from .magnetics import Magnetics, tilt_compensated_heading
 from .navigation_stage import LocalFrame, NavigationStage, triangle_heading
 from .settings import G0, EstimatorConfig
@@ -83,6 +84,8 @@ class CascadedEKF:
         self._boot = None
         self._n_rej = self._n_resets = 0
         self._wing = True  # the paper's platform; set_vehicle() says otherwise
+        g = self.cfg.guards
+        self._imu_rate = ImuRateGuard(g.max_imu_dt_s, g.reset_gap_s)  # kept across resets
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -144,7 +147,7 @@ class CascadedEKF:
         self._counts = ({}, {})
         g = c.guards
         self._max_rate = g.max_rate_rps
-        self._max_dt = g.max_imu_dt_s
+        self._max_dt = self._imu_rate.max_dt
         self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
         self._max_acc = g.max_accel_mps2
         self._att_maxvar = c.attitude.max_sd_rad**2
@@ -247,6 +250,10 @@ class CascadedEKF:
             if dt > self._max_dt:
                 self._t_imu = t
                 self._reject("imu_gap")
+                note = self._imu_rate.gap(tp, t)
+                if note:
+                    self._max_dt = self._imu_rate.max_dt
+                    self._event(note)
                 if dt > self.cfg.guards.reset_gap_s and self.att.initialised:
                     self._realign(s, f"IMU gap of {dt:.1f} s")
                 else:

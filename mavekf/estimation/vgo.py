@@ -35,6 +35,7 @@ from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, Pressur
 
 from . import air_data
 from .attitude_stage import accel_tilt
+from .imu_rate import ImuRateGuard
 from .magnetics import Magnetics, tilt_compensated_heading
 from .navigation_stage import LocalFrame
 from .settings import G0, EstimatorConfig
@@ -57,6 +58,7 @@ class VGO:
         self.resets: dict = {}
         self._events: list = []
         self._boot = None
+        self._imu_rate = ImuRateGuard(self.cfg.guards.max_imu_dt_s, self.cfg.guards.reset_gap_s)
         self._setup()
 
     def _setup(self) -> None:
@@ -147,7 +149,8 @@ class VGO:
                 self._init = True
                 self._events.append("VGO attitude aligned")
             return
-        dt = t - self._t
+        tp = self._t
+        dt = t - tp
         if not dt > 0.0:
             if dt < -g.reset_gap_s:
                 self.reset_all(f"IMU time went back {-dt:.1f} s")
@@ -155,8 +158,11 @@ class VGO:
                 self._reject("imu_dt")
             return
         self._t = t
-        if dt > g.max_imu_dt_s:
+        if dt > self._imu_rate.max_dt:
             self._reject("imu_gap")
+            note = self._imu_rate.gap(tp, t)
+            if note:
+                self._events.append(note)
             if dt > g.reset_gap_s and acc_ok:
                 self.phi, self.theta = accel_tilt(ax, ay, az)
                 self._heading = None

@@ -11,7 +11,7 @@ from mavekf.samples import ImuSample
 
 def _cfg(dt):
     cfg = EstimatorConfig()
-    cfg.guards.max_imu_dt_s = 2.5 * dt  # as replay widens it for a low-rate log
+    cfg.guards.max_imu_dt_s = 2.5 * dt  # as the IMU-rate guard widens it for a low-rate stream
     return cfg
 
 
