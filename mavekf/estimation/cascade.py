@@ -63,6 +63,7 @@ from . import air_data
 from .altitude_stage import AltitudeStage
 from .attitude_stage import AttitudeStage, accel_tilt
 from .heading_stage import HeadingStage
+from .bookkeeping import EstimatorBookkeeping
 from .imu_rate import ImuRateGuard
 from .magnetics import Magnetics, tilt_compensated_heading
 from .navigation_stage import LocalFrame, NavigationStage, triangle_heading
@@ -73,15 +74,12 @@ _BIG = 1.0e12
 NAN = math.nan
 
 
-class CascadedEKF:
+class CascadedEKF(EstimatorBookkeeping):
     """The paper's three-stage cascade (or two-stage without magnetometer)."""
 
     def __init__(self, config: Optional[EstimatorConfig] = None):
         self.cfg = config if config is not None else EstimatorConfig()
-        self.rejected: dict = {}
-        self.resets: dict = {}
-        self._events: list = []
-        self._boot = None
+        self._init_bookkeeping()
         self._n_rej = self._n_resets = 0
         self._wing = True  # the paper's platform; set_vehicle() says otherwise
         g = self.cfg.guards
@@ -169,10 +167,6 @@ class CascadedEKF:
     def initialised(self) -> bool:
         return self.att.initialised
 
-    def pop_events(self) -> list:
-        ev, self._events = self._events, []
-        return ev
-
     def reset_all(self, reason: str) -> None:
         """Forget every state (counters survive): the decoder saw a reboot or
         a huge gap."""
@@ -197,11 +191,6 @@ class CascadedEKF:
                                                    if fixed_wing else "not a fixed wing (no centripetal term)"))
 
     # ------------------------------------------------------------- helpers
-    def _event(self, text: str) -> None:
-        self._events.append(text)
-        if len(self._events) > 1000:  # nobody pops: keep memory bounded
-            del self._events[:500]
-
     def _reject(self, name: str) -> None:
         self.rejected[name] = self.rejected.get(name, 0) + 1
         self._n_rej += 1
@@ -210,13 +199,6 @@ class CascadedEKF:
         self.resets[stage] = self.resets.get(stage, 0) + 1
         self._n_resets += 1
         self._event(f"{stage} stage reset: {reason}")
-
-    def _check_boot(self, boot: int) -> None:
-        if self._boot is None:
-            self._boot = boot
-        elif boot != self._boot:
-            old, self._boot = self._boot, boot
-            self.reset_all(f"autopilot reboot (boot {old} -> {boot})")
 
     # ------------------------------------------------------------------ IMU
     def update_imu(self, s: ImuSample) -> None:

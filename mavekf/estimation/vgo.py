@@ -35,6 +35,7 @@ from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, Pressur
 
 from . import air_data
 from .attitude_stage import accel_tilt
+from .bookkeeping import EstimatorBookkeeping
 from .imu_rate import ImuRateGuard
 from .magnetics import Magnetics, tilt_compensated_heading
 from .navigation_stage import LocalFrame
@@ -49,15 +50,12 @@ def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-class VGO:
+class VGO(EstimatorBookkeeping):
     """Complementary attitude/heading observer with GPS dead reckoning."""
 
     def __init__(self, config: Optional[EstimatorConfig] = None):
         self.cfg = config if config is not None else EstimatorConfig()
-        self.rejected: dict = {}
-        self.resets: dict = {}
-        self._events: list = []
-        self._boot = None
+        self._init_bookkeeping()
         self._imu_rate = ImuRateGuard(self.cfg.guards.max_imu_dt_s, self.cfg.guards.reset_gap_s)
         self._setup()
 
@@ -93,24 +91,10 @@ class VGO:
     def initialised(self) -> bool:
         return self._init
 
-    def pop_events(self) -> list:
-        ev, self._events = self._events, []
-        return ev
-
     def reset_all(self, reason: str) -> None:
         self.resets["all"] = self.resets.get("all", 0) + 1
         self._setup()
-        self._events.append(f"VGO reset: {reason}")
-
-    def _reject(self, name: str) -> None:
-        self.rejected[name] = self.rejected.get(name, 0) + 1
-
-    def _check_boot(self, boot: int) -> None:
-        if self._boot is None:
-            self._boot = boot
-        elif boot != self._boot:
-            old, self._boot = self._boot, boot
-            self.reset_all(f"autopilot reboot (boot {old} -> {boot})")
+        self._event(f"VGO reset: {reason}")
 
     def _airspeed(self) -> float:
         if self._t_va is not None and self._t is not None and self._t - self._t_va <= self.cfg.air_data.airspeed_timeout_s:
@@ -147,7 +131,7 @@ class VGO:
                 self.phi, self.theta = accel_tilt(ax, ay, az)
                 self._p, self._q, self._r = p, q, r
                 self._init = True
-                self._events.append("VGO attitude aligned")
+                self._event("VGO attitude aligned")
             return
         tp = self._t
         dt = t - tp
@@ -162,12 +146,12 @@ class VGO:
             self._reject("imu_gap")
             note = self._imu_rate.gap(tp, t)
             if note:
-                self._events.append(note)
+                self._event(note)
             if dt > g.reset_gap_s and acc_ok:
                 self.phi, self.theta = accel_tilt(ax, ay, az)
                 self._heading = None
                 self.resets["attitude"] = self.resets.get("attitude", 0) + 1
-                self._events.append(f"VGO attitude reset: IMU gap of {dt:.1f} s")
+                self._event(f"VGO attitude reset: IMU gap of {dt:.1f} s")
             return
         if self._tau_g > 0.0:
             a = 1.0 - math.exp(-dt / self._tau_g)
@@ -215,7 +199,7 @@ class VGO:
                 if self._heading != "mag":
                     self.psi = psi_m
                     self._heading = "mag"
-                    self._events.append("VGO heading from magnetometer")
+                    self._event("VGO heading from magnetometer")
                 else:
                     self.psi = _wrap(self.psi + vc.heading_gain_rps * (t - (self._t_mag or t)) * _wrap(psi_m - self.psi))
                 self._t_mag = t
@@ -277,7 +261,7 @@ class VGO:
             return
         if self._frame is None:
             self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
-            self._events.append(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+            self._event(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
         gs, chi = fix.groundspeed_mps, fix.course_rad
         vn, ve = gs * math.cos(chi), gs * math.sin(chi)
@@ -288,7 +272,7 @@ class VGO:
         if not self._nav or dtf > self.cfg.guards.reset_gap_s:
             self._n, self._e = n, e
             self._nav = True
-            self._events.append("VGO navigation initialised")
+            self._event("VGO navigation initialised")
         else:
             k = vc.position_gain
             self._n += k * (n - self._n)
@@ -302,7 +286,7 @@ class VGO:
             if self._heading != "course":
                 self.psi = psi_c
                 self._heading = "course"
-                self._events.append("VGO heading from GPS course")
+                self._event("VGO heading from GPS course")
             else:
                 self.psi = _wrap(self.psi + min(1.0, vc.course_heading_gain_rps * dtf) * _wrap(psi_c - self.psi))
         if moving and va_meas and self._heading == "mag":

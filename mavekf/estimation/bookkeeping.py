@@ -1,0 +1,40 @@
+"""What every estimator behind the CascadedEKF interface keeps besides its
+states: rejection and reset counters, the event lines for STATUSTEXT and
+logs, and the autopilot boot it is following."""
+
+from __future__ import annotations
+
+
+class EstimatorBookkeeping:
+    """Mixed into :class:`~mavekf.estimation.cascade.CascadedEKF` and
+    :class:`~mavekf.estimation.vgo.VGO`; call :meth:`_init_bookkeeping` first
+    in ``__init__``."""
+
+    MAX_EVENTS = 1000
+    """Unread events kept at most: a library user who never calls
+    :meth:`pop_events` must not grow the process without bound."""
+
+    def _init_bookkeeping(self) -> None:
+        self.rejected: dict = {}
+        self.resets: dict = {}
+        self._events: list = []
+        self._boot = None
+
+    def pop_events(self) -> list:
+        ev, self._events = self._events, []
+        return ev
+
+    def _event(self, text: str) -> None:
+        self._events.append(text)
+        if len(self._events) > self.MAX_EVENTS:
+            del self._events[: self.MAX_EVENTS // 2]
+
+    def _reject(self, name: str) -> None:
+        self.rejected[name] = self.rejected.get(name, 0) + 1
+
+    def _check_boot(self, boot: int) -> None:
+        if self._boot is None:
+            self._boot = boot
+        elif boot != self._boot:
+            old, self._boot = self._boot, boot
+            self.reset_all(f"autopilot reboot (boot {old} -> {boot})")
