@@ -79,9 +79,8 @@ def at_rest(imu, max_rate: float):
 
 def write_section(path, temperature_config) -> None:
     """Set ``[estimator.temperature]`` in a TOML file, keeping everything else."""
-    import tomllib
-
     import tomli_w
+    import tomllib
 
     from mavekf.config import to_dict
 

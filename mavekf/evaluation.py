@@ -254,7 +254,7 @@ def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5) -> dict:
         # a low-rate log (1-4 Hz IMU) has estimates 0.25-1 s apart: widen the gap allowance
         max_gap_s = max(max_gap_s, 3.0 * float(np.median(np.diff(t_est))))
 
-        def series(fields, valid_col=None):
+        def series(fields, valid_col=None, boot=boot):
             R = rec.reference_series(source, fields)
             if R is None:
                 return None

@@ -54,7 +54,7 @@ class Guidance:
         self.sink_rate = min(m.max_sink_rate, max(0.5, 1.25 * (m.cruise_alt_m - m.end_alt_m) / max(td, 1.0)))
 
     def phase_at(self, t: float) -> int:
-        for ph, a, b in self.sched:
+        for ph, _a, b in self.sched:
             if t < b:
                 return ph
         return DESCENT
@@ -69,7 +69,7 @@ class Guidance:
             leg = min(2500.0, max(300.0, va * dur / 4.0))
             self.legs = []
             pn, pe, c = n, e, chi
-            for i in range(4):
+            for _ in range(4):
                 self.legs.append((pn, pe, c, leg))
                 pn, pe = pn + leg * math.cos(c), pe + leg * math.sin(c)
                 c = wrap_pi(c + math.pi / 2)

@@ -7,12 +7,9 @@ and counted, as a radio link would lose them).
 
 from __future__ import annotations
 
-import errno
-import os
 import random
 import socket
 import struct
-import sys
 import time
 
 

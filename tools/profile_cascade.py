@@ -41,7 +41,7 @@ def run_once(cls, cfg, events):
             up(s)
         else:
             ug(s)
-            est.estimate
+            _ = est.estimate
     return time.process_time() - t0, est
 
 

@@ -29,7 +29,6 @@ Figures (one run, same machine, same file):
 from __future__ import annotations
 
 import json
-import os
 import statistics
 import subprocess
 import sys
@@ -65,8 +64,8 @@ def decode_samples(tlog: Path) -> list:
 
 
 def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
-    from mavekf.replay import make_estimator
     from mavekf.config import MavekfConfig
+    from mavekf.replay import make_estimator
     from mavekf.samples import GpsFix, ImuSample, PressureSample
 
     est = make_estimator(kind, MavekfConfig())
@@ -235,7 +234,7 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
                 # due: every 2nd IMU sample at 50 Hz out of 100 Hz); a repeated
                 # read is cached, so time it the way the pipeline uses it
                 if with_estimate and n_i & 1:
-                    e.estimate
+                    _ = e.estimate
                     n_c += 1
             elif k is PressureSample:
                 up(s)

@@ -126,7 +126,7 @@ class DataflashDecoder(DecoderBookkeeping):
 
     def _parm(self, m):
         name = getattr(m, "Name", "")
-        if name in ("ARSPD_TYPE", "ARSPD_ENABLE") and getattr(m, "Value", 0):
+        if name in ("ARSPD_TYPE", "ARSPD_ENABLE") and bool(getattr(m, "Value", 0)):
             # An airspeed sensor configured: only planes have these parameters
             if not self.fixed_wing:
                 self.fixed_wing = True

@@ -99,7 +99,7 @@ class _Selector:
 
             raise ConfigError(f"input.{kind}_source: {choice!r} is not one of auto, {', '.join(priority)}")
         self.selected = None if self.auto else choice
-        self.last_t = None
+        self.last_t: float | None = None
         self.silence_s = silence_s
         self.events = events
         self.seen: dict = {}  # last time of each stream not selected

@@ -134,6 +134,10 @@ class DecoderBookkeeping:
     (``self.events``) and its rejection counters (``self.rejected``, keyed
     ``"MESSAGE.reason"``)."""
 
+    tb: TimeBase
+    events: list
+    rejected: dict
+
     @property
     def boot(self) -> int:
         return self.tb.boot

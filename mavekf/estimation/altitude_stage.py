@@ -24,8 +24,6 @@ baro altitude, as in the paper.
 
 from __future__ import annotations
 
-import math
-
 from .settings import AltitudeConfig
 
 
@@ -51,7 +49,7 @@ class AltitudeStage:
         self.max_climb = cfg.max_climb_mps
         self.h = self.v = self.b = 0.0
         self.P = [1.0, 0.0, 0.0, 1.0, 0.0, 1.0]
-        self.t = None
+        self.t: float | None = None
         self.initialised = False
         self.rejected = 0
         self.consecutive = 0
@@ -80,7 +78,10 @@ class AltitudeStage:
         self.consecutive = 0
 
     def predict_to(self, t: float) -> bool:
-        """Propagate to time ``t``; False (and nothing done) if t is not later."""
+        """Propagate to time ``t``; False (and nothing done) if t is not later
+        or the stage is not initialised."""
+        if self.t is None:
+            return False
         dt = t - self.t
         if not dt > 0.0:
             return dt == 0.0
@@ -126,7 +127,7 @@ class AltitudeStage:
         # row vector cᵀP (c = [1, 0, c2]) equals (P c)ᵀ = (p0, p1, p2)
         n00, n01, n02 = a - k0 * p0, b - k0 * p1, c - k0 * p2
         n10, n11, n12 = b - k1 * p0, d - k1 * p1, e - k1 * p2
-        n20, n21, n22 = c - k2 * p0, e - k2 * p1, f - k2 * p2
+        n20, n22 = c - k2 * p0, f - k2 * p2  # N21 is not needed: the result is symmetric
         # (N Mᵀ)_ij = N_ij − (N c)_i k_j
         nc0 = n00 + c2 * n02
         nc1 = n10 + c2 * n12

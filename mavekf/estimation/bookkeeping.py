@@ -4,6 +4,8 @@ logs, and the autopilot boot it is following."""
 
 from __future__ import annotations
 
+from typing import Callable
+
 
 class EstimatorBookkeeping:
     """Mixed into :class:`~mavekf.estimation.cascade.CascadedEKF` and
@@ -14,11 +16,13 @@ class EstimatorBookkeeping:
     """Unread events kept at most: a library user who never calls
     :meth:`pop_events` must not grow the process without bound."""
 
+    reset_all: Callable[[str], None]  # the estimator's own: called on an autopilot reboot
+
     def _init_bookkeeping(self) -> None:
         self.rejected: dict = {}
         self.resets: dict = {}
         self._events: list = []
-        self._boot = None
+        self._boot: int | None = None
 
     def pop_events(self) -> list:
         ev, self._events = self._events, []

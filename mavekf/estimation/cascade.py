@@ -62,8 +62,8 @@ from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, Pressur
 from . import air_data
 from .altitude_stage import AltitudeStage
 from .attitude_stage import AttitudeStage, accel_tilt
-from .heading_stage import HeadingStage
 from .bookkeeping import EstimatorBookkeeping
+from .heading_stage import HeadingStage
 from .imu_rate import ImuRateGuard
 from .magnetics import Magnetics, tilt_compensated_heading
 from .navigation_stage import LocalFrame, NavigationStage, triangle_heading

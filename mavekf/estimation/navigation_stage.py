@@ -213,9 +213,9 @@ class NavigationStage:
         self.initialised = False
         self.cov_dt = 0.0  # covariance propagation owed, s
         self.test_ratio = 0.0
-        self.rejected = {}
+        self.rejected: dict[str, int] = {}
         self.consecutive = 0
-        self.last_nis = {}
+        self.last_nis: dict[str, float] = {}
 
     def initialise(self, n, e, vg, chi, wn, we, sds) -> None:
         self.x = [float(n), float(e), max(float(vg), 0.0), wrap_pi(float(chi)), float(wn), float(we)]

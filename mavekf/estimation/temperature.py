@@ -142,7 +142,8 @@ def fit_temperature_model(
     then poorly determined."""
     imu = [s for s in imu if s.temperature_c is not None and math.isfinite(s.temperature_c)]
     pressure = [s for s in pressure if s.temperature_c is not None and math.isfinite(s.temperature_c)]
-    temps_all = [s.temperature_c for s in imu] + [s.temperature_c for s in pressure]
+    temps_all = [s.temperature_c for s in imu if s.temperature_c is not None]
+    temps_all += [s.temperature_c for s in pressure if s.temperature_c is not None]
     if not temps_all:
         raise ValueError("no samples with a temperature to fit")
     t_ref = float(np.mean(temps_all)) if reference_c is None else float(reference_c)

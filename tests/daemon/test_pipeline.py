@@ -4,13 +4,14 @@ decoder and the real CascadedEKF on a scripted stream."""
 from __future__ import annotations
 
 import pytest
-from daemon_helpers import ScriptedAutopilot
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import load_config
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.estimation.cascade import CascadedEKF
 from mavekf.pipeline import ATTITUDE, POSITION, STATUS, WIND, Pipeline, Sink
+
+from daemon_helpers import ScriptedAutopilot
 
 
 class Recorder(Sink):

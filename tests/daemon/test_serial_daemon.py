@@ -7,10 +7,11 @@ import math
 import os
 import time
 
-from daemon_helpers import DaemonThread, ScriptedAutopilot, of
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import load_config
+
+from daemon_helpers import DaemonThread, ScriptedAutopilot, of
 
 
 class PtyAutopilot:

@@ -6,10 +6,11 @@ from __future__ import annotations
 import socket
 import time
 
-from daemon_helpers import DaemonThread, ScriptedAutopilot, of
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import load_config
+
+from daemon_helpers import DaemonThread, ScriptedAutopilot, of
 
 
 def serve(server, ap, steps, rate_hz=300.0):

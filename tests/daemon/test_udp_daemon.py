@@ -7,10 +7,11 @@ import math
 import random
 
 import pytest
-from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import load_config
+
+from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
 
 
 def finite_fields(m):
@@ -248,9 +249,9 @@ def test_old_firmware_gets_request_data_stream_and_px4_gets_highres_imu():
     import socket
     import time
 
-    from daemon_helpers import ScriptedAutopilot
-
     from mavekf.link.connections import stream_plan
+
+    from daemon_helpers import ScriptedAutopilot
 
     port = free_udp_port()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import pytest
-from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.decode.timebase import DUPLICATE, NEW, REORDERED, SUSPECT, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample
+
+from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
 
 
 def run(dec, wire, msgs):

@@ -6,12 +6,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import InputConfig
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
+
+from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
 
 G = 9.80665
 

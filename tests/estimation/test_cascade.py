@@ -304,7 +304,7 @@ def test_persistent_magnetometer_rejection_reopens_the_heading(flight):
     ekf = CascadedEKF(_cfg())
     evs = flight.events()
     k = 0
-    for k, (kind, s) in enumerate(evs):
+    for k, (kind, s) in enumerate(evs):  # noqa: B007 (k is where the second loop starts)
         getattr(ekf, "update_" + kind)(s)
         if s.time_s > 30.0:
             break

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mavekf.estimation import attitude_stage as s1
-from mavekf.estimation import heading_stage as s2
 from mavekf.estimation import ekf
+from mavekf.estimation import heading_stage as s2
 from mavekf.estimation.altitude_stage import AltitudeStage
 from mavekf.estimation.navigation_stage import NavigationStage
 from mavekf.estimation.settings import AltitudeConfig, AttitudeConfig, HeadingConfig, NavigationConfig

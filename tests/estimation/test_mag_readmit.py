@@ -43,7 +43,7 @@ def test_marginal_disturbance_after_a_gated_one_is_refused_then_clean_field_read
     assert abs(st.psi - psi) < 1e-12
     # the clean field: re-admitted within a few time constants, then fused
     n = 0
-    for k in range(int(5.0 / DT)):
+    for k in range(int(5.0 / DT)):  # noqa: B007 (k is read after the loop)
         n += st.correct_mag(_z(psi, 0.0, rng, 0.002), B0, 0.0, 0.0, 0.0, 0.0, 0.0, DT)
         if n:
             break

@@ -2,10 +2,10 @@
 temperature model fit."""
 
 import math
-import tomllib
 
 import numpy as np
 import pytest
+import tomllib
 
 from mavekf.config import ConfigError, dumps_toml, from_dict
 from mavekf.estimation import air_data

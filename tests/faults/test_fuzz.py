@@ -18,13 +18,14 @@ import struct
 
 import pytest
 
-from faultgen import BAD_KINDS, FlightStream, mixed_stream
 from mavekf.config import MavekfConfig
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.estimation.cascade import CascadedEKF
 from mavekf.link.connections import parse_all, setup_dialect
 from mavekf.pipeline import Pipeline, Sink
 from mavekf.samples import GpsFix, ImuSample, PressureSample
+
+from faultgen import BAD_KINDS, FlightStream, mixed_stream
 
 N_BAD = 100_000
 DURATION_S = 300.0
@@ -223,8 +224,9 @@ def test_fuzz_over_real_udp_link():
     import socket
     import time
 
-    from faultgen import BadFrames
     from mavekf.link.connections import Link
+
+    from faultgen import BadFrames
 
     seed, dur, n_bad = 13, 60.0, 20_000
     stream = FlightStream(seed)

@@ -17,12 +17,13 @@ import math
 import psutil
 import pytest
 
-from faultgen import FlightStream
 from mavekf.config import MavekfConfig
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.estimation.cascade import CascadedEKF
 from mavekf.link.connections import parse_all, setup_dialect
 from mavekf.pipeline import Pipeline, Sink
+
+from faultgen import FlightStream
 
 IMU_HZ = 1000
 SIM_S = 600

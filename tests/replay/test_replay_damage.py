@@ -10,6 +10,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.link.tlog_source import TlogSource
 from mavekf.replay import replay_file
+
 from replay_helpers import TlogMaker
 
 

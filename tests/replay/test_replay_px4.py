@@ -8,6 +8,7 @@ import random
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.replay import replay_file
+
 from replay_helpers import TlogMaker
 
 
