@@ -64,6 +64,10 @@ _COL = {name: i for i, name in enumerate(EST_FIELDS)}
 
 REF_FIELDS = ("roll_rad", "pitch_rad", "yaw_rad", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps",
               "vd_mps", "wind_north_mps", "wind_east_mps", "airspeed_mps")
+# A reference row: boot, autopilot time, REF_FIELDS, then the log time it arrived at
+# (nan where the source has none): messages without a time of their own (SIMSTATE,
+# AHRS2, WIND) are paired best by when they were logged.
+_REF_WIDTH = 3 + len(REF_FIELDS)
 
 
 class Recorder(Sink):
@@ -107,7 +111,8 @@ class Recorder(Sink):
             # lat = lon = 0 is how autopilots say "no position yet" (GLOBAL_POSITION_INT,
             # AHRS2 before the EKF origin is set): not a reference for position or altitude
             ref = ref._replace(lat_deg=None, lon_deg=None, alt_m=None)
-        buf.extend((ref.boot, ref.time_s, *(nan if v is None else v for v in ref[2:14])))
+        buf.extend((ref.boot, ref.time_s, *(nan if v is None else v for v in ref[2:14]),
+                    nan if log_time_s is None else log_time_s))
 
     def on_event(self, text, severity, log_time_s):
         if len(self.events) < 1000:
@@ -126,18 +131,19 @@ class Recorder(Sink):
         return np.frombuffer(self._est, dtype=float).reshape(-1, len(EST_FIELDS)).copy()
 
     def references(self, source: str) -> Optional[np.ndarray]:
-        """Rows (boot, time, *REF_FIELDS) of ``source``; nan where a message lacks the field."""
+        """Rows (boot, time, *REF_FIELDS, log_time_s) of ``source``; nan where a message lacks the field."""
         buf = self._refs.get(source)
         if not buf:
             return None
-        return np.frombuffer(buf, dtype=float).reshape(-1, 2 + len(REF_FIELDS))
+        return np.frombuffer(buf, dtype=float).reshape(-1, _REF_WIDTH)
 
     def reference_series(self, source: str, fields: tuple) -> Optional[np.ndarray]:
-        """Rows (boot, time, *fields) of the references of ``source`` that carry all ``fields``."""
+        """Rows (boot, time, *fields) of the references of ``source`` that carry all ``fields``
+        (``"log_time_s"`` is one: the log time the reference arrived at)."""
         R = self.references(source)
         if R is None:
             return None
-        cols = [0, 1] + [2 + REF_FIELDS.index(f) for f in fields]
+        cols = [0, 1] + [_REF_WIDTH - 1 if f == "log_time_s" else 2 + REF_FIELDS.index(f) for f in fields]
         R = R[:, cols]
         keep = np.all(np.isfinite(R[:, 2:]), axis=1)
         return R[keep] if keep.any() else None

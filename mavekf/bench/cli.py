@@ -13,6 +13,7 @@ KINDS = {
     "speed": ("mavekf.bench.speed", "µs per IMU sample, replay throughput vs parse floor and mavutil loop, memory"),
     "latency": ("mavekf.bench.latency", "RAW_IMU out of the fake autopilot -> ATTITUDE at a listener, and daemon CPU"),
     "faults": ("mavekf.bench.faults", "fault scenarios: errors during and after, recovery time, rejections"),
+    "reallog": ("mavekf.bench.reallog", "one recorded flight: our estimate and the autopilot's against the log's truth (RMS)"),
 }
 
 
