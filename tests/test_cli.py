@@ -17,7 +17,7 @@ def test_every_command_and_bench_kind_is_installed():
         if getattr(ns, "_missing", None):
             args_missing.append(name)
     for kind in KINDS:
-        ns = parser.parse_args(["bench", kind])
+        ns = parser.parse_args(["bench", kind] + (["x.tlog"] if kind == "reallog" else []))
         if getattr(ns, "_bench_missing", None):
             args_missing.append(f"bench {kind}")
     assert args_missing == []
