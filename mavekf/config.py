@@ -18,7 +18,7 @@ import math
 import sys
 import typing
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -208,6 +208,37 @@ class LinkConfig:
 
 
 @dataclass
+class OutputProfile:
+    """The rates one kind of link gets, Hz (0 = not sent; unset = the ``[output]``
+    rate of that message, which is also the most a profile can get: the
+    pipeline schedules estimates at the ``[output]`` rates and a profile thins
+    them out). HEARTBEAT (1 Hz) and answers to requests go on every link."""
+
+    attitude_rate_hz: Optional[float] = None
+    attitude_quaternion_rate_hz: Optional[float] = None
+    wind_rate_hz: Optional[float] = None
+    """WIND (ardupilotmega)."""
+    wind_cov_rate_hz: Optional[float] = None
+    """WIND_COV (what MAVSDK's Telemetry reads)."""
+    position_rate_hz: Optional[float] = None
+    """GLOBAL_POSITION_INT."""
+    status_rate_hz: Optional[float] = None
+    """ESTIMATOR_STATUS."""
+    statustext: bool = True
+
+
+def _light_profile() -> "OutputProfile":
+    # ~0.6 kB/s: what the autopilot routes on to every other link, telemetry radio included
+    return OutputProfile(attitude_rate_hz=10.0, attitude_quaternion_rate_hz=0.0, wind_rate_hz=1.0, wind_cov_rate_hz=1.0,
+                         position_rate_hz=1.0, status_rate_hz=1.0)
+
+
+PROFILE_NAMES = ("full", "light", "none")
+"""Output profiles: ``full`` and ``light`` are tables in ``[output]``; ``none`` is
+HEARTBEAT and answers only."""
+
+
+@dataclass
 class OutputConfig:
     """What we publish (mavekf.publish)."""
 
@@ -237,6 +268,25 @@ class OutputConfig:
     external_wind_estimate: bool = False
     """Hand our wind to the autopilot with MAV_CMD_EXTERNAL_WIND_ESTIMATE (ArduPilot 4.6+)."""
     external_wind_period_s: float = 60.0
+    master_profile: str = "light"
+    """Profile of what goes back on the autopilot's link (full, light or none). An
+    autopilot routes what we send it on to its other links, telemetry radio
+    included: keep this light."""
+    out_profile: str = "full"
+    """Profile of each --out / [link] outs; a URL's ``?profile=NAME`` wins
+    (``udpout:10.0.0.2:14550?profile=light``)."""
+    full: OutputProfile = field(default_factory=OutputProfile)
+    """Every message at its [output] rate (~4.9 kB/s with the defaults)."""
+    light: OutputProfile = field(default_factory=_light_profile)
+    """ATTITUDE 10 Hz, no ATTITUDE_QUATERNION, WIND/WIND_COV/GLOBAL_POSITION_INT/ESTIMATOR_STATUS 1 Hz (~0.6 kB/s)."""
+
+    def profile(self, name: str) -> OutputProfile:
+        """The profile called ``name`` (ValueError for an unknown name)."""
+        if name == "none":
+            return OutputProfile(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, statustext=False)
+        if name in ("full", "light"):
+            return getattr(self, name)
+        raise ValueError(f"unknown output profile {name!r} (known: {', '.join(PROFILE_NAMES)})")
 
 
 @dataclass

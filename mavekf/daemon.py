@@ -59,27 +59,43 @@ class Daemon:
 
     def __init__(self, config, master_url: str, out_urls=(), extra_sinks=(), estimator=None):
         from mavekf.decode.mavlink_to_si import MavlinkDecoder
-        from mavekf.link.connections import Link, setup_dialect
+        from mavekf.link.connections import Link, setup_dialect, split_url_options
         from mavekf.pipeline import Pipeline
-        from mavekf.publish.mavlink_out import MavlinkOutSink, RequestHandler
+        from mavekf.publish.mavlink_out import MavlinkOutSink, Output, RequestHandler
         from mavekf.publish.si_to_mavlink import MavlinkEncoder, load_signing_key
 
         self.cfg = config
         lc = config.link
+        oc = config.output
         setup_dialect(lc.dialect)
+        master_url, master_opts = split_url_options(master_url)
+        if master_opts:
+            raise ValueError(f"{master_url}: the master's profile is [output] master_profile, not a URL option")
+        profiles = [oc.profile(oc.master_profile)]  # a bad name is an error here, before any link opens
+        outs = []
+        for u in out_urls:
+            base, opts = split_url_options(u)
+            name = opts.get("profile", oc.out_profile)
+            profiles.append(oc.profile(name))
+            outs.append((base, name))
         self.master = Link(master_url, baud=lc.baud, dialect=lc.dialect, reconnect_delay_s=lc.reconnect_delay_s, name=f"master {master_url}")
-        self.outs = [Link(u, baud=lc.baud, dialect=lc.dialect, reconnect_delay_s=lc.reconnect_delay_s, name=f"out {u}") for u in out_urls]
+        self.outs = [Link(u, baud=lc.baud, dialect=lc.dialect, reconnect_delay_s=lc.reconnect_delay_s, name=f"out {u}") for u, _ in outs]
         self.links = [self.master] + self.outs
         key = load_signing_key(lc.signing_key_file) if lc.signing_key_file else None
-        oc = config.output
         self.encoder = MavlinkEncoder(sysid=oc.sysid or 1, compid=oc.compid, signing_key=key)
+        names = [oc.master_profile] + [n for _, n in outs]
+        # one Output (own sequence numbers, own profile) per link, the master's first
+        self.outputs = [Output(link, self.encoder.stream(), prof, oc, name=("master" if i == 0 else link.url), profile_name=pn, to_autopilot=i == 0)
+                        for i, (link, prof, pn) in enumerate(zip(self.links, profiles, names))]
+        self.master_out = self.outputs[0]
+        self._output_of = {id(o.link): o for o in self.outputs}
         self.decoder = MavlinkDecoder(config.input, own_compid=oc.compid)
         if estimator is None:
             from mavekf.estimation.cascade import CascadedEKF
 
             estimator = CascadedEKF(config.estimator)
         self.estimator = estimator
-        self.out_sink = MavlinkOutSink(self.encoder, self.links, oc)
+        self.out_sink = MavlinkOutSink(self.encoder, self.outputs, oc)
         self.requests = RequestHandler(self.out_sink)
         self.pipeline = Pipeline(self.decoder, estimator, [self.out_sink, *extra_sinks], oc, config.crosscheck)
         self.stop_requested = False
@@ -157,11 +173,12 @@ class Daemon:
                         if m._type == "COMMAND_ACK":
                             self._on_ack(m)
                         else:
-                            self.requests.handle(m, master)
+                            self.requests.handle(m, self.master_out)
             else:
+                out = self._output_of[id(link)]
                 for m in link.recv():
                     if m._type in _REQUEST_TYPES:
-                        self.requests.handle(m, link)
+                        self.requests.handle(m, out)
         now = time.monotonic()
         if now >= self._next_timers or not ready:
             self._next_timers = now + 0.02
@@ -184,7 +201,7 @@ class Daemon:
             # where to send once we have sent something: announce ourselves.
             if self.master.kind in ("udpout", "tcp") and now >= self._next_hb:
                 self._next_hb = now + 1.0
-                self.master.write(self.encoder.pack(self.encoder.heartbeat_msg(False, False)))
+                self.master_out.send((self.encoder.heartbeat_msg(False, False),))
             return
         if now >= self._next_hb:
             self._next_hb = now + 1.0 / max(self.cfg.output.heartbeat_rate_hz, 0.01)
@@ -214,8 +231,7 @@ class Daemon:
         else:
             return
         plan = stream_plan(lc, getattr(dec, "autopilot_type", None))
-        for data in stream_requests(self.encoder.mav, dec.sysid, dec.compid, plan, legacy=mode == "legacy"):
-            self.master.write(data)
+        self.master_out.send(stream_requests(dec.sysid, dec.compid, plan, legacy=mode == "legacy"))
         log.info("requested streams (%s): %s", "SET_MESSAGE_INTERVAL" if mode == "interval" else "REQUEST_DATA_STREAM", ", ".join(f"{n} {r:g} Hz" for n, r in plan))
         self._req_time = now
         self._req_mode = mode
@@ -260,9 +276,6 @@ class StatusLine:
         recv = dict(d.decoder.received)
         rates = {k: (v - self._recv.get(k, 0)) / dt for k, v in recv.items()}
         self._recv = recv
-        sent = dict(d.encoder.sent)
-        out_rates = {k: (v - self._sent.get(k, 0)) / dt for k, v in sent.items()}
-        self._sent = sent
         short = {"RAW_IMU": "imu", "HIGHRES_IMU": "imu", "SCALED_IMU": "imu1", "SCALED_IMU2": "imu2", "SCALED_PRESSURE": "baro", "GPS_RAW_INT": "gps", "ATTITUDE": "ap_att"}
         ins = " ".join(f"{short[k]} {rates[k]:.0f}" for k in short if k in rates)
         rej = sum(d.decoder.rejected.values())
@@ -282,10 +295,20 @@ class StatusLine:
             flags = [n for n, ok in (("att", h.attitude_ok), ("hdg", h.heading_ok), ("nav", h.navigation_ok), ("gps", h.gps_ok), ("mag", h.mag_used), ("pitot", h.airspeed_measured)) if ok]
             health = (f"est R{math.degrees(est.roll_rad):+.1f} P{math.degrees(est.pitch_rad):+.1f} Y{math.degrees(est.yaw_rad):+.0f} "
                       f"wind {math.hypot(est.wind_north_mps, est.wind_east_mps):.1f} [{' '.join(flags)}]")
-        outs = f"out att {out_rates.get('ATTITUDE', 0):.0f} wind {out_rates.get('WIND', 0):.0f}"
+        outs = "out " + ", ".join(self._output(o, dt) for o in d.outputs)
         cpu = f"cpu {self._proc.cpu_percent(None):.1f}%" if self._proc else ""
         links = "" if d.master.up else "MASTER DOWN "
         return f"{links}in {ins or 'nothing'} Hz | {rej_txt} | {health} | {outs} | {cpu}"
+
+    def _output(self, o, dt: float) -> str:
+        """``master 0.6 kB/s (att 10 wind 1)``: bytes/s and message rates on one link."""
+        st = o.stream
+        prev_bytes, prev_sent = self._sent.get(id(o), (0, {}))
+        sent = dict(st.sent)
+        self._sent[id(o)] = (st.bytes, sent)
+        rate = lambda k: (sent.get(k, 0) - prev_sent.get(k, 0)) / dt  # noqa: E731
+        down = "" if getattr(o.link, "up", True) else " DOWN"
+        return f"{o.name}{down} {(st.bytes - prev_bytes) / dt / 1000.0:.1f} kB/s (att {rate('ATTITUDE'):.0f} wind {rate('WIND_COV') or rate('WIND'):.0f})"
 
 
 def main(args) -> int:

@@ -46,6 +46,24 @@ def setup_dialect(dialect: str = "ardupilotmega"):
     return mavutil.mavlink
 
 
+URL_OPTIONS = ("profile",)
+"""What may follow a URL after ``?`` (``udpout:10.0.0.2:14550?profile=light``)."""
+
+
+def split_url_options(url: str) -> tuple:
+    """``(url, {option: value})``: a URL without its ``?key=value&...`` options."""
+    url = url.strip()
+    base, sep, query = url.partition("?")
+    opts = {}
+    if sep:
+        for item in query.split("&"):
+            key, eq, value = item.partition("=")
+            if not eq or key not in URL_OPTIONS or not value:
+                raise ValueError(f"{url}: unknown option {item!r} (known: {', '.join(o + '=...' for o in URL_OPTIONS)})")
+            opts[key] = value
+    return base, opts
+
+
 def parse_url(url: str, default_baud: int = 921600) -> tuple:
     """``(kind, address, baud)``; kind is serial, udpin, udpout, tcp or tcpin."""
     url = url.strip()
@@ -334,18 +352,17 @@ def stream_plan(link_cfg, autopilot_type: Optional[int]) -> list:
     return [(n, r) for n, r in plan if r > 0]
 
 
-def stream_requests(mav, target_system: int, target_component: int, plan: list, legacy: bool = False) -> list:
-    """Packed COMMAND_LONG SET_MESSAGE_INTERVAL per stream (or, with ``legacy``,
-    REQUEST_DATA_STREAM per ArduPilot stream group); ``mav`` is the encoder's
-    pymavlink MAVLink object (our ids, sequence, signing)."""
+def stream_requests(target_system: int, target_component: int, plan: list, legacy: bool = False) -> list:
+    """COMMAND_LONG SET_MESSAGE_INTERVAL per stream (or, with ``legacy``,
+    REQUEST_DATA_STREAM per ArduPilot stream group), as pymavlink messages to
+    pack on the master link's stream (our ids, its sequence, signing)."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     out = []
     if not legacy:
         for name, hz in plan:
-            msg = mavlink.MAVLink_command_long_message(target_system, target_component, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                                       MSG_IDS[name], 1e6 / hz, 0, 0, 0, 0, 0)
-            out.append(msg.pack(mav))
+            out.append(mavlink.MAVLink_command_long_message(target_system, target_component, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                            MSG_IDS[name], 1e6 / hz, 0, 0, 0, 0, 0))
         return out
     rates = dict(plan)
     groups = {
@@ -357,6 +374,5 @@ def stream_requests(mav, target_system: int, target_component: int, plan: list, 
     }
     for stream, hz in groups.items():
         if hz > 0:
-            msg = mavlink.MAVLink_request_data_stream_message(target_system, target_component, stream, max(1, int(round(hz))), 1)
-            out.append(msg.pack(mav))
+            out.append(mavlink.MAVLink_request_data_stream_message(target_system, target_component, stream, max(1, int(round(hz))), 1))
     return out

@@ -1,14 +1,20 @@
 """Our estimates onto the MAVLink network: the live sink of ``mavekf run``.
 
-:class:`MavlinkOutSink` is a pipeline :class:`~mavekf.pipeline.Sink`: for each
-estimate that is due it packs ATTITUDE (+ ATTITUDE_QUATERNION), WIND + WIND_COV,
-GLOBAL_POSITION_INT and ESTIMATOR_STATUS once with :class:`MavlinkEncoder` and
-writes the same bytes to the master link and to every ``--out``. Events become
-STATUSTEXT. The daemon calls :meth:`MavlinkOutSink.heartbeat` at 1 Hz on the wall
-clock (a HEARTBEAT must flow even when the autopilot is silent).
+:class:`MavlinkOutSink` is a pipeline :class:`~mavekf.pipeline.Sink`. Every link
+we publish on is an :class:`Output`: its own :class:`~mavekf.publish.si_to_mavlink.MavlinkStream`
+(so each link has a gapless sequence of its own, and receivers count no loss)
+and its own rate profile (``[output] master_profile`` / ``out_profile``: light
+to the autopilot, which routes what we send it on to every other link, full to
+a ground station). For each estimate the sink builds each due message once
+(ATTITUDE, ATTITUDE_QUATERNION, WIND, WIND_COV, GLOBAL_POSITION_INT,
+ESTIMATOR_STATUS) and each output packs and writes the ones its profile wants,
+in one write. MAV_CMD_EXTERNAL_WIND_ESTIMATE goes to the autopilot's link only.
+Events become STATUSTEXT. The daemon calls :meth:`MavlinkOutSink.heartbeat` at
+1 Hz on the wall clock (a HEARTBEAT must flow even when the autopilot is silent).
 
 :class:`RequestHandler` answers what routers and ground stations send *to us*
-(target = our sysid and compid, or broadcast where the protocol means it):
+(target = our sysid and compid, or broadcast where the protocol means it), on
+the link the request came in on:
 MAV_CMD_REQUEST_MESSAGE for the messages we publish → that message + ACCEPTED;
 any other COMMAND_LONG / COMMAND_INT addressed to us → COMMAND_ACK UNSUPPORTED;
 FILE_TRANSFER_PROTOCOL to us → NAK "unknown command" (we serve no files).
@@ -35,82 +41,152 @@ FTP_NAK = 129
 FTP_ERR_UNKNOWN_COMMAND = 7
 
 
-class MavlinkOutSink(Sink):
-    """Publishes estimates on every link in ``links`` (objects with ``write(bytes)``)."""
+# what a profile can carry: (message name, the pipeline's due bit, profile field,
+# [output] switch, [output] rate field)
+_KINDS = (
+    ("ATTITUDE", ATTITUDE, "attitude_rate_hz", "attitude", "attitude_rate_hz"),
+    ("ATTITUDE_QUATERNION", ATTITUDE, "attitude_quaternion_rate_hz", "attitude_quaternion", "attitude_rate_hz"),
+    ("WIND", WIND, "wind_rate_hz", "wind", "wind_rate_hz"),
+    ("WIND_COV", WIND, "wind_cov_rate_hz", "wind_cov", "wind_rate_hz"),
+    ("GLOBAL_POSITION_INT", POSITION, "position_rate_hz", "global_position", "position_rate_hz"),
+    ("ESTIMATOR_STATUS", STATUS, "status_rate_hz", "estimator_status", "status_rate_hz"),
+)
 
-    def __init__(self, encoder: MavlinkEncoder, links: list, output_config=None, autopilot_target=None):
+
+class Output:
+    """One link we publish on: its stream (sequence numbers), its profile, its counters.
+
+    ``link`` is anything with ``write(bytes)`` (a :class:`~mavekf.link.connections.Link`).
+    The profile's rates thin out the pipeline's schedule per message, on the
+    autopilot's clock (so a replay would thin out the same way).
+    """
+
+    def __init__(self, link, stream, profile, output_config, name: str = "", profile_name: str = "", to_autopilot: bool = False):
+        self.link = link
+        self.stream = stream
+        self.name = name or getattr(link, "url", "link")
+        self.profile = profile
+        self.profile_name = profile_name
+        self.to_autopilot = to_autopilot
+        """The autopilot's own link: MAV_CMD_EXTERNAL_WIND_ESTIMATE goes here only."""
+        self.statustext = bool(profile.statustext and output_config.statustext)
+        plan = []
+        for name_, bit, pfield, switch, rate_field in _KINDS:
+            rate = getattr(profile, pfield)
+            full_rate = getattr(output_config, rate_field)
+            if not getattr(output_config, switch) or (rate is not None and rate <= 0.0) or full_rate <= 0.0:
+                continue
+            # 0.9: tolerate the schedule's jitter (10 Hz out of 50 Hz estimates is every 5th)
+            period = 0.0 if rate is None or rate >= full_rate else 0.9 / rate
+            plan.append((name_, bit, period))
+        self.plan = tuple(plan)
+        self._last = {name_: -math.inf for name_, _, _ in plan}
+        self.write_failures = 0
+
+    def due(self, due_bits: int, t: float) -> list:
+        """Names of the messages this output sends for an estimate at autopilot time ``t``."""
+        out = []
+        last = self._last
+        for name, bit, period in self.plan:
+            if due_bits & bit:
+                lt = last[name]
+                if t - lt >= period or t < lt:  # t < lt: the autopilot rebooted
+                    last[name] = t
+                    out.append(name)
+        return out
+
+    def send(self, msgs) -> None:
+        """Pack ``msgs`` on this link's stream and write them in one go (one UDP datagram)."""
+        pack = self.stream.pack
+        data = b"".join(pack(m) for m in msgs if m is not None)
+        if data and self.link.write(data) is False:
+            self.write_failures += 1
+
+    @property
+    def bytes_sent(self) -> int:
+        return self.stream.bytes
+
+
+class MavlinkOutSink(Sink):
+    """Publishes estimates on every :class:`Output` in ``outputs``, each at its profile's rates."""
+
+    def __init__(self, encoder: MavlinkEncoder, outputs: list, output_config=None, autopilot_target=None):
         from mavekf.config import OutputConfig
 
         self.enc = encoder
-        self.links = links
+        self.outputs = list(outputs)
         self.cfg = output_config or OutputConfig()
         self.autopilot_target = autopilot_target  # (sysid, compid) for MAV_CMD_EXTERNAL_WIND_ESTIMATE
         self.last_estimate = None
         self.last_time_s = None
         self._next_ext_wind = 0.0
-        self.bytes_out = 0
         self.statustexts = 0
-        self._batch = None
 
-    def send(self, msg) -> None:
+    @property
+    def bytes_out(self) -> int:
+        return sum(o.bytes_sent for o in self.outputs)
+
+    def broadcast(self, msg) -> None:
+        """``msg`` on every output (HEARTBEAT)."""
         if msg is None:
             return
-        data = self.enc.pack(msg)
-        if self._batch is not None:
-            self._batch.append(data)
-            return
-        self.bytes_out += len(data)
-        for link in self.links:
-            link.write(data)
+        for o in self.outputs:
+            o.send((msg,))
+
+    def _build(self, name, est, t):
+        enc = self.enc
+        if name == "ATTITUDE":
+            return enc.attitude_msg(est, t)
+        if name == "ATTITUDE_QUATERNION":
+            return enc.attitude_quaternion_msg(est, t)
+        if name == "WIND":
+            return enc.wind_msg(est)
+        if name == "WIND_COV":
+            return enc.wind_cov_msg(est, t)
+        if name == "GLOBAL_POSITION_INT":
+            return enc.global_position_msg(est, t)
+        return enc.estimator_status_msg(est, t)
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
-        # everything due now leaves in one write per link (one UDP datagram: half
-        # the system calls of ATTITUDE + ATTITUDE_QUATERNION sent separately)
-        self._batch = []
-        try:
-            self._estimate(est, due, boot_time_s)
-        finally:
-            batch, self._batch = self._batch, None
-        if batch:
-            data = b"".join(batch)
-            self.bytes_out += len(data)
-            for link in self.links:
-                link.write(data)
-
-    def _estimate(self, est, due, boot_time_s):
-        c = self.cfg
-        enc = self.enc
         self.last_estimate = est
         self.last_time_s = boot_time_s
-        if due & ATTITUDE:
-            if c.attitude:
-                self.send(enc.attitude_msg(est, boot_time_s))
-            if c.attitude_quaternion:
-                self.send(enc.attitude_quaternion_msg(est, boot_time_s))
-        if due & WIND:
-            if c.wind:
-                self.send(enc.wind_msg(est))
-            if c.wind_cov:
-                self.send(enc.wind_cov_msg(est, boot_time_s))
-            if c.external_wind_estimate and self.autopilot_target and boot_time_s >= self._next_ext_wind and est.health.navigation_ok:
-                self._next_ext_wind = boot_time_s + c.external_wind_period_s
-                self.send(enc.external_wind_msg(est, *self.autopilot_target))
-        if due & POSITION and c.global_position:
-            self.send(enc.global_position_msg(est, boot_time_s))
-        if due & STATUS and c.estimator_status:
-            self.send(enc.estimator_status_msg(est, boot_time_s))
+        c = self.cfg
+        built: dict = {}
+        ext_wind = None
+        if (due & WIND and c.external_wind_estimate and self.autopilot_target and boot_time_s >= self._next_ext_wind
+                and est.health.navigation_ok):
+            self._next_ext_wind = boot_time_s + c.external_wind_period_s
+            ext_wind = self.enc.external_wind_msg(est, *self.autopilot_target)
+        for o in self.outputs:
+            names = o.due(due, boot_time_s)
+            msgs = []
+            for name in names:
+                m = built.get(name, built)
+                if m is built:  # each message is built once, whichever outputs want it
+                    m = built[name] = self._build(name, est, boot_time_s)
+                msgs.append(m)
+            if ext_wind is not None and o.to_autopilot:
+                msgs.append(ext_wind)
+            if msgs:
+                # everything due now leaves in one write per link (one UDP datagram)
+                o.send(msgs)
 
     def on_event(self, text, severity, log_time_s):
-        if self.cfg.statustext:
-            self.statustexts += 1
-            for msg in self.enc.statustext_msgs(text, severity):
-                self.send(msg)
+        if not self.cfg.statustext:
+            return
+        msgs = None
+        for o in self.outputs:
+            if o.statustext:
+                if msgs is None:
+                    self.statustexts += 1
+                    msgs = self.enc.statustext_msgs(text, severity)
+                o.send(msgs)
 
     def heartbeat(self, initialised: bool) -> None:
         self.enc.refresh_signing_clock()
         est = self.last_estimate
         healthy = est is not None and est.health.attitude_ok
-        self.send(self.enc.heartbeat_msg(initialised, healthy))
+        self.broadcast(self.enc.heartbeat_msg(initialised, healthy))
 
     def message_by_id(self, msg_id: int):
         """The message we publish with this id, built from the latest estimate (or None)."""
@@ -142,7 +218,9 @@ class RequestHandler:
     def _count(self, key: str) -> None:
         self.handled[key] = self.handled.get(key, 0) + 1
 
-    def handle(self, msg, reply_link) -> None:
+    def handle(self, msg, reply) -> None:
+        """Answer ``msg`` if it is addressed to us; ``reply`` is the :class:`Output`
+        it came in on (answers go back on that link, in its sequence)."""
         t = msg._type
         if t not in ("COMMAND_LONG", "COMMAND_INT", "FILE_TRANSFER_PROTOCOL"):
             return
@@ -167,16 +245,16 @@ class RequestHandler:
             nak[12] = FTP_ERR_UNKNOWN_COMMAND
             from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-            self._reply(reply_link, mavlink.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(), nak))
+            self._reply(reply, mavlink.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(), nak))
             return
         if tc != enc.compid:
             return  # broadcast commands (target_component 0) are the autopilot's business
         cmd = msg.command
         if cmd == MAV_CMD_REQUEST_MESSAGE and t == "COMMAND_LONG":
             msg_id = int(msg.param1) if math.isfinite(msg.param1) else -1
-            reply = self.sink.message_by_id(msg_id) if msg_id in SUPPORTED_REQUESTS else None
-            if reply is not None:
-                self._reply(reply_link, reply)
+            reply_msg = self.sink.message_by_id(msg_id) if msg_id in SUPPORTED_REQUESTS else None
+            if reply_msg is not None:
+                self._reply(reply, reply_msg)
                 result = MAV_RESULT_ACCEPTED
             else:
                 result = MAV_RESULT_UNSUPPORTED if msg_id not in SUPPORTED_REQUESTS else MAV_RESULT_DENIED
@@ -184,9 +262,9 @@ class RequestHandler:
         else:
             result = MAV_RESULT_UNSUPPORTED
             self._count(f"command_{cmd}")
-        self._reply(reply_link, enc.command_ack_msg(cmd, result, msg.get_srcSystem(), msg.get_srcComponent()))
+        self._reply(reply, enc.command_ack_msg(cmd, result, msg.get_srcSystem(), msg.get_srcComponent()))
 
-    def _reply(self, link, msg) -> None:
-        if msg is None or link is None:
+    def _reply(self, output, msg) -> None:
+        if msg is None or output is None:
             return
-        link.write(self.sink.enc.pack(msg))
+        output.send((msg,))

@@ -1,9 +1,10 @@
 """SI estimate → MAVLink messages: the one place our output gets MAVLink units.
 
 :class:`MavlinkEncoder` builds pymavlink message objects (ardupilotmega dialect,
-MAVLink 2) from an :class:`~mavekf.samples.Estimate` and packs them into bytes
-with our own system/component ids (the vehicle's sysid, compid 191 =
-MAV_COMP_ID_ONBOARD_COMPUTER by default) and, optionally, MAVLink 2 signing.
+MAVLink 2) from an :class:`~mavekf.samples.Estimate`; a :class:`MavlinkStream`
+per link packs them into bytes with our own system/component ids (the
+vehicle's sysid, compid 191 = MAV_COMP_ID_ONBOARD_COMPUTER by default), that
+link's sequence number and, optionally, MAVLink 2 signing.
 
 Conventions at this boundary:
 
@@ -94,53 +95,116 @@ def load_signing_key(path: str | Path) -> bytes:
     return hashlib.sha256(text.encode("utf-8")).digest()
 
 
+class MavlinkStream:
+    """One link's outgoing MAVLink stream: our ids, and its own sequence number.
+
+    MAVLink receivers (pymavlink's ``mavutil``, MAVProxy's ``link``, ``mavloss``,
+    QGroundControl) count lost packets from the gaps in each sender's sequence
+    numbers *on the link they read*, so every link we send on needs a sequence
+    that advances by one per packet on that link: one stream per link, and a
+    message sent on three links is packed three times (about 5 µs each).
+
+    With signing, each stream signs with its own ``link_id`` (its index), so a
+    receiver's per-(link id, system, component) timestamp check holds per link.
+    """
+
+    def __init__(self, encoder: "MavlinkEncoder", link_id: int):
+        self.encoder = encoder
+        self.mav = mavlink.MAVLink(None, srcSystem=encoder.sysid, srcComponent=encoder.compid)
+        self.mav.robust_parsing = True
+        key = encoder.signing_key
+        if key is not None:
+            self.mav.signing.secret_key = key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = link_id & 0xFF
+            self.mav.signing.timestamp = _signing_now()
+        self.packets = 0
+        self.bytes = 0
+        self.sent: dict = {}
+        """Packets sent on this stream, by message name."""
+
+    @property
+    def seq(self) -> int:
+        """Sequence number of the next packet."""
+        return self.mav.seq
+
+    def pack(self, msg) -> bytes:
+        mav = self.mav
+        data = msg.pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF  # pymavlink's pack() does not advance it (only its send() does)
+        name = msg._type
+        self.sent[name] = self.sent.get(name, 0) + 1
+        sent = self.encoder.sent
+        sent[name] = sent.get(name, 0) + 1
+        self.packets += 1
+        self.bytes += len(data)
+        return data
+
+
 class MavlinkEncoder:
-    """Builds and packs our messages.
+    """Builds our messages, and the streams that pack them.
 
     Each ``*_msg`` method returns a pymavlink message or ``None`` (skipped: not
-    finite); :meth:`pack` turns a message into bytes with our ids, sequence
-    number and (optional) signature. One packed byte string goes to every link.
+    finite). :meth:`stream` makes a :class:`MavlinkStream` for one link (our ids,
+    that link's sequence number, optional signature); :meth:`pack` packs on the
+    encoder's own default stream (for a single output, e.g. a file).
     """
 
     def __init__(self, sysid: int = 1, compid: int = 191, signing_key: Optional[bytes] = None):
-        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.mav.robust_parsing = True
-        if signing_key is not None:
-            self.mav.signing.secret_key = signing_key
-            self.mav.signing.sign_outgoing = True
-            self.mav.signing.link_id = 0
-            self.refresh_signing_clock()
+        self._sysid = sysid
+        self._compid = compid
+        self.signing_key = signing_key
+        self.streams: list = []
+        self._default: Optional[MavlinkStream] = None
         self.skipped: dict = {}
         self.sent: dict = {}
+        """Packets sent on all streams together, by message name."""
         self._home_alt = None
 
+    def stream(self) -> MavlinkStream:
+        """A new stream (sequence from 0) for one more link."""
+        s = MavlinkStream(self, len(self.streams))
+        self.streams.append(s)
+        return s
+
+    @property
+    def default_stream(self) -> MavlinkStream:
+        if self._default is None:
+            self._default = self.stream()
+        return self._default
+
+    @property
+    def mav(self):
+        """The default stream's pymavlink MAVLink object."""
+        return self.default_stream.mav
+
     def refresh_signing_clock(self) -> None:
-        """Keep the signing timestamp (10 µs units since 2015-01-01) near the wall
+        """Keep the signing timestamps (10 µs units since 2015-01-01) near the wall
         clock: pymavlink only adds 1 per packet, and a receiver rejects a new
         stream whose timestamps lag its own clock by more than a minute."""
-        if self.mav.signing.sign_outgoing:
-            import time
-
-            now = int((time.time() - 1420070400) * 1e5)
-            if now > self.mav.signing.timestamp:
-                self.mav.signing.timestamp = now
+        if self.signing_key is None:
+            return
+        now = _signing_now()
+        for s in self.streams:
+            if now > s.mav.signing.timestamp:
+                s.mav.signing.timestamp = now
 
     @property
     def sysid(self) -> int:
-        return self.mav.srcSystem
+        return self._sysid
 
     @sysid.setter
     def sysid(self, value: int) -> None:
-        self.mav.srcSystem = value
+        self._sysid = value
+        for s in self.streams:
+            s.mav.srcSystem = value
 
     @property
     def compid(self) -> int:
-        return self.mav.srcComponent
+        return self._compid
 
     def pack(self, msg) -> bytes:
-        name = msg._type
-        self.sent[name] = self.sent.get(name, 0) + 1
-        return msg.pack(self.mav)
+        return self.default_stream.pack(msg)
 
     def _skip(self, name: str):
         self.skipped[name] = self.skipped.get(name, 0) + 1
@@ -255,6 +319,13 @@ class MavlinkEncoder:
         sd = math.sqrt(0.5 * (est.wind_north_sd ** 2 + est.wind_east_sd ** 2))
         dir_sd = min(180.0, math.degrees(sd / max(speed, 0.1)))
         return mavlink.MAVLink_command_long_message(target_system, target_component, MAV_CMD_EXTERNAL_WIND_ESTIMATE, 0, speed, sd, direction, dir_sd, 0.0, 0.0, 0.0)
+
+
+def _signing_now() -> int:
+    """MAVLink 2 signing time: 10 µs units since 2015-01-01 00:00 UTC."""
+    import time
+
+    return int((time.time() - 1420070400) * 1e5)
 
 
 def _ms(t: float) -> int:

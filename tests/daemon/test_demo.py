@@ -16,7 +16,8 @@ def test_demo_runs_and_reports_accuracy_against_truth():
     s = json.loads(r.stdout)
     assert s["sitl_returncode"] == 0
     assert s["samples"]["imu"] > 0.95 * 100 * 70  # the simulator's 100 Hz RAW_IMU, all of it
-    assert s["published"]["ATTITUDE"] > 0.9 * 50 * 70 and s["published"]["WIND"] > 0.9 * 5 * 70
+    # the demo's only link is the autopilot's, which gets the light profile: ATTITUDE 10 Hz, WIND 1 Hz
+    assert s["published"]["ATTITUDE"] > 0.9 * 10 * 70 and s["published"]["WIND"] > 0.9 * 1 * 70
     phases = set(s["errors"]) - {"all"}
     assert {"climb", "cruise"} <= phases
     err = s["errors"]["all"]

@@ -74,7 +74,7 @@ def test_serial_pty_with_device_vanishing_and_returning(tmp_path):
     with DaemonThread(f"{path}:921600", config=cfg) as d:
         ap.pump(500)
         att = of(ap.received, "ATTITUDE")
-        assert len(att) > 200 and abs(att[-1].roll) < 0.05
+        assert len(att) > 80 and abs(att[-1].roll) < 0.05  # the master link gets the light profile: ATTITUDE 10 Hz
         assert d.master.up and d.master.reconnects == 0
         # the device vanishes (USB pulled) while the autopilot flies on
         ap.unplug()
@@ -93,6 +93,6 @@ def test_serial_pty_with_device_vanishing_and_returning(tmp_path):
         ap.pump(400)
         assert d.decoder.accepted["imu"] >= n_before + 390
     att = of(ap.received, "ATTITUDE")
-    assert len(att) > 150, len(att)
+    assert len(att) > 60, len(att)
     assert att[-1].time_boot_ms > 15_000 and abs(math.degrees(att[-1].roll)) < 3
     assert of(ap.received, "HEARTBEAT")

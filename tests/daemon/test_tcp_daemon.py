@@ -48,7 +48,7 @@ def test_tcp_server_going_away_and_returning():
     ap = ScriptedAutopilot()
     with DaemonThread(f"tcp:127.0.0.1:{port}", config=cfg) as d:
         conn, got = serve(server, ap, 300)
-        assert len(of(got, "ATTITUDE")) > 100
+        assert len(of(got, "ATTITUDE")) > 40  # the master link gets the light profile: ATTITUDE 10 Hz
         conn.close()
         server.close()  # the autopilot goes away entirely
         time.sleep(1.0)
@@ -64,4 +64,4 @@ def test_tcp_server_going_away_and_returning():
         assert d.master.up and d.master.reconnects == 1
         conn.close()
     server.close()
-    assert len(of(got, "ATTITUDE")) > 100
+    assert len(of(got, "ATTITUDE")) > 40

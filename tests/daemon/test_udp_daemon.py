@@ -19,8 +19,10 @@ def finite_fields(m):
 
 
 def test_publishes_attitude_wind_heartbeat_from_compid_191():
+    cfg = load_config()
+    cfg.output.master_profile = "full"  # every message at its [output] rate
     port = free_udp_port()
-    with DaemonThread(f"udpin:127.0.0.1:{port}") as d:
+    with DaemonThread(f"udpin:127.0.0.1:{port}", config=cfg) as d:
         ap = UdpAutopilot(port)
         pump(ap, 1000)  # 20 s of flight at 50 Hz
     got = ap.received
@@ -78,7 +80,7 @@ def test_garbage_corrupt_and_absurd_packets_mixed_with_good_data():
         est = d.pipeline.last_estimate
         assert est is not None and est.health.attitude_ok
     att = of(ap.received, "ATTITUDE")
-    assert len(att) > 300 and abs(att[-1].roll) < 0.05
+    assert len(att) > 80 and abs(att[-1].roll) < 0.05  # the master link gets the light profile: ATTITUDE 10 Hz
     assert all(finite_fields(m) for m in ap.received if m.get_srcComponent() == 191)
 
 
@@ -145,7 +147,7 @@ def test_signed_output_with_key_file(tmp_path):
         ap.parser.signing.sign_outgoing = False
         pump(ap, 200)
     ours = [m for m in ap.received if m.get_srcComponent() == 191]
-    assert len(of(ours, "ATTITUDE")) > 50
+    assert len(of(ours, "ATTITUDE")) > 25  # the master link gets the light profile: ATTITUDE 10 Hz
     assert all(m._signed for m in ours)
     import time
 
@@ -225,7 +227,7 @@ def test_udpout_master_announces_itself_to_a_listening_autopilot():
             except (socket.timeout, BlockingIOError):
                 pass
     sock.close()
-    assert len(of(got, "ATTITUDE")) > 100
+    assert len(of(got, "ATTITUDE")) > 40  # the master link gets the light profile: ATTITUDE 10 Hz
 
 
 def test_signing_clock_refresh_catches_up_with_the_wall_clock():
@@ -277,13 +279,13 @@ def test_old_firmware_gets_request_data_stream_and_px4_gets_highres_imu():
                             streaming, t_rds = True, time.monotonic() - t0
             except socket.timeout:
                 pass
-            if streaming and len(of(got, "ATTITUDE")) > 50:
+            if streaming and len(of(got, "ATTITUDE")) > 20:
                 break
     kinds = [m.get_type() for m in got if m.get_type() in ("COMMAND_LONG", "REQUEST_DATA_STREAM")]
     assert kinds[0] == "COMMAND_LONG" and "REQUEST_DATA_STREAM" in kinds  # SET_MESSAGE_INTERVAL first, then the fallback
     assert t_rds is not None and 1.5 < t_rds < 5.0
     streams = {m.req_stream_id: m.req_message_rate for m in got if m.get_type() == "REQUEST_DATA_STREAM"}
     assert streams[1] == 100 and streams[2] == 5  # RAW_SENSORS at the IMU rate, EXTENDED_STATUS (GPS) at 5 Hz
-    assert len(of(got, "ATTITUDE")) > 50
+    assert len(of(got, "ATTITUDE")) > 20  # the master link gets the light profile: ATTITUDE 10 Hz
     names = [n for n, _ in stream_plan(load_config().link, 12)]
     assert "HIGHRES_IMU" in names and "RAW_IMU" not in names and "AHRS2" not in names
