@@ -278,14 +278,20 @@ class OutputConfig:
     full: OutputProfile = field(default_factory=OutputProfile)
     """Every message at its [output] rate (~4.9 kB/s with the defaults)."""
     light: OutputProfile = field(default_factory=_light_profile)
-    """ATTITUDE 10 Hz, no ATTITUDE_QUATERNION, WIND/WIND_COV/GLOBAL_POSITION_INT/ESTIMATOR_STATUS 1 Hz (~0.6 kB/s)."""
+    """ATTITUDE 10 Hz, no ATTITUDE_QUATERNION, WIND/WIND_COV/GLOBAL_POSITION_INT/ESTIMATOR_STATUS 1 Hz (~0.6 kB/s);
+    rates an [output.light] table leaves out keep these values."""
 
     def profile(self, name: str) -> OutputProfile:
         """The profile called ``name`` (ValueError for an unknown name)."""
         if name == "none":
             return OutputProfile(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, statustext=False)
-        if name in ("full", "light"):
-            return getattr(self, name)
+        if name == "full":
+            return self.full
+        if name == "light":
+            # a [output.light] table that sets some rates keeps the light defaults for the others
+            given, light = self.light, _light_profile()
+            return dataclasses.replace(light, **{f.name: getattr(given, f.name) for f in dataclasses.fields(given)
+                                                 if getattr(given, f.name) is not None})
         raise ValueError(f"unknown output profile {name!r} (known: {', '.join(PROFILE_NAMES)})")
 
 

@@ -195,3 +195,23 @@ def test_replay_out_tlog_has_a_gapless_sequence(tmp_path):
             ours.append(m)
     n, missing = seq_gaps(ours)
     assert n > 1000 and missing == 0
+
+
+def test_profile_config_names_and_partial_tables(tmp_path):
+    from mavekf.config import ConfigError, MavekfConfig
+    from mavekf.daemon import Daemon
+
+    (tmp_path / "c.toml").write_text("[output.light]\nattitude_rate_hz = 5.0\n")
+    light = load_config(tmp_path / "c.toml").output.profile("light")
+    assert light.attitude_rate_hz == 5.0 and light.position_rate_hz == 1.0 and light.attitude_quaternion_rate_hz == 0.0
+    none = MavekfConfig().output.profile("none")
+    assert none.attitude_rate_hz == 0.0 and not none.statustext
+    cfg = MavekfConfig()
+    cfg.output.master_profile = "lite"
+    with pytest.raises(ValueError, match="unknown output profile 'lite'"):
+        Daemon(cfg, f"udpin:127.0.0.1:{free_udp_port()}")
+    with pytest.raises(ValueError, match="unknown option"):
+        Daemon(MavekfConfig(), f"udpin:127.0.0.1:{free_udp_port()}", ["udpout:127.0.0.1:9?rate=5"])
+    (tmp_path / "bad.toml").write_text("[output.light]\nattitude_hz = 5.0\n")
+    with pytest.raises(ConfigError, match="output.light.attitude_hz"):
+        load_config(tmp_path / "bad.toml")
