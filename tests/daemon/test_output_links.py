@@ -11,11 +11,12 @@ import socket
 import threading
 
 import pytest
-from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import load_config
+
+from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
 
 FLIGHT_STEPS = 1000  # 20 s of the scripted autopilot's 50 Hz IMU
 FLIGHT_S = FLIGHT_STEPS / 50.0
@@ -172,9 +173,9 @@ def test_replay_out_tlog_has_a_gapless_sequence(tmp_path):
     """Our packets in a replay --out tlog: seq advancing by one, as mavloss.py reads them."""
     import struct
 
-    from daemon_helpers import ScriptedAutopilot
-
     from mavekf.replay import replay_file
+
+    from daemon_helpers import ScriptedAutopilot
 
     src = tmp_path / "in.tlog"
     ap = ScriptedAutopilot()
