@@ -23,7 +23,7 @@ import math
 import sys
 from pathlib import Path
 
-G = 9.80665
+from mavekf.constants import G0 as G
 
 
 def add_arguments(parser) -> None:

@@ -22,6 +22,7 @@ import sys
 import time
 from collections import deque
 
+from mavekf.constants import wrap_pi
 from mavekf.pipeline import ATTITUDE, Sink
 
 EARTH_R = 6378137.0
@@ -37,10 +38,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="URL", action="append", default=[], help="also publish our estimates here (e.g. udpout:127.0.0.1:14550 for a ground station)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("-q", "--quiet", action="store_true", help="no live view")
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class _Stat:
@@ -131,7 +128,7 @@ class TruthComparison(Sink):
         f = (est.time_s - a[0]) / (b[0] - a[0])
         roll = a[1] + f * (b[1] - a[1])
         pitch = a[2] + f * (b[2] - a[2])
-        yaw = a[3] + f * _wrap(b[3] - a[3])
+        yaw = a[3] + f * wrap_pi(b[3] - a[3])
         lat = a[4] + f * (b[4] - a[4])
         lon = a[5] + f * (b[5] - a[5])
         alt = a[6] + f * (b[6] - a[6])
@@ -140,11 +137,11 @@ class TruthComparison(Sink):
             return
         phase = self.phase or "flight"
         errs = {
-            "roll_deg": math.degrees(_wrap(est.roll_rad - roll)),
-            "pitch_deg": math.degrees(_wrap(est.pitch_rad - pitch)),
+            "roll_deg": math.degrees(wrap_pi(est.roll_rad - roll)),
+            "pitch_deg": math.degrees(wrap_pi(est.pitch_rad - pitch)),
         }
         if est.health.heading_ok:
-            errs["yaw_deg"] = math.degrees(_wrap(est.yaw_rad - yaw))
+            errs["yaw_deg"] = math.degrees(wrap_pi(est.yaw_rad - yaw))
         if math.isfinite(est.lat_deg) and math.isfinite(est.lon_deg):
             dn = math.radians(est.lat_deg - lat) * EARTH_R
             de = math.radians(est.lon_deg - lon) * EARTH_R * math.cos(math.radians(lat))

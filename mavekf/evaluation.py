@@ -41,6 +41,7 @@ from typing import Optional
 
 import numpy as np
 
+from mavekf.constants import wrap_deg
 from mavekf.pipeline import Sink
 
 QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "airspeed_mps",
@@ -188,10 +189,6 @@ class Moments:
         return cls(int(v[0]), float(v[1]), float(v[2]), float(v[3]))
 
 
-def _wrap_deg(x: np.ndarray) -> np.ndarray:
-    return (x + 180.0) % 360.0 - 180.0
-
-
 def _interp(t_est, y_est, t_ref, angle=False, max_gap_s=0.5):
     """``y_est`` at ``t_ref``, linearly between the finite estimates around each time;
     nan outside their span or inside a gap longer than ``max_gap_s``."""
@@ -277,7 +274,7 @@ def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5) -> dict:
             ok_att = _interp(t_est, Eb[:, _COL["attitude_ok"]], tr, max_gap_s=max_gap_s) > 0.5
             ok_hdg = _interp(t_est, Eb[:, _COL["heading_ok"]], tr, max_gap_s=max_gap_s) > 0.5
             for q, col, rcol, okm in (("roll_deg", "roll", 2, ok_att), ("pitch_deg", "pitch", 3, ok_att), ("yaw_deg", "yaw", 4, ok_hdg)):
-                e = _wrap_deg((_interp(t_est, Eb[:, _COL[col]], tr, angle=True, max_gap_s=max_gap_s) - R[:, rcol]) * R2D)
+                e = wrap_deg((_interp(t_est, Eb[:, _COL[col]], tr, angle=True, max_gap_s=max_gap_s) - R[:, rcol]) * R2D)
                 add(q, e[okm], lab[okm])
         # position
         R = series(("lat_deg", "lon_deg"))
@@ -314,7 +311,7 @@ def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5) -> dict:
             strong = np.hypot(wn, we) > 1.0
             d_ref = np.degrees(np.arctan2(-we, -wn))
             d_est = np.degrees(np.arctan2(-ee, -en))
-            add("wind_dir_deg", _wrap_deg(d_est - d_ref)[strong], lab[strong])
+            add("wind_dir_deg", wrap_deg(d_est - d_ref)[strong], lab[strong])
     return out
 
 

@@ -48,6 +48,7 @@ import math
 import time as _time
 from typing import Iterable, Optional
 
+from mavekf.constants import wrap_pi
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 log = logging.getLogger("mavekf.pipeline")
@@ -85,10 +86,6 @@ def _overrides(sink, name: str) -> bool:
     return getattr(type(sink), name, None) is not getattr(Sink, name)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class CrossCheck:
     """Compares our attitude with the autopilot's own (ATTITUDE → ``autopilot``,
     AHRS2 → ``autopilot2``) and reports when they disagree beyond a threshold for
@@ -109,9 +106,9 @@ class CrossCheck:
         if est is None or ref.roll_rad is None:
             return None
         src = ref.source
-        dr = abs(_wrap(ref.roll_rad - est.roll_rad))
-        dp = abs(_wrap(ref.pitch_rad - est.pitch_rad))
-        dy = abs(_wrap(ref.yaw_rad - est.yaw_rad)) if est.health.heading_ok else 0.0
+        dr = abs(wrap_pi(ref.roll_rad - est.roll_rad))
+        dp = abs(wrap_pi(ref.pitch_rad - est.pitch_rad))
+        dy = abs(wrap_pi(ref.yaw_rad - est.yaw_rad)) if est.health.heading_ok else 0.0
         m = self.max_diff_deg.setdefault(src, [0.0, 0.0, 0.0])
         for i, d in enumerate((dr, dp, dy)):
             if math.degrees(d) > m[i]:

@@ -42,13 +42,13 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+from mavekf.constants import wrap_pi
 from mavekf.decode.timebase import NEW, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 DEG_RAD = math.pi / 180.0
 _EMPTY = ()
 
-IMU_TYPES = ("IMU", "IMU2", "IMU3")
 WANTED_TYPES = frozenset({
     "IMU", "MAG", "BARO", "ARSP", "GPS", "GPA", "ATT", "AHR2", "POS", "NKF2", "XKF2", "EKF2",
     "MSG", "PARM", "VER",
@@ -258,7 +258,7 @@ class DataflashDecoder(DecoderBookkeeping):
         if t is None:
             return _EMPTY
         self.accepted["reference"] += 1
-        return [Reference(t, "autopilot", m.Roll * DEG_RAD, m.Pitch * DEG_RAD, _wrap(m.Yaw * DEG_RAD), boot=self.tb.boot)]
+        return [Reference(t, "autopilot", m.Roll * DEG_RAD, m.Pitch * DEG_RAD, wrap_pi(m.Yaw * DEG_RAD), boot=self.tb.boot)]
 
     def _ahr2(self, m):
         t = self._ref_time(m)
@@ -267,7 +267,7 @@ class DataflashDecoder(DecoderBookkeeping):
         lat, lon = getattr(m, "Lat", 0.0), getattr(m, "Lng", 0.0)
         has = lat != 0.0 or lon != 0.0
         self.accepted["reference"] += 1
-        return [Reference(t, "autopilot2", m.Roll * DEG_RAD, m.Pitch * DEG_RAD, _wrap(m.Yaw * DEG_RAD),
+        return [Reference(t, "autopilot2", m.Roll * DEG_RAD, m.Pitch * DEG_RAD, wrap_pi(m.Yaw * DEG_RAD),
                           lat if has else None, lon if has else None, m.Alt if has else None, boot=self.tb.boot)]
 
     def _pos(self, m):
@@ -286,7 +286,3 @@ class DataflashDecoder(DecoderBookkeeping):
             return _EMPTY
         self.accepted["reference"] += 1
         return [Reference(t, "autopilot", wind_north_mps=wn, wind_east_mps=we, boot=self.tb.boot)]
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi

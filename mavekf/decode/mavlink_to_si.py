@@ -53,12 +53,13 @@ import time as _time
 from typing import Optional
 
 from mavekf.config import InputConfig
+from mavekf.constants import G0
 from mavekf.decode.timebase import DUPLICATE, REORDERED, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 log = logging.getLogger("mavekf.decode")
 
-G_MG = 9.80665e-3
+G_MG = G0 / 1000.0
 """m/s² per milli-g."""
 DEG7 = 1e-7
 CDEG_RAD = math.pi / 18000.0

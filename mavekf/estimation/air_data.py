@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import math
 
+from ..constants import G0
+
 R_AIR = 287.05287
 """Specific gas constant of dry air, J/(kg·K)."""
 T0_K = 288.15
 """Standard sea-level temperature, K."""
 LAPSE_K_PER_M = 0.0065
 """Tropospheric temperature lapse rate, K/m."""
-G0 = 9.80665
 P0_PA = 101325.0
 _BARO_EXP = R_AIR * LAPSE_K_PER_M / G0  # 0.190263
 

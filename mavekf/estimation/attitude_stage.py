@@ -47,9 +47,9 @@ import math
 
 import numpy as np
 
+from ..constants import G0 as G
 from .settings import AttitudeConfig
 
-G = 9.80665
 _THETA_LIMIT = math.radians(85.0)  # tanθ and 1/cos²θ stay finite
 
 

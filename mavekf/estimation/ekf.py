@@ -44,36 +44,11 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to (−π, π]."""
-    if -math.pi < a <= math.pi:
-        return a
-    a = math.fmod(a + math.pi, TWO_PI)
-    if a <= 0.0:
-        a += TWO_PI
-    return a - math.pi
-
-
-def wrap_near(measured: float, predicted: float) -> float:
-    """``measured`` shifted by 2πk to lie within ±π of ``predicted``."""
-    return predicted + wrap_pi(measured - predicted)
+from ..constants import wrap_pi
 
 
 def symmetrise(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
-
-
-def ensure_psd(P: np.ndarray, floor: float = 0.0) -> np.ndarray:
-    """Symmetric P with eigenvalues clipped at ``floor`` (≥ 0)."""
-    P = symmetrise(P)
-    w, v = np.linalg.eigh(P)
-    if w.min() >= floor:
-        return P
-    w = np.maximum(w, floor)
-    return symmetrise((v * w) @ v.T)
 
 
 def discrete_transition(A: np.ndarray, dt: float) -> np.ndarray:

@@ -42,9 +42,8 @@ import math
 
 import numpy as np
 
+from ..constants import wrap_pi
 from .settings import HeadingConfig
-
-TWO_PI = 2.0 * math.pi
 
 
 def f(x, u):
@@ -129,7 +128,7 @@ class HeadingStage:
         self.consecutive = 0
 
     def initialise(self, psi: float, sd: float) -> None:
-        self.psi = math.atan2(math.sin(psi), math.cos(psi))
+        self.psi = wrap_pi(psi)
         self.pp = sd * sd
         self.consecutive = 0
         self.test_ratio = 0.0
@@ -140,7 +139,7 @@ class HeadingStage:
     def predict(self, psidot: float, dt: float) -> None:
         psi = self.psi + psidot * dt
         if psi > math.pi or psi <= -math.pi:
-            psi = math.atan2(math.sin(psi), math.cos(psi))  # any size of step
+            psi = wrap_pi(psi)  # any size of step
         self.psi = psi
         self.pp += self.qpsd * dt
 
@@ -263,14 +262,14 @@ class HeadingStage:
         self.pp = pp
         self.dpsi = dpsi
         psi = psi0 + dpsi
-        self.psi = math.atan2(math.sin(psi), math.cos(psi))
+        self.psi = wrap_pi(psi)
         return accepted
 
     def correct_heading(self, psi_meas: float, r: float) -> bool:
         """A direct heading measurement (two-stage mode: from the course and
         the wind triangle), innovation wrapped."""
         y = psi_meas - self.psi
-        y = math.atan2(math.sin(y), math.cos(y))
+        y = wrap_pi(y)
         s = self.pp + r
         nis = y * y / s
         self.test_ratio = nis / self.gate
@@ -281,7 +280,7 @@ class HeadingStage:
         k = self.pp / s
         self.dpsi = k * y
         psi = self.psi + k * y
-        self.psi = math.atan2(math.sin(psi), math.cos(psi))
+        self.psi = wrap_pi(psi)
         self.pp = (1.0 - k) ** 2 * self.pp + k * k * r
         self.consecutive = 0
         return True

@@ -26,6 +26,7 @@ import datetime as _dt
 import math
 from typing import Optional
 
+from ..constants import wrap_pi
 from .settings import MagneticsConfig
 
 NT_PER_GAUSS = 1.0e5
@@ -157,4 +158,4 @@ def tilt_compensated_heading(mb: tuple, phi: float, theta: float, b0: tuple) -> 
     mhx = ct * mb[0] + st * (sf * mb[1] + cf * mb[2])
     mhy = cf * mb[1] - sf * mb[2]
     psi = math.atan2(b0[1], b0[0]) + math.atan2(-mhy, mhx)
-    return math.atan2(math.sin(psi), math.cos(psi))
+    return wrap_pi(psi)

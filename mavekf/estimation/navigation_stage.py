@@ -60,10 +60,10 @@ import math
 
 import numpy as np
 
-from .ekf import wrap_pi
+from ..constants import G0 as G
+from ..constants import wrap_pi
 from .settings import NavigationConfig
 
-G = 9.80665
 PN, PE, VG, CHI, WN, WE = range(6)
 
 
@@ -243,7 +243,7 @@ class NavigationStage:
         x[2] = vg if vg > 0.0 else 0.0
         chi += chidot * dt
         if chi > math.pi or chi <= -math.pi:
-            chi = math.atan2(math.sin(chi), math.cos(chi))  # any size of step
+            chi = wrap_pi(chi)  # any size of step
         x[3] = chi
         self.cov_dt += dt
 

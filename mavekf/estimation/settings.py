@@ -35,8 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
-G0 = 9.80665
-"""Standard gravity, m/s²."""
+from ..constants import G0  # noqa: F401 (re-exported: settings.G0 is imported by the estimators)
 
 
 @dataclass
@@ -225,7 +224,6 @@ class NavigationConfig:
     """True: the paper's scalar-by-scalar GPS updates (eq 20); False: one
     full-matrix update (the same result for a linear model, faster in numpy;
     the paper's remark that enough compute may skip eq 20)."""
-    initial_position_sd_m: float = 3.0
     initial_speed_sd_mps: float = 1.0
     initial_course_sd_rad: float = 0.3
     gust_length_m: float = 200.0

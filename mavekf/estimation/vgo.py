@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+from mavekf.constants import wrap_pi
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
 from . import air_data
@@ -43,11 +44,6 @@ from .settings import G0, EstimatorConfig
 from .temperature import TemperatureModel
 
 NAN = math.nan
-TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 class VGO(EstimatorBookkeeping):
@@ -179,12 +175,12 @@ class VGO(EstimatorBookkeeping):
             phi_a, theta_a = accel_tilt(gx, gy, gz)
             wmag = math.sqrt(p * p + q * q + r * r)
             k = vc.tilt_gain_rps / (1.0 + (wmag / vc.gain_rate_scale_rps) ** 2)
-            phi += k * dt * _wrap(phi_a - phi)
+            phi += k * dt * wrap_pi(phi_a - phi)
             theta += k * dt * (theta_a - theta)
-        self.phi = _wrap(phi)
+        self.phi = wrap_pi(phi)
         self.theta = max(-1.48, min(1.48, theta))
         if self._heading is not None:
-            self.psi = _wrap(self.psi + psid * dt)
+            self.psi = wrap_pi(self.psi + psid * dt)
         m = s.mag_gauss
         if m is not None and not self._two_stage:
             try:
@@ -201,7 +197,7 @@ class VGO(EstimatorBookkeeping):
                     self._heading = "mag"
                     self._event("VGO heading from magnetometer")
                 else:
-                    self.psi = _wrap(self.psi + vc.heading_gain_rps * (t - (self._t_mag or t)) * _wrap(psi_m - self.psi))
+                    self.psi = wrap_pi(self.psi + vc.heading_gain_rps * (t - (self._t_mag or t)) * wrap_pi(psi_m - self.psi))
                 self._t_mag = t
         if self._nav:
             va = self._airspeed()
@@ -267,7 +263,7 @@ class VGO(EstimatorBookkeeping):
         vn, ve = gs * math.cos(chi), gs * math.sin(chi)
         dtf = 0.0 if self._t_gps is None else fix.time_s - self._t_gps
         self._gps_vn, self._gps_ve = vn, ve
-        self._vg, self._chi = gs, _wrap(chi)
+        self._vg, self._chi = gs, wrap_pi(chi)
         vc = self.cfg.vgo
         if not self._nav or dtf > self.cfg.guards.reset_gap_s:
             self._n, self._e = n, e
@@ -288,7 +284,7 @@ class VGO(EstimatorBookkeeping):
                 self._heading = "course"
                 self._event("VGO heading from GPS course")
             else:
-                self.psi = _wrap(self.psi + min(1.0, vc.course_heading_gain_rps * dtf) * _wrap(psi_c - self.psi))
+                self.psi = wrap_pi(self.psi + min(1.0, vc.course_heading_gain_rps * dtf) * wrap_pi(psi_c - self.psi))
         if moving and va_meas and self._heading == "mag":
             k = min(1.0, vc.wind_gain_rps * dtf)
             self._wn += k * (vn - self._va * math.cos(self.psi) - self._wn)

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from mavekf.constants import wrap_pi
 from mavekf.estimation.cascade import CascadedEKF
-from mavekf.estimation.ekf import wrap_pi
 from mavekf.estimation.settings import EstimatorConfig
 from mavekf.estimation.vgo import VGO
 from mavekf.samples import GpsFix, ImuSample, PressureSample

@@ -6,10 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from mavekf.constants import wrap_deg, wrap_near, wrap_pi
 from mavekf.estimation import attitude_stage as s1
 from mavekf.estimation import ekf
 from mavekf.estimation import heading_stage as s2
-from mavekf.estimation.altitude_stage import AltitudeStage
+from mavekf.estimation.altitude_stage import C_BARO, C_GPS, AltitudeStage, F
 from mavekf.estimation.navigation_stage import NavigationStage
 from mavekf.estimation.settings import AltitudeConfig, AttitudeConfig, HeadingConfig, NavigationConfig
 
@@ -18,12 +19,21 @@ RNG = np.random.default_rng(7)
 
 def test_wrap_pi():
     for a in np.linspace(-20, 20, 2001):
-        w = ekf.wrap_pi(a)
+        w = wrap_pi(a)
         assert -math.pi < w <= math.pi
         assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9) and math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
-    assert ekf.wrap_pi(math.pi) == math.pi
-    assert ekf.wrap_pi(-math.pi) == math.pi
-    assert ekf.wrap_near(math.radians(179), math.radians(-179)) == pytest.approx(math.radians(-181))
+    assert wrap_pi(math.pi) == math.pi
+    assert wrap_pi(-math.pi) == math.pi
+    assert wrap_near(math.radians(179), math.radians(-179)) == pytest.approx(math.radians(-181))
+
+
+def test_wrap_deg():
+    x = np.linspace(-1000.0, 1000.0, 4001)
+    w = wrap_deg(x)
+    assert np.all((w >= -180.0) & (w < 180.0))
+    assert np.allclose(np.sin(np.radians(w)), np.sin(np.radians(x)), atol=1e-9)
+    assert np.allclose(np.cos(np.radians(w)), np.cos(np.radians(x)), atol=1e-9)
+    assert wrap_deg(180.0) == -180.0 and wrap_deg(-190.0) == 170.0
 
 
 def test_joseph_form_stays_psd_with_a_bad_gain_where_simple_form_does_not():
@@ -118,7 +128,7 @@ def test_heading_float_stage_equals_generic_filter_with_handed_down_variance():
         J = s2.input_jacobian(x, u, b0)
         R = np.diag(cfg.mag_noise_gauss**2 + np.einsum("ij,jk,ik->i", J, Patt, J))
         xm, Pm, _, _ = ekf.matrix_update(x, np.array([[0.04]]), z - s2.h(x, u, b0), s2.C(x, u, b0), R)
-        assert st.psi == pytest.approx(ekf.wrap_pi(xm[0]), abs=1e-12)
+        assert st.psi == pytest.approx(wrap_pi(xm[0]), abs=1e-12)
         assert st.pp == pytest.approx(Pm[0, 0], rel=1e-9)
 
 
@@ -129,6 +139,7 @@ def test_altitude_stage_equals_generic_filter():
     P = np.diag([0.25, 1.0, 900.0])
     Q = np.diag([0.0, st.qv, st.qb])
     A = np.array([[0.0, 1, 0], [0, 0, 0], [0, 0, 0]])
+    assert np.allclose(ekf.discrete_transition(A, 0.05), F(0.05))  # the model the stage unrolls
     t = 0.0
     for k in range(200):
         t += 0.05
@@ -136,7 +147,7 @@ def test_altitude_stage_equals_generic_filter():
         x, P = ekf.predict(x, P, lambda xx: A @ xx, lambda xx: A, Q, 0.05, form="ad")
         baro = k % 5 != 0
         z = 510.0 + RNG.normal(0, 0.5) if baro else 500.0 + RNG.normal(0, 3)
-        c = np.array([1.0, 0, 1]) if baro else np.array([1.0, 0, 0])
+        c = np.array(C_BARO if baro else C_GPS)
         r = 0.25 if baro else 9.0
         st.update(z, r, baro)
         x, P, _, _ = ekf.scalar_update(x, P, z - c @ x, c, r)

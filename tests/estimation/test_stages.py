@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from mavekf.constants import wrap_pi
 from mavekf.estimation import attitude_stage as s1
 from mavekf.estimation import heading_stage as s2
 from mavekf.estimation import navigation_stage as s3
-from mavekf.estimation.ekf import wrap_pi
 from mavekf.estimation.settings import AttitudeConfig, HeadingConfig, NavigationConfig
 
 DT = 0.01

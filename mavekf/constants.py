@@ -1,0 +1,49 @@
+"""Physical constants and angle conventions shared by the whole package.
+
+One definition of each: the decoders, the estimators, the evaluation and the
+benchmarks import them from here. The module imports nothing but ``math`` and
+``numpy`` (no MAVLink, no I/O), so ``mavekf/estimation/`` may use it.
+``sitl/`` keeps its own copies on purpose: the simulator shares no code with
+the estimator it is used to judge.
+
+Angle conventions: angles are radians inside the package. A heading, yaw or
+course *difference* is wrapped to (−π, π] with :func:`wrap_pi`; an angle
+measured against a prediction is shifted next to it with :func:`wrap_near`;
+error series in degrees (evaluation, benchmarks) use :func:`wrap_deg`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+G0 = 9.80665
+"""Standard gravity, m/s² (the value that defines the MAVLink milli-g)."""
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(a: float) -> float:
+    """Angle ``a`` (rad) wrapped to (−π, π]; any size of ``a``.
+
+    Cheap for the common case of an angle already in range (one comparison),
+    which is why the estimator's hot paths call it rather than
+    ``atan2(sin a, cos a)``."""
+    if -math.pi < a <= math.pi:
+        return a
+    a = math.fmod(a + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
+
+
+def wrap_near(measured: float, predicted: float) -> float:
+    """``measured`` (rad) shifted by 2πk to lie within ±π of ``predicted``,
+    so that ``measured - predicted`` is the short way round."""
+    return predicted + wrap_pi(measured - predicted)
+
+
+def wrap_deg(x):
+    """Angles in degrees (a float or an array) wrapped to [−180, 180)."""
+    return (np.asarray(x, dtype=float) + 180.0) % 360.0 - 180.0
