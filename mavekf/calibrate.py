@@ -36,21 +36,11 @@ def add_arguments(parser) -> None:
 
 def collect_samples(path, config=None):
     """(imu samples, pressure samples) of a log, through the project's decoders."""
-    from mavekf.link.dataflash_source import DataflashSource, is_dataflash
     from mavekf.samples import ImuSample, PressureSample
+    from mavekf.wiring import open_log
 
-    path = Path(path)
-    if is_dataflash(path):
-        from mavekf.decode.dataflash_to_si import WANTED_TYPES, DataflashDecoder
-
-        dec = DataflashDecoder(config.input if config else None)
-        src = DataflashSource(path, WANTED_TYPES)
-    else:
-        from mavekf.decode.mavlink_to_si import MavlinkDecoder
-        from mavekf.link.tlog_source import TlogSource
-
-        dec = MavlinkDecoder(config.input if config else None)
-        src = TlogSource(path, decode_types=set(dec._dispatch), yield_raw=False)
+    log = open_log(path, config)
+    dec, src = log.decoder, log.source
     imu, press = [], []
     for _, m in src:
         for s in dec.feed(m):
@@ -103,11 +93,14 @@ def section_text(temperature_config) -> str:
 def main(args) -> int:
     from mavekf.estimation.temperature import fit_temperature_model
 
+    from mavekf.wiring import LogError
+
     path = Path(args.log)
-    if not path.is_file():
-        print(f"mavekf calibrate: {path}: no such file", file=sys.stderr)
+    try:
+        imu, press, dec = collect_samples(path)
+    except LogError as exc:
+        print(f"mavekf calibrate: {exc}", file=sys.stderr)
         return 2
-    imu, press, dec = collect_samples(path)
     imu_t = [s for s in imu if s.temperature_c is not None]
     press_t = [s for s in press if s.temperature_c is not None]
     print(f"{path}: {len(imu)} IMU samples ({len(imu_t)} with a temperature), "

@@ -60,9 +60,9 @@ class Daemon:
     def __init__(self, config, master_url: str, out_urls=(), extra_sinks=(), estimator=None):
         from mavekf.decode.mavlink_to_si import MavlinkDecoder
         from mavekf.link.connections import Link, setup_dialect, split_url_options
-        from mavekf.pipeline import Pipeline
         from mavekf.publish.mavlink_out import MavlinkOutSink, Output, RequestHandler
         from mavekf.publish.si_to_mavlink import MavlinkEncoder, load_signing_key
+        from mavekf.wiring import build_pipeline
 
         self.cfg = config
         lc = config.link
@@ -90,14 +90,11 @@ class Daemon:
         self.master_out = self.outputs[0]
         self._output_of = {id(o.link): o for o in self.outputs}
         self.decoder = MavlinkDecoder(config.input, own_compid=oc.compid)
-        if estimator is None:
-            from mavekf.estimation.cascade import CascadedEKF
-
-            estimator = CascadedEKF(config.estimator)
-        self.estimator = estimator
         self.out_sink = MavlinkOutSink(self.encoder, self.outputs, oc)
         self.requests = RequestHandler(self.out_sink)
-        self.pipeline = Pipeline(self.decoder, estimator, [self.out_sink, *extra_sinks], oc, config.crosscheck)
+        # estimator: None = the configured kind, or an estimator object (the demo's, tests')
+        self.pipeline = build_pipeline(self.decoder, config, estimator, [self.out_sink, *extra_sinks])
+        self.estimator = self.pipeline.estimator
         self.stop_requested = False
         self.started = None
         self._vehicle_known = False

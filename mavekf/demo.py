@@ -15,8 +15,6 @@ and the first ``--warmup`` seconds (initial alignment) are left out.
 from __future__ import annotations
 
 import math
-import os
-import shutil
 import subprocess
 import sys
 import time
@@ -24,6 +22,7 @@ from collections import deque
 
 from mavekf.constants import wrap_pi
 from mavekf.pipeline import ATTITUDE, Sink
+from mavekf.sitl_process import free_udp_port, sitl_command
 
 EARTH_R = 6378137.0
 
@@ -207,21 +206,10 @@ class LiveView:
             self.stream.flush()
 
 
-def sitl_command(port: int, duration: float, speedup: float, seed: int, extra=()) -> list:
-    """The simulator as a separate process (it must never share code with us)."""
-    exe = shutil.which("mavekf-sitl", path=os.path.dirname(sys.executable)) or shutil.which("mavekf-sitl")
-    head = [exe] if exe else [sys.executable, "-m", "sitl.cli"]
-    return head + ["--out", f"udpout:127.0.0.1:{port}", "--duration", f"{duration:g}", "--speedup", f"{speedup:g}", "--seed", str(seed), "-q", *extra]
-
-
-def free_udp_port() -> int:
-    import socket
-
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+def sitl_flight(port: int, duration: float, speedup: float, seed: int, extra=()) -> list:
+    """The simulator flying to 127.0.0.1:``port``, as a separate process (it must never share code with us)."""
+    return sitl_command("--out", f"udpout:127.0.0.1:{port}", "--duration", f"{duration:g}", "--speedup", f"{speedup:g}",
+                        "--seed", str(seed), "-q", *extra)
 
 
 def run_demo(duration=120.0, speedup=10.0, seed=1, warmup=20.0, config=None, sitl_args=(), outs=(), live=True):
@@ -235,7 +223,7 @@ def run_demo(duration=120.0, speedup=10.0, seed=1, warmup=20.0, config=None, sit
     view = LiveView() if live else None
     cmp = TruthComparison(warmup, view)
     daemon = Daemon(cfg, f"udpin:127.0.0.1:{port}", list(outs), extra_sinks=[cmp])
-    proc = subprocess.Popen(sitl_command(port, duration, speedup, seed, sitl_args), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(sitl_flight(port, duration, speedup, seed, sitl_args), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     wall_limit = duration / max(speedup, 0.1) + 30.0
     t0 = time.monotonic()
     try:

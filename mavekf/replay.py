@@ -21,7 +21,6 @@ flight phase.
 
 from __future__ import annotations
 
-import itertools
 import json
 import logging
 import math
@@ -33,10 +32,11 @@ from typing import Optional
 log = logging.getLogger("mavekf.replay")
 
 LOW_IMU_RATE_HZ = 20.0
-_BATCH = 256
 
 
 def add_arguments(parser) -> None:
+    from mavekf.wiring import ESTIMATOR_KINDS
+
     parser.add_argument("files", nargs="+", metavar="FILE", help=".tlog or DataFlash .bin log(s)")
     parser.add_argument("--out", metavar="TLOG", help="write a tlog: every input packet plus our ATTITUDE, ATTITUDE_QUATERNION, WIND, GLOBAL_POSITION_INT (compid 191)")
     parser.add_argument("--csv", metavar="CSV", help="write one row per estimate")
@@ -44,7 +44,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes for several files (default 1)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (the same file as mavekf run)")
-    parser.add_argument("--estimator", choices=("ekf", "vgo"), default="ekf", help="cascaded EKF (default) or the VGO baseline")
+    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf", help="cascaded EKF (default) or the VGO baseline")
     parser.add_argument("--dialect", default="ardupilotmega", help="pymavlink dialect for tlogs (default ardupilotmega)")
     parser.add_argument("--log-level", default="WARNING", help="logging level (default WARNING)")
 
@@ -57,49 +57,20 @@ def _derived(path: Optional[str], src: Path, many: bool) -> Optional[Path]:
     return p.with_name(f"{p.stem}_{src.stem}{p.suffix}") if many else p
 
 
-def make_estimator(kind: str, config):
-    if kind == "vgo":
-        from mavekf.estimation.vgo import VGO
-
-        return VGO(config.estimator)
-    from mavekf.estimation.cascade import CascadedEKF
-
-    return CascadedEKF(config.estimator)
-
-
 def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str = "ekf",
                 progress: bool = False, dialect: str = "ardupilotmega", keep_recorder: bool = False) -> dict:
     """Replay one log; returns the summary dict (``recorder`` included if asked)."""
-    from mavekf.config import MavekfConfig
     from mavekf.evaluation import Recorder, evaluate
-    from mavekf.link.dataflash_source import DataflashSource, is_dataflash
-    from mavekf.pipeline import Pipeline
+    from mavekf.wiring import build_pipeline, open_log, run_log
 
     path = Path(path)
-    cfg = config or MavekfConfig()
-    oc = cfg.output
     t_wall = time.perf_counter()
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file")
-    dataflash = is_dataflash(path)
-    if dataflash:
-        from mavekf.decode.dataflash_to_si import WANTED_TYPES, DataflashDecoder
-
-        decoder = DataflashDecoder(cfg.input)
-        source = DataflashSource(path, WANTED_TYPES)
-    else:
-        from mavekf.decode.mavlink_to_si import MavlinkDecoder
-        from mavekf.link.tlog_source import TlogSource
-
-        decoder = MavlinkDecoder(cfg.input, own_compid=oc.compid)
-        wanted = set(getattr(decoder, "_dispatch", {})) or None
-        # with a progress bar, read in ~1/200 of the file at a time so the bar moves smoothly
-        chunk = max(1 << 16, path.stat().st_size // 200) if progress else 1 << 22
-        source = TlogSource(path, dialect=dialect, decode_types=wanted, yield_raw=bool(out), chunk_size=chunk)
-    notes = []
-    if not dataflash:
-        cfg = _field_model_at_log_date(path, cfg)
-    est = make_estimator(estimator, cfg)
+    # with a progress bar, read in ~1/200 of the file at a time so the bar moves smoothly
+    chunk = max(1 << 16, path.stat().st_size // 200) if progress and path.is_file() else None
+    log_in = open_log(path, config, dialect=dialect, copy_input=bool(out), chunk_size=chunk)
+    cfg, decoder, source = log_in.config, log_in.decoder, log_in.source
+    dataflash = log_in.format == "dataflash"
+    oc = cfg.output
     recorder = Recorder(boot_of=lambda: decoder.boot)
     sinks = [recorder]
     writer = csv_sink = None
@@ -109,54 +80,26 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
 
         enc = MavlinkEncoder(sysid=oc.sysid or 1, compid=oc.compid)
         writer = TlogWriterSink(out, enc, oc, sysid_of=(None if oc.sysid else (lambda: decoder.sysid)),
-                                copy_input=not dataflash)
+                                copy_input=log_in.format == "tlog")
         sinks.append(writer)
     if csv:
         from mavekf.publish.csv_writer import CsvWriterSink
 
         csv_sink = CsvWriterSink(csv)
         sinks.append(csv_sink)
-    pipe = Pipeline(decoder, est, sinks, oc, cfg.crosscheck)
-    process = pipe.process
-    n_in = 0
+    pipe = build_pipeline(decoder, cfg, estimator, sinks)
+    est = pipe.estimator
     t_loop0, c_loop0 = time.perf_counter(), time.process_time()
-    # Messages are read in batches of _BATCH and then processed: alternating
-    # pymavlink's decode and the estimator one message at a time thrashes the
-    # CPU caches (measured: ~27 -> ~21 µs per message on the 2-core VM).
-    it = iter(source)
-    islice = itertools.islice
-    try:
-        if progress:
-            from tqdm import tqdm
+    if progress:
+        from tqdm import tqdm
 
-            size = path.stat().st_size
-            with tqdm(total=size, unit="B", unit_scale=True, desc=path.name, leave=False, file=sys.stderr) as bar:
-                done = 0
-                while True:
-                    batch = list(islice(it, _BATCH))
-                    if not batch:
-                        break
-                    for lt, msg in batch:
-                        process(msg, lt)
-                    n_in += len(batch)
-                    if not n_in & 0x7FF:
-                        b = source.bytes_read if dataflash else source.stats.bytes_read
-                        bar.update(max(0, b - done))
-                        done = max(done, b)
-                bar.update(max(0, size - done))
-        else:
-            while True:
-                batch = list(islice(it, _BATCH))
-                if not batch:
-                    break
-                for lt, msg in batch:
-                    process(msg, lt)
-    finally:
-        pipe.close()
+        with tqdm(total=1000, unit="‰", desc=path.name, leave=False, file=sys.stderr) as bar:
+            run_log(pipe, source, lambda f: bar.update(max(0, int(f * 1000) - bar.n)))
+    else:
+        run_log(pipe, source)
     t_loop = time.perf_counter() - t_loop0
     c_loop = time.process_time() - c_loop0
     summary = _summary(path, dataflash, source, decoder, est, pipe, recorder, estimator)
-    summary["notes"][:0] = notes
     summary["errors"] = evaluate(recorder)
     _reference_notes(summary, recorder)
     summary["wall_s"] = round(time.perf_counter() - t_wall, 3)
@@ -175,33 +118,6 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
     if keep_recorder:
         summary["recorder"] = recorder
     return summary
-
-
-def _field_model_at_log_date(path, cfg):
-    """The magnetic field model at the date the tlog was recorded, not today's:
-    declination drifts by up to ~0.2°/year, and a replay must not depend on
-    the day it is run. A tlog's first record carries its UNIX time (µs)."""
-    import copy
-    import datetime as dt
-    import struct
-
-    mag = getattr(getattr(cfg, "estimator", None), "magnetics", None)
-    if mag is None or getattr(mag, "wmm_decimal_year", 0) is not None:
-        return cfg  # set in the config: the user's choice wins
-    try:
-        with open(path, "rb") as f:
-            head = f.read(8)
-        (usec,) = struct.unpack(">Q", head)
-        when = dt.datetime.fromtimestamp(usec * 1e-6, tz=dt.timezone.utc)
-    except (OSError, struct.error, ValueError, OverflowError):
-        return cfg
-    if not 2000 <= when.year <= 2100:  # not a wall-clock stamp: keep the default (today)
-        return cfg
-    from mavekf.estimation.magnetics import decimal_year
-
-    cfg = copy.deepcopy(cfg)
-    cfg.estimator.magnetics.wmm_decimal_year = round(decimal_year(when), 3)
-    return cfg
 
 
 def _summary(path, dataflash, source, decoder, est, pipe, rec, estimator_kind) -> dict:

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from mavekf.evaluation import PHASES, QUANTITIES
+from mavekf.sitl_process import sitl_command
 
 # NOTES.md §3, paper Table 3 (cascaded EKF; deviation in the unit of the row, variance as printed).
 PAPER = {
@@ -62,20 +63,9 @@ def add_arguments(parser) -> None:
                              "(the default mission and datasheet sensors are the benchmark)")
 
 
-def sitl_command() -> list:
-    """The simulator's console script beside this Python, else on PATH (a separate process)."""
-    exe = Path(sys.executable).with_name("mavekf-sitl")
-    if exe.exists():
-        return [str(exe)]
-    found = shutil.which("mavekf-sitl")
-    if found:
-        return [found]
-    raise FileNotFoundError("mavekf-sitl not found (install the project: pip install -e .)")
-
-
 def simulate(tlog: Path, seed: int, duration=None, extra=()) -> float:
     """Fly one seed into ``tlog`` with ``mavekf-sitl``; returns wall seconds."""
-    cmd = sitl_command() + ["--tlog", str(tlog), "--seed", str(seed), "-q", *extra]
+    cmd = sitl_command("--tlog", str(tlog), "--seed", str(seed), "-q", *extra)
     if duration is not None:
         cmd += ["--duration", f"{duration:g}"]
     t0 = time.perf_counter()
@@ -92,9 +82,10 @@ def run_seed(job) -> dict:
 
     logging.getLogger("mavekf").setLevel(logging.ERROR)  # cross-check warnings are not results
     from mavekf.evaluation import error_series, moments_by_phase
-    from mavekf.replay import _load_config, replay_file
+    from mavekf.config import load_config
+    from mavekf.replay import replay_file
 
-    cfg = _load_config(cfg_path)
+    cfg = load_config(cfg_path)
     tlog = Path(workdir) / f"mission_seed{seed}.tlog"
     sim_s = simulate(tlog, seed, duration, extra=tuple(sitl_args.split()))
     out = {"seed": seed, "sim_wall_s": sim_s}

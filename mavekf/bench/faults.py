@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Optional
 
 from mavekf.pipeline import Sink
+from mavekf.sitl_process import sitl_command
 
 DEG = math.pi / 180.0
 EARTH_R_M = 6378137.0
@@ -120,21 +121,9 @@ SCENARIOS = {s.name: s for s in (
 # ----------------------------------------------------------------- running
 
 
-def sitl_command() -> list:
-    """How to start the simulator as a process: the ``mavekf-sitl`` script
-    beside this Python (a venv), else on PATH, else ``python -m sitl.cli``."""
-    here = Path(sys.executable).parent / "mavekf-sitl"
-    if here.exists():
-        return [str(here)]
-    found = shutil.which("mavekf-sitl")
-    if found:
-        return [found]
-    return [sys.executable, "-m", "sitl.cli"]
-
-
 def run_sitl(tlog: Path, faults, duration_s: float, seed: int, extra=(), timeout_s: float = 600.0) -> dict:
     """Fly the simulator into ``tlog``; returns the process outcome (never raises on its failure)."""
-    cmd = sitl_command() + ["--tlog", str(tlog), "--duration", f"{duration_s:g}", "--seed", str(seed)]
+    cmd = sitl_command("--tlog", str(tlog), "--duration", f"{duration_s:g}", "--seed", str(seed))
     for f in faults:
         cmd += ["--fault", f]
     cmd += list(extra)
@@ -237,28 +226,19 @@ def replay(tlog: Path, estimator: str = "ekf", config=None):
     config objects, reader, decoder, estimator factory, output schedule and
     cross-check), with a :class:`Recorder` as the sink; returns
     ``(recorder, pipeline, source, crash_text_or_None)``."""
-    from mavekf.config import MavekfConfig
-    from mavekf.decode.mavlink_to_si import MavlinkDecoder
-    from mavekf.link.tlog_source import TlogSource
-    from mavekf.pipeline import Pipeline
-    from mavekf.replay import make_estimator
+    from mavekf.wiring import build_pipeline, open_log, run_log
 
-    cfg = config or MavekfConfig()
-    oc = cfg.output
     rec = Recorder()
-    decoder = MavlinkDecoder(cfg.input, own_compid=oc.compid)
-    src = TlogSource(tlog, decode_types=set(getattr(decoder, "_dispatch", {})) or None, yield_raw=False)
-    pipe = Pipeline(decoder, make_estimator(estimator, cfg), [rec], oc, cfg.crosscheck)
+    log = open_log(tlog, config)
+    pipe = build_pipeline(log.decoder, log.config, estimator, [rec])
     crash = None
     try:
-        for log_t, msg in src:
-            pipe.process(msg, log_t)
+        run_log(pipe, log.source)
     except Exception as exc:  # the point of the benchmark: report it, do not hide it
         import traceback
 
         crash = f"{type(exc).__name__}: {exc} | " + traceback.format_exc(limit=4).replace("\n", " ")
-    pipe.close()
-    return rec, pipe, src, crash
+    return rec, pipe, log.source, crash
 
 
 # ---------------------------------------------------------------- analysis
@@ -540,13 +520,15 @@ def run_scenario(name: str, seed: int = 1, workdir: Optional[str] = None, keep: 
 
 
 def add_arguments(parser) -> None:
+    from mavekf.wiring import ESTIMATOR_KINDS
+
     parser.add_argument("--json", action="store_true", help="print {\"scenarios\": {NAME: {\"pass\": bool, ...}}}")
     parser.add_argument("--markdown", action="store_true", help="print the results as a Markdown table")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--only", action="append", metavar="NAME", choices=sorted(SCENARIOS),
                         help="run only this scenario (repeatable)")
-    parser.add_argument("--estimator", choices=("ekf", "vgo"), default="ekf", help="estimator under test")
+    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf", help="estimator under test")
     parser.add_argument("--keep", metavar="DIR", help="keep the generated tlogs in DIR")
 
 

@@ -35,6 +35,8 @@ import sys
 import tempfile
 import time
 
+from mavekf.sitl_process import free_udp_port
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="measurement window at 100 Hz, s (default 20; 1 kHz uses half)")
@@ -44,20 +46,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
-
-
 def _sitl_tlog(path: str, imu_rate: float, duration: float, truth: bool = True) -> None:
-    from mavekf.demo import sitl_command
+    from mavekf.sitl_process import sitl_command
 
-    cmd = sitl_command(0, duration, 0, 1)
-    head = cmd[: cmd.index("--out")]
-    subprocess.run(head + ["--tlog", path, "--duration", f"{duration:g}", "--imu-rate", f"{imu_rate:g}", "-q"] + ([] if truth else ["--no-truth"]), check=True)
+    subprocess.run(sitl_command("--tlog", path, "--duration", f"{duration:g}", "--imu-rate", f"{imu_rate:g}", "-q",
+                                *([] if truth else ["--no-truth"])), check=True)
 
 
 def _packets(path: str) -> list:
@@ -92,7 +85,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
         cfg = os.path.join(tmp, "bench.toml")
         with open(cfg, "w") as f:
             f.write("[link]\nrequest_streams = false\n[logging]\nlevel = \"WARNING\"\nstatus_interval_s = 0.0\n")
-        p_daemon, p_listen = _free_port(), _free_port()
+        p_daemon, p_listen = free_udp_port(), free_udp_port()
         lsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         lsock.bind(("127.0.0.1", p_listen))
         lsock.setblocking(False)

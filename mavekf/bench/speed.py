@@ -38,11 +38,13 @@ from pathlib import Path
 
 
 def add_arguments(parser) -> None:
+    from mavekf.wiring import ESTIMATOR_KINDS
+
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table (for docs/RESULTS.md)")
     parser.add_argument("--duration", type=float, default=1200.0, help="simulated flight for the throughput test, s (default 1200 = 20 min)")
     parser.add_argument("--tlog", metavar="FILE", help="use this tlog instead of simulating one")
-    parser.add_argument("--estimator", choices=("ekf", "vgo"), default="ekf")
+    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf")
     parser.add_argument("--repeat", type=int, default=3, help="best of N interleaved runs of each measurement (default 3)")
 
 
@@ -53,7 +55,7 @@ def decode_samples(tlog: Path) -> list:
     from mavekf.samples import Reference
 
     dec = MavlinkDecoder()
-    src = TlogSource(tlog, decode_types=set(dec._dispatch), yield_raw=False)
+    src = TlogSource(tlog, decode_types=dec.message_types, yield_raw=False)
     out = []
     for _, m in src:
         for s in dec.feed(m):
@@ -67,6 +69,7 @@ def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
     from mavekf.config import MavekfConfig
     from mavekf.replay import make_estimator
     from mavekf.samples import GpsFix, ImuSample, PressureSample
+    from mavekf.wiring import make_estimator
 
     est = make_estimator(kind, MavekfConfig())
     ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
@@ -170,12 +173,11 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
     from mavekf.decode.mavlink_to_si import MavlinkDecoder
     from mavekf.evaluation import Recorder
     from mavekf.link.tlog_source import TlogSource
-    from mavekf.pipeline import Pipeline
-    from mavekf.replay import make_estimator
     from mavekf.samples import GpsFix, ImuSample, PressureSample
+    from mavekf.wiring import build_pipeline, make_estimator
 
     cfg = MavekfConfig()
-    wanted = set(MavlinkDecoder()._dispatch)
+    wanted = MavlinkDecoder().message_types
     perf = clock
     t0 = perf()
     src = TlogSource(tlog, decode_types=wanted, yield_raw=False)
@@ -213,7 +215,7 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
             return []
 
     def pipe_all() -> float:
-        pipe = Pipeline(MavlinkDecoder(cfg.input), _Null(), [Recorder()], cfg.output, cfg.crosscheck)
+        pipe = build_pipeline(MavlinkDecoder(cfg.input), cfg, _Null(), [Recorder()])
         t0 = perf()
         for lt, m in msgs:
             pipe.process(m, lt)
@@ -276,7 +278,7 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3)
         res["us_per_imu_sample_mean"] = round(r["mean"], 2)
         res["imu_samples"] = r["imu_samples"]
         del samples
-        wanted = set(MavlinkDecoder()._dispatch)
+        wanted = MavlinkDecoder().message_types
         # interleaved, best of N each: the machine is shared, and a slow run
         # of one side must not decide a ratio
         floor = floor_all = mav_rate = rep = 0.0

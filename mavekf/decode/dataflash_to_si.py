@@ -94,6 +94,8 @@ class DataflashDecoder(DecoderBookkeeping):
             "POS": self._pos, "NKF2": self._wind, "XKF2": self._wind, "EKF2": self._wind,
             "MSG": self._msg, "PARM": self._parm,
         }
+        self.message_types = frozenset(self._dispatch)
+        """The message types this decoder reads (a source need decode no others)."""
 
     def _ignore(self, key):
         self.ignored[key] = self.ignored.get(key, 0) + 1

@@ -199,6 +199,8 @@ class MavlinkDecoder(DecoderBookkeeping):
             "NAMED_VALUE_FLOAT": self._named_float,
             "NAMED_VALUE_INT": self._named_int,
         }
+        self.message_types = frozenset(self._dispatch)
+        """The message types this decoder reads (a source need decode no others)."""
         if cfg.sysid and cfg.compid:
             self._lock(cfg.sysid, cfg.compid, "configured")
 

@@ -18,15 +18,14 @@ import io
 from pathlib import Path
 from typing import Iterable, Iterator, Optional
 
-DATAFLASH_MAGIC = b"\xa3\x95"
+from mavekf.link.log_files import LogError, log_format, plain_file
 
 
 def is_dataflash(path: str | Path) -> bool:
-    """True when the file starts like a DataFlash binary log (0xA3 0x95 header)."""
+    """True when the file (compressed or not) starts like a DataFlash binary log (0xA3 0x95 header)."""
     try:
-        with open(path, "rb") as f:
-            return f.read(2) == DATAFLASH_MAGIC
-    except OSError:
+        return log_format(path) == "dataflash"
+    except (OSError, LogError):
         return False
 
 
@@ -45,17 +44,22 @@ class DataflashSource:
         """What DFReader printed about damage (it writes to stderr)."""
         self._reader = None
 
-    def _open(self):
+    def _open(self, path: Path):
         from pymavlink import DFReader
 
         buf = io.StringIO()
         with contextlib.redirect_stderr(buf), contextlib.redirect_stdout(buf):
-            reader = DFReader.DFReader_binary(str(self.path), zero_time_base=False)
+            reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
         self.stderr_notes += buf.getvalue()
         return reader
 
     def __iter__(self) -> Iterator[tuple[float, object]]:
-        reader = self._reader = self._open()
+        # a compressed log is unpacked to a temporary file first: DFReader memory-maps its input
+        with plain_file(self.path) as path:
+            yield from self._records(path)
+
+    def _records(self, path: Path) -> Iterator[tuple[float, object]]:
+        reader = self._reader = self._open(path)
         counts = self.counts
         types = self.types
         notes = io.StringIO()
@@ -73,11 +77,13 @@ class DataflashSource:
             with contextlib.suppress(Exception):
                 reader.close()
 
-    @property
-    def bytes_read(self) -> int:
-        """How far DFReader has got in the file (for a progress bar)."""
+    def progress(self) -> float:
+        """Fraction of the log read so far (0..1, for a progress bar)."""
         r = self._reader
-        return int(getattr(r, "offset", 0)) if r is not None else 0
+        if r is None:
+            return 0.0
+        size = getattr(r, "data_len", 0)
+        return min(1.0, int(getattr(r, "offset", 0)) / size) if size else 1.0
 
     def type_counts(self) -> dict:
         return dict(sorted(self.counts.items()))

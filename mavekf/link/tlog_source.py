@@ -20,7 +20,9 @@ CRC, a dialect we do not know) is read past: after a failure the reader
 searches forward for the next position where a plausible timestamp is followed
 by a packet that pymavlink decodes with a valid CRC, and counts the skipped
 bytes and packets in :class:`TlogStats`. Nothing raises for bad data; an
-unreadable file raises ``OSError`` as usual.
+unreadable file raises ``OSError`` as usual. A compressed file (``.tlog.xz``,
+``.gz``, ``.bz2``, ``.zst``) is read through its decompressor
+(:mod:`mavekf.link.log_files`).
 """
 
 from __future__ import annotations
@@ -100,6 +102,8 @@ class TlogStats:
     """Number of damaged regions the reader had to search past."""
     truncated_tail_bytes: int = 0
     """An incomplete record at the end of the file (a log cut off mid-write)."""
+    verified_packets: int = 0
+    """Records whose CRC pymavlink checked (a file with none is not a tlog)."""
     counts_by_id: dict = field(default_factory=dict)
     """Records per MAVLink message id (names via :meth:`TlogSource.type_counts`)."""
     first_time_s: Optional[float] = None
@@ -150,6 +154,12 @@ class TlogSource:
             self._decode_ids = frozenset(mid for mid, cls in self.dialect.mavlink_map.items()
                                          if cls.msgname in wanted)
         self._yield_raw = yield_raw
+        self._file = None
+
+    def progress(self) -> float:
+        """Fraction of the file on disk read so far (0..1; compressed bytes for a compressed file)."""
+        f = self._file
+        return f.progress() if f is not None else 0.0
 
     def type_counts(self) -> dict[str, int]:
         """Records per message type name (unknown ids as ``UNKNOWN_<id>``)."""
@@ -183,7 +193,10 @@ class TlogSource:
         buf = b""
         pos = 0
         eof = False
-        with open(self.path, "rb") as f:
+        from mavekf.link.log_files import LogFile
+
+        with LogFile(self.path) as f:
+            self._file = f
             while True:
                 # Refill when fewer than a maximal record (8 + 280 bytes) remain.
                 if not eof and len(buf) - pos <= 300:
@@ -256,6 +269,7 @@ class TlogSource:
                                         stats.unknown_packets += 1
                                 else:
                                     verified = True
+                                    stats.verified_packets += 1
                         if ok:
                             resyncing = False
                             counts[msgid] = counts.get(msgid, 0) + 1
@@ -303,3 +317,21 @@ def parse_floor(path: str | Path, dialect: str = "ardupilotmega",
     for _ in src:
         n += 1
     return n, src.stats
+
+
+def first_record_utc(path: str | Path):
+    """When the tlog was recorded: the UNIX time (µs) that frames its first
+    record, as a UTC datetime; ``None`` when the stamp is not a plausible wall
+    clock (2000-2100) or the file cannot be read."""
+    import datetime as dt
+
+    from mavekf.link.log_files import LogError, LogFile
+
+    try:
+        with LogFile(path) as f:
+            head = f.read(8)
+        (usec,) = struct.unpack(">Q", head)
+        when = dt.datetime.fromtimestamp(usec * 1e-6, tz=dt.timezone.utc)
+    except (OSError, LogError, struct.error, ValueError, OverflowError):
+        return None
+    return when if 2000 <= when.year <= 2100 else None

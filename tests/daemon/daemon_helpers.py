@@ -14,6 +14,8 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mavekf.sitl_process import free_udp_port  # noqa: F401  (the daemon tests import it from here)
+
 LAT0, LON0, ALT0 = 47.3977420, 8.5455940, 500.0
 SPEED = 15.0
 RHO = 1.225
@@ -100,12 +102,6 @@ class UdpAutopilot:
         self.sock.close()
 
 
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class DaemonThread:

@@ -26,7 +26,8 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mavekf.demo import sitl_command
+from mavekf.demo import sitl_flight
+from mavekf.sitl_process import free_udp_port as free_port
 
 FLIGHT_S = 80.0
 SPEEDUP = 10.0
@@ -34,12 +35,6 @@ WARMUP_S = 20.0
 EARTH_R = 6378137.0
 
 
-def free_port(kind=socket.SOCK_DGRAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def mavekf_cmd(*args):
@@ -91,7 +86,7 @@ def flight():
                                       "--out", f"udpout:127.0.0.1:{p_mavsdk}", "--duration", str(FLIGHT_S / SPEEDUP + 4), "--status-interval", "2"),
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(0.5)
-    sitl = subprocess.Popen(sitl_command(p_daemon, FLIGHT_S, SPEEDUP, 3, ["--out", f"udpout:127.0.0.1:{p_listen}"]), stderr=subprocess.PIPE)
+    sitl = subprocess.Popen(sitl_flight(p_daemon, FLIGHT_S, SPEEDUP, 3, ["--out", f"udpout:127.0.0.1:{p_listen}"]), stderr=subprocess.PIPE)
     sdk_att, sdk_wind, sdk_euler = [], [], []
     t0 = time.monotonic()
     system = None

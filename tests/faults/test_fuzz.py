@@ -24,6 +24,7 @@ from mavekf.estimation.cascade import CascadedEKF
 from mavekf.link.connections import parse_all, setup_dialect
 from mavekf.pipeline import Pipeline, Sink
 from mavekf.samples import GpsFix, ImuSample, PressureSample
+from mavekf.sitl_process import free_udp_port
 
 from faultgen import BAD_KINDS, FlightStream, mixed_stream
 
@@ -189,7 +190,7 @@ def test_fuzz_tlog_reader(tmp_path):
     path.write_bytes(b"".join(parts))
 
     dec = CountingDecoder(MavekfConfig().input)
-    src = TlogSource(path, decode_types=set(dec._dispatch), yield_raw=False)
+    src = TlogSource(path, decode_types=dec.message_types, yield_raw=False)
     pipe, ekf, sink = _run_pipeline((m for _, m in src), dec)
     assert pipe.errors == {} and sink.bad == [] and sink.nav_seen
     assert src.stats.damaged and src.stats.bytes_skipped > 0
@@ -206,13 +207,6 @@ def test_fuzz_tlog_reader(tmp_path):
         assert len(got) >= 0.995 * len(sent_t), (len(got), len(sent_t))
     assert max(dec.out["imu"]) == imu_t[-1]
 
-
-def _free_udp_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_fuzz_over_real_udp_link():
@@ -248,7 +242,7 @@ def test_fuzz_over_real_udp_link():
             cur = []
     datagrams.append(b"".join(cur))
 
-    port = _free_udp_port()
+    port = free_udp_port()
     link = Link(f"udpin:127.0.0.1:{port}")
     assert link.up
     link.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)

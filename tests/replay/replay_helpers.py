@@ -5,19 +5,15 @@ from __future__ import annotations
 
 import struct
 import subprocess
-import sys
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-
-def sitl_exe() -> str:
-    exe = Path(sys.executable).with_name("mavekf-sitl")
-    return str(exe) if exe.exists() else "mavekf-sitl"
+from mavekf.sitl_process import sitl_command
 
 
 def make_sim_tlog(path: Path, duration: float = 60.0, seed: int = 1, extra=()) -> Path:
-    subprocess.run([sitl_exe(), "--tlog", str(path), "--duration", str(duration), "--seed", str(seed), "-q", *extra],
+    subprocess.run(sitl_command("--tlog", str(path), "--duration", str(duration), "--seed", str(seed), "-q", *extra),
                    check=True, capture_output=True, timeout=120)
     return path
 

@@ -3,7 +3,12 @@
 import struct
 
 from mavekf.config import MavekfConfig
-from mavekf.replay import _field_model_at_log_date
+from mavekf.link.tlog_source import first_record_utc
+from mavekf.wiring import field_model_at
+
+
+def _field_model_at_log_date(path, cfg):
+    return field_model_at(cfg, first_record_utc(path))
 
 
 def _tlog_with_stamp(path, unix_s):
