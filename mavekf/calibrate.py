@@ -92,7 +92,6 @@ def section_text(temperature_config) -> str:
 
 def main(args) -> int:
     from mavekf.estimation.temperature import fit_temperature_model
-
     from mavekf.wiring import LogError
 
     path = Path(args.log)

@@ -81,8 +81,8 @@ def run_seed(job) -> dict:
     import logging
 
     logging.getLogger("mavekf").setLevel(logging.ERROR)  # cross-check warnings are not results
-    from mavekf.evaluation import error_series, moments_by_phase
     from mavekf.config import load_config
+    from mavekf.evaluation import error_series, moments_by_phase
     from mavekf.replay import replay_file
 
     cfg = load_config(cfg_path)

@@ -67,7 +67,6 @@ def decode_samples(tlog: Path) -> list:
 
 def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
     from mavekf.config import MavekfConfig
-    from mavekf.replay import make_estimator
     from mavekf.samples import GpsFix, ImuSample, PressureSample
     from mavekf.wiring import make_estimator
 
