@@ -30,7 +30,8 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from mavekf.demo import free_udp_port, sitl_command
+from mavekf.demo import sitl_flight
+from mavekf.sitl_process import free_udp_port
 
 pytestmark = pytest.mark.slow
 
@@ -89,7 +90,7 @@ def through_mavproxy(tmp_path_factory):
     sitl = None
     try:
         time.sleep(2.0)  # MAVProxy's start-up
-        sitl = subprocess.Popen(sitl_command(p_sitl, FLIGHT_S, SPEEDUP, 2), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        sitl = subprocess.Popen(sitl_flight(p_sitl, FLIGHT_S, SPEEDUP, 2), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         sitl.wait(timeout=FLIGHT_S / SPEEDUP + 60)
         _, run_log = run.communicate(timeout=30)
     finally:
