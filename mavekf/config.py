@@ -190,6 +190,9 @@ class LinkConfig:
     """Baud rate for a serial master given without ':BAUD'."""
     heartbeat_timeout_s: float = 0.0
     """Give up if no autopilot HEARTBEAT arrives within this time; 0 = wait forever."""
+    silence_warning_s: float = 5.0
+    """Warn when nothing at all has arrived from the master for this long (and say
+    when data comes back); 0 = never."""
     request_streams: bool = True
     """Ask the autopilot for the sensor streams (SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA_STREAM)."""
     imu_rate_hz: float = 100.0

@@ -105,6 +105,7 @@ class Daemon:
         self._req_mode = None
         self._interval_acks = {"ok": 0, "bad": 0}
         self._last_imu_wall = None
+        self._master_silent = False
         self._imu_count_seen = 0
         self._status = StatusLine(self)
         self.status_interval_s = config.logging.status_interval_s
@@ -186,6 +187,7 @@ class Daemon:
         for link in self.links:
             if not link.up:
                 link.poll()
+        self._check_master_silence(now)
         dec = self.decoder
         if not self._vehicle_known and dec.sysid is not None:
             self._vehicle_known = True
@@ -213,6 +215,22 @@ class Daemon:
             self._last_imu_wall = now
         if self.cfg.link.request_streams:
             self._stream_requests(now)
+
+    def _check_master_silence(self, now: float) -> None:
+        """A WARNING (not only "in nothing Hz" at INFO) when the master sends nothing."""
+        limit = self.cfg.link.silence_warning_s
+        m = self.master
+        if limit <= 0 or self.started is None:
+            return
+        last = m.last_rx if m.last_rx is not None else self.started
+        if not self._master_silent:
+            if now - last > limit:
+                self._master_silent = True
+                what = "nothing received" if m.last_rx is None else "nothing more received"
+                log.warning("%s from master %s for %.0f s: %s", what, m.url, now - last, _silence_hint(m))
+        elif m.last_rx is not None and now - m.last_rx < 1.0:
+            self._master_silent = False
+            log.warning("master %s: data again", m.url)
 
     def _stream_requests(self, now: float) -> None:
         from mavekf.link.connections import stream_plan, stream_requests
@@ -244,6 +262,17 @@ class Daemon:
         self.pipeline.close()
         for link in self.links:
             link.close()
+
+
+def _silence_hint(link) -> str:
+    if not link.up:
+        return "the link is down (see above)"
+    if link.kind == "serial":
+        return ("check the wiring (autopilot TX to our RX, common ground), the baud rate, and that the "
+                "autopilot's port speaks MAVLink (ArduPilot SERIALn_PROTOCOL = 2)")
+    if link.kind == "udpin":
+        return f"is the autopilot or router sending to {link.address}? (e.g. mavproxy.py --out=udpout:THIS_HOST:{link.address.rpartition(':')[2]})"
+    return f"is the autopilot or router at {link.address} sending? (it may need our HEARTBEAT first)"
 
 
 _REQUEST_TYPES = frozenset({"COMMAND_LONG", "COMMAND_INT", "FILE_TRANSFER_PROTOCOL", "COMMAND_ACK"})

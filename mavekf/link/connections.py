@@ -16,9 +16,13 @@ pymavlink itself would take ``/dev/serial0:921600`` for a UDP address (any
 ardupilotmega dialect set explicitly and MAVLink 2 (pymavlink's default dialect
 is ``all``, and its default wire protocol MAVLink 1).
 
-A :class:`Link` never raises on I/O: a serial device that vanishes (USB pulled,
-flight controller rebooting) or a refused TCP connection marks the link down;
-:meth:`Link.poll` reopens it every ``reconnect_delay_s`` until it is back.
+A :class:`Link` never raises on I/O and never blocks: a serial device that
+vanishes (USB pulled, flight controller rebooting) or a refused TCP connection
+marks the link down; :meth:`Link.poll` reopens it every ``reconnect_delay_s``
+until it is back. Host names are resolved, and TCP connections made, in a
+background thread (a DNS timeout must not stall the estimator); a name that
+does not resolve is an error in the log, retried every 10 s. Writes that fail
+are dropped, counted and warned about.
 """
 
 from __future__ import annotations
@@ -108,37 +112,106 @@ class Link:
         self.reconnects = 0
         self.errors = 0
         self.bytes_in = 0
+        self.last_rx = None
+        """``time.monotonic()`` of the last data received (None: nothing yet)."""
         self.bad_frames = 0
         """Garbage, CRC failures and unknown message ids seen (dropped here)."""
+        self.write_failures = 0
+        """Writes that failed (dropped), since the start."""
+        self._fail_window = [0, None, 0.0]  # failures since the last warning, last error, time of the last warning
         self._next_try = 0.0
         self._down_logged = False
+        self._opener = None
+        self._opened = None
+        self._closed = False
+        self._resolve_failures = 0
+        setup_dialect(self.dialect)
         self.open(first=True)
+
+    def _in_background(self) -> bool:
+        # a name to resolve (a DNS timeout takes seconds) or a TCP connect (a host
+        # that drops SYNs takes minutes): never in the loop that runs the estimator
+        if self.kind == "tcp":
+            return True
+        return self.kind in ("udpout", "udpbcast") and not _is_ip(self.address.rpartition(":")[0])
+
+    def _make(self, address: str):
+        from pymavlink import mavutil
+
+        if self.kind == "serial":
+            conn = mavutil.mavserial(address, baud=self.baud, source_system=255, source_component=0)
+        else:
+            conn = mavutil.mavlink_connection(f"{self.kind}:{address}", source_system=255, source_component=0, dialect=self.dialect,
+                                              retries=0)  # one attempt: Link.poll retries without blocking the loop
+            if self.kind == "tcp":
+                conn.autoreconnect = False
+        return conn
 
     def open(self, first: bool = False) -> bool:
         """(Re)open the connection. A serial device or TCP server that is not
         there yet is waited for; a UDP port we cannot bind is a configuration
-        error, raised as ``OSError`` on the first attempt."""
-        setup_dialect(self.dialect)
-        from pymavlink import mavutil
-
+        error, raised as ``OSError`` on the first attempt. A host name is
+        resolved, and a TCP connection made, in a background thread: the link
+        is down until :meth:`poll` finds it done."""
+        if self._in_background():
+            self._open_in_background()
+            return False
         try:
-            if self.kind == "serial":
-                conn = mavutil.mavserial(self.address, baud=self.baud, source_system=255, source_component=0)
-            else:
-                conn = mavutil.mavlink_connection(f"{self.kind}:{self.address}", source_system=255, source_component=0, dialect=self.dialect,
-                                                  retries=0)  # one attempt: Link.poll retries without blocking the loop
-                if self.kind == "tcp":
-                    conn.autoreconnect = False
+            conn = self._make(self.address)
         except Exception as exc:  # SerialException, OSError, ...
             if first and self.kind in ("udpin", "udpout", "udpbcast", "tcpin"):
                 raise OSError(f"{self.url}: {exc}") from None
-            if not self._down_logged:
-                log.warning("%s: cannot open (%s); retrying every %.1f s", self.name, exc, self.reconnect_delay_s)
-                self._down_logged = True
-            self.conn = None
-            self.up = False
-            self._next_try = time.monotonic() + self.reconnect_delay_s
+            self._open_failed(exc)
             return False
+        self._install(conn)
+        return True
+
+    def _open_in_background(self) -> None:
+        import threading
+
+        if self._opener is not None:
+            return
+        host, _, port = self.address.rpartition(":")
+
+        def work():
+            import socket
+
+            try:
+                try:
+                    ip = host if _is_ip(host) else socket.getaddrinfo(host, int(port), socket.AF_INET)[0][4][0]
+                except OSError as exc:
+                    self._opened = (None, _ResolveError(f"cannot resolve {host!r} ({exc.strerror or exc})"))
+                    return
+                conn = self._make(f"{ip}:{port}")
+                if self._closed:
+                    conn.close()
+                    return
+                self._opened = (conn, None)
+            except Exception as exc:  # handed to the loop, which logs it
+                self._opened = (None, exc)
+
+        self._opened = None
+        self._opener = threading.Thread(target=work, name=f"open {self.url}", daemon=True)
+        self._opener.start()
+
+    def _open_failed(self, exc) -> None:
+        self.conn = None
+        self.up = False
+        resolving = isinstance(exc, _ResolveError)
+        delay = max(self.reconnect_delay_s, 10.0) if resolving else self.reconnect_delay_s
+        self._next_try = time.monotonic() + delay
+        if resolving:
+            self._resolve_failures += 1
+            n = self._resolve_failures
+            if n == 1 or n % max(1, int(300 / delay)) == 0:  # then every ~5 min
+                log.error("%s: %s; retrying every %.0f s (%d attempts so far); the estimator and the other links run on",
+                          self.name, exc, delay, n)
+            self._down_logged = True
+        elif not self._down_logged:
+            log.warning("%s: cannot open (%s); retrying every %.1f s", self.name, exc, self.reconnect_delay_s)
+            self._down_logged = True
+
+    def _install(self, conn) -> None:
         conn.mav.robust_parsing = True
         if self.kind == "serial":
             # never block the loop on a full output buffer (a pty nobody reads, a
@@ -147,10 +220,10 @@ class Link:
         self.conn = conn
         if not self.up and self._down_logged:
             self.reconnects += 1
-            log.warning("%s: link is back", self.name)
+            log.warning("%s: link is %s", self.name, "up" if self._resolve_failures else "back")
+        self._resolve_failures = 0
         self.up = True
         self._down_logged = False
-        return True
 
     def fileno(self) -> Optional[int]:
         c = self.conn
@@ -176,7 +249,19 @@ class Link:
         self._next_try = time.monotonic() + self.reconnect_delay_s
 
     def poll(self) -> None:
-        """Reopen a link that is down, at most every ``reconnect_delay_s``."""
+        """Reopen a link that is down, at most every ``reconnect_delay_s``; take
+        over a connection opened in the background."""
+        if self._opener is not None:
+            done = self._opened
+            if done is None:
+                return  # still resolving / connecting
+            self._opener = None
+            conn, exc = done
+            if conn is not None:
+                self._install(conn)
+            else:
+                self._open_failed(exc)
+            return
         if self.conn is None and time.monotonic() >= self._next_try:
             self.open()
 
@@ -195,6 +280,7 @@ class Link:
                         raise OSError("serial port dead")
                     break
                 self.bytes_in += len(data)
+                self.last_rx = time.monotonic()
                 for m in (parse_datagram(c.mav, data) if udp else parse_all(c.mav, data)):
                     if m._type == "BAD_DATA":
                         # line noise, a corrupt or truncated frame, an unknown message id
@@ -218,23 +304,43 @@ class Link:
         return data
 
     def write(self, data: bytes) -> bool:
+        """Send ``data``; False if it could not be sent (dropped, counted, warned
+        about at most every 30 s). Never blocks."""
         c = self.conn
         if c is None:
             return False
         try:
             if self.kind == "serial":
                 c.port.write(data)
+            elif self.kind == "udpout":
+                c.port.sendto(data, c.destination_addr)  # pymavlink's write would hide the error
             else:
                 r = c.write(data)
                 if r == -1:
                     raise OSError("write failed")
-            return True
         except Exception as exc:
+            self._write_failed(exc)
             if self.kind in ("serial", "tcp", "tcpin"):
                 self._lost(exc)
             return False
+        w = self._fail_window
+        if w[0] and time.monotonic() - w[2] > 30.0:
+            log.warning("%s: %d writes failed since the last warning (last: %s); writing again", self.name, w[0], w[1])
+            w[0], w[2] = 0, time.monotonic()
+        return True
+
+    def _write_failed(self, exc) -> None:
+        self.write_failures += 1
+        w = self._fail_window
+        w[0] += 1
+        w[1] = exc
+        now = time.monotonic()
+        if now - w[2] > 30.0:
+            log.warning("%s: %d writes failed (last: %s); what cannot be sent is dropped, the estimator runs on", self.name, w[0], exc)
+            w[0], w[2] = 0, now
 
     def close(self) -> None:
+        self._closed = True
         try:
             if self.conn is not None:
                 self.conn.close()
@@ -242,6 +348,20 @@ class Link:
             pass
         self.conn = None
         self.up = False
+
+
+class _ResolveError(OSError):
+    """A host name that did not resolve."""
+
+
+def _is_ip(host: str) -> bool:
+    import ipaddress
+
+    try:
+        ipaddress.ip_address(host)
+        return True
+    except ValueError:
+        return False
 
 
 # ------------------------------------------------------------------ parsing
