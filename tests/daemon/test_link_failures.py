@@ -51,7 +51,7 @@ def slow_dns(monkeypatch):
 
 
 def test_unresolvable_out_host_never_slows_the_estimator(slow_dns, caplog):
-    caplog.set_level(logging.INFO)
+    caplog.set_level(logging.INFO, logger="mavekf")  # other tests (bench) may have left it at ERROR
     port = free_udp_port()
     t0 = time.monotonic()
     with DaemonThread(f"udpin:127.0.0.1:{port}", ["udpout:gcs.invalid:14550"]) as d:
@@ -94,7 +94,7 @@ def test_out_host_that_resolves_late_comes_up(slow_dns):
 
 def test_failing_writes_are_warned_about_once_not_per_packet(caplog):
     """Broadcast address without SO_BROADCAST: every sendto fails (EACCES)."""
-    caplog.set_level(logging.INFO)
+    caplog.set_level(logging.INFO, logger="mavekf")  # other tests (bench) may have left it at ERROR
     port = free_udp_port()
     with DaemonThread(f"udpin:127.0.0.1:{port}", ["udpout:255.255.255.255:14550"]) as d:
         ap = UdpAutopilot(port)
@@ -107,7 +107,7 @@ def test_failing_writes_are_warned_about_once_not_per_packet(caplog):
 
 
 def test_silent_master_is_a_warning_and_its_return_is_said(caplog):
-    caplog.set_level(logging.INFO)
+    caplog.set_level(logging.INFO, logger="mavekf")  # other tests (bench) may have left it at ERROR
     cfg = load_config()
     cfg.link.silence_warning_s = 1.0
     port = free_udp_port()
