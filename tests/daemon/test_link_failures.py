@@ -14,9 +14,10 @@ import socket
 import time
 
 import pytest
-from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
 
 from mavekf.config import load_config
+
+from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
 
 SLOW_DNS_S = 2.0
 
