@@ -171,6 +171,19 @@ class InputConfig:
     min_diff_pa: float = -300.0
     """Differential pressure outside [min_diff_pa, max_diff_pa] is no pitot reading."""
     max_diff_pa: float = 8000.0
+    """(Both limits apply to the dynamic pressure q after the calibration below.)"""
+    airspeed_ratio: float = 0.0
+    """ArduPilot ARSPD_RATIO of airspeed sensor 1 (SCALED_PRESSURE.press_diff,
+    DataFlash ARSP I=0): EAS = sqrt(ratio * dp). 0 = the autopilot's (PARAM_VALUE
+    on the link or in the tlog, PARM in a DataFlash log); > 0 = this value, which
+    wins over the autopilot's (a disagreement is logged once)."""
+    airspeed2_ratio: float = 0.0
+    """The same for sensor 2 (ARSPD2_RATIO: SCALED_PRESSURE2, ARSP I=1)."""
+    default_airspeed_ratio: float = 1.9936
+    """ARSPD_RATIO used while neither the config nor the autopilot gives one
+    (ArduPilot's default; an ideal probe would be 2/1.225 = 1.633)."""
+    px4_airspeed_scale: float = 0.0
+    """PX4 ASPD_SCALE_1 (CAS = scale * IAS); 0 = the autopilot's, 1 where unknown."""
     hdop_sigma_m: float = 0.0
     """If > 0 and the receiver gives no h_acc/v_acc: 1σ = HDOP (VDOP) × this, m."""
     reject_log_interval_s: float = 10.0

@@ -104,6 +104,8 @@ class Daemon:
         self._req_time = None
         self._req_mode = None
         self._interval_acks = {"ok": 0, "bad": 0}
+        self._param_next = 0.0
+        self._param_tries = 0
         self._last_imu_wall = None
         self._master_silent = False
         self._imu_count_seen = 0
@@ -215,6 +217,7 @@ class Daemon:
             self._last_imu_wall = now
         if self.cfg.link.request_streams:
             self._stream_requests(now)
+        self._param_requests(now)
 
     def _check_master_silence(self, now: float) -> None:
         """A WARNING (not only "in nothing Hz" at INFO) when the master sends nothing."""
@@ -250,6 +253,26 @@ class Daemon:
         log.info("requested streams (%s): %s", "SET_MESSAGE_INTERVAL" if mode == "interval" else "REQUEST_DATA_STREAM", ", ".join(f"{n} {r:g} Hz" for n, r in plan))
         self._req_time = now
         self._req_mode = mode
+
+    def _param_requests(self, now: float) -> None:
+        """Ask a plane's autopilot for its airspeed calibration (ARSPD_RATIO and
+        friends, PX4's ASPD_SCALE_1) with PARAM_REQUEST_READ until it has answered,
+        at most 5 times 3 s apart (a parameter the firmware lacks gets no answer);
+        the answers reach the decoder as PARAM_VALUE like any other message."""
+        dec = self.decoder
+        if now < self._param_next or self._param_tries >= 5 or not (dec.fixed_wing or self.cfg.input.airspeed == "on"):
+            return
+        names = dec.airspeed_cal.wanted_params(dec.autopilot_type)
+        if not names:
+            return
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        mav = self.encoder.mav
+        for name in names:
+            self.master.write(mavlink.MAVLink_param_request_read_message(dec.sysid, dec.compid, name.encode(), -1).pack(mav))
+        self._param_tries += 1
+        self._param_next = now + 3.0
+        log.debug("asked the autopilot for %s", ", ".join(names))
 
     def _on_ack(self, m) -> None:
         if m.command == 511 and m.get_srcSystem() == self.decoder.sysid:

@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lat", type=float, default=None, help="home latitude, deg (default 34.03)")
     p.add_argument("--lon", type=float, default=None, help="home longitude, deg (default 108.76)")
     p.add_argument("--isa-offset", type=float, default=0.0, help="day temperature minus ISA, °C")
+    p.add_argument("--arspd-ratio", type=float, default=1.9936,
+                   help="ArduPilot ARSPD_RATIO of the airspeed sensor: press_diff = EAS²/ratio; answered to "
+                        "PARAM_REQUEST_READ (default 1.9936, ArduPilot's)")
     p.add_argument("--fault", action="append", default=[], metavar="NAME[@START[+DUR]][:VALUE]",
                    help="inject a fault (see below); repeatable")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
@@ -82,7 +85,7 @@ def make_params(args):
         mission = replace(mission, home_lat_deg=args.lat)
     if args.lon is not None:
         mission = replace(mission, home_lon_deg=args.lon)
-    sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_latency_s=args.gps_latency)
+    sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_latency_s=args.gps_latency, arspd_ratio=args.arspd_ratio)
     return SimParams(wind=wind, mission=mission, sensors=sensors,
                      atmosphere=AtmosphereParams(isa_offset_c=args.isa_offset),
                      physics_rate_hz=args.physics_rate, ideal_sensors=args.ideal_sensors)
@@ -96,7 +99,8 @@ def main(argv=None) -> int:
     for name, v, lo, hi in (("--duration", args.duration, 0.01, 1e6), ("--imu-rate", args.imu_rate, 0.1, 1000.0),
                             ("--physics-rate", args.physics_rate, 10.0, 2000.0), ("--gps-rate", args.gps_rate, 0.1, 20.0),
                             ("--pressure-rate", args.pressure_rate, 0.1, 1000.0), ("--truth-rate", args.truth_rate, 0.1, 1000.0),
-                            ("--airspeed", args.airspeed, 11.0, 22.0), ("--gps-latency", args.gps_latency, 0.0, 2.0)):
+                            ("--airspeed", args.airspeed, 11.0, 22.0), ("--gps-latency", args.gps_latency, 0.0, 2.0),
+                            ("--arspd-ratio", args.arspd_ratio, 0.5, 10.0)):
         if not (lo <= v <= hi):
             parser.error(f"{name} {v:g} outside [{lo:g}, {hi:g}]")
     dt_us, gps_us = 1e6 / args.physics_rate, 1e6 / args.gps_rate

@@ -13,7 +13,9 @@ SCALED_IMU2        the second IMU + compass (own residuals), same units,
                    time_boot_ms. Off by default (``--scaled-imu2``).
 SCALED_PRESSURE    time_boot_ms; press_abs, press_diff in hPa (Pa / 100);
                    temperature = baro die cdegC; temperature_press_diff =
-                   airspeed-sensor cdegC.
+                   airspeed-sensor cdegC. press_diff is ArduPilot's Δp, the
+                   pressure the probe delivers: EAS = √(ARSPD_RATIO·Δp), so
+                   Δp = EAS²/ARSPD_RATIO = ½ρVa²·(2/1.225)/ARSPD_RATIO.
 GPS_RAW_INT        time_usec = boot µs at which the fix reached the autopilot;
                    lat/lon degE7; alt mm MSL; eph/epv = HDOP/VDOP × 100; vel
                    cm/s ground speed; cog cdeg [0, 36000); h_acc/v_acc mm;
@@ -40,7 +42,11 @@ Commands: COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL (param2 µs; 0 default,
 -1 stop; fastest 1 kHz), MAV_CMD_GET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE
 (AUTOPILOT_VERSION or any streamed message), REQUEST_DATA_STREAM (ArduPilot's
 stream groups; no ack, as ArduPilot). COMMAND_ACK ACCEPTED, or UNSUPPORTED
-for other commands and unknown message ids.
+for other commands and unknown message ids. PARAM_REQUEST_READ (by name or
+index) and PARAM_REQUEST_LIST are answered with PARAM_VALUE from the small
+table ``Emitter.params`` (the airspeed-sensor parameters an estimator needs,
+ArduPilot's names; integers sent as float values, as ArduPilot does); an
+unknown name gets no answer, as from ArduPilot.
 """
 
 from __future__ import annotations
@@ -128,6 +134,19 @@ class Emitter:
         self.epoch_us = int(round(sim.p.mission.epoch_unix_s * 1e6))
         self.reboots_done = set()
         self.commands_seen = 0
+        ratio = sim.p.sensors.arspd_ratio
+        i8, r32 = mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_REAL32
+        self.params = {  # name: (value, MAV_PARAM_TYPE), in the order PARAM_REQUEST_LIST sends them
+            "SYSID_THISMAV": (float(SYSID), i8),
+            "ARSPD_TYPE": (100.0, i8),  # 100 = SITL
+            "ARSPD_USE": (1.0, i8),
+            "ARSPD_OFFSET": (0.0, r32),
+            "ARSPD_RATIO": (ratio, r32),
+            "ARSPD_PRIMARY": (0.0, i8),
+            "ARSPD2_TYPE": (0.0, i8),
+            "ARSPD2_RATIO": (2.0, r32),
+        }
+        self.counts["PARAM_VALUE"] = 0
 
     # ------------------------------------------------------------- helpers
     def _send(self, msg, t_us):
@@ -281,6 +300,22 @@ class Emitter:
             self.counts["COMMAND_ACK"] += 1
             self._send(self.mav.command_ack_encode(msg.command, mavlink.MAV_RESULT_UNSUPPORTED, 0, 0,
                                                    msg.get_srcSystem(), msg.get_srcComponent()), now)
+        elif mtype == "PARAM_REQUEST_READ":
+            if msg.target_system not in (0, SYSID):
+                return
+            names = list(self.params)
+            pid = msg.param_id
+            pid = (pid.decode("ascii", "replace") if isinstance(pid, bytes) else pid).rstrip("\x00")
+            i = msg.param_index
+            if 0 <= i < len(names):
+                self._param_value(names[i], now)
+            elif i < 0 and pid in self.params:
+                self._param_value(pid, now)
+        elif mtype == "PARAM_REQUEST_LIST":
+            if msg.target_system not in (0, SYSID):
+                return
+            for name in self.params:
+                self._param_value(name, now)
         elif mtype == "REQUEST_DATA_STREAM":
             if msg.target_system not in (0, SYSID):
                 return
@@ -290,6 +325,12 @@ class Emitter:
             for g in groups:
                 for n in g:
                     self.set_interval(n, int(round(1e6 / hz)) if (on and hz > 0) else 0, now)
+
+    def _param_value(self, name: str, now: int) -> None:
+        value, ptype = self.params[name]
+        names = list(self.params)
+        self.counts["PARAM_VALUE"] += 1
+        self._send(self.mav.param_value_encode(name.encode(), value, ptype, len(names), names.index(name)), now)
 
     def _command(self, msg, now) -> int:
         c = msg.command

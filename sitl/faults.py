@@ -19,6 +19,7 @@ FAULTS = {
     "corrupt_bytes": (0.0, None, 0.01, "each link byte flipped with probability VALUE (default 1 %) in the window (tlog framing stays intact)"),
     "duplicate_reorder": (0.0, None, 0.02, "with probability VALUE per packet a burst starts: next 6 packets duplicated or pairwise swapped"),
     "temperature_swing": (0.0, None, 40.0, "avionics (IMU/baro die) temperature rises linearly by VALUE °C over the window"),
+    "pitot_blockage": (0.40, 30.0, 0.4, "the pitot blocks slowly (water, ice, an insect): the airspeed it indicates falls linearly to VALUE (fraction, default 40 %) low over the window, and stays"),
 }
 
 

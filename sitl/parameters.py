@@ -42,6 +42,8 @@ G0 = 9.80665
 """Standard gravity, m/s² (also ArduPilot's GRAVITY_MSS, used for mG)."""
 
 DEG = math.pi / 180.0
+RHO0 = 1.225
+"""ISA sea-level density, kg/m³: where equivalent and true airspeed agree [ISA]."""
 
 
 # ---------------------------------------------------------------------------
@@ -352,6 +354,12 @@ class SensorParams:
     1.2 Pa/°C worst case."""
     diff_range_pa: float = 2000.0
     """±2 kPa [MPXV7002]."""
+    arspd_ratio: float = 1.9936
+    """ArduPilot's ARSPD_RATIO, its default [AP]: the probe and its tubing
+    deliver Δp = EAS² / ratio (EAS = Va·√(ρ/ρ0), ρ0 = 1.225 kg/m³), the
+    autopilot reports that Δp in SCALED_PRESSURE.press_diff and flies on
+    EAS = √(ratio·Δp). A lossless probe would be 2/ρ0 = 1.633; real probes
+    lose some of the dynamic pressure, which the larger ratio gives back."""
     # --- NEO-M8N GPS ---
     gps_rate_hz: float = 5.0
     """Navigation update rate, ArduPilot's default for u-blox [AP] [M8N]."""

@@ -23,7 +23,7 @@ from .atmosphere import Atmosphere
 from .autopilot import Autopilot
 from .faults import FaultSet
 from .mission import Guidance
-from .parameters import G0, SimParams
+from .parameters import G0, RHO0, SimParams
 from .sensors import Barometer, Gps, Imu, Magnetometer, Pitot, SensorUnit, Thermal
 from .wind import Wind
 
@@ -114,6 +114,9 @@ class Simulation:
         self.mag2 = Magnetometer(sp, self.unit2, rng("mag2"), ideal)
         self.baro = Barometer(sp, self.unit, rng("baro"), ideal)
         self.pitot = Pitot(sp, self.unit, rng("pitot"), self.thermal_baro.t_c, ideal)
+        self.pitot_gain = (2.0 / RHO0) / sp.arspd_ratio
+        self.pitot_blockage = 1.0
+        """Set by the pitot_blockage fault: the fraction of the pressure still reaching the sensor."""
         self.gps = Gps(sp, rng("gps"), ideal)
         self.fault_rng = rng("faults")
         self.gps_period_us = int(round(1e6 / sp.gps_rate_hz))
@@ -151,6 +154,12 @@ class Simulation:
             if t >= f.start:
                 extra += f.value * f.fraction(t)
         self.thermal.extra_c = self.thermal_baro.extra_c = extra
+        low = 0.0
+        for f in fs.of("pitot_blockage"):
+            if t >= f.start:
+                low += f.value * f.fraction(t)
+        # the airspeed the probe indicates is `low` too low: its pressure by (1 - low)²
+        self.pitot_blockage = max(0.0, 1.0 - low) ** 2
         f = fs.active("accel_saturation", t)
         if f:
             fr = f.fraction(t)
@@ -268,5 +277,7 @@ class Simulation:
         T = self.truth
         die = self.thermal_baro.t_c + self.thermal_baro.extra_c
         ps, tb = self.baro.sample(T.pressure, die)
-        dp = self.pitot.sample(T.qbar, die)
+        # ArduPilot's convention (parameters.SensorParams.arspd_ratio): the reported
+        # Δp is EAS²/ARSPD_RATIO = ½ρVa² · (2/ρ0) / ARSPD_RATIO
+        dp = self.pitot.sample(T.qbar * self.pitot_gain * self.pitot_blockage, die)
         return ps, tb, dp, die

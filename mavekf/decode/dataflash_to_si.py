@@ -12,7 +12,9 @@ IMU        TimeUS / TimeMS, GyrX..Z rad/s, AccX..Z m/s², Temp  ImuSample as is
 MAG        MagX..Z milligauss (offsets applied, body frame)    ×1e-3 → gauss,
                                                                on the next IMU
 BARO       Press Pa, Temp °C                                   PressureSample
-ARSP       DiffPress Pa (only on a plane: see below)           PressureSample.diff_pa
+ARSP       Airspeed m/s (EAS), DiffPress Pa, U (in use), H      PressureSample.diff_pa
+           (healthy), Pri (primary); only on a plane           = q = ½ρ0·Airspeed²
+PARM       Name, Value (ARSPD_RATIO ... : calibration)         AirspeedCalibration
 GPS        Status (fix type), Lat/Lng deg, Alt m, Spd m/s,     GpsFix (course in
            GCrs deg, NSats, HDop; boot time T (old) / TimeUS   rad)
 GPA        HAcc, VAcc, SAcc m (accuracies of the same fix)     GpsFix accuracies
@@ -35,6 +37,13 @@ in ``TimeMS``. Repeated or backwards stamps are dropped and counted.
 Airspeed: as on the MAVLink side, differential pressure is used only when the
 vehicle is a plane (the firmware banner in MSG says ArduPlane, or the log has
 ARSPD_* parameters set to a sensor type) and the reading is plausible.
+``diff_pa`` is the dynamic pressure q = ½·ρ0·EAS²
+(:mod:`mavekf.decode.airspeed_calibration`): from ARSP's own ``Airspeed``
+(the autopilot's conversion, with the ratio it had then, ARSPD_AUTOCAL
+included), or ½·ρ0·ratio·DiffPress where the config forces a ratio or the
+record has no airspeed. The sensor used is the autopilot's primary (``Pri``,
+else ARSPD_PRIMARY); a record with ``U`` = 0 (the autopilot does not fly on
+it, so its EKF does not fuse it) is not used, nor one with ``H`` = 0.
 """
 
 from __future__ import annotations
@@ -43,6 +52,7 @@ import math
 from typing import Optional
 
 from mavekf.constants import wrap_pi
+from mavekf.decode.airspeed_calibration import AirspeedCalibration
 from mavekf.decode.timebase import NEW, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
@@ -84,7 +94,9 @@ class DataflashDecoder(DecoderBookkeeping):
         self.vehicle = None
         self.sysid = None
         self._mag = None
-        self._diff = None  # (time, Pa) of the latest ARSP
+        self._arsp_last: dict = {}  # instance -> (time, q Pa or None when not to be used) of its latest ARSP
+        self._arsp_pri = None  # the autopilot's primary airspeed sensor from ARSP.Pri
+        self.airspeed_cal = AirspeedCalibration(cfg, self.events)
         self._diff_seen = cfg.airspeed == "on"
         self._last_gps = None
         self._gpa = None
@@ -128,6 +140,8 @@ class DataflashDecoder(DecoderBookkeeping):
 
     def _parm(self, m):
         name = getattr(m, "Name", "")
+        if name.startswith(("ARSPD", "ASPD_", "SENS_DPRES")):
+            self.airspeed_cal.param(name, getattr(m, "Value", None))
         if name in ("ARSPD_TYPE", "ARSPD_ENABLE") and bool(getattr(m, "Value", 0)):
             # An airspeed sensor configured: only planes have these parameters
             if not self.fixed_wing:
@@ -175,13 +189,26 @@ class DataflashDecoder(DecoderBookkeeping):
         return _EMPTY
 
     def _arsp(self, m):
-        if getattr(m, "I", 0):
+        i = getattr(m, "I", 0)
+        if i not in (0, 1):
             return self._ignore("ARSP.other_instance")
         t = _time_s(m)
         d = getattr(m, "DiffPress", None)
         if t is None or d is None:
             return _EMPTY
-        self._diff = (t, d)
+        pri = getattr(m, "Pri", None)
+        if pri in (0, 1):
+            self._arsp_pri = pri
+        cal = self.airspeed_cal
+        q = None
+        if getattr(m, "H", 1) == 0:
+            self._reject("ARSP.unhealthy")
+        elif getattr(m, "U", 1) == 0 and self.config.airspeed != "on":
+            self._ignore("ARSP.not_in_use")  # ARSPD_USE=0 (or 2 with throttle): the autopilot's EKF does not fuse it either
+        elif cal.usable(i):
+            eas = getattr(m, "Airspeed", None)
+            q = cal.q_ardupilot(i, d) if eas is None else cal.q_from_eas(i, eas, d)
+        self._arsp_last[i] = (t, q, d)
         return _EMPTY
 
     def _baro(self, m):
@@ -201,12 +228,14 @@ class DataflashDecoder(DecoderBookkeeping):
         if temp is not None and not (-80.0 < temp < 150.0):
             temp = None
         diff = None
-        if self._diff is not None and c.airspeed != "off" and (self.fixed_wing or c.airspeed == "on"):
-            td, d = self._diff
-            if abs(t - td) < 0.5:
+        pri = self._arsp_pri if self._arsp_pri is not None else self.airspeed_cal.primary
+        rec = self._arsp_last.get(pri)
+        if rec is not None and c.airspeed != "off" and (self.fixed_wing or c.airspeed == "on"):
+            td, d, raw = rec
+            if d is not None and abs(t - td) < 0.5:
                 if not (c.min_diff_pa < d < c.max_diff_pa):
                     self._reject("ARSP.diff_implausible")
-                elif d != 0.0 or self._diff_seen:
+                elif raw != 0.0 or self._diff_seen:
                     self._diff_seen = True
                     diff = d
         self.accepted["pressure"] += 1

@@ -35,7 +35,13 @@ the :mod:`mavekf.samples` they carry (``ImuSample``, ``PressureSample``,
 * **airspeed**: ``diff_pa`` is passed on only when the HEARTBEAT says the vehicle
   is a fixed wing (or VTOL plane) AND the differential pressure is plausible. A
   copter's SCALED_PRESSURE.press_diff is a barometer delta, never airspeed; a
-  plane without a sensor reports exactly 0.
+  plane without a sensor reports exactly 0. ``diff_pa`` is the dynamic pressure
+  q = ½·ρ0·EAS² as the autopilot's calibration means it (ArduPilot:
+  ½·ρ0·ARSPD_RATIO·Δp; PX4: ASPD_SCALE_1²·(Δp − SENS_DPRES_OFF)), with the
+  parameters from PARAM_VALUE where the autopilot (or the tlog) gives them:
+  :mod:`mavekf.decode.airspeed_calibration`. PX4 fills HIGHRES_IMU's pressures
+  in Pa although the message says hPa; the unit is recognised by the static
+  pressure's size.
 * **bad values**: NaN/inf and physically absurd fields are rejected, counted by
   reason (:attr:`rejected`) and logged at most once per 10 s per reason.
 
@@ -54,6 +60,7 @@ from typing import Optional
 
 from mavekf.config import InputConfig
 from mavekf.constants import G0
+from mavekf.decode.airspeed_calibration import AirspeedCalibration
 from mavekf.decode.timebase import DUPLICATE, REORDERED, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
@@ -178,6 +185,9 @@ class MavlinkDecoder(DecoderBookkeeping):
         self._last_gps: dict = {}
         self._last_gps_tu: dict = {}  # name -> (boot, time_usec) of the last accepted fix
         self._diff_seen = cfg.airspeed == "on"
+        self.airspeed_cal = AirspeedCalibration(cfg, self.events)
+        self._other_diff = None  # (message, time, hPa) of the primary airspeed sensor when it rides in a stream not selected
+        self._highres_pa = None  # HIGHRES_IMU pressures in Pa (PX4) rather than hPa: decided on the first one
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,
             "RAW_IMU": self._raw_imu,
@@ -198,6 +208,7 @@ class MavlinkDecoder(DecoderBookkeeping):
             "HIL_STATE_QUATERNION": self._hil_state_q,
             "NAMED_VALUE_FLOAT": self._named_float,
             "NAMED_VALUE_INT": self._named_int,
+            "PARAM_VALUE": self._param_value,
         }
         self.message_types = frozenset(self._dispatch)
         """The message types this decoder reads (a source need decode no others)."""
@@ -375,7 +386,15 @@ class MavlinkDecoder(DecoderBookkeeping):
                 out.append(ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot))
         if want_p:
             psel.last_t = t
-            p = self._pressure_sample("HIGHRES_IMU", t, m.abs_pressure, m.diff_pressure if fu & 0x400 else None, temp)
+            pa, dp = m.abs_pressure, m.diff_pressure
+            if self._highres_pa is None and 10.0 < pa < 120000.0:
+                # no atmosphere has 1200 hPa, and 1200 Pa is 29 km up: the size says the unit
+                self._highres_pa = pa > 1200.0
+                if self._highres_pa:
+                    self.events.append(("source", "HIGHRES_IMU pressures are in Pa (PX4's convention), not hPa"))
+            if self._highres_pa:
+                pa, dp = pa * 0.01, dp * 0.01
+            p = self._pressure_sample("HIGHRES_IMU", t, pa, dp if fu & 0x400 else None, temp)
             if p is not None:
                 out.append(p)
         return out
@@ -385,6 +404,9 @@ class MavlinkDecoder(DecoderBookkeeping):
         t = m.time_boot_ms * 1e-3
         sel = self.pressure
         if sel.selected != name and not sel.take(name, t):
+            if name == "SCALED_PRESSURE2" and self.airspeed_cal.primary == 1:
+                # ARSPD_PRIMARY=1: the autopilot's airspeed sensor 2 travels here
+                self._other_diff = (t, m.press_diff)
             self._ignore("pressure_not_selected")
             return _EMPTY
         sel.last_t = t
@@ -413,11 +435,20 @@ class MavlinkDecoder(DecoderBookkeeping):
         if temp is not None and not (-80.0 < temp < 150.0):
             temp = None
         diff = None
-        if press_diff is not None and (self.fixed_wing or self.config.airspeed == "on") and self.config.airspeed != "off":
-            d = press_diff * 100.0
+        cal = self.airspeed_cal
+        px4 = self.autopilot_type == 12
+        sensor = 1 if name == "SCALED_PRESSURE2" else 0
+        if not px4 and cal.primary == 1 and name == "SCALED_PRESSURE":
+            # the autopilot flies on sensor 2, whose Δp rides in SCALED_PRESSURE2
+            od = self._other_diff
+            press_diff = od[1] if od is not None and abs(t - od[0]) < 0.5 else None
+            sensor = 1
+        if press_diff is not None and (self.fixed_wing or self.config.airspeed == "on") and self.config.airspeed != "off" and (px4 or cal.usable(sensor)):
+            dp = press_diff * 100.0
+            d = cal.q_px4(dp) if px4 else cal.q_ardupilot(sensor, dp)
             if not (self.config.min_diff_pa < d < self.config.max_diff_pa):
                 self._reject(name + ".diff_implausible", f"{d!r} Pa is no pitot reading", level=logging.INFO)
-            elif d != 0.0 or self._diff_seen:
+            elif dp != 0.0 or self._diff_seen:
                 # exactly 0 before any non-zero reading: a plane without a sensor
                 self._diff_seen = True
                 diff = d
@@ -477,6 +508,13 @@ class MavlinkDecoder(DecoderBookkeeping):
         if course >= 2.0 * math.pi:
             course -= 2.0 * math.pi
         return [GpsFix(t, fix, lat, lon, alt, vel * 0.01, course, h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats, tb.boot)]
+
+    def _param_value(self, m):
+        pid = m.param_id
+        if isinstance(pid, bytes):
+            pid = pid.decode("ascii", "replace")
+        self.airspeed_cal.param(pid.rstrip("\x00"), m.param_value)
+        return _EMPTY
 
     # ----------------------------------------------------------- references
 

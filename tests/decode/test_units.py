@@ -15,6 +15,9 @@ from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
 
 G = 9.80665
+Q_PER_PA = 0.5 * 1.225 * 1.9936
+"""ArduPilot's press_diff Δp means EAS = √(ARSPD_RATIO·Δp), default ratio 1.9936;
+the decoder delivers q = ½·ρ0·EAS²."""
 
 
 def feed_all(dec, wire, msgs, sysid=1, compid=1):
@@ -89,7 +92,7 @@ def test_scaled_pressure_plane_has_airspeed_copter_never(wire):
     out = feed_all(plane_dec, wire, [heartbeat(1), scaled_pressure(1000, 1002.25, 1.25, 2150)])
     (p,) = out
     assert p.static_pa == pytest.approx(100225.0)
-    assert p.diff_pa == pytest.approx(125.0)
+    assert p.diff_pa == pytest.approx(125.0 * Q_PER_PA)
     assert p.temperature_c == pytest.approx(21.5)
     copter = MavlinkDecoder()
     # a copter's press_diff is a baro delta (here -5 hPa after a 40 m climb): never airspeed
@@ -102,7 +105,7 @@ def test_plane_without_pitot_reports_zero_and_gets_none(wire):
     out = feed_all(dec, wire, [heartbeat(1), scaled_pressure(1000, 1002.0, 0.0), scaled_pressure(1100, 1002.1, 0.0)])
     assert [q.diff_pa for q in out] == [None, None]
     out = feed_all(dec, wire, [scaled_pressure(1200, 1002.2, 0.35), scaled_pressure(1300, 1002.3, 0.0)])
-    assert [q.diff_pa for q in out] == [pytest.approx(35.0, rel=1e-5), 0.0]  # a sensor exists now: 0 is a reading
+    assert [q.diff_pa for q in out] == [pytest.approx(35.0 * Q_PER_PA, rel=1e-5), 0.0]  # a sensor exists now: 0 is a reading
 
 
 def test_implausible_diff_pressure_is_dropped_and_counted(wire):

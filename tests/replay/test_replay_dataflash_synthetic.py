@@ -21,7 +21,7 @@ FORMATS = {
     "MAG": (134, "Qhhh", "TimeUS,MagX,MagY,MagZ"),
     "ATT": (135, "Qfff", "TimeUS,Roll,Pitch,Yaw"),
 }
-STRUCT = {"Q": "Q", "f": "f", "B": "B", "I": "I", "H": "H", "h": "h", "L": "i", "Z": "64s"}
+STRUCT = {"Q": "Q", "f": "f", "B": "B", "I": "I", "H": "H", "h": "h", "L": "i", "Z": "64s", "N": "16s"}
 
 
 class DataflashWriter:
@@ -57,7 +57,8 @@ def _flight(path, banner: str, seconds: float = 120.0, airspeed: float = 20.0):
         if i % 10 == 0:
             w.write("MAG", tu + 100, 210, 0, 420)
             w.write("BARO", tu + 200, 95461.0, 28.0)
-            w.write("ARSP", tu + 300, airspeed, 0.5 * rho * airspeed ** 2, 28.0)
+            eas = airspeed * math.sqrt(rho / 1.225)  # ArduPilot logs EAS = √(ARSPD_RATIO·DiffPress)
+            w.write("ARSP", tu + 300, eas, eas ** 2 / 1.9936, 28.0)
             w.write("ATT", tu + 400, 0.0, 0.0, 0.0)
         if i % 20 == 0:
             north = airspeed * (t - 1.0)
@@ -81,7 +82,7 @@ def test_arsp_is_airspeed_only_on_a_plane(tmp_path, banner, plane):
 
         assert s["sensors"]["airspeed_measured"] > 0.9
         E = s["recorder"].estimates()
-        assert abs(E[-1, _COL["airspeed"]] - 20.0) < 1.5  # from the 245 Pa of DiffPress
+        assert abs(E[-1, _COL["airspeed"]] - 20.0) < 0.3  # TAS from the logged EAS
         assert "not a fixed wing" not in text
     else:
         assert s["sensors"]["airspeed_measured"] == 0.0
@@ -127,3 +128,91 @@ def test_ardupilot_4x_instances_first_sensor_only(tmp_path):
     assert dec.ignored == {"IMU.other_instance": 3000, "BARO.other_instance": 300}
     s = replay_file(tmp_path / "4x.bin")
     assert s["errors"]["autopilot"]["all"]["roll_deg"]["rms"] < 0.5
+
+
+# ArduPilot 4.x ARSP (AP_Airspeed::Log_Airspeed) and PARM
+FORMATS_ARSP = {
+    **FORMATS,
+    "ARSP": (132, "QBffhffBBfB", "TimeUS,I,Airspeed,DiffPress,Temp,RawPress,Offset,U,H,Hp,Pri"),
+    "PARM": (136, "QNf", "TimeUS,Name,Value"),
+}
+
+
+def _arsp_flight(path, params=(), ratio_logged=2.5, use=1, pri=0, second=None, seconds=60.0, airspeed=20.0,
+                 first_factor=1.0):
+    """Level flight north at ``airspeed`` TAS in still air; ARSP as ArduPilot 4.x
+    logs it (Airspeed = EAS = √(ratio·DiffPress)) with the autopilot's ratio
+    ``ratio_logged``; ``second`` = (ratio, airspeed) of a sensor 2 (I=1);
+    sensor 1 reads ``first_factor`` × the airspeed."""
+    w = DataflashWriter(path, FORMATS_ARSP)
+    w.write("MSG", 0, b"ArduPlane V4.5.7 (abcdef12)")
+    for name, value in params:
+        w.write("PARM", 1, name.encode(), value)
+    rho = 95461.0 / (287.05287 * (288.15 - 0.0065 * 500.0))  # the ISA density the estimator uses here
+    k = math.sqrt(rho / 1.225)
+    lat0, lon0, alt = 47.0, 8.0, 500.0
+    for i in range(int(seconds * 100)):
+        t = 1.0 + i * 0.01
+        tu = int(t * 1e6)
+        w.write("IMU", tu, 0.0, 0.0, 0.0, 0.0, 0.0, -9.80665, 30.0)
+        if i % 10 == 0:
+            w.write("MAG", tu + 100, 210, 0, 420)
+            w.write("BARO", tu + 200, 95461.0, 28.0)
+            eas = airspeed * k * first_factor
+            w.write("ARSP", tu + 300, 0, eas, eas ** 2 / ratio_logged, 2800, 0.0, 0.0, use, 1, 0.0, pri)
+            if second is not None:
+                r2, va2 = second
+                w.write("ARSP", tu + 310, 1, va2 * k, (va2 * k) ** 2 / r2, 2800, 0.0, 0.0, 1, 1, 0.0, pri)
+            w.write("ATT", tu + 400, 0.0, 0.0, 0.0)
+        if i % 20 == 0:
+            lat = lat0 + math.degrees(airspeed * (t - 1.0) / 6378137.0)
+            w.write("GPS", tu + 500, 3, 200_000_000 + int(t * 1000), 2200, 14, lat, lon0, alt, airspeed, 0.0)
+    w.close()
+    return path
+
+
+def _final_airspeed(s):
+    from mavekf.evaluation import _COL
+
+    return s["recorder"].estimates()[-1, _COL["airspeed"]]
+
+
+def _airspeed_events(s):
+    return [e for e in s["events"] if "ARSPD" in e or "airspeed sensor" in e]
+
+
+def test_dataflash_arsp_airspeed_and_parm_ratio(tmp_path):
+    """The logged airspeed is the autopilot's own conversion (its ratio, here
+    2.5 from PARM): TAS comes out right, and PARM's ratio is reported."""
+    s = replay_file(_arsp_flight(tmp_path / "a.bin", params=[("ARSPD_RATIO", 2.5)]), keep_recorder=True)
+    assert abs(_final_airspeed(s) - 20.0) < 0.3
+    assert any("ARSPD_RATIO=2.5" in e for e in _airspeed_events(s))
+
+
+def test_dataflash_logged_airspeed_disagreeing_with_parm_is_said(tmp_path):
+    """ARSPD_AUTOCAL changed the ratio in flight (the log's Airspeed uses 2.5,
+    PARM still says 2.0): the logged airspeed is used, and the log says so."""
+    s = replay_file(_arsp_flight(tmp_path / "b.bin", params=[("ARSPD_RATIO", 2.0)]), keep_recorder=True)
+    assert abs(_final_airspeed(s) - 20.0) < 0.3
+    assert sum("implies ratio 2.5" in e for e in _airspeed_events(s)) == 1
+
+
+def test_dataflash_config_ratio_wins_and_says_so(tmp_path):
+    """input.airspeed_ratio = 2.0 against a log flown on 2.5: q = ½ρ0·2.0·DiffPress,
+    so TAS reads √(2.0/2.5) of the truth, and the disagreement is in the events."""
+    from mavekf.config import MavekfConfig
+
+    cfg = MavekfConfig()
+    cfg.input.airspeed_ratio = 2.0
+    s = replay_file(_arsp_flight(tmp_path / "c.bin", params=[("ARSPD_RATIO", 2.5)]), config=cfg, keep_recorder=True)
+    assert _final_airspeed(s) == pytest.approx(20.0 * math.sqrt(2.0 / 2.5), abs=0.3)
+    assert sum("disagrees with input.airspeed_ratio" in e for e in _airspeed_events(s)) == 1
+
+
+def test_dataflash_primary_and_use_flags(tmp_path):
+    """Pri = 1: sensor 2 (I = 1) is the one the autopilot flies on; U = 0: the
+    autopilot does not use the sensor, so its EKF does not fuse it, nor do we."""
+    s = replay_file(_arsp_flight(tmp_path / "d.bin", pri=1, second=(2.2, 20.0), first_factor=0.6), keep_recorder=True)
+    assert s["sensors"]["airspeed_measured"] > 0.9 and abs(_final_airspeed(s) - 20.0) < 0.3
+    s = replay_file(_arsp_flight(tmp_path / "e.bin", use=0), keep_recorder=True)
+    assert s["sensors"]["airspeed_measured"] == 0.0

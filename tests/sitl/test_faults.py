@@ -147,3 +147,29 @@ def test_corrupt_bytes_and_duplicate_reorder(tmp_path):
     dup = sum(1 for x, y in zip(seqs, seqs[1:]) if x == y)
     back = sum(1 for x, y in zip(seqs, seqs[1:]) if (y - x) % 256 > 128)
     assert dup > 20 and back > 20
+
+
+def test_pitot_blockage_ramps_and_stays(tmp_path):
+    """press_diff is ArduPilot's Δp (EAS = √(ARSPD_RATIO·Δp)); the blockage makes
+    the indicated airspeed fall to 40 % low over its 10 s window and stay there."""
+    p = tmp_path / "pitot.tlog"
+    assert sitl_main(["--tlog", str(p), "--duration", "40", "--ideal-sensors", "-q", "--fault", "pitot_blockage@10+10"]) == 0
+    last, ratio = {}, []
+    for t, m in _read(p):
+        typ = m.get_type()
+        if typ in ("SCALED_PRESSURE", "SIM_STATE"):
+            last[typ] = m
+        elif typ == "NAMED_VALUE_FLOAT" and m.name == "TRUE_VA":
+            sp, s = last.get("SCALED_PRESSURE"), last.get("SIM_STATE")
+            if sp is None or s is None or sp.time_boot_ms != m.time_boot_ms:
+                continue
+            rho = 101325.0 * (1 - 0.0065 * s.alt / 288.15) ** 5.2559 / (287.05287 * (288.15 - 0.0065 * s.alt))
+            eas_true = m.value * math.sqrt(rho / 1.225)
+            ratio.append((m.time_boot_ms * 1e-3, math.sqrt(1.9936 * sp.press_diff * 100) / eas_true))
+    before = [r for t, r in ratio if t < 9.9]
+    mid = [r for t, r in ratio if 14.9 < t < 15.1]
+    after = [r for t, r in ratio if t > 20.1]
+    assert before and mid and after
+    assert all(abs(r - 1.0) < 0.01 for r in before)
+    assert all(abs(r - 0.8) < 0.02 for r in mid)
+    assert all(abs(r - 0.6) < 0.01 for r in after)

@@ -79,10 +79,11 @@ def test_round_trip_units(ideal_stream):
             last[m.name] = m.value
             sp, s = last.get("SCALED_PRESSURE"), last.get("SIM_STATE")
             if m.name == "TRUE_VA" and sp is not None and s is not None and sp.time_boot_ms == m.time_boot_ms:
-                # same tick: static = ISA at the true altitude, diff = ½ ρ Va²
+                # same tick: static = ISA at the true altitude, diff = ArduPilot's Δp = EAS²/ARSPD_RATIO
                 assert sp.press_abs * 100 == pytest.approx(_isa_pressure(s.alt), abs=1.0)
                 rho = _isa_pressure(s.alt) / (287.05287 * (288.15 - 0.0065 * s.alt))
-                assert sp.press_diff * 100 == pytest.approx(0.5 * rho * m.value ** 2, rel=1e-3)
+                eas2 = m.value ** 2 * rho / 1.225
+                assert sp.press_diff * 100 == pytest.approx(eas2 / 1.9936, rel=1e-3)
                 checked["baro"] += 1
             continue
         last[t] = m
