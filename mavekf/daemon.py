@@ -267,9 +267,7 @@ class Daemon:
             return
         from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-        mav = self.encoder.mav
-        for name in names:
-            self.master.write(mavlink.MAVLink_param_request_read_message(dec.sysid, dec.compid, name.encode(), -1).pack(mav))
+        self.master_out.send([mavlink.MAVLink_param_request_read_message(dec.sysid, dec.compid, n.encode(), -1) for n in names])
         self._param_tries += 1
         self._param_next = now + 3.0
         log.debug("asked the autopilot for %s", ", ".join(names))

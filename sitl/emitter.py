@@ -300,22 +300,9 @@ class Emitter:
             self.counts["COMMAND_ACK"] += 1
             self._send(self.mav.command_ack_encode(msg.command, mavlink.MAV_RESULT_UNSUPPORTED, 0, 0,
                                                    msg.get_srcSystem(), msg.get_srcComponent()), now)
-        elif mtype == "PARAM_REQUEST_READ":
-            if msg.target_system not in (0, SYSID):
-                return
-            names = list(self.params)
-            pid = msg.param_id
-            pid = (pid.decode("ascii", "replace") if isinstance(pid, bytes) else pid).rstrip("\x00")
-            i = msg.param_index
-            if 0 <= i < len(names):
-                self._param_value(names[i], now)
-            elif i < 0 and pid in self.params:
-                self._param_value(pid, now)
-        elif mtype == "PARAM_REQUEST_LIST":
-            if msg.target_system not in (0, SYSID):
-                return
-            for name in self.params:
-                self._param_value(name, now)
+        elif mtype in ("PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
+            if msg.target_system in (0, SYSID):
+                self._param_request(msg, now)
         elif mtype == "REQUEST_DATA_STREAM":
             if msg.target_system not in (0, SYSID):
                 return
@@ -325,6 +312,20 @@ class Emitter:
             for g in groups:
                 for n in g:
                     self.set_interval(n, int(round(1e6 / hz)) if (on and hz > 0) else 0, now)
+
+    def _param_request(self, msg, now: int) -> None:
+        if msg.get_type() == "PARAM_REQUEST_LIST":
+            for name in self.params:
+                self._param_value(name, now)
+            return
+        names = list(self.params)
+        pid = msg.param_id
+        pid = (pid.decode("ascii", "replace") if isinstance(pid, bytes) else pid).rstrip("\x00")
+        i = msg.param_index
+        if 0 <= i < len(names):
+            self._param_value(names[i], now)
+        elif i < 0 and pid in self.params:
+            self._param_value(pid, now)
 
     def _param_value(self, name: str, now: int) -> None:
         value, ptype = self.params[name]

@@ -109,7 +109,7 @@ class AirspeedCalibration:
 
     def wanted_params(self, autopilot_type: Optional[int]) -> tuple:
         """Parameter names not yet known, to ask the autopilot for (3 ArduPilot, 12 PX4)."""
-        names = PX4_PARAMS if autopilot_type == 12 else ARDUPILOT_PARAMS
+        names: tuple[str, ...] = PX4_PARAMS if autopilot_type == 12 else ARDUPILOT_PARAMS
         if autopilot_type == 12 and "ASPD_SCALE" in self.params:
             names = tuple(n for n in names if n != "ASPD_SCALE_1")
         return tuple(n for n in names if n not in self.params)
@@ -148,7 +148,7 @@ class AirspeedCalibration:
 
     # ------------------------------------------------------------ updates
 
-    def param(self, name: str, value: float) -> None:
+    def param(self, name: str, value) -> None:
         """A parameter reported by the autopilot (PARAM_VALUE) or its log (PARM)."""
         if not (isinstance(value, (int, float)) and math.isfinite(value)):
             return

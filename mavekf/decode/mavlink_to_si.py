@@ -186,7 +186,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         self._last_gps_tu: dict = {}  # name -> (boot, time_usec) of the last accepted fix
         self._diff_seen = cfg.airspeed == "on"
         self.airspeed_cal = AirspeedCalibration(cfg, self.events)
-        self._other_diff = None  # (message, time, hPa) of the primary airspeed sensor when it rides in a stream not selected
+        self._other_diff: Optional[tuple] = None  # (time, hPa) of the primary airspeed sensor when it rides in a stream not selected
         self._highres_pa = None  # HIGHRES_IMU pressures in Pa (PX4) rather than hPa: decided on the first one
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,

@@ -11,12 +11,12 @@ import subprocess
 
 import pytest
 
-from daemon_helpers import free_udp_port
-
 from mavekf.config import load_config
 from mavekf.daemon import Daemon
 from mavekf.demo import sitl_command
 from mavekf.pipeline import Sink
+
+from daemon_helpers import free_udp_port
 
 RATIO = 2.4
 

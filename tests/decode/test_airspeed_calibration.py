@@ -9,11 +9,12 @@ from __future__ import annotations
 import logging
 
 import pytest
-from decode_helpers import Wire, heartbeat, scaled_pressure
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import ConfigError, InputConfig
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
+
+from decode_helpers import Wire, heartbeat, scaled_pressure
 
 RHO0 = 1.225
 

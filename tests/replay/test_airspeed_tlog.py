@@ -9,9 +9,10 @@ import struct
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from replay_helpers import make_sim_tlog
 
 from mavekf.replay import replay_file
+
+from replay_helpers import make_sim_tlog
 
 
 @pytest.fixture(scope="module")

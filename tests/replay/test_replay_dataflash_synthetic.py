@@ -43,28 +43,35 @@ class DataflashWriter:
         self.f.close()
 
 
-def _flight(path, banner: str, seconds: float = 120.0, airspeed: float = 20.0):
-    """Straight and level towards north at ``airspeed`` in still air, 100 Hz IMU."""
-    w = DataflashWriter(path)
-    w.write("MSG", 0, banner.encode())
-    rho = 1.225 * 0.95
+RHO = 95461.0 / (287.05287 * (288.15 - 0.0065 * 500.0))
+"""The ISA density at the logged static pressure: what the estimator uses."""
+
+
+def _level_flight(w, seconds, airspeed, arsp):
+    """Straight and level towards north at ``airspeed`` (TAS) in still air, 100 Hz IMU;
+    ``arsp(w, time_us, eas)`` writes the airspeed record(s) at 10 Hz."""
     lat0, lon0, alt = 47.0, 8.0, 500.0
-    n = int(seconds * 100)
-    for i in range(n):
+    eas = airspeed * math.sqrt(RHO / 1.225)
+    for i in range(int(seconds * 100)):
         t = 1.0 + i * 0.01
         tu = int(t * 1e6)
         w.write("IMU", tu, 0.0, 0.0, 0.0, 0.0, 0.0, -9.80665, 30.0)
         if i % 10 == 0:
             w.write("MAG", tu + 100, 210, 0, 420)
             w.write("BARO", tu + 200, 95461.0, 28.0)
-            eas = airspeed * math.sqrt(rho / 1.225)  # ArduPilot logs EAS = √(ARSPD_RATIO·DiffPress)
-            w.write("ARSP", tu + 300, eas, eas ** 2 / 1.9936, 28.0)
+            arsp(w, tu + 300, eas)
             w.write("ATT", tu + 400, 0.0, 0.0, 0.0)
         if i % 20 == 0:
-            north = airspeed * (t - 1.0)
-            lat = lat0 + math.degrees(north / 6378137.0)
+            lat = lat0 + math.degrees(airspeed * (t - 1.0) / 6378137.0)
             w.write("GPS", tu + 500, 3, 200_000_000 + int(t * 1000), 2200, 14, lat, lon0, alt, airspeed, 0.0)
     w.close()
+
+
+def _flight(path, banner: str, seconds: float = 120.0, airspeed: float = 20.0):
+    w = DataflashWriter(path)
+    w.write("MSG", 0, banner.encode())
+    # ArduPilot logs EAS = √(ARSPD_RATIO·DiffPress)
+    _level_flight(w, seconds, airspeed, lambda w, tu, eas: w.write("ARSP", tu, eas, eas ** 2 / 1.9936, 28.0))
     return path
 
 
@@ -148,26 +155,16 @@ def _arsp_flight(path, params=(), ratio_logged=2.5, use=1, pri=0, second=None, s
     w.write("MSG", 0, b"ArduPlane V4.5.7 (abcdef12)")
     for name, value in params:
         w.write("PARM", 1, name.encode(), value)
-    rho = 95461.0 / (287.05287 * (288.15 - 0.0065 * 500.0))  # the ISA density the estimator uses here
-    k = math.sqrt(rho / 1.225)
-    lat0, lon0, alt = 47.0, 8.0, 500.0
-    for i in range(int(seconds * 100)):
-        t = 1.0 + i * 0.01
-        tu = int(t * 1e6)
-        w.write("IMU", tu, 0.0, 0.0, 0.0, 0.0, 0.0, -9.80665, 30.0)
-        if i % 10 == 0:
-            w.write("MAG", tu + 100, 210, 0, 420)
-            w.write("BARO", tu + 200, 95461.0, 28.0)
-            eas = airspeed * k * first_factor
-            w.write("ARSP", tu + 300, 0, eas, eas ** 2 / ratio_logged, 2800, 0.0, 0.0, use, 1, 0.0, pri)
-            if second is not None:
-                r2, va2 = second
-                w.write("ARSP", tu + 310, 1, va2 * k, (va2 * k) ** 2 / r2, 2800, 0.0, 0.0, 1, 1, 0.0, pri)
-            w.write("ATT", tu + 400, 0.0, 0.0, 0.0)
-        if i % 20 == 0:
-            lat = lat0 + math.degrees(airspeed * (t - 1.0) / 6378137.0)
-            w.write("GPS", tu + 500, 3, 200_000_000 + int(t * 1000), 2200, 14, lat, lon0, alt, airspeed, 0.0)
-    w.close()
+
+    def arsp(w, tu, eas):
+        e1 = eas * first_factor
+        w.write("ARSP", tu, 0, e1, e1 ** 2 / ratio_logged, 2800, 0.0, 0.0, use, 1, 0.0, pri)
+        if second is not None:
+            r2, va2 = second
+            e2 = eas * va2 / airspeed
+            w.write("ARSP", tu + 10, 1, e2, e2 ** 2 / r2, 2800, 0.0, 0.0, 1, 1, 0.0, pri)
+
+    _level_flight(w, seconds, airspeed, arsp)
     return path
 
 

@@ -155,7 +155,7 @@ def test_pitot_blockage_ramps_and_stays(tmp_path):
     p = tmp_path / "pitot.tlog"
     assert sitl_main(["--tlog", str(p), "--duration", "40", "--ideal-sensors", "-q", "--fault", "pitot_blockage@10+10"]) == 0
     last, ratio = {}, []
-    for t, m in _read(p):
+    for _t, m in _read(p):
         typ = m.get_type()
         if typ in ("SCALED_PRESSURE", "SIM_STATE"):
             last[typ] = m
