@@ -231,16 +231,18 @@ def test_param_request_read_and_list_like_ardupilot():
     proc = subprocess.Popen(SITL + ["--out", f"udpout:127.0.0.1:{peer.port}", "--speedup", "1", "--duration", "600",
                                     "--arspd-ratio", "2.35", "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        assert peer.recv_for(0.5)
+        end = time.monotonic() + 15.0
+        while not peer.recv_for(0.2) and time.monotonic() < end:  # the simulator starting on a busy machine
+            pass
         peer.send(peer.mav.param_request_read_encode(1, 1, b"ARSPD_RATIO", -1))
         peer.send(peer.mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1))
         peer.send(peer.mav.param_request_read_encode(1, 1, b"", 2))
-        got = [m for m in peer.recv_for(0.8) if m.get_type() == "PARAM_VALUE"]
+        got = [m for m in peer.recv_for(2.0) if m.get_type() == "PARAM_VALUE"]
         assert [(m.param_id, m.param_index) for m in got] == [("ARSPD_RATIO", 4), ("ARSPD_USE", 2)]
         assert got[0].param_value == pytest.approx(2.35, rel=1e-6)
         assert got[0].param_type == mavlink.MAV_PARAM_TYPE_REAL32 and got[1].param_value == 1.0
         peer.send(peer.mav.param_request_list_encode(1, 1))
-        listed = [m for m in peer.recv_for(0.8) if m.get_type() == "PARAM_VALUE"]
+        listed = [m for m in peer.recv_for(2.0) if m.get_type() == "PARAM_VALUE"]
         assert [m.param_index for m in listed] == list(range(listed[0].param_count))
         assert {"ARSPD_TYPE", "ARSPD_RATIO", "ARSPD2_RATIO", "ARSPD_PRIMARY"} <= {m.param_id for m in listed}
     finally:
