@@ -109,7 +109,14 @@ def test_imu_1khz_on_request_over_udpin():
     peer = UdpPeer()
     peer.addr = ("127.0.0.1", port)
     try:
-        time.sleep(0.5)
+        end = time.monotonic() + 15.0  # the simulator starting on a busy machine: wait until it listens
+        while time.monotonic() < end:
+            try:
+                peer.send(peer.mav.heartbeat_encode(6, 8, 0, 0, 0))
+                if peer.recv_for(0.2):
+                    break
+            except ConnectionRefusedError:  # ICMP from the port nobody has bound yet
+                time.sleep(0.1)
         import random
         rnd = random.Random(1)
         for _ in range(200):                                                # garbage is counted, never fatal
