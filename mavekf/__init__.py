@@ -1,3 +1,60 @@
-"""mavekf: a MAVLink companion-computer state estimator (three-stage cascaded EKF)."""
+"""mavekf: a MAVLink companion-computer state estimator (three-stage cascaded EKF).
+
+The library API, for a program that brings its own samples::
+
+    from mavekf import CascadedEKF, EstimatorConfig, ImuSample, PressureSample, GpsFix
+
+    ekf = CascadedEKF(EstimatorConfig())
+    ekf.update_imu(ImuSample(time_s=0.01, p_rps=0.0, q_rps=0.0, r_rps=0.0,
+                             ax_mps2=0.0, ay_mps2=0.0, az_mps2=-9.81))
+    est = ekf.estimate          # an Estimate, or None before stage 1 is aligned
+    for line in ekf.pop_events():
+        print(line)
+
+Samples are SI on the autopilot's clock (:mod:`mavekf.samples`); the
+estimators, their models and equations are described in ``docs/estimator.md``.
+The names below are imported on first use, so ``import mavekf`` stays cheap
+for the command-line tools.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+_EXPORTS = {
+    "CascadedEKF": "mavekf.estimation.cascade",
+    "VGO": "mavekf.estimation.vgo",
+    "EstimatorConfig": "mavekf.estimation.settings",
+    "ImuSample": "mavekf.samples",
+    "PressureSample": "mavekf.samples",
+    "GpsFix": "mavekf.samples",
+    "Estimate": "mavekf.samples",
+    "EstimatorHealth": "mavekf.samples",
+}
+
+__all__ = [
+    "VGO", "CascadedEKF", "Estimate", "EstimatorConfig", "EstimatorHealth",
+    "GpsFix", "ImuSample", "PressureSample",
+]
+
+if TYPE_CHECKING:
+    from mavekf.estimation.cascade import CascadedEKF
+    from mavekf.estimation.settings import EstimatorConfig
+    from mavekf.estimation.vgo import VGO
+    from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mavekf' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # the next access does not come back here
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

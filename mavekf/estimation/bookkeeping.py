@@ -4,10 +4,10 @@ logs, and the autopilot boot it is following."""
 
 from __future__ import annotations
 
-from typing import Callable
+from .interface import Estimator
 
 
-class EstimatorBookkeeping:
+class EstimatorBookkeeping(Estimator):
     """Mixed into :class:`~mavekf.estimation.cascade.CascadedEKF` and
     :class:`~mavekf.estimation.vgo.VGO`; call :meth:`_init_bookkeeping` first
     in ``__init__``."""
@@ -15,8 +15,6 @@ class EstimatorBookkeeping:
     MAX_EVENTS = 1000
     """Unread events kept at most: a library user who never calls
     :meth:`pop_events` must not grow the process without bound."""
-
-    reset_all: Callable[[str], None]  # the estimator's own: called on an autopilot reboot
 
     def _init_bookkeeping(self) -> None:
         self.rejected: dict = {}
