@@ -1,9 +1,11 @@
 """What every estimator behind the CascadedEKF interface keeps besides its
 states: rejection and reset counters, the event lines for STATUSTEXT and
-logs, and the autopilot boot it is following."""
+logs. (The autopilot boot it follows is the input front-end's,
+:mod:`.frontend`.)"""
 
 from __future__ import annotations
 
+from .events import EstimatorEvent
 from .interface import Estimator
 
 
@@ -20,23 +22,16 @@ class EstimatorBookkeeping(Estimator):
         self.rejected: dict = {}
         self.resets: dict = {}
         self._events: list = []
-        self._boot: int | None = None
 
     def pop_events(self) -> list:
         ev, self._events = self._events, []
         return ev
 
-    def _event(self, text: str) -> None:
-        self._events.append(text)
+    def _event(self, ev) -> None:
+        """Queue an event: an :class:`EstimatorEvent` or a plain line."""
+        self._events.append(ev.text if isinstance(ev, EstimatorEvent) else ev)
         if len(self._events) > self.MAX_EVENTS:
             del self._events[: self.MAX_EVENTS // 2]
 
     def _reject(self, name: str) -> None:
         self.rejected[name] = self.rejected.get(name, 0) + 1
-
-    def _check_boot(self, boot: int) -> None:
-        if self._boot is None:
-            self._boot = boot
-        elif boot != self._boot:
-            old, self._boot = self._boot, boot
-            self.reset_all(f"autopilot reboot (boot {old} -> {boot})")

@@ -13,7 +13,9 @@ Usage::
     est = ekf.estimate            # mavekf.samples.Estimate, or None
     for line in ekf.pop_events(): print(line)
 
-Data flow per sample:
+Data flow per sample (the input checks, timing, temperature compensation,
+prefilters, magnetometer calibration and air data are the shared input
+front-end's, :mod:`.frontend`):
 
 * IMU (every sample): temperature compensation → gyro low-pass → stage 1
   predict + accelerometer correction (eq 26 penalty, gate, saturation
@@ -59,18 +61,15 @@ import numpy as np
 
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
-from . import air_data
 from .altitude_stage import AltitudeStage
 from .attitude_stage import AttitudeStage, accel_tilt
 from .bookkeeping import EstimatorBookkeeping
+from .frontend import GyroBias, ImuInput, InputFrontEnd
 from .heading_stage import HeadingStage
-from .imu_rate import ImuRateGuard
-from .magnetics import Magnetics, tilt_compensated_heading
+from .magnetics import tilt_compensated_heading
 from .navigation_stage import LocalFrame, NavigationStage, triangle_heading
 from .settings import G0, EstimatorConfig
-from .temperature import TemperatureModel
 
-_BIG = 1.0e12
 NAN = math.nan
 
 
@@ -82,8 +81,10 @@ class CascadedEKF(EstimatorBookkeeping):
         self._init_bookkeeping()
         self._n_rej = self._n_resets = 0
         self._wing = True  # the paper's platform; set_vehicle() says otherwise
-        g = self.cfg.guards
-        self._imu_rate = ImuRateGuard(g.max_imu_dt_s, g.reset_gap_s)  # kept across resets
+        self._bias = GyroBias()  # learnt residual gyro bias, removed by the front-end
+        # input checks, timing, calibration, prefilters, air data; kept across resets
+        self.fe = InputFrontEnd(self.cfg, self._reject, self._event, self.reset_all,
+                                gyro_bias=self._bias, use_mag=self.cfg.mode != "two_stage")
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -93,26 +94,15 @@ class CascadedEKF(EstimatorBookkeeping):
         self.hdg = HeadingStage(c.heading)
         self.nav = NavigationStage(c.navigation)
         self.alt = AltitudeStage(c.altitude)
-        self.mag = Magnetics(c.magnetics)
-        self.temp = TemperatureModel(c.temperature)
-        self._temp_imu = self.temp.imu_active
+        fe = self.fe
+        fe.restart()
+        self.mag = fe.magnetics
         self._two_stage = c.mode == "two_stage"
         self._t_imu = None
         self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
         self._align_rot = 0.0  # gyro rotation during the alignment window, rad
-        fc = c.prefilter.gyro_cutoff_hz
-        self._tau_g = 1.0 / (2.0 * math.pi * fc) if fc > 0 else 0.0
-        self._alpha_dt = -1.0
-        self._alpha = 1.0
         self._pf = self._qf = self._rf = 0.0
-        self._lp_static = air_data.LowPass(c.prefilter.static_cutoff_hz)
-        self._lp_diff = air_data.LowPass(c.prefilter.diff_cutoff_hz)
         self._t_press = None
-        self._rho = 1.225
-        self._va_meas = NAN
-        self._va_meas_sd = NAN
-        self._t_va = None
-        self._va_measured = False
         self._va_use = c.air_data.default_airspeed_mps
         self._baro_alt = NAN
         self._t_mag = None
@@ -134,7 +124,7 @@ class CascadedEKF(EstimatorBookkeeping):
         self._bias_k = 1.0 / tb if tb > 0.0 else 0.0
         self._bias_lim = c.attitude.gyro_bias_limit_rps
         self._bias_w2 = c.attitude.gyro_bias_max_rate_rps**2
-        self._bp = self._bq = self._br = 0.0
+        self._bias.clear()
         self._bias_from_t = math.inf  # set at alignment: no learning from the initial transient
         self._bias_hdg_from_t = math.inf
         self._nav_gated_since = None
@@ -143,19 +133,12 @@ class CascadedEKF(EstimatorBookkeeping):
         self._est_valid = False
         self._counts_key = None
         self._counts = ({}, {})
-        g = c.guards
-        self._max_rate = g.max_rate_rps
-        self._max_dt = self._imu_rate.max_dt
-        self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
-        self._max_acc = g.max_accel_mps2
         self._att_maxvar = c.attitude.max_sd_rad**2
         self._vd_cap = min(math.radians(20.0), c.attitude.max_sd_rad) ** 2
         self._vd_bw = 2.0 * c.attitude.motion_bandwidth_hz
         self._att_maxrej = c.attitude.divergence_time_s
         self._nav_period = c.navigation.predict_period_s
         self._mag_timeout = c.heading.mag_timeout_s
-        self._mag_min_dt = 1.0 / c.heading.mag_max_rate_hz if c.heading.mag_max_rate_hz > 0 else 0.0
-        self._mag_lim = c.magnetics.max_field_gauss
         m = c.magnetics
         self._b0_configured = None not in (m.declination_deg, m.inclination_deg, m.intensity_gauss)
         self._hdg_maxvar = c.heading.max_sd_rad**2
@@ -187,6 +170,7 @@ class CascadedEKF(EstimatorBookkeeping):
         model uses ``Va = 0`` (the accelerometer as a tilt sensor)."""
         if fixed_wing != self._wing:
             self._wing = fixed_wing
+            self.fe.set_vehicle(fixed_wing)
             self._event("accelerometer model: " + ("fixed wing (centripetal term on the airspeed)"
                                                    if fixed_wing else "not a fixed wing (no centripetal term)"))
 
@@ -202,84 +186,33 @@ class CascadedEKF(EstimatorBookkeeping):
 
     # ------------------------------------------------------------------ IMU
     def update_imu(self, s: ImuSample) -> None:
-        t, p, q, r, ax, ay, az, m, tc, boot = s
-        if boot != self._boot:
-            self._check_boot(boot)
-        acc_ok = True
-        if not -_BIG < t + p + q + r + ax + ay + az < _BIG:
-            if not all(math.isfinite(v) for v in (t, p, q, r)):
-                self._reject("imu_nonfinite")
-                return
-            acc_ok = False
-            self._reject("accel_nonfinite")
-        mr = self._max_rate
-        if p > mr or p < -mr or q > mr or q < -mr or r > mr or r < -mr:
-            self._reject("gyro_range")
+        u = self.fe.imu(s)
+        if u is None:
             return
-        tp = self._t_imu
-        if tp is None:
-            self._t_imu = t
-            dt = 0.0
-        else:
-            dt = t - tp
-            if not dt > 0.0:
-                if dt < -self.cfg.guards.reset_gap_s:
-                    self.reset_all(f"IMU time went back {-dt:.1f} s")
-                    self._t_imu = t
-                else:
-                    self._reject("imu_dt")
-                return
-            if dt > self._max_dt:
-                self._t_imu = t
-                self._reject("imu_gap")
-                note = self._imu_rate.gap(tp, t)
-                if note:
-                    self._max_dt = self._imu_rate.max_dt
-                    self._event(note)
-                if dt > self.cfg.guards.reset_gap_s and self.att.initialised:
-                    self._realign(s, f"IMU gap of {dt:.1f} s")
-                else:
-                    # the aircraft kept flying: dead-reckon stage 3 over the gap
-                    # (last turn rate) or the next GPS fixes look like a jump;
-                    # fixes during the gap already carried it to _t_nav_dr
-                    dr = self._t_nav_dr
-                    span = t - dr if dr is not None and dr > tp else dt
-                    self._t_nav_dr = None
-                    if span > 0.0:
-                        self._nav_dt += span
-                        self._nav_pd += self._pd * span
-                    if self.att.initialised:
-                        self._inflate_for_gap(dt)
-                return
-            self._t_imu = t
-        if self._temp_imu and tc is not None and math.isfinite(tc):
-            b = self.temp.imu_bias(tc)
-            p -= b[0]
-            q -= b[1]
-            r -= b[2]
-            ax -= b[3]
-            ay -= b[4]
-            az -= b[5]
-        p -= self._bp  # learnt residual gyro bias (0 when disabled)
-        q -= self._bq
-        r -= self._br
+        t, dt, gap, p, q, r, ax, ay, az, pf, qf, rf, acc_ok, axes, mb, _ = u
         att = self.att
+        self._t_imu = t
+        if gap:
+            if gap > self.cfg.guards.reset_gap_s and att.initialised:
+                self._realign(u, f"IMU gap of {gap:.1f} s")
+            else:
+                # the aircraft kept flying: dead-reckon stage 3 over the gap
+                # (last turn rate) or the next GPS fixes look like a jump;
+                # fixes during the gap already carried it to _t_nav_dr
+                dr = self._t_nav_dr
+                span = t - dr if dr is not None and dr > t - gap else gap
+                self._t_nav_dr = None
+                if span > 0.0:
+                    self._nav_dt += span
+                    self._nav_pd += self._pd * span
+                if att.initialised:
+                    self._inflate_for_gap(gap)
+            return
         p0, q0, r0 = self._pf, self._qf, self._rf  # the previous sample's rates
-        # gyro prefilter (one alpha for the three axes; cached while dt repeats)
-        if att.initialised and self._tau_g > 0.0:
-            if dt != self._alpha_dt:
-                self._alpha_dt = dt
-                self._alpha = 1.0 - math.exp(-dt / self._tau_g)
-            a = self._alpha
-            self._pf += a * (p - self._pf)
-            self._qf += a * (q - self._qf)
-            self._rf += a * (r - self._rf)
-        else:
-            self._pf, self._qf, self._rf = p, q, r
-        pf, qf, rf = self._pf, self._qf, self._rf
+        self._pf, self._qf, self._rf = pf, qf, rf
         if not att.initialised:
             if acc_ok:
-                self._align_step(ax, ay, az, p, q, r, dt)
+                self._align_step(ax, ay, az, pf, qf, rf, dt)
             return
         self._est_valid = False
         # Sampled body rates, integrated over dt: trapezoid (mean of this and
@@ -312,21 +245,14 @@ class CascadedEKF(EstimatorBookkeeping):
             att.p11 = v if v < cap else (att.p11 if att.p11 > cap else cap)
             v = att.p22 + vd
             att.p22 = v if v < cap else (att.p22 if att.p22 > cap else cap)
-        sat = self._sat
-        if acc_ok and -sat < ax < sat and -sat < ay < sat and -sat < az < sat:
-            # predict on the interval's mean rates; the accelerometer model's
-            # centripetal terms use the rates at the sample's own instant
-            att.predict(pm, qm, rm, dt)
+        # predict on the interval's mean rates; the accelerometer model's
+        # centripetal terms use the rates at the sample's own instant
+        att.predict(pm, qm, rm, dt)
+        if axes == 7:
             att.correct(ax, ay, az, pf, qf, rf, self._va_use if self._wing else 0.0, dt)
-        else:
-            att.predict(pm, qm, rm, dt)
-            if acc_ok:  # saturated axes are not fused, the others are
-                ux = -sat < ax < sat
-                uy = -sat < ay < sat
-                uz = -sat < az < sat
-                self._reject("accel_saturated")
-                if ux or uy or uz:
-                    att.correct(ax, ay, az, pf, qf, rf, self._va_use if self._wing else 0.0, dt, ux, uy, uz)
+        elif axes:  # saturated axes are not fused, the others are
+            att.correct(ax, ay, az, pf, qf, rf, self._va_use if self._wing else 0.0, dt,
+                        axes & 1 != 0, axes & 2 != 0, axes & 4 != 0)
         if att.consecutive:
             since = self._att_gated_since
             if since is None:
@@ -338,7 +264,7 @@ class CascadedEKF(EstimatorBookkeeping):
                     # state is off by more than a few σ (the vehicle tumbled,
                     # or lies upside down after a crash): re-align from it
                     self._att_reopened = False
-                    self._realign(s, "accelerometer gated after re-opening: re-aligned from it")
+                    self._realign(u, "accelerometer gated after re-opening: re-aligned from it")
                 else:
                     att.reopen(self.cfg.attitude.initial_sd_rad)
                     self._att_reopened = True
@@ -347,7 +273,7 @@ class CascadedEKF(EstimatorBookkeeping):
             self._att_gated_since = None
             self._att_reopened = False
         if not (att.p11 < self._att_maxvar and att.p22 < self._att_maxvar):  # also catches NaN
-            self._realign(s, "covariance diverged")
+            self._realign(u, "covariance diverged")
         # stage 2 predict with the corrected roll and pitch
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
@@ -359,12 +285,13 @@ class CascadedEKF(EstimatorBookkeeping):
             # q = θ' cφ + ψ' sφ cθ, r = −θ' sφ + ψ' cφ cθ (the ψ part at mag updates)
             dth = att.dtheta
             lim = self._bias_lim
-            b = self._bp - kb * att.dphi
-            self._bp = lim if b > lim else (-lim if b < -lim else b)
-            b = self._bq - kb * dth * cf
-            self._bq = lim if b > lim else (-lim if b < -lim else b)
-            b = self._br + kb * dth * sf
-            self._br = lim if b > lim else (-lim if b < -lim else b)
+            gb = self._bias
+            b = gb.p - kb * att.dphi
+            gb.p = lim if b > lim else (-lim if b < -lim else b)
+            b = gb.q - kb * dth * cf
+            gb.q = lim if b > lim else (-lim if b < -lim else b)
+            b = gb.r + kb * dth * sf
+            gb.r = lim if b > lim else (-lim if b < -lim else b)
         self._pd = pd
         hdg = self.hdg
         if hdg.initialised:  # stage 2 predict, inline: ψ += ψ' dt, P += Q dt
@@ -373,8 +300,8 @@ class CascadedEKF(EstimatorBookkeeping):
                 psi = math.atan2(math.sin(psi), math.cos(psi))  # any size of step
             hdg.psi = psi
             hdg.pp += hdg.qpsd * dt + vd
-        if m is not None:
-            self._mag_update(m, t)
+        if mb is not None:
+            self._mag_update(mb, t)
         # stage 3 input accumulation
         self._nav_dt += dt
         self._nav_pd += pd * dt
@@ -422,6 +349,7 @@ class CascadedEKF(EstimatorBookkeeping):
                 return
             phi, theta = accel_tilt(gx, gy, gz)
             self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
+            self.fe.hold_prefilter = False  # the gyro low-pass runs from here
             self._bias_hold(self._t_imu)
             self._event(f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg")
 
@@ -442,14 +370,16 @@ class CascadedEKF(EstimatorBookkeeping):
         phi, theta = self.att.phi, self.att.theta
         kb, lim = self._bias_k * dpsi, self._bias_lim
         st, ct = math.sin(theta), math.cos(theta)
-        self._bp = max(-lim, min(lim, self._bp + kb * st))
-        self._bq = max(-lim, min(lim, self._bq - kb * math.sin(phi) * ct))
-        self._br = max(-lim, min(lim, self._br - kb * math.cos(phi) * ct))
+        gb = self._bias
+        gb.p = max(-lim, min(lim, gb.p + kb * st))
+        gb.q = max(-lim, min(lim, gb.q - kb * math.sin(phi) * ct))
+        gb.r = max(-lim, min(lim, gb.r - kb * math.cos(phi) * ct))
 
     @property
     def gyro_bias(self) -> tuple:
         """The learnt residual gyro bias (p, q, r), rad/s."""
-        return (self._bp, self._bq, self._br)
+        gb = self._bias
+        return (gb.p, gb.q, gb.r)
 
     def _inflate_for_gap(self, dt: float) -> None:
         """A gap that was not integrated: the vehicle may have rotated by up
@@ -470,18 +400,20 @@ class CascadedEKF(EstimatorBookkeeping):
                 self._heading_source = None
                 self._count_reset("heading", f"IMU gap of {dt:.1f} s: heading to be re-acquired")
 
-    def _realign(self, s: ImuSample, reason: str) -> None:
+    def _realign(self, u: ImuInput, reason: str) -> None:
         """Stage 1 (and the heading's trust) re-initialised from this sample."""
-        ax, ay, az = s.ax_mps2, s.ay_mps2, s.az_mps2
+        ax, ay, az = u.ax_mps2, u.ay_mps2, u.az_mps2
         phi, theta = self.att.phi, self.att.theta  # kept if this sample is no tilt sensor
-        if all(math.isfinite(v) for v in (ax, ay, az, s.q_rps, s.r_rps)):
+        if u.accel_ok:
             va = self._va_use if self._wing else 0.0
-            gx, gy, gz = ax, ay - s.r_rps * va, az + s.q_rps * va
+            gx, gy, gz = ax, ay - u.r_rps * va, az + u.q_rps * va
             if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) < self.cfg.attitude.align_tolerance_g * G0:
                 phi, theta = accel_tilt(gx, gy, gz)
         self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
-        self._bias_hold(s.time_s)
-        self._pf, self._qf, self._rf = s.p_rps, s.q_rps, s.r_rps
+        self._bias_hold(u.time_s)
+        gb = self._bias
+        self._pf, self._qf, self._rf = u.p_rps - gb.p, u.q_rps - gb.q, u.r_rps - gb.r
+        self.fe.reseed_gyro(self._pf, self._qf, self._rf)
         self._count_reset("attitude", reason)
         if self.hdg.initialised and reason.startswith("IMU gap"):
             # heading propagated by nothing during the gap: re-acquire it
@@ -511,24 +443,11 @@ class CascadedEKF(EstimatorBookkeeping):
         d = math.atan2(b0[1], b0[0])
         return (bh * math.cos(d), bh * math.sin(d), md)
 
-    def _mag_update(self, m, t: float) -> None:
-        if self._two_stage:
-            return
-        try:
-            mx, my, mz = m
-            mx + my + mz  # noqa: B018  (numbers only)
-        except (TypeError, ValueError):
-            self._reject("mag_invalid")
-            return
-        lim = self._mag_lim
-        if not (-lim < mx < lim and -lim < my < lim and -lim < mz < lim) or not (mx or my or mz):
-            self._reject("mag_invalid")
-            return
+    def _mag_update(self, mb: tuple, t: float) -> None:
+        """Stage 2 magnetometer update with a calibrated body-axes field
+        (checked and decimated by the front-end)."""
         tm = self._t_mag
-        if tm is not None and 0.0 <= t - tm < self._mag_min_dt:
-            return  # decimated (mag_max_rate_hz): not an error, not counted
         dtm = t - tm if tm is not None and t > tm else 0.0
-        mb = self.mag.correct((mx, my, mz))
         att, hdg = self.att, self.hdg
         if self._heading_source != "mag" and (self._t_mag is None or t - self._t_mag > self._mag_timeout):
             self._event("magnetometer in use for heading")
@@ -566,8 +485,8 @@ class CascadedEKF(EstimatorBookkeeping):
 
     # ------------------------------------------------------------ stage 3
     def _airspeed_now(self) -> float:
-        if self._va_measured:
-            return self._va_meas
+        if self.fe.airspeed_measured:
+            return self.fe.tas_mps
         nav = self.nav
         if nav.initialised:
             if self.hdg.initialised and self._heading_source == "mag":
@@ -580,9 +499,7 @@ class CascadedEKF(EstimatorBookkeeping):
         pd = self._nav_pd / dt if dt > 0.0 else 0.0
         self._nav_dt = self._nav_pd = 0.0
         t = self._t_imu
-        if self._va_measured and (t - self._t_va) > self.cfg.air_data.airspeed_timeout_s:
-            self._va_measured = False
-            self._event("airspeed sensor silent: airspeed from the wind triangle")
+        self.fe.airspeed_fresh(t)  # reports a silent sensor
         if self._gps_ok and (t - self._t_gps) > self.cfg.navigation.gps_timeout_s:
             self._gps_ok = False
             self._event("GPS lost: navigation dead-reckoning")
@@ -602,9 +519,9 @@ class CascadedEKF(EstimatorBookkeeping):
         if nav.cov_dt >= self._cov_period:
             nav.predict_covariance(va, phi, psi, pd)
         nc = self.cfg.navigation
-        if (not self._gps_ok and nc.dead_reckon_period_s > 0.0 and self._va_measured
+        if (not self._gps_ok and nc.dead_reckon_period_s > 0.0 and self.fe.airspeed_measured
                 and self.hdg.initialised and self._heading_source == "mag"
-                and t - self._t_dr_fuse >= nc.dead_reckon_period_s and self._triangle_valid()):
+                and t - self._t_dr_fuse >= nc.dead_reckon_period_s and self.fe.triangle_valid()):
             # GPS lost: dead-reckon on the measured airspeed, the heading and
             # the last wind (eq 36 rows, as at a fix, without the GPS rows)
             self._t_dr_fuse = t
@@ -628,53 +545,17 @@ class CascadedEKF(EstimatorBookkeeping):
 
     # ------------------------------------------------------------ pressure
     def update_pressure(self, s: PressureSample) -> None:
-        if s.boot != self._boot:
-            self._check_boot(s.boot)
-        ad = self.cfg.air_data
-        t, ps, dp = s.time_s, s.static_pa, s.diff_pa
-        if not (math.isfinite(t) and math.isfinite(ps) and ad.min_static_pa <= ps <= ad.max_static_pa):
-            self._reject("pressure_invalid")
+        d = self.fe.pressure(s)
+        if d is None:
             return
-        if dp is not None and not (math.isfinite(dp) and abs(dp) <= ad.max_abs_diff_pa):
-            self._reject("diff_pressure_invalid")
-            dp = None
-        if self._t_press is None:
-            dt = 0.0
-        else:
-            dt = t - self._t_press
-            if not dt > 0.0:
-                if dt < -self.cfg.guards.reset_gap_s:
-                    self._lp_static.reset()
-                    self._lp_diff.reset()
-                    self.alt.initialised = False
-                else:
-                    self._reject("pressure_dt")
-                    return
-            elif dt > self.cfg.guards.reset_gap_s:
-                self._lp_static.reset()
-                self._lp_diff.reset()
+        t, h = d.time_s, d.baro_alt_m
+        alt = self.alt
+        if d.restarted:
+            alt.initialised = False
         self._t_press = t
         self._est_valid = False
-        tc = s.temperature_c
-        if tc is not None and not math.isfinite(tc):
-            tc = None
-        if self.temp.pressure_active and tc is not None:
-            ps -= self.temp.static_bias(tc)
-            if dp is not None:
-                dp -= self.temp.diff_bias(tc)
-        ps_f = self._lp_static(ps, dt)
-        h = air_data.baro_altitude(ps_f, ad.qnh_pa)
-        if ad.density_temperature == "sample":
-            temp_c = tc if tc is not None and -80.0 < tc < 80.0 else ad.default_temperature_c
-        else:
-            # ISA at the pressure altitude (+ the day's offset): the sample's
-            # temperature is the baro die on a heated board, not the air
-            hp = h if ad.qnh_pa == air_data.P0_PA else air_data.baro_altitude(ps_f)
-            temp_c = air_data.T0_K - 273.15 - air_data.LAPSE_K_PER_M * hp + ad.isa_offset_c
-        self._rho = rho = air_data.density(ps_f, temp_c)
         self._baro_first = not math.isfinite(self._baro_alt)
         self._baro_alt = h
-        alt = self.alt
         ac = self.cfg.altitude
         if not alt.initialised:
             alt.initialise(h, t, ac.baro_noise_m, ac.initial_bias_sd_m)
@@ -688,46 +569,18 @@ class CascadedEKF(EstimatorBookkeeping):
             if not alt.healthy():
                 alt.initialise(h, t, ac.baro_noise_m, ac.initial_bias_sd_m)
                 self._count_reset("altitude", "covariance not finite")
-        if dp is not None:
-            dp_f = self._lp_diff(dp, dt)
-            qd = ad.diff_scale * (dp_f - ad.diff_offset_pa)
-            va = air_data.airspeed(qd, rho)
-            if va > ad.max_airspeed_mps:
-                self._reject("airspeed_range")
-                return
-            if not self._va_measured:
-                self._event("airspeed from the differential-pressure sensor")
-            self._va_meas = va
-            self._va_meas_sd = air_data.airspeed_sd(ad.diff_noise_pa * ad.diff_scale, rho, va, ad.min_airspeed_mps)
-            self._t_va = t
-            self._va_measured = True
-            self._va_use = va
+        if d.tas_mps == d.tas_mps:  # a valid airspeed reading (not nan)
+            self._va_use = d.tas_mps
 
     # ------------------------------------------------------------------ GPS
     def update_gps(self, fix: GpsFix) -> None:
-        if fix.boot != self._boot:
-            self._check_boot(fix.boot)
+        g = self.fe.gps(fix)
+        if g is None:
+            return
         nc = self.cfg.navigation
         t = fix.time_s
-        vals = (t, fix.lat_deg, fix.lon_deg, fix.alt_m, fix.groundspeed_mps, fix.course_rad)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
-            self._reject("gps_invalid")
-            return
-        if fix.fix_type < nc.min_fix_type:
-            self._reject("gps_nofix")
-            return
-        if abs(fix.lat_deg) > 90.0 or abs(fix.lon_deg) > 180.0 or not (0.0 <= fix.groundspeed_mps <= nc.max_groundspeed_mps):
-            self._reject("gps_invalid")
-            return
-        if fix.h_acc_m is not None and (not math.isfinite(fix.h_acc_m) or fix.h_acc_m > nc.max_h_acc_m):
-            self._reject("gps_accuracy")
-            return
-        if self._t_gps is not None and t <= self._t_gps:
-            if t < self._t_gps - self.cfg.guards.reset_gap_s:
-                self._t_gps = None  # clock restarted without a boot change
-            else:
-                self._reject("gps_stale")
-                return
+        if g.restarted:
+            self._t_gps = None  # clock restarted without a boot change
         if not self.att.initialised:
             self._reject("gps_before_attitude")
             return
@@ -747,12 +600,7 @@ class CascadedEKF(EstimatorBookkeeping):
                 self._event(f"heading moved {math.degrees(dd):+.1f} deg to the local declination")
             self._event(f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m")
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
-        sd_pos = max(fix.h_acc_m, 0.3) if fix.h_acc_m is not None else nc.gps_position_noise_m
-        sd_v = (
-            max(fix.vel_acc_mps, 0.05)
-            if fix.vel_acc_mps is not None and math.isfinite(fix.vel_acc_mps)
-            else nc.gps_speed_noise_mps
-        )
+        sd_pos, sd_v = g.pos_sd_m, g.speed_sd_mps
         gs, chi = fix.groundspeed_mps, fix.course_rad
         nav = self.nav
         # Latency (extension): the fix describes time_s, the state is at the
@@ -775,15 +623,15 @@ class CascadedEKF(EstimatorBookkeeping):
         else:
             if self._nav_dt > 0.0:
                 self._nav_step()
-            if self._t_imu is not None and t - self._t_imu > self._max_dt:
+            if self._t_imu is not None and t - self._t_imu > self.fe.imu_max_dt_s:
                 self._nav_dead_reckon(t)  # no IMU lately: carry the state to the fix
             va = self._airspeed_now()
             psi = self.hdg.psi
             heading_known = self.hdg.initialised and self._heading_source == "mag"
             rows = nav.gps_rows(n, e, gs, chi, sd_pos, sd_v)
-            sd_va = self._airspeed_sd() if self._va_measured else 0.0
-            if self._triangle_valid():
-                rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp), self._va_measured, heading_known)
+            sd_va = self._airspeed_sd() if self.fe.airspeed_measured else 0.0
+            if self.fe.triangle_valid():
+                rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp), self.fe.airspeed_measured, heading_known)
             nav.predict_covariance(self._va_use, self.att.phi, psi if self.hdg.initialised else nav.x[3], self._pd)
             before = dict(nav.rejected)
             nav.correct(rows, nc.sequential_updates)
@@ -821,9 +669,8 @@ class CascadedEKF(EstimatorBookkeeping):
         self._va_use = self._airspeed_now()
         # altitude stage
         ac = self.cfg.altitude
-        if ac.enabled and fix.fix_type >= 3 and math.isfinite(fix.alt_m):
-            sd = fix.v_acc_m if fix.v_acc_m is not None and math.isfinite(fix.v_acc_m) else ac.gps_alt_noise_m
-            sd = max(sd, 0.3) * ac.gps_alt_weight
+        if ac.enabled and fix.fix_type >= 3:
+            sd = g.alt_sd_m * ac.gps_alt_weight
             alt = self.alt
             baro_ok = math.isfinite(self._baro_alt) and self._t_press is not None and t - self._t_press < 2.0
             if not self._alt_gps_ref:
@@ -857,30 +704,17 @@ class CascadedEKF(EstimatorBookkeeping):
         for _ in range(n):
             nav.predict_state(dt / n, self._va_use, self.att.phi, psi, self._pd)
 
-    def _triangle_valid(self) -> bool:
-        """Whether the wind triangle (eq 36) describes the vehicle now: the
-        air-relative velocity along the nose (no sideslip) holds for a wing
-        in flight, not for a multirotor, nor for a wing below a flying
-        airspeed (on the ground, taxiing, a quadplane hovering: prop wash and
-        pitot noise read a few m/s in any direction, and the triangle then
-        makes a wind of several m/s out of nothing)."""
-        if not self._wing:
-            return False
-        if self._va_measured:
-            return self._va_meas >= self.cfg.navigation.min_triangle_airspeed_mps
-        return True
-
     def _nav_init(self, n, e, gs, chi, sd_pos) -> None:
         nc = self.cfg.navigation
         wn = we = 0.0
         wsd = nc.initial_wind_sd_mps
         # wind from the triangle only with a trusted airspeed and heading;
         # otherwise 0 with initial_wind_sd_mps (the rows then learn it)
-        if (self._va_measured and self.hdg.initialised and self._heading_source == "mag"
-                and self._triangle_valid()):
+        if (self.fe.airspeed_measured and self.hdg.initialised and self._heading_source == "mag"
+                and self.fe.triangle_valid()):
             psi = self.hdg.psi
-            wn = gs * math.cos(chi) - self._va_meas * math.cos(psi)
-            we = gs * math.sin(chi) - self._va_meas * math.sin(psi)
+            wn = gs * math.cos(chi) - self.fe.tas_mps * math.cos(psi)
+            we = gs * math.sin(chi) - self.fe.tas_mps * math.sin(psi)
         chi_sd = nc.initial_course_sd_rad if gs >= nc.min_course_speed_mps else math.pi
         self.nav.initialise(n, e, gs, chi, wn, we, (sd_pos, sd_pos, nc.initial_speed_sd_mps, chi_sd, wsd, wsd))
         self._nav_dt = self._nav_pd = 0.0
@@ -913,8 +747,8 @@ class CascadedEKF(EstimatorBookkeeping):
             self._count_reset("heading", "course-derived heading persistently rejected")
 
     def _airspeed_sd(self) -> float:
-        if self._va_measured:
-            return self._va_meas_sd
+        if self.fe.airspeed_measured:
+            return self.fe.tas_sd_mps
         nav = self.nav
         if not nav.initialised:
             return NAN
@@ -964,7 +798,7 @@ class CascadedEKF(EstimatorBookkeeping):
             h, h_sd, vz, vz_sd = alt.h, math.sqrt(max(a, 0.0)), alt.v, math.sqrt(max(dd, 0.0))
         else:
             h = h_sd = vz = vz_sd = NAN
-        if self._va_measured or nav.initialised:
+        if self.fe.airspeed_measured or nav.initialised:
             va, va_sd = self._airspeed_now(), self._airspeed_sd()
         else:
             va = va_sd = NAN
@@ -979,7 +813,7 @@ class CascadedEKF(EstimatorBookkeeping):
             nav.initialised and gps_ok,
             gps_ok,
             self._heading_source == "mag",
-            self._va_measured,
+            self.fe.airspeed_measured,
             att.test_ratio,
             hdg.test_ratio,
             nav.test_ratio,

@@ -34,14 +34,12 @@ from typing import Optional
 from mavekf.constants import wrap_pi
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
-from . import air_data
 from .attitude_stage import accel_tilt
 from .bookkeeping import EstimatorBookkeeping
-from .imu_rate import ImuRateGuard
-from .magnetics import Magnetics, tilt_compensated_heading
+from .frontend import InputFrontEnd
+from .magnetics import tilt_compensated_heading
 from .navigation_stage import LocalFrame
 from .settings import G0, EstimatorConfig
-from .temperature import TemperatureModel
 
 NAN = math.nan
 
@@ -52,13 +50,21 @@ class VGO(EstimatorBookkeeping):
     def __init__(self, config: Optional[EstimatorConfig] = None):
         self.cfg = config if config is not None else EstimatorConfig()
         self._init_bookkeeping()
-        self._imu_rate = ImuRateGuard(self.cfg.guards.max_imu_dt_s, self.cfg.guards.reset_gap_s)
+        # the cascade's input front-end (checks, timing, calibration, prefilter,
+        # air data); every magnetometer reading used (the gain is per second)
+        self.fe = InputFrontEnd(self.cfg, self._reject, self._event, self.reset_all,
+                                use_mag=self.cfg.mode != "two_stage", mag_min_interval_s=0.0)
         self._setup()
+
+    def set_vehicle(self, fixed_wing: bool) -> None:
+        """A wing or not (see CascadedEKF.set_vehicle); VGO's model keeps
+        the centripetal term, only the air-data validity follows."""
+        self.fe.set_vehicle(fixed_wing)
 
     def _setup(self) -> None:
         c = self.cfg
-        self.mag = Magnetics(c.magnetics)
-        self.temp = TemperatureModel(c.temperature)
+        self.fe.restart()
+        self.mag = self.fe.magnetics
         self._two_stage = c.mode == "two_stage"
         self._init = False
         self.phi = self.theta = self.psi = 0.0
@@ -66,15 +72,8 @@ class VGO(EstimatorBookkeeping):
         self._t = None
         self._t_mag = None
         self._p = self._q = self._r = 0.0
-        fc = c.prefilter.gyro_cutoff_hz
-        self._tau_g = 1.0 / (2.0 * math.pi * fc) if fc > 0 else 0.0
-        self._lp_static = air_data.LowPass(c.prefilter.static_cutoff_hz)
-        self._lp_diff = air_data.LowPass(c.prefilter.diff_cutoff_hz)
-        self._t_press = None
         self._alt = NAN
         self._climb = 0.0
-        self._va = NAN
-        self._t_va = None
         self._frame = None
         self._nav = False
         self._n = self._e = 0.0
@@ -93,8 +92,8 @@ class VGO(EstimatorBookkeeping):
         self._event(f"VGO reset: {reason}")
 
     def _airspeed(self) -> float:
-        if self._t_va is not None and self._t is not None and self._t - self._t_va <= self.cfg.air_data.airspeed_timeout_s:
-            return self._va
+        if self._t is not None and self.fe.airspeed_fresh(self._t):
+            return self.fe.tas_mps
         if self._nav and self._heading is not None:
             # along-heading component of V_gps − w
             return max(0.0, math.cos(self.psi) * (self._gps_vn - self._wn) + math.sin(self.psi) * (self._gps_ve - self._we))
@@ -102,61 +101,29 @@ class VGO(EstimatorBookkeeping):
 
     # ------------------------------------------------------------------ IMU
     def update_imu(self, s: ImuSample) -> None:
-        if s.boot != self._boot:
-            self._check_boot(s.boot)
-        t, p, q, r, ax, ay, az = s[:7]
-        if not all(math.isfinite(v) for v in (t, p, q, r)):
-            self._reject("imu_nonfinite")
+        u = self.fe.imu(s)
+        if u is None:
             return
-        g = self.cfg.guards
-        if max(abs(p), abs(q), abs(r)) > g.max_rate_rps:
-            self._reject("gyro_range")
-            return
-        acc_ok = all(math.isfinite(v) for v in (ax, ay, az))
-        if not acc_ok:
-            self._reject("accel_nonfinite")
-        elif max(abs(ax), abs(ay), abs(az)) >= g.max_accel_mps2 * g.accel_saturation_fraction:
-            self._reject("accel_saturated")
-            acc_ok = False
-        if self.temp.imu_active and s.temperature_c is not None and math.isfinite(s.temperature_c):
-            b = self.temp.imu_bias(s.temperature_c)
-            p, q, r, ax, ay, az = p - b[0], q - b[1], r - b[2], ax - b[3], ay - b[4], az - b[5]
-        if self._t is None or not self._init:
+        t, dt, gap, _, _, _, ax, ay, az, p, q, r, acc_ok, axes, mb, _ = u
+        acc_ok = axes == 7  # saturated: no tilt from this sample
+        if not self._init:
             self._t = t
             if acc_ok and abs(math.sqrt(ax * ax + ay * ay + az * az) - G0) < self.cfg.attitude.align_tolerance_g * G0:
                 self.phi, self.theta = accel_tilt(ax, ay, az)
                 self._p, self._q, self._r = p, q, r
+                self.fe.hold_prefilter = False  # the gyro low-pass starts from this sample
                 self._init = True
                 self._event("VGO attitude aligned")
             return
-        tp = self._t
-        dt = t - tp
-        if not dt > 0.0:
-            if dt < -g.reset_gap_s:
-                self.reset_all(f"IMU time went back {-dt:.1f} s")
-            else:
-                self._reject("imu_dt")
-            return
         self._t = t
-        if dt > self._imu_rate.max_dt:
-            self._reject("imu_gap")
-            note = self._imu_rate.gap(tp, t)
-            if note:
-                self._event(note)
-            if dt > g.reset_gap_s and acc_ok:
+        if gap:
+            if gap > self.cfg.guards.reset_gap_s and acc_ok:
                 self.phi, self.theta = accel_tilt(ax, ay, az)
                 self._heading = None
                 self.resets["attitude"] = self.resets.get("attitude", 0) + 1
-                self._event(f"VGO attitude reset: IMU gap of {dt:.1f} s")
+                self._event(f"VGO attitude reset: IMU gap of {gap:.1f} s")
             return
-        if self._tau_g > 0.0:
-            a = 1.0 - math.exp(-dt / self._tau_g)
-            self._p += a * (p - self._p)
-            self._q += a * (q - self._q)
-            self._r += a * (r - self._r)
-        else:
-            self._p, self._q, self._r = p, q, r
-        p, q, r = self._p, self._q, self._r
+        self._p, self._q, self._r = p, q, r  # low-passed by the front-end
         phi, theta = self.phi, self.theta
         sf, cf, ct = math.sin(phi), math.cos(phi), math.cos(theta)
         tt = math.tan(theta)
@@ -168,10 +135,10 @@ class VGO(EstimatorBookkeeping):
         vc = self.cfg.vgo
         if acc_ok:
             va = self._airspeed()
-            u, w = va * math.cos(theta), va * math.sin(theta)
-            gx = ax - q * w
-            gy = ay - (r * u - p * w)
-            gz = az + q * u
+            ub, wb = va * math.cos(theta), va * math.sin(theta)
+            gx = ax - q * wb
+            gy = ay - (r * ub - p * wb)
+            gz = az + q * ub
             phi_a, theta_a = accel_tilt(gx, gy, gz)
             wmag = math.sqrt(p * p + q * q + r * r)
             k = vc.tilt_gain_rps / (1.0 + (wmag / vc.gain_rate_scale_rps) ** 2)
@@ -181,24 +148,15 @@ class VGO(EstimatorBookkeeping):
         self.theta = max(-1.48, min(1.48, theta))
         if self._heading is not None:
             self.psi = wrap_pi(self.psi + psid * dt)
-        m = s.mag_gauss
-        if m is not None and not self._two_stage:
-            try:
-                ok = all(math.isfinite(float(v)) and abs(v) < self.cfg.magnetics.max_field_gauss for v in m) and any(m)
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                self._reject("mag_invalid")
+        if mb is not None:
+            psi_m = tilt_compensated_heading(mb, self.phi, self.theta, self.mag.b0)
+            if self._heading != "mag":
+                self.psi = psi_m
+                self._heading = "mag"
+                self._event("VGO heading from magnetometer")
             else:
-                mb = self.mag.correct(tuple(float(v) for v in m))
-                psi_m = tilt_compensated_heading(mb, self.phi, self.theta, self.mag.b0)
-                if self._heading != "mag":
-                    self.psi = psi_m
-                    self._heading = "mag"
-                    self._event("VGO heading from magnetometer")
-                else:
-                    self.psi = wrap_pi(self.psi + vc.heading_gain_rps * (t - (self._t_mag or t)) * wrap_pi(psi_m - self.psi))
-                self._t_mag = t
+                self.psi = wrap_pi(self.psi + vc.heading_gain_rps * (t - (self._t_mag or t)) * wrap_pi(psi_m - self.psi))
+            self._t_mag = t
         if self._nav:
             va = self._airspeed()
             self._n += (va * math.cos(self.psi) + self._wn) * dt
@@ -206,52 +164,22 @@ class VGO(EstimatorBookkeeping):
 
     # ------------------------------------------------------------ pressure
     def update_pressure(self, s: PressureSample) -> None:
-        if s.boot != self._boot:
-            self._check_boot(s.boot)
-        ad = self.cfg.air_data
-        if not (math.isfinite(s.time_s) and math.isfinite(s.static_pa) and ad.min_static_pa <= s.static_pa <= ad.max_static_pa):
-            self._reject("pressure_invalid")
+        d = self.fe.pressure(s)
+        if d is None:
             return
-        dt = 0.0 if self._t_press is None else s.time_s - self._t_press
-        if self._t_press is not None and not dt > 0.0:
-            self._reject("pressure_dt")
-            return
-        self._t_press = s.time_s
-        tc = s.temperature_c if s.temperature_c is not None and math.isfinite(s.temperature_c) else None
-        ps, dp = s.static_pa, s.diff_pa
-        if self.temp.pressure_active and tc is not None:
-            ps -= self.temp.static_bias(tc)
-            if dp is not None:
-                dp -= self.temp.diff_bias(tc)
-        ps_f = self._lp_static(ps, dt)
-        h = air_data.baro_altitude(ps_f, ad.qnh_pa)
+        h, dt = d.baro_alt_m, d.dt_s
         if math.isfinite(self._alt) and dt > 0.0:
             self._climb += min(1.0, dt / 1.0) * ((h - self._alt) / dt - self._climb)
         self._alt = h
-        if dp is not None and math.isfinite(dp) and abs(dp) <= ad.max_abs_diff_pa:
-            rho = air_data.density(ps_f, tc if tc is not None else ad.default_temperature_c)
-            va = air_data.airspeed(ad.diff_scale * (self._lp_diff(dp, dt) - ad.diff_offset_pa), rho)
-            if va <= ad.max_airspeed_mps:
-                self._va, self._t_va = va, s.time_s
 
     # ------------------------------------------------------------------ GPS
     def update_gps(self, fix: GpsFix) -> None:
-        if fix.boot != self._boot:
-            self._check_boot(fix.boot)
+        g = self.fe.gps(fix)
+        if g is None:
+            return
         nc = self.cfg.navigation
-        vals = (fix.time_s, fix.lat_deg, fix.lon_deg, fix.alt_m, fix.groundspeed_mps, fix.course_rad)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
-            self._reject("gps_invalid")
-            return
-        if fix.fix_type < nc.min_fix_type:
-            self._reject("gps_nofix")
-            return
-        if abs(fix.lat_deg) > 90 or abs(fix.lon_deg) > 180 or not 0.0 <= fix.groundspeed_mps <= nc.max_groundspeed_mps:
-            self._reject("gps_invalid")
-            return
-        if self._t_gps is not None and fix.time_s <= self._t_gps:
-            self._reject("gps_stale")
-            return
+        if g.restarted:
+            self._t_gps = None
         if not self._init:
             self._reject("gps_before_attitude")
             return
@@ -275,7 +203,7 @@ class VGO(EstimatorBookkeeping):
             self._e += k * (e - self._e)
         self._t_gps = fix.time_s
         moving = gs >= nc.min_course_speed_mps
-        va_meas = self._t_va is not None and self._t is not None and self._t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
+        va_meas = self._t is not None and self.fe.airspeed_fresh(self._t)
         mag_fresh = self._t_mag is not None and self._t - self._t_mag <= self.cfg.heading.mag_timeout_s
         if moving and (self._two_stage or not mag_fresh):
             psi_c = math.atan2(ve - self._we, vn - self._wn)
@@ -287,8 +215,9 @@ class VGO(EstimatorBookkeeping):
                 self.psi = wrap_pi(self.psi + min(1.0, vc.course_heading_gain_rps * dtf) * wrap_pi(psi_c - self.psi))
         if moving and va_meas and self._heading == "mag":
             k = min(1.0, vc.wind_gain_rps * dtf)
-            self._wn += k * (vn - self._va * math.cos(self.psi) - self._wn)
-            self._we += k * (ve - self._va * math.sin(self.psi) - self._we)
+            va = self.fe.tas_mps
+            self._wn += k * (vn - va * math.cos(self.psi) - self._wn)
+            self._we += k * (ve - va * math.sin(self.psi) - self._we)
 
     # ------------------------------------------------------------ estimate
     @property
@@ -302,7 +231,7 @@ class VGO(EstimatorBookkeeping):
             n, e, wn, we, vg, chi = self._n, self._e, self._wn, self._we, self._vg, self._chi
         else:
             lat = lon = n = e = wn = we = vg = chi = NAN
-        va_meas = self._t_va is not None and t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
+        va_meas = self.fe.airspeed_fresh(t)
         va = self._airspeed() if (va_meas or self._nav) else NAN
         health = EstimatorHealth(
             attitude_ok=True, heading_ok=self._heading is not None, navigation_ok=self._nav and gps_ok,
