@@ -349,7 +349,7 @@ class CascadedEKF(EstimatorBookkeeping):
                 return
             phi, theta = accel_tilt(gx, gy, gz)
             self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
-            self.fe.hold_prefilter = False  # the gyro low-pass runs from here
+            self.fe.aligned()  # the gyro low-pass runs from here
             self._bias_hold(self._t_imu)
             self._event(f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg")
 

@@ -267,6 +267,14 @@ class InputFrontEnd:
         """Longest IMU interval integrated (the gap guard, widened to a slow IMU)."""
         return self._max_dt
 
+    def aligned(self) -> None:
+        """The estimator has aligned: the gyro low-pass runs from the next
+        sample on (until now it followed its input, :attr:`hold_prefilter`)
+        and the next magnetometer reading is passed whatever the decimation
+        (the ones before were not used)."""
+        self.hold_prefilter = False
+        self.t_mag = None
+
     def reseed_gyro(self, p: float, q: float, r: float) -> None:
         """Set the gyro low-pass state (after a re-alignment)."""
         self._pf, self._qf, self._rf = p, q, r

@@ -111,7 +111,7 @@ class VGO(EstimatorBookkeeping):
             if acc_ok and abs(math.sqrt(ax * ax + ay * ay + az * az) - G0) < self.cfg.attitude.align_tolerance_g * G0:
                 self.phi, self.theta = accel_tilt(ax, ay, az)
                 self._p, self._q, self._r = p, q, r
-                self.fe.hold_prefilter = False  # the gyro low-pass starts from this sample
+                self.fe.aligned()  # the gyro low-pass starts from this sample
                 self._init = True
                 self._event("VGO attitude aligned")
             return

@@ -32,7 +32,7 @@ def test_imu_outputs_raw_and_prefiltered_rates_with_dt():
     fe = r.fe
     u0 = fe.imu(ImuSample(1.0, **LEVEL))
     assert u0.dt_s == 0.0 and u0.gap_s == 0.0 and u0.accel_ok and u0.accel_axes == 7
-    fe.hold_prefilter = False
+    fe.aligned()
     u = fe.imu(ImuSample(1.01, **dict(LEVEL, p_rps=1.01)))
     assert u.dt_s == pytest.approx(0.01)
     assert u.p_rps == 1.01  # raw: not filtered
@@ -47,13 +47,13 @@ def test_prefilter_off_and_gyro_bias():
     bias.p, bias.q, bias.r = 0.01, 0.02, 0.03
     fe = Recorder(gyro_bias=bias).fe
     fe.imu(ImuSample(1.0, **LEVEL))
-    fe.hold_prefilter = False
+    fe.aligned()
     u = fe.imu(ImuSample(1.01, **dict(LEVEL, p_rps=0.51)))
     assert u.p_rps == 0.51  # the raw rates keep the bias
     assert 0.0 < u.pf_rps < 0.5 and u.qf_rps == pytest.approx(-0.04) and u.rf_rps == pytest.approx(0.0)
     raw = Recorder(prefilter=False, gyro_bias=None).fe
     raw.imu(ImuSample(1.0, **LEVEL))
-    raw.hold_prefilter = False
+    raw.aligned()
     u = raw.imu(ImuSample(1.01, **dict(LEVEL, p_rps=0.51)))
     assert (u.pf_rps, u.qf_rps, u.rf_rps) == (u.p_rps, u.q_rps, u.r_rps) == (0.51, -0.02, 0.03)
 
