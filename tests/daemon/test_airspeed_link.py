@@ -13,10 +13,8 @@ import pytest
 
 from mavekf.config import load_config
 from mavekf.daemon import Daemon
-from mavekf.demo import sitl_command
 from mavekf.pipeline import Sink
-
-from daemon_helpers import free_udp_port
+from mavekf.sitl_process import free_udp_port, sitl_command
 
 RATIO = 2.4
 
@@ -42,7 +40,8 @@ def _fly(cfg, duration=40.0):
     cfg.logging.status_interval_s = 0
     sink = AirspeedLog()
     daemon = Daemon(cfg, f"udpin:127.0.0.1:{port}", extra_sinks=[sink])
-    proc = subprocess.Popen(sitl_command(port, duration, 10.0, 3, ["--arspd-ratio", str(RATIO)]),
+    proc = subprocess.Popen(sitl_command("--out", f"udpout:127.0.0.1:{port}", "--duration", f"{duration:g}", "--speedup", "10",
+                                         "--seed", "3", "-q", "--arspd-ratio", str(RATIO)),
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         daemon.run(duration / 10.0 + 30.0, until=lambda: proc.poll() is not None)
