@@ -231,7 +231,12 @@ def test_mavsdk_reads_our_attitude_and_wind(flight):
 def test_sigterm_is_graceful():
     port = free_port()
     p = subprocess.Popen(mavekf_cmd("run", "--master", f"udpin:127.0.0.1:{port}"), stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    seen = []
+    for line in p.stderr:  # "mavekf running: ..." once the handlers are installed (start-up takes seconds on a loaded machine)
+        seen.append(line)
+        if "mavekf running" in line:
+            break
+    assert "mavekf running" in seen[-1], seen
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=10)
     assert p.returncode == 0 and "stopped" in err
