@@ -12,7 +12,7 @@ Sources cited below:
   Dryden turbulence table 4.1), ch. 6 (successive loop closure), ch. 7
   (sensor models, GPS Gauss-Markov), ch. 10 (path following), appendix E
   (Zagi flying-wing coefficients).
-* [PAPER] Guo et al., Control and Decision 35(10) 2020 (NOTES.md §1): 15 kg
+* [PAPER] Guo et al., Control and Decision 35(10) 2020 (docs/estimator.md §13): 15 kg
   high-aspect-ratio flying wing, 12-20 m/s, the sensor set, the mission.
 * [MPU6050] InvenSense MPU-6000/MPU-6050 Product Specification rev. 3.4,
   tables 6.1 (gyro) and 6.2 (accelerometer).

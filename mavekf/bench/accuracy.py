@@ -29,7 +29,7 @@ from pathlib import Path
 from mavekf.evaluation import PHASES, QUANTITIES
 from mavekf.sitl_process import sitl_command
 
-# NOTES.md §3, paper Table 3 (cascaded EKF; deviation in the unit of the row, variance as printed).
+# Paper Table 3 (docs/estimator.md §13; cascaded EKF; deviation in the unit of the row, variance as printed).
 PAPER = {
     "cruise": {
         "roll_deg": {"mean": 0.38, "var": 1.19, "rms": None},

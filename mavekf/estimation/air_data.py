@@ -9,7 +9,7 @@ Pitot-static: the differential pressure is the dynamic pressure
 ``Δp = ρ Va² / 2``, so ``Va = sqrt(2 Δp / ρ)`` with the density from the
 ideal-gas law ``ρ = p_static / (R T)``. The airspeed variance follows from the
 differential-pressure noise by linearisation: ``σ_Va = σ_Δp / (ρ Va)``
-(NOTES §4), floored at a minimum Va because the square root is infinitely
+(docs/estimator.md §7), floored at a minimum Va because the square root is infinitely
 steep at zero.
 
 Static pressure: troposphere of the standard atmosphere,

@@ -1,7 +1,7 @@
 """Stage 1 of the cascade: roll and pitch.
 
 Reference: Guo et al., Control and Decision 35(10) 2020, eqs 21-26 and
-Algorithm 1 (corrected in NOTES.md §2); Beard & McLain, *Small Unmanned
+Algorithm 1 (as implemented: docs/estimator.md §3); Beard & McLain, *Small Unmanned
 Aircraft*, §8.6 (the "attitude estimation" EKF this follows).
 
 State ``x = [φ, θ]``, input ``u = [p, q, r, Va]`` (low-pass-filtered body

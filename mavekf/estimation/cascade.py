@@ -3,8 +3,9 @@ altitude stage, wired behind a small sample-in / estimate-out API.
 
 Reference: Guo, Zhou, Zhu, Bai, "State estimation of low-cost flight
 controller of solar-powered UAV based on EKF algorithms", Control and
-Decision 35(10), 2020, Algorithms 1-3 (NOTES.md §2 has the corrected
-equations); Beard & McLain, *Small Unmanned Aircraft*, ch. 8.
+Decision 35(10), 2020, Algorithms 1-3 (the equations as implemented, and
+the departures from the paper: docs/estimator.md); Beard & McLain, *Small
+Unmanned Aircraft*, ch. 8.
 
 Usage::
 

@@ -12,7 +12,7 @@ Between measurements the state and covariance follow
 integrated either in N Euler sub-steps of dt/N, or with the discrete form
 ``Ad = I + A dt + A² dt²/2``, ``P ← Ad P Adᵀ + Q dt``. ``Q`` is the power
 spectral density of a continuous white process noise, unit (state unit)²/s
-(NOTES §4: the paper's ``Ts² Q`` form uses a per-step Q instead; we use the
+(docs/estimator.md §2: the paper's ``Ts² Q`` form uses a per-step Q instead; we use the
 rate-independent continuous one everywhere).
 
 Each measurement (eq 17, with the printed P⁻¹ typo corrected):

@@ -1,7 +1,7 @@
 """Stage 2 of the cascade: heading (yaw).
 
 Reference: Guo et al., Control and Decision 35(10) 2020, eqs 27-29 and
-Algorithm 2 (corrected in NOTES.md §2); Beard & McLain, *Small Unmanned
+Algorithm 2 (as implemented: docs/estimator.md §4); Beard & McLain, *Small Unmanned
 Aircraft*, §8.6-8.7.
 
 State ``x = ψ``, input ``u = [φ, θ, q, r]`` (φ, θ from stage 1), measurement
@@ -18,10 +18,10 @@ With ``H = cosψ B0n + sinψ B0e`` (field along the heading) and
           cφ (sθ H + cθ B0d) − sφ E ]
     C = ∂h/∂ψ = [ cθ E ,  sφ sθ E − cφ H ,  cφ sθ E + sφ H ]
 
-which is NOTES' C written compactly (a test checks both against a numerical
+which is the expanded C of :func:`C` written compactly (a test checks both against a numerical
 derivative).
 
-Uncertainty handed down (NOTES §4): φ and θ are inputs, so each axis' noise
+Uncertainty handed down (docs/estimator.md §4): φ and θ are inputs, so each axis' noise
 is ``R_i = σ_m² + J_i P_φθ J_iᵀ`` with ``J = ∂h/∂(φ, θ)``::
 
     ∂h/∂φ = [ 0 , h₃ , −h₂ ]
@@ -70,7 +70,7 @@ def h(x, u, b0):
 
 
 def C(x, u, b0):
-    """∂h/∂ψ exactly as printed in NOTES §2 (column vector as a 3×1 array)."""
+    """∂h/∂ψ in the expanded form of docs/estimator.md §4 (column vector as a 3×1 array)."""
     psi = x[0]
     phi, theta = u[0], u[1]
     sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)

@@ -33,7 +33,7 @@ NT_PER_GAUSS = 1.0e5
 
 
 def dcm_ned_to_body(phi: float, theta: float, psi: float) -> tuple:
-    """R_v^b(φ, θ, ψ) of NOTES §2 stage 2, as a 3×3 tuple of rows."""
+    """R_v^b(φ, θ, ψ) of docs/estimator.md §1, as a 3×3 tuple of rows."""
     sf, cf = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
     sp, cp = math.sin(psi), math.cos(psi)

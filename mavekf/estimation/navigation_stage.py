@@ -1,7 +1,7 @@
 """Stage 3 of the cascade: position, ground speed, course and wind.
 
 Reference: Guo et al., Control and Decision 35(10) 2020, eqs 30-38 and
-Algorithm 3 (corrected in NOTES.md §2); Beard & McLain, *Small Unmanned
+Algorithm 3 (as implemented: docs/estimator.md §5); Beard & McLain, *Small Unmanned
 Aircraft*, §8.7 ("GPS smoothing").
 
 State ``x = [pn, pe, Vg, χ, wn, we]`` (m, m, m/s, rad, m/s, m/s), input
@@ -26,11 +26,11 @@ measured value is 0 (eq 36)::
     y_wn = Va cψ + wn − Vg cχ       C = [0, 0, −cχ,  Vg sχ, 1, 0]
     y_we = Va sψ + we − Vg sχ       C = [0, 0, −sχ, −Vg cχ, 0, 1]
 
-Their noise includes the inputs' uncertainty (NOTES §4). Departure: the two
+Their noise includes the inputs' uncertainty (docs/estimator.md §5). Departure: the two
 rows are fused rotated into heading axes (along ``cψ y_wn + sψ y_we``, across
 ``−sψ y_wn + cψ y_we``), where the airspeed and heading errors separate and R
 is exactly diagonal: ``R_along = σ_w² + σ_Va²``, ``R_cross = σ_w² + Va²
-σ_ψ²``. NOTES' "add (Va σ_ψ)²" to each north/east row double-counts the
+σ_ψ²``. Adding (Va σ_ψ)² to each north/east row double-counts the
 heading error and ignores that it is correlated between the rows (a test
 shows the correlation by Monte Carlo).
 
@@ -44,7 +44,7 @@ Two departures where an input is missing (the paper assumes both):
   ``|Vg e_χ − w| = Va`` (noise ``σ_w² + σ_Va²``) replaces both rows; the
   heading is then ``atan2`` of ``Vg e_χ − w``.
 
-GPS errors: NOTES models the position error as Gauss-Markov; here it is
+GPS errors: the paper models the position error as Gauss-Markov; here it is
 absorbed in R (σ from the fix's h_acc where present), and the course σ comes
 from eq 10 as σ_v / Vg.
 

@@ -2,7 +2,7 @@
 
 Reference: Guo, Zhou, Zhu, Bai, "State estimation of low-cost flight controller
 of solar-powered UAV based on EKF algorithms", Control and Decision 35(10),
-2020 (see ``/work/shared/paper/NOTES.md``), and Beard & McLain, *Small
+2020 (the equations as implemented: ``docs/estimator.md``), and Beard & McLain, *Small
 Unmanned Aircraft*, ch. 8.
 
 Load with :func:`mavekf.config.from_dict` (or ``load_toml``); a TOML file only
@@ -14,7 +14,7 @@ needs the values it changes, e.g.::
 Units are in the field names or docstrings. Defaults suit the paper's sensor
 set (MPU-6050, LSM303D, MS5611, MPXV7002, NEO-M8N) on a 12-20 m/s flying wing.
 
-**Process noise convention** (NOTES §4, second pitfall): every ``*_psd`` value
+**Process noise convention** (docs/estimator.md §2): every ``*_psd`` value
 is the power spectral density of a *continuous* white noise driving the state
 derivative, so the discrete covariance grows by ``Q·dt`` per step
 (``P ← Ad P Adᵀ + Q dt``). Its unit is (state unit)²/s. This is independent of
@@ -200,7 +200,7 @@ class NavigationConfig:
     it into σ_Vg = σ_v and σ_χ = σ_v / Vg."""
     wind_pseudo_noise_mps: float = 0.5
     """σ of the wind-triangle pseudo-measurements (eq 36), m/s, before the
-    airspeed variance and (Va σ_ψ)² are added (NOTES §4 last bullet)."""
+    airspeed variance and (Va σ_ψ)² are added (docs/estimator.md §5)."""
     min_course_speed_mps: float = 3.0
     """No course fusion, and no heading from course, below this ground speed."""
     min_groundspeed_mps: float = 1.0
@@ -304,7 +304,7 @@ class AirDataConfig:
     """Pitot calibration: q_dyn = diff_scale × (Δp − offset)."""
     diff_noise_pa: float = 3.0
     """Differential-pressure noise σ, Pa (MPXV7002 after filtering); σ_Va =
-    σ_Δp / (ρ Va) (NOTES §4)."""
+    σ_Δp / (ρ Va) (docs/estimator.md §7)."""
     min_airspeed_mps: float = 3.0
     """Below this, measured airspeed is floored here for divisions."""
     max_airspeed_mps: float = 80.0
@@ -415,7 +415,7 @@ class GuardConfig:
 
 @dataclass
 class VgoConfig:
-    """The variable-gain-observer baseline (NOTES §3)."""
+    """The variable-gain-observer baseline (docs/estimator.md §10)."""
 
     tilt_gain_rps: float = 0.5
     """Complementary-filter tilt correction gain at rest, 1/s."""

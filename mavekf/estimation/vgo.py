@@ -1,7 +1,7 @@
 """The variable-gain-observer (VGO) baseline, behind the CascadedEKF API.
 
 Reference: Guo et al., Control and Decision 35(10) 2020, §4 (the VGO they
-compare against); NOTES.md §3; the complementary-filter form follows
+compare against); docs/estimator.md §10; the complementary-filter form follows
 Mahony, Hamel & Pflimlin, "Nonlinear complementary filters on the special
 orthogonal group", IEEE TAC 53(5), 2008, reduced to Euler angles, and
 Euston et al., "A complementary filter for attitude estimation of a

@@ -1,4 +1,4 @@
-"""Every A and C of NOTES §2 against a central-difference Jacobian at many
+"""Every A and C of docs/estimator.md §3-5 against a central-difference Jacobian at many
 random operating points, including near ±180° and steep bank."""
 
 import math
@@ -44,7 +44,7 @@ def test_stage1_A_and_C():
 
 
 def test_stage1_model_signs_at_rest_and_in_a_turn():
-    # level at rest: specific force reads -g on z (NOTES §4 first pitfall)
+    # level at rest: specific force reads -g on z (docs/estimator.md §1)
     assert np.allclose(s1.h([0.0, 0.0], [0, 0, 0, 0]), [0, 0, -9.80665])
     # nose up 10°: x reads +g sinθ
     assert s1.h([0.0, math.radians(10)], [0, 0, 0, 0])[0] == pytest.approx(9.80665 * math.sin(math.radians(10)))
@@ -68,9 +68,9 @@ def test_stage2_C_and_input_jacobian():
         _close(numerical_jacobian(lambda xx: s2.f(xx, u), x), np.zeros((1, 1)))
 
 
-def test_stage2_compact_form_in_the_fast_stage_matches_notes_C():
+def test_stage2_compact_form_in_the_fast_stage_matches_the_expanded_C():
     # HeadingStage.correct_mag uses the compact H/E form; check one update's
-    # gain against the NOTES form through a single-axis equivalence.
+    # gain against the expanded form (heading_stage.C) through a single-axis equivalence.
     b0 = np.array([0.2, 0.05, 0.4])
     for psi, phi, theta in zip(_angles()[:20], _banks()[:20], RNG.uniform(-1, 1, 20)):
         x = np.array([psi])
@@ -154,7 +154,7 @@ def test_stage3_heading_axis_rows_and_float_rows_match_the_functions():
 
 
 def test_wind_pseudo_measurement_noise_is_diagonal_in_heading_axes_not_in_ned():
-    """NOTES §4 says: add (Va σ_ψ)² to the wind pseudo-measurements' noise.
+    """A naive rule adds (Va σ_ψ)² to each wind pseudo-measurement's noise (docs/estimator.md §5).
     Monte Carlo over heading and airspeed errors shows that in the north/east
     axes of eq 36 those errors are strongly correlated between the two rows
     (and each row gets only part of (Va σ_ψ)²), while in the along/cross
@@ -181,7 +181,7 @@ def test_wind_pseudo_measurement_noise_is_diagonal_in_heading_axes_not_in_ned():
 
 
 def test_eq10_course_variance_divides_by_vg_squared():
-    """NOTES' correction of eq 10: σ_χ² = (Vn² σ_Ve² + Ve² σ_Vn²)/Vg⁴."""
+    """Eq 10 corrected (docs/estimator.md §12): σ_χ² = (Vn² σ_Ve² + Ve² σ_Vn²)/Vg⁴."""
     rng = np.random.default_rng(10)
     vn, ve, sn, se = 12.0, -5.0, 0.3, 0.2
     chi = np.arctan2(ve + rng.normal(0, se, 200000), vn + rng.normal(0, sn, 200000))
