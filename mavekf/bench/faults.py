@@ -185,6 +185,8 @@ class Recorder(Sink):
         """Encode what the daemon would publish, pack it with pymavlink, and
         check every float that goes on the wire (a message the encoder skips
         because its values are unknown is counted, not an error)."""
+        from mavekf.publish.si_to_mavlink import nonfinite_fields
+
         enc = self._enc
         try:
             msgs = (enc.attitude_msg(est, boot_time_s), enc.global_position_msg(est, boot_time_s),
@@ -193,12 +195,10 @@ class Recorder(Sink):
                 if m is None:
                     continue
                 enc.pack(m)
-                for f in m.fieldnames:
-                    v = getattr(m, f)
-                    if isinstance(v, float) and not (v == v and abs(v) != math.inf):
-                        self.nonfinite_published += 1
-                        if len(self.nonfinite_examples) < 5:
-                            self.nonfinite_examples.append((log_time_s, f"{m._type}.{f}", "published"))
+                for f in nonfinite_fields(m):  # NaN where the definition says "NaN if unknown" is no error
+                    self.nonfinite_published += 1
+                    if len(self.nonfinite_examples) < 5:
+                        self.nonfinite_examples.append((log_time_s, f"{m._type}.{f}", "published"))
         except Exception as exc:  # a publishing crash is a crash
             self.publish_errors += 1
             if len(self.nonfinite_examples) < 5:

@@ -152,6 +152,8 @@ class MavlinkOutSink(Sink):
         self.last_time_s = boot_time_s
         c = self.cfg
         built: dict = {}
+        if due & WIND:
+            self.enc.observe_wind(est, boot_time_s)
         ext_wind = None
         if (due & WIND and c.external_wind_estimate and self.autopilot_target and boot_time_s >= self._next_ext_wind
                 and est.health.navigation_ok):

@@ -16,10 +16,14 @@ Conventions at this boundary:
   0..360 clockwise from true north (our state is the air's velocity *towards*
   north/east: direction = atan2(-we, -wn)), ``speed`` m/s, ``speed_z`` 0
   (not estimated).
-* WIND_COV (common; what MAVSDK's Telemetry reads): ``wind_x/y`` = towards
-  north/east, m/s; ``var_horiz`` and ``horiz_accuracy`` = 1σ of our horizontal
-  wind estimate, m/s (the field is a standard deviation despite its name, and
-  MAVSDK reads it as one); vertical wind is not estimated: 0.
+* WIND_COV (common; what MAVSDK's Telemetry reads), as the message definition
+  says: ``wind_x/y`` = towards north/east, m/s; ``horiz_accuracy`` = 1σ of our
+  horizontal wind estimate, m/s; ``var_horiz`` = the wind's *variability*: 1σ
+  of the 1 Hz low-passed wind estimate about its mean over the last minute
+  (:class:`WindVariability`; despite the names, both are standard deviations),
+  NaN for its first 10 s; vertical wind is not estimated: ``wind_z`` and
+  ``var_vert`` NaN ("NaN if unknown"), ``vert_accuracy`` 0 ("0 if unknown");
+  ``wind_alt`` our altitude (MSL), NaN without one.
 * GLOBAL_POSITION_INT: degE7, mm above MSL, ``relative_alt`` above the first
   estimated altitude, velocity cm/s NED from ground speed and course, ``hdg``
   our heading in cdeg.
@@ -28,9 +32,10 @@ Conventions at this boundary:
   ``pos_horiz_ratio`` = navigation-stage test ratio, ``tas_ratio`` =
   attitude-stage (accelerometer) test ratio; accuracies 1σ in m.
 
-Nothing non-finite is ever sent: a message whose values are not all finite is
-skipped and counted in :attr:`MavlinkEncoder.skipped` (e.g. WIND before the
-navigation stage has started).
+Nothing non-finite from the estimate is ever sent: a message whose values are
+not all finite is skipped and counted in :attr:`MavlinkEncoder.skipped` (e.g.
+WIND before the navigation stage has started). NaN goes out only where a
+message's definition says "NaN if unknown" (the WIND_COV fields above).
 """
 
 from __future__ import annotations
@@ -55,6 +60,22 @@ def _finite(*values) -> bool:
         if not (-1e300 < v < 1e300):
             return False
     return True
+
+
+NAN_IF_UNKNOWN = {"WIND_COV": frozenset({"wind_z", "var_horiz", "var_vert", "wind_alt"})}
+"""Fields whose MAVLink definition says "NaN if unknown" (and that we may not know)."""
+
+
+def nonfinite_fields(msg) -> list:
+    """Names of ``msg``'s float fields that are NaN or infinite where its
+    definition does not allow it (what must never go on the wire)."""
+    allowed = NAN_IF_UNKNOWN.get(msg._type, ())
+    out = []
+    for f in msg.fieldnames:
+        v = getattr(msg, f)
+        if isinstance(v, float) and not (-1e300 < v < 1e300) and not (f in allowed and v != v):
+            out.append(f)
+    return out
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple:
@@ -93,6 +114,57 @@ def load_signing_key(path: str | Path) -> bytes:
     if not text:
         raise ValueError(f"{path}: empty signing key file")
     return hashlib.sha256(text.encode("utf-8")).digest()
+
+
+class WindVariability:
+    """WIND_COV ``var_horiz``: how much the wind varies, not how well we know it.
+
+    The MAVLink definition: "variability of wind in XY, 1-STD estimated from a
+    1 Hz lowpassed wind estimate". The wind estimate (north, east) goes through
+    a first-order low-pass with a 1 Hz cut-off; the variability is the standard
+    deviation of that about its exponentially weighted mean (time constant
+    ``window_s``), both components together: σ = √(σ_N² + σ_E²). It is unknown
+    (NaN) until ``min_s`` of wind have been seen, and restarts after a gap or
+    when the clock goes back (a reboot).
+    """
+
+    def __init__(self, cutoff_hz: float = 1.0, window_s: float = 60.0, min_s: float = 10.0, max_gap_s: float = 5.0):
+        self.tau = 1.0 / (TWO_PI * cutoff_hz)
+        self.window_s = window_s
+        self.min_s = min_s
+        self.max_gap_s = max_gap_s
+        self._t = None
+
+    def update(self, t: float, wind_n: float, wind_e: float) -> None:
+        if not _finite(t, wind_n, wind_e):
+            return
+        last = self._t
+        if last is not None and t <= last:
+            if t == last:
+                return
+            last = None  # clock went back
+        if last is None or t - last > self.max_gap_s:
+            self._t, self._t0 = t, t
+            self._lp = [wind_n, wind_e]
+            self._mean = [wind_n, wind_e]
+            self._var = [0.0, 0.0]
+            return
+        dt = t - last
+        self._t = t
+        b = dt / (self.tau + dt)
+        a = min(1.0, dt / self.window_s)
+        for i, x in enumerate((wind_n, wind_e)):
+            lp = self._lp[i] = self._lp[i] + b * (x - self._lp[i])
+            d = lp - self._mean[i]
+            self._mean[i] += a * d
+            self._var[i] = (1.0 - a) * (self._var[i] + a * d * d)
+
+    @property
+    def sd_mps(self) -> float:
+        """The variability, m/s (NaN while unknown)."""
+        if self._t is None or self._t - self._t0 < self.min_s:
+            return math.nan
+        return math.sqrt(self._var[0] + self._var[1])
 
 
 class MavlinkStream:
@@ -160,6 +232,7 @@ class MavlinkEncoder:
         self.sent: dict = {}
         """Packets sent on all streams together, by message name."""
         self._home_alt = None
+        self.wind_variability = WindVariability()
 
     def stream(self) -> MavlinkStream:
         """A new stream (sequence from 0) for one more link."""
@@ -232,15 +305,20 @@ class MavlinkEncoder:
         direction, speed = wind_from(wn, we)
         return mavlink.MAVLink_wind_message(direction, speed, 0.0)
 
+    def observe_wind(self, est, time_s: float) -> None:
+        """Feed the wind estimate to :attr:`wind_variability` (at the wind output rate)."""
+        self.wind_variability.update(time_s, est.wind_north_mps, est.wind_east_mps)
+
     def wind_cov_msg(self, est, time_s: float):
         wn, we, sn, se = est.wind_north_mps, est.wind_east_mps, est.wind_north_sd, est.wind_east_sd
         alt = est.alt_m
         if not _finite(alt):
-            alt = 0.0
+            alt = math.nan  # "NaN if unknown"
         if not _finite(wn, we, sn, se, time_s):
             return self._skip("WIND_COV")
-        sd = math.sqrt(0.5 * (sn * sn + se * se))
-        return mavlink.MAVLink_wind_cov_message(_us(time_s), wn, we, 0.0, sd, 0.0, alt, sd, 0.0)
+        sd = math.sqrt(sn * sn + se * se)  # horizontal 1σ: of the vector, as var_horiz is
+        nan = math.nan
+        return mavlink.MAVLink_wind_cov_message(_us(time_s), wn, we, nan, self.wind_variability.sd_mps, nan, alt, sd, 0.0)
 
     def global_position_msg(self, est, time_s: float):
         lat, lon, alt = est.lat_deg, est.lon_deg, est.alt_m

@@ -15,7 +15,10 @@ from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
 
 
 def finite_fields(m):
-    return all(math.isfinite(v) for v in m.to_dict().values() if isinstance(v, float))
+    """No NaN/inf except where the message's definition says "NaN if unknown"."""
+    from mavekf.publish.si_to_mavlink import nonfinite_fields
+
+    return not nonfinite_fields(m)
 
 
 def test_publishes_attitude_wind_heartbeat_from_compid_191():
