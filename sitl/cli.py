@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -51,7 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pressure-rate", type=float, default=20.0, help="SCALED_PRESSURE rate, Hz (default 20)")
     p.add_argument("--gps-rate", type=float, default=5.0, help="GPS receiver and GPS_RAW_INT rate, Hz (default 5)")
     p.add_argument("--truth-rate", type=float, default=50.0, help="SIMSTATE and SIM_STATE rate, Hz (default 50)")
-    p.add_argument("--gps-latency", type=float, default=0.0, help="GPS fix age at the autopilot, s (default 0)")
+    p.add_argument("--gps-lag", "--gps-latency", dest="gps_lag", type=float, default=0.12,
+                   help="age of each GPS fix when it is sent, s, invisible in GPS_RAW_INT (default 0.12, "
+                        "ArduPilot's figure for u-blox M8; 0 = none)")
+    p.add_argument("--no-field-anomaly", action="store_true",
+                   help="the Earth field is exactly the WMM (default: WMM plus a seeded local anomaly of "
+                        "~1 deg declination and inclination and ~3 %% intensity)")
     p.add_argument("--scaled-imu2", action="store_true", help="also send SCALED_IMU2 (a second IMU+compass) at the IMU rate")
     p.add_argument("--no-attitude", action="store_true", help="do not send ATTITUDE (it is truth)")
     p.add_argument("--no-truth", action="store_true", help="no SIMSTATE, SIM_STATE, NAMED_VALUE_* (a plain autopilot)")
@@ -71,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def make_params(args):
-    from .parameters import AtmosphereParams, MissionParams, SensorParams, SimParams, WindParams
+    from .parameters import AtmosphereParams, MagneticFieldParams, MissionParams, SensorParams, SimParams, WindParams
 
     wind = WindParams(turbulence=args.turbulence)
     if args.wind is not None:
@@ -85,8 +91,9 @@ def make_params(args):
         mission = replace(mission, home_lat_deg=args.lat)
     if args.lon is not None:
         mission = replace(mission, home_lon_deg=args.lon)
-    sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_latency_s=args.gps_latency, arspd_ratio=args.arspd_ratio)
-    return SimParams(wind=wind, mission=mission, sensors=sensors,
+    sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_lag_s=args.gps_lag, arspd_ratio=args.arspd_ratio)
+    geomag = MagneticFieldParams(0.0, 0.0, 0.0) if args.no_field_anomaly else MagneticFieldParams()
+    return SimParams(wind=wind, mission=mission, sensors=sensors, geomag=geomag,
                      atmosphere=AtmosphereParams(isa_offset_c=args.isa_offset),
                      physics_rate_hz=args.physics_rate, ideal_sensors=args.ideal_sensors)
 
@@ -99,13 +106,16 @@ def main(argv=None) -> int:
     for name, v, lo, hi in (("--duration", args.duration, 0.01, 1e6), ("--imu-rate", args.imu_rate, 0.1, 1000.0),
                             ("--physics-rate", args.physics_rate, 10.0, 2000.0), ("--gps-rate", args.gps_rate, 0.1, 20.0),
                             ("--pressure-rate", args.pressure_rate, 0.1, 1000.0), ("--truth-rate", args.truth_rate, 0.1, 1000.0),
-                            ("--airspeed", args.airspeed, 11.0, 22.0), ("--gps-latency", args.gps_latency, 0.0, 2.0),
+                            ("--airspeed", args.airspeed, 11.0, 22.0), ("--gps-lag", args.gps_lag, 0.0, 2.0),
                             ("--arspd-ratio", args.arspd_ratio, 0.5, 10.0)):
         if not (lo <= v <= hi):
             parser.error(f"{name} {v:g} outside [{lo:g}, {hi:g}]")
     dt_us, gps_us = 1e6 / args.physics_rate, 1e6 / args.gps_rate
     if abs(dt_us - round(dt_us)) > 1e-6 or abs(gps_us / round(dt_us) - round(gps_us / round(dt_us))) > 1e-6:
         parser.error("--physics-rate must be a whole number of µs per step and a multiple of --gps-rate")
+    lag_steps = args.gps_lag * args.physics_rate
+    if abs(lag_steps - round(lag_steps)) > 1e-6:
+        parser.error(f"--gps-lag {args.gps_lag:g} is not a whole number of physics steps (1/{args.physics_rate:g} s)")
     from .emitter import Emitter
     from .faults import FaultSet, parse_fault
     from .simulation import Simulation
@@ -214,6 +224,9 @@ def main(argv=None) -> int:
         print(f"mavekf-sitl: {why}: flew {sim.t:.1f} s in {wall:.1f} s wall; {link.packets} packets, "
               f"{link.bytes} bytes; {counts}; commands {em.commands_seen}, bad input {bad_in}; "
               f"phases {sched}", file=sys.stderr)
+        dd, di, df = sim.field_anomaly
+        print(f"mavekf-sitl: Earth field = WMM {math.degrees(dd):+.2f} deg declination, {math.degrees(di):+.2f} deg "
+              f"inclination, {100 * df:+.1f} % intensity; GPS fixes {params.sensors.gps_lag_s:.3f} s old", file=sys.stderr)
         if faults:
             print(f"mavekf-sitl: faults {', '.join(f'{f.name}@{f.start:g}+{f.end - f.start:g}:{f.value:g}' for f in faults.faults)}; "
                   f"bytes corrupted {link.corrupted}, duplicated {link.duplicated}, swapped {link.swapped}",

@@ -24,7 +24,12 @@ Sources cited below:
   AP_Airspeed, AP_GPS, GCS_MAVLink), i.e. what the autopilot has already
   removed before RAW_IMU leaves it.
 * [ISA] ICAO standard atmosphere (Doc 7488), troposphere.
-* [WMM] World Magnetic Model 2025 via the pygeomag package.
+* [WMM] World Magnetic Model 2025 via the pygeomag package; its stated
+  uncertainty (NOAA/BGS WMM2025 report, table of error budgets): declination
+  ~0.4°, inclination ~0.2°, total intensity ~150 nT (0.3 %) globally, with
+  crustal anomalies of several degrees and several per cent locally.
+* [UBX] u-blox 8 / M8 receiver description UBX-13003221 (NAV-PVT hAcc, vAcc,
+  sAcc: the receiver's own "accuracy estimates").
 
 "Residual" means what is left after ArduPilot's own calibration (6-point
 accelerometer calibration on the bench, gyro bias at boot, compass
@@ -235,6 +240,25 @@ class MissionParams:
 
 
 @dataclass(frozen=True)
+class MagneticFieldParams:
+    """The Earth field at the site is the WMM plus a local deviation drawn
+    once per seed: crustal anomalies (and the model's own error) that no
+    estimator using the WMM can know [WMM]. Each deviation has a random
+    sign and a magnitude uniform in [0.5, 1.5] × its scale, so every seed
+    deviates noticeably and none absurdly. Zero scales give the WMM exactly
+    (``mavekf-sitl --no-field-anomaly``)."""
+
+    declination_deg: float = 1.0
+    """Scale of the declination deviation, deg (WMM 1σ ~0.4° globally,
+    more near anomalies; 1° is a modest local anomaly)."""
+    inclination_deg: float = 1.0
+    """Scale of the inclination deviation, deg."""
+    intensity: float = 0.03
+    """Scale of the relative total-intensity deviation (3 %: ~1500 nT at
+    50000 nT, a moderate crustal anomaly)."""
+
+
+@dataclass(frozen=True)
 class AutopilotGains:
     """Successive loop closure [BM] ch. 6, gains from its design rules for
     this airframe at 16 m/s (a_φ1 ≈ 5.8, a_φ2 ≈ 12.6, a_θ2 ≈ 62, a_θ3 ≈ -41)."""
@@ -375,9 +399,37 @@ class SensorParams:
     """1σ per-axis velocity noise m/s; 0.05 m/s (50 %) [M8N] in open sky,
     doubled for an aircraft."""
     gps_vel_noise_d: float = 0.15
-    gps_latency_s: float = 0.0
-    """Fix age when it reaches the autopilot; real M8N ≈ 0.1-0.2 s (off by
-    default, ``--gps-latency``)."""
+    gps_lag_s: float = 0.12
+    """Age of the solution when GPS_RAW_INT leaves the autopilot: the fix
+    describes the vehicle this long before its ``time_usec`` (the arrival
+    time), and nothing in the message says so, as in ArduPilot. 0.12 s is
+    what ArduPilot itself budgets for u-blox 7/M8 receivers
+    (AP_GPS_UBLOX::get_lag, "based on flight logs ... about 120ms lag");
+    real u-blox receivers lag 0.1-0.2 s, ArduPilot's own SITL ~0.08 s.
+    ``mavekf-sitl --gps-lag S`` (0 = none). A whole number of physics steps."""
+    # --- the receiver's accuracy figures (h_acc, v_acc, vel_acc) ---
+    # Not the true error σ: the receiver's own estimate [UBX], which is
+    # optimistic for position (multipath and the slow error are not in its
+    # model), follows its internal filter with a lag, and is reported in
+    # coarse steps. The estimator must not be able to read the simulator's σ.
+    gps_acc_pos_ratio: tuple = (0.5, 0.9)
+    """Reported/true position accuracy, drawn uniformly per seed: optimistic."""
+    gps_acc_vel_ratio: tuple = (0.7, 1.5)
+    """Reported/true speed accuracy, drawn uniformly per seed (either side:
+    receivers' sAcc is often pessimistic in open sky)."""
+    gps_acc_wander: float = 0.15
+    """Relative 1σ of the slow wander of the estimates (satellite geometry
+    changes the receiver's figure, not our true error)."""
+    gps_acc_wander_tau_s: float = 60.0
+    gps_acc_lag_s: float = 3.0
+    """First-order lag of the reported figures behind their target."""
+    gps_acc_reacquire: float = 3.0
+    """Right after reacquiring a lost fix the receiver reports this many
+    times its steady figure, decaying with ``gps_acc_lag_s``."""
+    gps_acc_step_m: float = 0.1
+    """Reporting step of h_acc / v_acc, m."""
+    gps_vel_acc_step_mps: float = 0.05
+    """Reporting step of vel_acc, m/s."""
     gps_hdop: float = 0.9
     gps_vdop: float = 1.3
     gps_satellites: int = 15
@@ -391,6 +443,7 @@ class SimParams:
     mission: MissionParams = field(default_factory=MissionParams)
     gains: AutopilotGains = field(default_factory=AutopilotGains)
     sensors: SensorParams = field(default_factory=SensorParams)
+    geomag: MagneticFieldParams = field(default_factory=MagneticFieldParams)
     physics_rate_hz: float = 100.0
     """RK4 rate; IMU samples between steps are interpolated."""
     ideal_sensors: bool = False

@@ -18,7 +18,10 @@ Models (paper eqs 2-10, [BM] ch. 7), each per axis, plain floats:
 * GPS (NEO-M8N): position error per axis a first-order Gauss-Markov
   ν[n+1] = e^{-Ts/τ} ν[n] + σ √(1 - e^{-2Ts/τ}) w[n] (stationary sd σ), plus
   white jitter; velocity N/E/D with white noise; ground speed and course
-  computed from the noisy velocity (so eq 10 of the paper holds).
+  computed from the noisy velocity (so eq 10 of the paper holds). The fix
+  describes the vehicle ``gps_lag_s`` before it arrives (the simulation
+  feeds it old truth). h_acc / v_acc / vel_acc are the receiver's own
+  estimates (:class:`ReceiverAccuracy`), not the true σ.
 
 Noise standard deviations per sample: density × √(noise bandwidth) for the
 inertial sensors (independent of the output rate because ArduPilot sends
@@ -229,8 +232,43 @@ class GpsFix:
         return c + 2 * math.pi if c < 0 else c
 
 
+class ReceiverAccuracy:
+    """The accuracy figures a receiver reports (h_acc, v_acc, vel_acc): its
+    own estimate, not the simulator's true σ [UBX]. Reported = a per-seed
+    ratio (position optimistic) × a slow relative wander × the true σ, run
+    through a first-order lag (the receiver's filter), raised after a
+    reacquisition, and rounded to the reporting step."""
+
+    def __init__(self, p: SensorParams, true_sd: tuple, rng: random.Random, ts: float):
+        self.p = p
+        lo, hi = p.gps_acc_pos_ratio
+        vlo, vhi = p.gps_acc_vel_ratio
+        pos_ratio = rng.uniform(lo, hi)
+        self.target = (true_sd[0] * pos_ratio, true_sd[1] * pos_ratio, true_sd[2] * rng.uniform(vlo, vhi))
+        self.wander = GaussMarkov(p.gps_acc_wander, p.gps_acc_wander_tau_s, ts, rng)
+        self.alpha = 1.0 - math.exp(-ts / p.gps_acc_lag_s)
+        self.state = list(self.target)
+        self.lost = False
+
+    def report(self, have_fix: bool) -> tuple:
+        """(h_acc m, v_acc m, vel_acc m/s) for this fix; call once per fix."""
+        w = max(0.3, 1.0 + self.wander.step())
+        if not have_fix:
+            self.lost = True
+            return (99.99, 99.99, 99.99)
+        if self.lost:  # a fresh solution: the receiver's filter starts uncertain
+            self.lost = False
+            self.state = [v * self.p.gps_acc_reacquire for v in self.target]
+        a = self.alpha
+        for i in range(3):
+            self.state[i] += a * (self.target[i] * w - self.state[i])
+        step_p, step_v = self.p.gps_acc_step_m, self.p.gps_vel_acc_step_mps
+        q = lambda v, s: max(s, round(v / s) * s)  # noqa: E731 - reported in steps, never 0
+        return (q(self.state[0], step_p), q(self.state[1], step_p), q(self.state[2], step_v))
+
+
 class Gps:
-    def __init__(self, p: SensorParams, rng: random.Random, ideal: bool = False):
+    def __init__(self, p: SensorParams, rng: random.Random, ideal: bool = False, acc_rng: random.Random | None = None):
         self.p, self.rng, self.ideal = p, rng, ideal
         ts = 1.0 / p.gps_rate_hz
         sh = p.gps_cep_m / 1.1774
@@ -238,25 +276,31 @@ class Gps:
         self.sigma_v = sh * p.gps_vert_factor
         self.gm = [GaussMarkov(sh, p.gps_tau_s, ts, rng), GaussMarkov(sh, p.gps_tau_s, ts, rng),
                    GaussMarkov(self.sigma_v, p.gps_tau_s, ts, rng)]
+        true_sd = (math.hypot(sh, p.gps_white_m), math.hypot(self.sigma_v, p.gps_white_m * p.gps_vert_factor),
+                   p.gps_vel_noise * math.sqrt(2))
+        self.true_sd = true_sd
+        """The true per-axis error σ (horizontal, vertical) and horizontal speed σ: for tests only."""
+        if acc_rng is None:
+            acc_rng = random.Random(rng.getrandbits(64))
+        self.accuracy = ReceiverAccuracy(p, true_sd, acc_rng, ts)
         self.jump = (0.0, 0.0)
         self.outage = False
 
     def fix(self, time_us: int, north, east, alt, vn, ve, vd) -> GpsFix:
         p, g = self.p, self.rng.gauss
         en, ee, ed = (m.step() for m in self.gm)  # the error process runs during outages too
+        hacc, vacc, sacc = self.accuracy.report(not self.outage)
         if self.outage:
             return GpsFix(time_us, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 99.99, 99.99, 99.99, 99.99, 99.99, 3)
         if self.ideal:
             en = ee = ed = 0.0
             wn = we = wd = vnn = ven = vdn = 0.0
+            hacc = vacc = sacc = 0.01
         else:
             wn, we, wd = g(0, p.gps_white_m), g(0, p.gps_white_m), g(0, p.gps_white_m * p.gps_vert_factor)
             vnn, ven, vdn = g(0, p.gps_vel_noise), g(0, p.gps_vel_noise), g(0, p.gps_vel_noise_d)
-        hacc = math.hypot(self.sigma_h, p.gps_white_m) * (1.0 + 0.05 * g(0, 1)) if not self.ideal else 0.01
-        vacc = math.hypot(self.sigma_v, p.gps_white_m * p.gps_vert_factor) * (1.0 + 0.05 * g(0, 1)) if not self.ideal else 0.01
         return GpsFix(time_us, 3, north + en + wn + self.jump[0], east + ee + we + self.jump[1],
-                      alt - ed - wd, vn + vnn, ve + ven, vd + vdn,
-                      max(0.01, hacc), max(0.01, vacc), max(0.01, p.gps_vel_noise * math.sqrt(2)),
+                      alt - ed - wd, vn + vnn, ve + ven, vd + vdn, hacc, vacc, sacc,
                       p.gps_hdop, p.gps_vdop, p.gps_satellites)
 
 

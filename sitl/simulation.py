@@ -5,7 +5,10 @@
 time in ``sim.truth``. Sensors are read on demand at any time inside the last
 step (``imu_reading`` interpolates the truth linearly between the two step
 ends, so a 1 kHz IMU does not need 1 kHz physics); the GPS receiver runs its
-own 5 Hz clock inside ``step``.
+own 5 Hz clock inside ``step`` and delivers, at each tick, a fix of the
+state ``gps_lag_s`` earlier (invisible in the message, as on a real link).
+The Earth field is the WMM plus a seeded local anomaly
+(:func:`draw_field_anomaly`), so no estimator's field model is exact.
 
 Randomness: one ``random.Random`` per subsystem, seeded from
 ``"mavekf-sitl:<seed>:<name>"`` (Python's string seeding is SHA-512 based and
@@ -23,7 +26,7 @@ from .atmosphere import Atmosphere
 from .autopilot import Autopilot
 from .faults import FaultSet
 from .mission import Guidance
-from .parameters import G0, RHO0, SimParams
+from .parameters import G0, RHO0, MagneticFieldParams, SimParams
 from .sensors import Barometer, Gps, Imu, Magnetometer, Pitot, SensorUnit, Thermal
 from .wind import Wind
 
@@ -43,6 +46,25 @@ def earth_field_ned(lat_deg: float, lon_deg: float, alt_m: float, epoch_unix_s: 
         return (r.x * 1e-5, r.y * 1e-5, r.z * 1e-5)
     except Exception:  # pragma: no cover - documented fixed values (34.03 N 108.76 E, 2025.5)
         return (0.317205, -0.022541, 0.421397)
+
+
+def deviate_field(b_ned: tuple, d_decl_rad: float, d_incl_rad: float, d_intensity: float) -> tuple:
+    """The field ``b_ned`` with its declination and inclination moved by the
+    given angles and its intensity scaled by (1 + ``d_intensity``)."""
+    bn, be, bd = b_ned
+    h = math.hypot(bn, be)
+    f = math.hypot(h, bd) * (1.0 + d_intensity)
+    decl = math.atan2(be, bn) + d_decl_rad
+    incl = math.atan2(bd, h) + d_incl_rad
+    return (f * math.cos(incl) * math.cos(decl), f * math.cos(incl) * math.sin(decl), f * math.sin(incl))
+
+
+def draw_field_anomaly(p: MagneticFieldParams, rng: random.Random) -> tuple:
+    """(Δdeclination rad, Δinclination rad, Δintensity): each a random sign
+    times a magnitude uniform in [0.5, 1.5] × its scale."""
+    def one(scale: float) -> float:
+        return rng.choice((-1.0, 1.0)) * rng.uniform(0.5, 1.5) * scale
+    return (math.radians(one(p.declination_deg)), math.radians(one(p.inclination_deg)), one(p.intensity))
 
 
 class Truth:
@@ -78,7 +100,10 @@ class Simulation:
         den = 1.0 - WGS84_E2 * s * s
         self.r_merid = WGS84_A * (1.0 - WGS84_E2) / den ** 1.5
         self.r_prime = WGS84_A / math.sqrt(den)
-        self.b_ned = earth_field_ned(m.home_lat_deg, m.home_lon_deg, m.start_alt_m, m.epoch_unix_s)
+        self.b_wmm = earth_field_ned(m.home_lat_deg, m.home_lon_deg, m.start_alt_m, m.epoch_unix_s)
+        self.field_anomaly = draw_field_anomaly(p.geomag, rng("field"))
+        """(Δdeclination rad, Δinclination rad, Δintensity) of the true field from the WMM."""
+        self.b_ned = deviate_field(self.b_wmm, *self.field_anomaly)
         # trim and initial state
         h0 = m.start_alt_m
         rho0 = self.atm.density(h0, 0.0)
@@ -117,12 +142,12 @@ class Simulation:
         self.pitot_gain = (2.0 / RHO0) / sp.arspd_ratio
         self.pitot_blockage = 1.0
         """Set by the pitot_blockage fault: the fraction of the pressure still reaching the sensor."""
-        self.gps = Gps(sp, rng("gps"), ideal)
+        self.gps = Gps(sp, rng("gps"), ideal, acc_rng=rng("gps_accuracy"))
         self.fault_rng = rng("faults")
         self.gps_period_us = int(round(1e6 / sp.gps_rate_hz))
         self.next_gps_us = 0
         self.gps_fix = None
-        lat_steps = int(round(sp.gps_latency_s / self.dt))
+        lat_steps = int(round(sp.gps_lag_s / self.dt))
         self.history = deque(maxlen=lat_steps + 1)
         self.shock_t0 = None
         self.prev_truth = None

@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl.cli import main as sitl_main
 from sitl.emitter import Emitter
-from sitl.parameters import SimParams
+from sitl.parameters import SensorParams, SimParams
 from sitl.simulation import Simulation
 
 G = 9.80665
@@ -26,7 +26,8 @@ def _parse(buf):
 
 @pytest.fixture(scope="module")
 def ideal_stream():
-    sim = Simulation(SimParams(ideal_sensors=True), seed=1, duration=20.0)
+    # no GPS lag here: each fix is compared with the truth of its own tick (the lag has its own test)
+    sim = Simulation(SimParams(ideal_sensors=True, sensors=SensorParams(gps_lag_s=0.0)), seed=1, duration=20.0)
     out = bytearray()
     em = Emitter(sim, lambda b, t: out.extend(b))
     em.tick()
@@ -45,6 +46,17 @@ def _wmm_ned():
     year = 1970.0 + 1750000000 / (365.2425 * 86400.0)
     r = GeoMag().calculate(glat=34.03, glon=108.76, alt=0.5, time=year, allow_date_outside_lifespan=True)
     return r.x * 1e-5, r.y * 1e-5, r.z * 1e-5
+
+
+def _true_field_ned(seed=1):
+    """The WMM moved by the seed's drawn anomaly, recomputed here from
+    declination / inclination / intensity (not with sitl's function)."""
+    d_decl, d_incl, d_f = Simulation(SimParams(ideal_sensors=True), seed=seed, duration=0.1).field_anomaly
+    n, e, d = _wmm_ned()
+    f = math.sqrt(n * n + e * e + d * d) * (1 + d_f)
+    decl = math.atan2(e, n) + d_decl
+    incl = math.asin(d / math.sqrt(n * n + e * e + d * d)) + d_incl
+    return f * math.cos(incl) * math.cos(decl), f * math.cos(incl) * math.sin(decl), f * math.sin(incl)
 
 
 def test_header_and_ids(ideal_stream):
@@ -70,7 +82,7 @@ def test_rates(ideal_stream):
 def test_round_trip_units(ideal_stream):
     """Ideal sensors: each sensor message equals the truth sent in the same
     scheduler tick, after converting MAVLink units back to SI by hand."""
-    B = _wmm_ned()
+    B = _true_field_ned()
     last = {}
     checked = {"imu": 0, "baro": 0, "gps": 0, "att": 0}
     for m in ideal_stream:
@@ -174,10 +186,13 @@ def test_tlog_read_back_by_mavutil_and_same_seed_same_bytes(tmp_path):
     assert n > 4000
 
 
-def test_scaled_imu2_and_gps_latency(tmp_path):
+@pytest.mark.parametrize("lag_arg, lag_us", [(None, 120000), ("0.2", 200000)])
+def test_scaled_imu2_and_gps_lag(tmp_path, lag_arg, lag_us):
+    """The fix describes the aircraft ``lag`` before its time_usec (default
+    0.12 s), and nothing in GPS_RAW_INT says so."""
     p = tmp_path / "l.tlog"
-    assert sitl_main(["--tlog", str(p), "--duration", "10", "--ideal-sensors", "--scaled-imu2",
-                      "--gps-latency", "0.2", "-q"]) == 0
+    assert sitl_main(["--tlog", str(p), "--duration", "10", "--ideal-sensors", "--scaled-imu2", "-q"]
+                     + (["--gps-lag", lag_arg] if lag_arg else [])) == 0
     mlog = mavutil.mavlink_connection(str(p))
     raw, imu2, sims, gps = {}, {}, [], []
     while True:
@@ -200,7 +215,10 @@ def test_scaled_imu2_and_gps_latency(tmp_path):
     truth = dict(sims)
     n = 0
     for g in gps[5:]:
-        old = truth[g.time_usec - 200000]   # the fix describes the aircraft 0.2 s before it arrived
+        old = truth[g.time_usec - lag_us]   # the fix describes the aircraft lag_us before it arrived
         assert g.lat == pytest.approx(old.lat_int, abs=2) and g.alt / 1000 == pytest.approx(old.alt, abs=0.002)
+        now = truth[g.time_usec]
+        off = math.hypot(g.lat - now.lat_int, (g.lon - now.lon_int) * math.cos(math.radians(34.03)))
+        assert off > 0.5 * 16.0 * lag_us * 1e-6 / 0.0111   # ~Va x lag off the truth at time_usec (1e-7 deg = 1.11 cm)
         n += 1
     assert n > 40

@@ -127,10 +127,68 @@ def test_gps_errors_and_accuracy_fields():
     assert st.pstdev(f.alt for f in fixes) == pytest.approx(math.hypot(sh * 1.7, 0.3 * 1.7), rel=0.06)
     assert st.pstdev(f.vn for f in fixes) == pytest.approx(0.1, rel=0.05)
     assert st.fmean(f.course for f in fixes) == pytest.approx(math.atan2(5.0, 10.0), abs=0.002)
-    assert st.fmean(f.h_acc for f in fixes) == pytest.approx(math.hypot(sh, 0.3), rel=0.02)
     assert all(f.fix_type == 3 for f in fixes)
     gps.outage = True
     assert gps.fix(0, 0, 0, 0, 0, 0, 0).fix_type == 1
+
+
+def test_gps_accuracy_figures_are_the_receivers_estimate_not_the_true_sd():
+    """h_acc is optimistic (0.5-0.9 x the true σ per seed), wanders slowly,
+    comes in 0.1 m steps, and after a lost fix starts ~3x high and decays
+    with the receiver's lag; vel_acc is 0.7-1.5 x the true speed σ."""
+    p = SensorParams()
+    true_h = math.hypot(2.5 / 1.1774, 0.3)
+    ratios, vratios = [], []
+    for seed in range(40):
+        gps = Gps(p, random.Random(seed))
+        fixes = [gps.fix(i * 200000, 0.0, 0.0, 600.0, 10.0, 5.0, 0.0) for i in range(1500)]   # 5 min
+        h = [f.h_acc for f in fixes]
+        assert all(abs(v / 0.1 - round(v / 0.1)) < 1e-6 for v in h)            # quantised
+        assert all(abs(f.vel_acc / 0.05 - round(f.vel_acc / 0.05)) < 1e-6 for f in fixes)
+        ratios.append(st.fmean(h) / true_h)
+        vratios.append(st.fmean(f.vel_acc for f in fixes) / (0.1 * math.sqrt(2)))
+        if seed == 0:
+            assert len(set(h)) > 3                                                 # it moves, slowly
+            assert max(abs(a - b) for a, b in zip(h, h[1:])) <= 0.1 + 1e-9
+            steady = st.fmean(h[-200:])
+            gps.outage = True
+            for i in range(25):
+                gps.fix(0, 0, 0, 0, 0, 0, 0)
+            gps.outage = False
+            after = [gps.fix(0, 0.0, 0.0, 600.0, 10.0, 5.0, 0.0).h_acc for _ in range(60)]
+            assert after[0] > 2.2 * steady                                         # reacquired: uncertain
+            assert after[15] < after[0] * math.exp(-1.0) + steady                  # 3 s lag at 5 Hz
+            assert after[-1] < 1.3 * steady
+    assert 0.45 < min(ratios) and max(ratios) < 0.95 and max(ratios) - min(ratios) > 0.2
+    assert all(r < 1.0 for r in ratios)                                            # optimistic, every seed
+    assert 0.6 < min(vratios) < 1.0 < max(vratios) < 1.6
+
+
+def test_earth_field_deviates_from_the_wmm_by_a_seeded_anomaly():
+    """Declination and inclination move by 0.5-1.5° (either sign), the
+    intensity by 1.5-4.5 %; --no-field-anomaly gives the WMM."""
+    from sitl.parameters import MagneticFieldParams, SimParams
+    from sitl.simulation import Simulation
+
+    def angles(b):
+        n, e, d = b
+        return (math.degrees(math.atan2(e, n)), math.degrees(math.atan2(d, math.hypot(n, e))),
+                math.sqrt(n * n + e * e + d * d))
+    decl, incl, ints = [], [], []
+    for seed in range(1, 13):
+        sim = Simulation(SimParams(), seed=seed, duration=0.1)
+        d0, i0, f0 = angles(sim.b_wmm)
+        d1, i1, f1 = angles(sim.b_ned)
+        decl.append(d1 - d0); incl.append(i1 - i0); ints.append(f1 / f0 - 1.0)
+        # the truth the magnetometer sees is the deviated field
+        t = sim.truth
+        assert math.sqrt(sum(v * v for v in t.mag_body)) == pytest.approx(f1, rel=1e-9)
+    for dev, lo, hi in ((decl, 0.5, 1.5), (incl, 0.5, 1.5), (ints, 0.015, 0.045)):
+        assert all(lo - 1e-9 <= abs(v) <= hi + 1e-9 for v in dev), dev
+        assert min(dev) < 0 < max(dev)
+    assert Simulation(SimParams(), seed=3, duration=0.1).b_ned == Simulation(SimParams(), seed=3, duration=0.1).b_ned
+    flat = Simulation(SimParams(geomag=MagneticFieldParams(0.0, 0.0, 0.0)), seed=3, duration=0.1)
+    assert flat.b_ned == pytest.approx(flat.b_wmm, abs=1e-12)
 
 
 def test_default_unit_draws_follow_the_spreads():
