@@ -112,7 +112,11 @@ class Simulation:
         quat = quat_from_euler(0.0, alpha, chi0)
         R = rot_body_to_ned(*quat)
         wn, we, wd = self.wind.steady
-        wb = [R[0][i] * wn + R[1][i] * we + R[2][i] * wd for i in range(3)]
+        # trimmed against the air it is in, gust included: the wind starts in
+        # its stationary state, and leaving the gust out would hit the aircraft
+        # with a sharp-edged gust at t = 0 (±1 g or more on some seeds)
+        gb = self.wind.gust_b
+        wb = [R[0][i] * wn + R[1][i] * we + R[2][i] * wd + gb[i] for i in range(3)]
         u = m.airspeed * math.cos(alpha) + wb[0]
         v = wb[1]
         w = m.airspeed * math.sin(alpha) + wb[2]

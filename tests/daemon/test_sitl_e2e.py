@@ -151,10 +151,13 @@ def test_daemon_exits_cleanly_and_logs_status(flight):
     assert "in imu" in flight["log"] and "cpu" in flight["log"]  # the status line
 
 
-def _attitude_rms_deg(msgs):
-    """RMS roll, pitch, yaw error (deg) of our ATTITUDE after the warm-up."""
+def test_attitude_heartbeat_from_191_match_truth(flight):
+    msgs = flight["msgs"]
     att_truth, _, _ = truth_series(msgs)
+    hb = ours(msgs, "HEARTBEAT")
+    assert len(hb) >= FLIGHT_S / SPEEDUP - 2 and all(h.get_srcSystem() == 1 and h.type == 18 for h in hb)
     att = ours(msgs, "ATTITUDE")
+    assert len(att) > 0.5 * 50 * FLIGHT_S
     t_first = att[0].time_boot_ms
     errs = []
     for a in att:
@@ -166,48 +169,13 @@ def _attitude_rms_deg(msgs):
                 errs.append((wrap(a.roll - tr[0]), wrap(a.pitch - tr[1]), wrap(a.yaw - tr[2])))
                 break
     assert len(errs) > 5 * (FLIGHT_S - WARMUP_S) * 0.8  # the truth comes at 10 Hz
-    return tuple(math.degrees(rms([e[i] for e in errs])) for i in range(3))
-
-
-def _wind_rms_mps(msgs):
-    _, _, wind_truth = truth_series(msgs)
-    t_first = ours(msgs, "ATTITUDE")[0].time_boot_ms / 1000.0
-    errs = []
-    for c in ours(msgs, "WIND_COV"):
-        t = c.time_usec / 1e6
-        if t - t_first < WARMUP_S:
-            continue
-        near = [x for x in wind_truth if abs(x[0] - t) <= 0.06]
-        if near:
-            _, wn, we = near[0]
-            errs.append(math.hypot(c.wind_x - wn, c.wind_y - we))
-    assert len(errs) > 2 * (FLIGHT_S - WARMUP_S)
-    return rms(errs)
-
-
-def test_attitude_heartbeat_from_191_match_truth(flight):
-    msgs = flight["msgs"]
-    hb = ours(msgs, "HEARTBEAT")
-    assert len(hb) >= FLIGHT_S / SPEEDUP - 2 and all(h.get_srcSystem() == 1 and h.type == 18 for h in hb)
-    assert len(ours(msgs, "ATTITUDE")) > 0.5 * 50 * FLIGHT_S
-    r, p, _ = _attitude_rms_deg(msgs)
-    assert r < 3.0 and p < 3.0, (r, p)
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "seed 3 with the simulator's local field anomaly (+0.5 deg declination, +1.4 deg inclination, -4 %): "
-    "stage 1 aligns at roll 10 deg / pitch -12 deg from the first samples, the heading aligns ~23 deg off, "
-    "the magnetometer stays gated until the 30 s re-alignment: yaw RMS 9.4 deg (bound 6), wind RMS 3.6 m/s "
-    "(bound 2) after the 20 s warm-up: mavekf-sitl --seed 3, events in mavekf replay)"))
-def test_heading_and_wind_match_truth(flight):
-    _, _, y = _attitude_rms_deg(flight["msgs"])
-    w = _wind_rms_mps(flight["msgs"])
-    assert y < 6.0 and w < 2.0, (y, w)
+    r, p, y = (math.degrees(rms([e[i] for e in errs])) for i in range(3))
+    assert r < 3.0 and p < 3.0 and y < 6.0, (r, p, y)
 
 
 def test_wind_direction_convention_and_position_match_truth(flight):
     msgs = flight["msgs"]
-    _, pos_truth, _ = truth_series(msgs)
+    _, pos_truth, wind_truth = truth_series(msgs)
     # WIND: direction the wind comes FROM; towards-vector = -speed·(cos, sin)
     winds = ours(msgs, "WIND")
     covs = ours(msgs, "WIND_COV")
@@ -217,6 +185,17 @@ def test_wind_direction_convention_and_position_match_truth(flight):
         assert (-w.speed * math.cos(a), -w.speed * math.sin(a)) == pytest.approx((c.wind_x, c.wind_y), abs=1e-3)
         assert 0.0 <= w.direction < 360.0
     t_first = ours(msgs, "ATTITUDE")[0].time_boot_ms / 1000.0
+    errs = []
+    for c in covs:
+        t = c.time_usec / 1e6
+        if t - t_first < WARMUP_S:
+            continue
+        near = [x for x in wind_truth if abs(x[0] - t) <= 0.06]
+        if near:
+            _, wn, we = near[0]
+            errs.append(math.hypot(c.wind_x - wn, c.wind_y - we))
+    assert len(errs) > 2 * (FLIGHT_S - WARMUP_S)
+    assert rms(errs) < 2.0, rms(errs)
     gpi = ours(msgs, "GLOBAL_POSITION_INT")
     perr = []
     for g in gpi:

@@ -165,9 +165,9 @@ def test_mag_disturbance_accepted_again(flights):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the benchmark's rule, yaw within 3 deg during the disturbance and the 40 s after it: seed 3 gives "
-    "2.89 deg during, 3.03 deg after (1.07 deg before it), with the simulator's local field anomaly "
-    "(+0.5 deg declination, +1.4 deg inclination, -4 % intensity) that the WMM does not know"))
+    "the benchmark's rule, yaw within 3 deg during the disturbance and the 40 s after it: seed 3 is within "
+    "3 deg during it but 3.02 deg after, with the simulator's local field anomaly (+0.5 deg declination, "
+    "+1.4 deg inclination, -4 % intensity) that the WMM does not know"))
 def test_mag_disturbance_heading_held_within_target(flights):
     f = flights["mag"]
     assert max_err(f, "yaw_deg", 70, 90) <= 3.0   # held by the gyro while the field is refused

@@ -152,7 +152,7 @@ def test_gps_accuracy_figures_are_the_receivers_estimate_not_the_true_sd():
             assert max(abs(a - b) for a, b in zip(h, h[1:])) <= 0.1 + 1e-9
             steady = st.fmean(h[-200:])
             gps.outage = True
-            for i in range(25):
+            for _ in range(25):
                 gps.fix(0, 0, 0, 0, 0, 0, 0)
             gps.outage = False
             after = [gps.fix(0, 0.0, 0.0, 600.0, 10.0, 5.0, 0.0).h_acc for _ in range(60)]
