@@ -42,7 +42,9 @@ def from_dict(cls: type, data: dict, path: str = "") -> Any:
         if key not in fields:
             known = ", ".join(sorted(fields))
             raise ConfigError(f"{where}: unknown key (known here: {known})")
-        kwargs[key] = _coerce(hints[key], value, where)
+        kwargs[key] = v = _coerce(hints[key], value, where)
+        if key.endswith("_rate_hz") and v is not None and v < 0:
+            raise ConfigError(f"{where}: a rate cannot be negative, got {v!r} (0 turns the message off)")
     return cls(**kwargs)
 
 

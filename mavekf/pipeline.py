@@ -293,7 +293,7 @@ class Pipeline:
                 self._emit(text, SEV_INFO, self._log_time)
 
     def _emit(self, text: str, severity: int, log_time_s) -> None:
-        log.log(logging.WARNING if severity <= SEV_WARNING else logging.INFO, "%s", text)
+        log.log(logging.WARNING if severity <= SEV_WARNING else logging.INFO, "%s%s", log_time_prefix(log_time_s), text)
         for f in self._on_event:
             self._call(f, text, severity, log_time_s)
 
@@ -316,6 +316,17 @@ class Pipeline:
                 s.close()
             except Exception as exc:
                 self._error("close", exc)
+
+
+def log_time_prefix(log_time_s: Optional[float]) -> str:
+    """``[log 14:49:10.3 UTC] `` for a wall-clock log time (tlog, GPS-timed logs),
+    ``[log 123.4 s] `` for a boot-time one, nothing live (``None``)."""
+    if log_time_s is None or not math.isfinite(log_time_s):
+        return ""
+    if log_time_s > 946684800.0:  # after 2000-01-01: UNIX time
+        t = _time.gmtime(log_time_s)
+        return f"[log {t.tm_hour:02d}:{t.tm_min:02d}:{t.tm_sec + (log_time_s % 1.0):04.1f} UTC] "
+    return f"[log {log_time_s:.1f} s] "
 
 
 def _severity(text: str) -> int:

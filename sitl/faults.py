@@ -68,10 +68,13 @@ def parse_fault(spec: str, duration: float) -> Fault:
     f0, d0, v0, _ = FAULTS[name]
     if start is None:
         start = f0 * duration
-    if dur is None:
-        dur = (duration - start) if d0 is None else d0
+    if dur is None:  # the default length, cut to the flight
+        dur = (duration - start) if d0 is None else min(d0, max(0.0, duration - start))
     if dur < 0 or start < 0:
         raise ValueError(f"fault {spec!r}: negative start or duration")
+    if start + dur > duration:
+        raise ValueError(f"fault {spec!r}: its window {start:g}-{start + dur:g} s is outside the flight "
+                         f"(--duration {duration:g} s)")
     return Fault(name, start, start + dur, v0 if value is None else value)
 
 

@@ -227,33 +227,9 @@ def compare(rec, truth_wind: Optional[tuple] = None, skip: float = 0.2, max_dt: 
     return result
 
 
-def _uncompressed(path: Path):
-    """The log itself, or an uncompressed temporary copy of an ``.xz`` / ``.gz`` / ``.bz2``
-    file when replay cannot read compressed logs itself (returns (path, tempdir or None))."""
-    import bz2
-    import gzip
-    import lzma
-    import shutil
-    import tempfile
-
-    with open(path, "rb") as f:
-        head = f.read(6)
-    opener = {b"\xfd7zXZ\x00": lzma.open}.get(head) or (gzip.open if head[:2] == b"\x1f\x8b" else None) \
-        or (bz2.open if head[:3] == b"BZh" else None)
-    if opener is None:
-        return path, None
-    tmp = Path(tempfile.mkdtemp(prefix="mavekf-reallog-"))
-    out = tmp / path.name.rsplit(".", 1)[0]
-    with opener(path, "rb") as src, open(out, "wb") as dst:
-        shutil.copyfileobj(src, dst, 1 << 20)
-    return out, tmp
-
-
 def run(log, estimator: str = "ekf", config=None, truth_wind=None, skip: float = 0.2, max_dt: float = 0.1,
         clock: Optional[str] = None) -> dict:
-    """Replay ``log`` and compare; the JSON-able result of ``mavekf bench reallog``."""
-    import shutil
-
+    """Replay ``log`` (plain or compressed) and compare; the JSON-able result of ``mavekf bench reallog``."""
     from mavekf.replay import replay_file
 
     path = Path(log)
@@ -261,14 +237,6 @@ def run(log, estimator: str = "ekf", config=None, truth_wind=None, skip: float =
         raise FileNotFoundError(f"{path}: no such file")
     wind = parse_wind(truth_wind) if isinstance(truth_wind, str) else truth_wind
     summary = replay_file(path, config, estimator=estimator, keep_recorder=True)
-    if not summary["estimates"]:
-        # replay may not read a compressed log itself: replay an uncompressed copy
-        readable, tmp = _uncompressed(path)
-        if tmp is not None:
-            try:
-                summary = replay_file(readable, config, estimator=estimator, keep_recorder=True)
-            finally:
-                shutil.rmtree(tmp, ignore_errors=True)
     rec = summary.pop("recorder")
     res = compare(rec, wind, skip, max_dt, clock)
     res.update({"file": str(path), "estimator": estimator, "skip_fraction": skip, "max_dt_s": max_dt,
@@ -297,11 +265,10 @@ def main(args) -> int:
     import logging
 
     logging.getLogger("mavekf").setLevel(logging.ERROR)  # cross-check warnings are not results
-    from mavekf.config import ConfigError
-    from mavekf.replay import _load_config
+    from mavekf.config import ConfigError, load_config
 
     try:
-        cfg = _load_config(args.config)
+        cfg = load_config(args.config)
         wind = parse_wind(args.truth_wind)
     except (ConfigError, ValueError) as exc:
         print(f"mavekf bench reallog: {exc}", file=sys.stderr)
@@ -309,9 +276,11 @@ def main(args) -> int:
     if not 0.0 <= args.skip < 1.0:
         print("mavekf bench reallog: --skip must be in [0, 1)", file=sys.stderr)
         return 2
+    from mavekf.wiring import LogError
+
     try:
         res = run(args.log, args.estimator, cfg, wind, args.skip, args.max_dt, args.clock)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, LogError) as exc:
         print(f"mavekf bench reallog: {exc}", file=sys.stderr)
         return 2
     res["truth_wind"] = args.truth_wind

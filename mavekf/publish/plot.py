@@ -60,7 +60,7 @@ def _ref_xy(rec, source, fields, off):
     return x[order], R[order, 2:]
 
 
-def make_report(rec: Recorder, path: str | Path, title: str = "") -> Path:
+def make_report(rec: Recorder, path: str | Path, title: str = "", fmt: str | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -175,6 +175,6 @@ def make_report(rec: Recorder, path: str | Path, title: str = "") -> Path:
             ax.legend(fontsize=7, loc="best", markerscale=4)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format=fmt)
     plt.close(fig)
     return path

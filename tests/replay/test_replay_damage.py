@@ -5,11 +5,13 @@ from __future__ import annotations
 import random
 import struct
 
+import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.link.tlog_source import TlogSource
 from mavekf.replay import replay_file
+from mavekf.wiring import LogError
 
 from replay_helpers import TlogMaker
 
@@ -99,8 +101,8 @@ def test_garbage_at_start_and_a_file_of_garbage(tmp_path):
     src = TlogSource(junk)
     assert list(src) == []
     assert src.stats.bytes_skipped + src.stats.truncated_tail_bytes == 20000
-    s = replay_file(junk)
-    assert s["estimates"] == 0 and any("no IMU data" in x for x in s["notes"])
+    with pytest.raises(LogError, match="no MAVLink record found"):
+        replay_file(junk)
     empty = tmp_path / "empty.tlog"
     empty.write_bytes(b"")
     assert list(TlogSource(empty)) == []

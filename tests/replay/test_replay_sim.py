@@ -11,9 +11,9 @@ from pymavlink import mavutil
 
 from mavekf.replay import replay_file
 
-REQUIRED_CSV = ["log_time_s", "boot_time_s", "roll_deg", "pitch_deg", "yaw_deg", "north_m", "east_m", "alt_m",
+REQUIRED_CSV = ["log_time_s", "boot_time_s", "roll_deg", "pitch_deg", "yaw_deg", "north_m", "east_m", "alt_msl_m",
                 "lat_deg", "lon_deg", "groundspeed_mps", "course_deg", "airspeed_mps", "wind_n_mps", "wind_e_mps"]
-ESTIMATED = ["roll_deg", "pitch_deg", "yaw_deg", "north_m", "east_m", "alt_m", "lat_deg", "lon_deg", "groundspeed_mps",
+ESTIMATED = ["roll_deg", "pitch_deg", "yaw_deg", "north_m", "east_m", "alt_msl_m", "lat_deg", "lon_deg", "groundspeed_mps",
              "course_deg", "airspeed_mps", "wind_n_mps", "wind_e_mps"]
 
 
