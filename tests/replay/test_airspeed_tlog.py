@@ -38,4 +38,4 @@ def test_tlog_param_value_sets_the_ratio(tlogs):
     # without the parameter, the default 1.9936 reads √(1.9936/2.4) = 0.91 of the truth
     assert -1.9 < _airspeed_bias(s0) < -1.0
     assert abs(_airspeed_bias(s1)) < 0.4
-    assert any("ARSPD_RATIO=2.4 from the autopilot" in e for e in s1["events"])
+    assert any("ARSPD_RATIO=2.4 from the autopilot" in e["text"] for e in s1["events"])

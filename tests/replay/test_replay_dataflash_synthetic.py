@@ -175,7 +175,8 @@ def _final_airspeed(s):
 
 
 def _airspeed_events(s):
-    return [e for e in s["events"] if "ARSPD" in e or "airspeed sensor" in e]
+    texts = [e["text"] for e in s["events"]]  # each event: {"t_s", "log_time_s", "severity", "text"}
+    return [t for t in texts if "ARSPD" in t or "airspeed sensor" in t]
 
 
 def test_dataflash_arsp_airspeed_and_parm_ratio(tmp_path):
