@@ -9,7 +9,8 @@ a ground station). For each estimate the sink builds each due message once
 (ATTITUDE, ATTITUDE_QUATERNION, WIND, WIND_COV, GLOBAL_POSITION_INT,
 ESTIMATOR_STATUS) and each output packs and writes the ones its profile wants,
 in one write. MAV_CMD_EXTERNAL_WIND_ESTIMATE goes to the autopilot's link only.
-Events become STATUSTEXT. The daemon calls :meth:`MavlinkOutSink.heartbeat` at
+Events become STATUSTEXT as :class:`~mavekf.publish.statustext.StatusTextPolicy`
+decides (initialised, degraded, recovered: once each). The daemon calls :meth:`MavlinkOutSink.heartbeat` at
 1 Hz on the wall clock (a HEARTBEAT must flow even when the autopilot is silent).
 
 :class:`RequestHandler` answers what routers and ground stations send *to us*
@@ -30,6 +31,7 @@ import math
 
 from mavekf.pipeline import ATTITUDE, POSITION, STATUS, WIND, Sink
 from mavekf.publish.si_to_mavlink import MavlinkEncoder
+from mavekf.publish.statustext import StatusTextPolicy
 
 log = logging.getLogger("mavekf.publish")
 
@@ -121,6 +123,7 @@ class MavlinkOutSink(Sink):
         self.last_time_s = None
         self._next_ext_wind = 0.0
         self.statustexts = 0
+        self.statustext_policy = StatusTextPolicy()
 
     @property
     def bytes_out(self) -> int:
@@ -154,6 +157,10 @@ class MavlinkOutSink(Sink):
         built: dict = {}
         if due & WIND:
             self.enc.observe_wind(est, boot_time_s)
+        if c.statustext:
+            lines = self.statustext_policy.on_health(est.health)
+            if lines:
+                self._statustexts(lines)
         ext_wind = None
         if (due & WIND and c.external_wind_estimate and self.autopilot_target and boot_time_s >= self._next_ext_wind
                 and est.health.navigation_ok):
@@ -174,15 +181,16 @@ class MavlinkOutSink(Sink):
                 o.send(msgs)
 
     def on_event(self, text, severity, log_time_s):
-        if not self.cfg.statustext:
-            return
-        msgs = None
-        for o in self.outputs:
-            if o.statustext:
-                if msgs is None:
-                    self.statustexts += 1
-                    msgs = self.enc.statustext_msgs(text, severity)
-                o.send(msgs)
+        if self.cfg.statustext:
+            self._statustexts(self.statustext_policy.on_event(text, severity))
+
+    def _statustexts(self, lines) -> None:
+        for text, severity in lines:
+            self.statustexts += 1
+            msgs = self.enc.statustext_msgs(text, severity)
+            for o in self.outputs:
+                if o.statustext:
+                    o.send(msgs)
 
     def heartbeat(self, initialised: bool) -> None:
         self.enc.refresh_signing_clock()
