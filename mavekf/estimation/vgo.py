@@ -68,18 +68,18 @@ class VGO(EstimatorBookkeeping):
         self._two_stage = c.mode == "two_stage"
         self._init = False
         self.phi = self.theta = self.psi = 0.0
-        self._heading = None  # None, "mag", "course"
-        self._t = None
-        self._t_mag = None
+        self._heading: Optional[str] = None  # None, "mag", "course"
+        self._t: Optional[float] = None
+        self._t_mag: Optional[float] = None
         self._p = self._q = self._r = 0.0
         self._alt = NAN
         self._climb = 0.0
-        self._frame = None
+        self._frame: Optional[LocalFrame] = None
         self._nav = False
         self._n = self._e = 0.0
         self._wn = self._we = 0.0
         self._vg = self._chi = NAN
-        self._t_gps = None
+        self._t_gps: Optional[float] = None
         self._gps_vn = self._gps_ve = 0.0
 
     @property
@@ -204,7 +204,8 @@ class VGO(EstimatorBookkeeping):
         self._t_gps = fix.time_s
         moving = gs >= nc.min_course_speed_mps
         va_meas = self._t is not None and self.fe.airspeed_fresh(self._t)
-        mag_fresh = self._t_mag is not None and self._t - self._t_mag <= self.cfg.heading.mag_timeout_s
+        mag_fresh = (self._t is not None and self._t_mag is not None
+                     and self._t - self._t_mag <= self.cfg.heading.mag_timeout_s)
         if moving and (self._two_stage or not mag_fresh):
             psi_c = math.atan2(ve - self._we, vn - self._wn)
             if self._heading != "course":
@@ -222,11 +223,11 @@ class VGO(EstimatorBookkeeping):
     # ------------------------------------------------------------ estimate
     @property
     def estimate(self) -> Optional[Estimate]:
-        if not self._init:
-            return None
         t = self._t
+        if not self._init or t is None:
+            return None
         gps_ok = self._t_gps is not None and t - self._t_gps <= self.cfg.navigation.gps_timeout_s
-        if self._nav:
+        if self._nav and self._frame is not None:
             lat, lon = self._frame.to_latlon(self._n, self._e)
             n, e, wn, we, vg, chi = self._n, self._e, self._wn, self._we, self._vg, self._chi
         else:
