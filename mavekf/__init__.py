@@ -8,8 +8,8 @@ The library API, for a program that brings its own samples::
     ekf.update_imu(ImuSample(time_s=0.01, p_rps=0.0, q_rps=0.0, r_rps=0.0,
                              ax_mps2=0.0, ay_mps2=0.0, az_mps2=-9.81))
     est = ekf.estimate          # an Estimate, or None before stage 1 is aligned
-    for line in ekf.pop_events():
-        print(line)
+    for ev in ekf.pop_events():  # typed events: kind, severity, text, stage
+        print(ev.severity.name, ev.text)
 
 Samples are SI on the autopilot's clock (:mod:`mavekf.samples`); the
 estimators, their models and equations are described in ``docs/estimator.md``.

@@ -249,8 +249,7 @@ class Pipeline:
         est = self.estimator.estimate
         events = self.estimator.pop_events()
         if events:
-            for text in events:
-                self._emit(text, _severity(text), log_time_s)
+            self._estimator_events(events, log_time_s)
         if est is None:
             return
         self.last_estimate = est
@@ -279,8 +278,7 @@ class Pipeline:
                     self._last_out[bit] = -math.inf
                 self._next_due = -math.inf
                 self.last_estimate = None
-                for text2 in self.estimator.pop_events():
-                    self._emit(text2, _severity(text2), self._log_time)
+                self._estimator_events(self.estimator.pop_events(), self._log_time)
             else:
                 dec = self.decoder
                 if (kind == "vehicle" and hasattr(self.estimator, "set_vehicle")
@@ -291,6 +289,15 @@ class Pipeline:
                     # fixed-wing model
                     self.estimator.set_vehicle(bool(getattr(dec, "fixed_wing", True)))
                 self._emit(text, SEV_INFO, self._log_time)
+
+    def _estimator_events(self, events, log_time_s) -> None:
+        # typed events (mavekf.estimation.events): the estimator says how much
+        # each matters; a plain line from a foreign estimator is a notice
+        for ev in events:
+            if isinstance(ev, str):
+                self._emit(ev, SEV_NOTICE, log_time_s)
+            else:
+                self._emit(ev.text, int(ev.severity), log_time_s)
 
     def _emit(self, text: str, severity: int, log_time_s) -> None:
         log.log(logging.WARNING if severity <= SEV_WARNING else logging.INFO, "%s%s", log_time_prefix(log_time_s), text)
@@ -328,9 +335,3 @@ def log_time_prefix(log_time_s: Optional[float]) -> str:
         return f"[log {t.tm_hour:02d}:{t.tm_min:02d}:{t.tm_sec + (log_time_s % 1.0):04.1f} UTC] "
     return f"[log {log_time_s:.1f} s] "
 
-
-def _severity(text: str) -> int:
-    t = text.lower()
-    if any(w in t for w in ("lost", "reset", "reject", "diverg", "fail", "error", "timeout", "disagree")):
-        return SEV_WARNING
-    return SEV_NOTICE

@@ -23,13 +23,13 @@ class EstimatorBookkeeping(Estimator):
         self.resets: dict = {}
         self._events: list = []
 
-    def pop_events(self) -> list:
+    def pop_events(self) -> list[EstimatorEvent]:
         ev, self._events = self._events, []
         return ev
 
-    def _event(self, ev) -> None:
-        """Queue an event: an :class:`EstimatorEvent` or a plain line."""
-        self._events.append(ev.text if isinstance(ev, EstimatorEvent) else ev)
+    def _event(self, ev: EstimatorEvent) -> None:
+        """Queue an event (see :mod:`.events`)."""
+        self._events.append(ev)
         if len(self._events) > self.MAX_EVENTS:
             del self._events[: self.MAX_EVENTS // 2]
 

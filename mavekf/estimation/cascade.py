@@ -12,7 +12,7 @@ Usage::
     ekf = CascadedEKF(EstimatorConfig())
     ekf.update_imu(imu); ekf.update_pressure(baro); ekf.update_gps(fix)
     est = ekf.estimate            # mavekf.samples.Estimate, or None
-    for line in ekf.pop_events(): print(line)
+    for ev in ekf.pop_events(): print(ev.severity.name, ev.text)
 
 Data flow per sample (the input checks, timing, temperature compensation,
 prefilters, magnetometer calibration and air data are the shared input
@@ -65,6 +65,7 @@ from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, Pressur
 from .altitude_stage import AltitudeStage
 from .attitude_stage import AttitudeStage, accel_tilt
 from .bookkeeping import EstimatorBookkeeping
+from .events import notice, warning
 from .frontend import GyroBias, ImuInput, InputFrontEnd
 from .heading_stage import HeadingStage
 from .magnetics import tilt_compensated_heading
@@ -158,7 +159,7 @@ class CascadedEKF(EstimatorBookkeeping):
         self._n_resets += 1
         self.rejected = self._rejected_all()  # keep the stages' gate counts
         self._setup()
-        self._event(f"estimator reset: {reason}")
+        self._event(warning("estimator_reset", f"estimator reset: {reason}", "all"))
 
     def set_vehicle(self, fixed_wing: bool) -> None:
         """Tell the estimator whether the vehicle flies on a wing (the
@@ -172,8 +173,8 @@ class CascadedEKF(EstimatorBookkeeping):
         if fixed_wing != self._wing:
             self._wing = fixed_wing
             self.fe.set_vehicle(fixed_wing)
-            self._event("accelerometer model: " + ("fixed wing (centripetal term on the airspeed)"
-                                                   if fixed_wing else "not a fixed wing (no centripetal term)"))
+            self._event(notice("vehicle", "accelerometer model: " + ("fixed wing (centripetal term on the airspeed)"
+                                                                     if fixed_wing else "not a fixed wing (no centripetal term)")))
 
     # ------------------------------------------------------------- helpers
     def _reject(self, name: str) -> None:
@@ -183,7 +184,7 @@ class CascadedEKF(EstimatorBookkeeping):
     def _count_reset(self, stage: str, reason: str) -> None:
         self.resets[stage] = self.resets.get(stage, 0) + 1
         self._n_resets += 1
-        self._event(f"{stage} stage reset: {reason}")
+        self._event(warning("stage_reset", f"{stage} stage reset: {reason}", stage))
 
     # ------------------------------------------------------------------ IMU
     def update_imu(self, s: ImuSample) -> None:
@@ -352,7 +353,7 @@ class CascadedEKF(EstimatorBookkeeping):
             self.att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
             self.fe.aligned()  # the gyro low-pass runs from here
             self._bias_hold(self._t_imu)
-            self._event(f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg")
+            self._event(notice("aligned", f"attitude aligned: roll {math.degrees(phi):.1f} deg, pitch {math.degrees(theta):.1f} deg", "attitude"))
 
     def _bias_hold(self, t: float, heading: bool = False) -> None:
         """No bias learning for a while after a stage (re)initialises: its
@@ -451,7 +452,7 @@ class CascadedEKF(EstimatorBookkeeping):
         dtm = t - tm if tm is not None and t > tm else 0.0
         att, hdg = self.att, self.hdg
         if self._heading_source != "mag" and (self._t_mag is None or t - self._t_mag > self._mag_timeout):
-            self._event("magnetometer in use for heading")
+            self._event(notice("source", "magnetometer in use for heading", "heading"))
         self._t_mag = t
         b0 = self.mag.b0
         if self.mag.source == "default" and not self._b0_configured:
@@ -461,7 +462,7 @@ class CascadedEKF(EstimatorBookkeeping):
             hdg.initialise(psi, self.cfg.heading.initial_sd_rad)
             self._bias_hold(self._t_imu, heading=True)
             self._heading_source = "mag"
-            self._event(f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg")
+            self._event(notice("aligned", f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg", "heading"))
             return
         self._heading_source = "mag"
         if hdg.correct_mag(mb, b0, att.phi, att.theta, att.p11, att.p12, att.p22, dtm) and self._bias_k \
@@ -503,7 +504,7 @@ class CascadedEKF(EstimatorBookkeeping):
         self.fe.airspeed_fresh(t)  # reports a silent sensor
         if self._gps_ok and (t - self._t_gps) > self.cfg.navigation.gps_timeout_s:
             self._gps_ok = False
-            self._event("GPS lost: navigation dead-reckoning")
+            self._event(warning("gps_lost", "GPS lost: navigation dead-reckoning", "navigation"))
         nav = self.nav
         if not nav.initialised:
             return
@@ -589,7 +590,7 @@ class CascadedEKF(EstimatorBookkeeping):
         if self._frame is None:
             self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
             b0_old = self.mag.b0
-            self._event(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+            self._event(notice("field", self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m)))
             b0 = self.mag.b0
             dd = math.atan2(b0[1], b0[0]) - math.atan2(b0_old[1], b0_old[0])
             if dd and self.hdg.initialised and self._heading_source == "mag":
@@ -598,8 +599,8 @@ class CascadedEKF(EstimatorBookkeeping):
                 hdg = self.hdg
                 hdg.psi = math.atan2(math.sin(hdg.psi + dd), math.cos(hdg.psi + dd))
                 self._hdg_gated_since = None
-                self._event(f"heading moved {math.degrees(dd):+.1f} deg to the local declination")
-            self._event(f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m")
+                self._event(notice("field", f"heading moved {math.degrees(dd):+.1f} deg to the local declination", "heading"))
+            self._event(notice("origin", f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m", "navigation"))
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
         sd_pos, sd_v = g.pos_sd_m, g.speed_sd_mps
         gs, chi = fix.groundspeed_mps, fix.course_rad
@@ -664,7 +665,7 @@ class CascadedEKF(EstimatorBookkeeping):
             self._t_wind_mean = t
         self._t_gps = t
         if not self._gps_ok:
-            self._event("GPS fused")
+            self._event(notice("gps_fused", "GPS fused", "navigation"))
         self._gps_ok = True
         self._heading_from_course(t, gs)
         self._va_use = self._airspeed_now()
@@ -678,7 +679,7 @@ class CascadedEKF(EstimatorBookkeeping):
                 # first GPS altitude: measure the baro offset instead of gating against it
                 if baro_ok:
                     alt.reference(fix.alt_m, sd, self._baro_alt, ac.baro_noise_m, t)
-                    self._event(f"baro offset from GPS altitude: {alt.b:+.1f} m")
+                    self._event(notice("info", f"baro offset from GPS altitude: {alt.b:+.1f} m", "altitude"))
                 else:
                     alt.initialise(fix.alt_m, t, sd, ac.initial_bias_sd_m)
                 self._alt_gps_ref = True
@@ -719,7 +720,7 @@ class CascadedEKF(EstimatorBookkeeping):
         chi_sd = nc.initial_course_sd_rad if gs >= nc.min_course_speed_mps else math.pi
         self.nav.initialise(n, e, gs, chi, wn, we, (sd_pos, sd_pos, nc.initial_speed_sd_mps, chi_sd, wsd, wsd))
         self._nav_dt = self._nav_pd = 0.0
-        self._event(f"navigation initialised: ground speed {gs:.1f} m/s, wind {wn:.1f}/{we:.1f} m/s")
+        self._event(notice("aligned", f"navigation initialised: ground speed {gs:.1f} m/s, wind {wn:.1f}/{we:.1f} m/s", "navigation"))
 
     def _heading_from_course(self, t: float, gs: float) -> None:
         """Two-stage mode, or magnetometer silent: heading from the triangle."""
@@ -736,7 +737,7 @@ class CascadedEKF(EstimatorBookkeeping):
             hdg.initialise(psi, max(hc.course_initial_sd_rad, math.sqrt(var)))
             self._bias_hold(self._t_imu, heading=True)
             if self._heading_source != "course":
-                self._event(f"heading from GPS course and wind triangle: {math.degrees(psi):.1f} deg")
+                self._event(notice("source", f"heading from GPS course and wind triangle: {math.degrees(psi):.1f} deg", "heading"))
             self._heading_source = "course"
             return
         if (hdg.correct_heading(psi, var) and self._bias_k and t >= self._bias_from_t

@@ -20,6 +20,8 @@ from typing import Optional, Protocol
 
 from mavekf.samples import Estimate, GpsFix, ImuSample, PressureSample
 
+from .events import EstimatorEvent
+
 
 class Estimator(Protocol):
     """What the pipeline needs from an estimator (see the module docstring)."""
@@ -81,11 +83,13 @@ class Estimator(Protocol):
         event that says so. Called on an autopilot reboot or a long gap."""
         ...
 
-    def pop_events(self) -> list:
+    def pop_events(self) -> list[EstimatorEvent]:
         """The state changes since the last call (aligned, source changes,
-        GPS lost, stage resets, ...), oldest first, as text lines for
-        STATUSTEXT and logs; the queue is emptied. At most ``MAX_EVENTS``
-        unread ones are kept."""
+        GPS lost, stage resets, ...), oldest first, as
+        :class:`~mavekf.estimation.events.EstimatorEvent`: a stable ``kind``,
+        a ``severity`` (RFC 5424 / MAV_SEVERITY numbers), the ``text`` for
+        STATUSTEXT and logs, and the ``stage`` it concerns; the queue is
+        emptied. At most ``MAX_EVENTS`` unread ones are kept."""
         ...
 
     def set_vehicle(self, fixed_wing: bool) -> None:

@@ -36,6 +36,7 @@ from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, Pressur
 
 from .attitude_stage import accel_tilt
 from .bookkeeping import EstimatorBookkeeping
+from .events import notice, warning
 from .frontend import InputFrontEnd
 from .magnetics import tilt_compensated_heading
 from .navigation_stage import LocalFrame
@@ -89,7 +90,7 @@ class VGO(EstimatorBookkeeping):
     def reset_all(self, reason: str) -> None:
         self.resets["all"] = self.resets.get("all", 0) + 1
         self._setup()
-        self._event(f"VGO reset: {reason}")
+        self._event(warning("estimator_reset", f"VGO reset: {reason}", "all"))
 
     def _airspeed(self) -> float:
         if self._t is not None and self.fe.airspeed_fresh(self._t):
@@ -113,7 +114,7 @@ class VGO(EstimatorBookkeeping):
                 self._p, self._q, self._r = p, q, r
                 self.fe.aligned()  # the gyro low-pass starts from this sample
                 self._init = True
-                self._event("VGO attitude aligned")
+                self._event(notice("aligned", "VGO attitude aligned", "attitude"))
             return
         self._t = t
         if gap:
@@ -121,7 +122,7 @@ class VGO(EstimatorBookkeeping):
                 self.phi, self.theta = accel_tilt(ax, ay, az)
                 self._heading = None
                 self.resets["attitude"] = self.resets.get("attitude", 0) + 1
-                self._event(f"VGO attitude reset: IMU gap of {gap:.1f} s")
+                self._event(warning("stage_reset", f"VGO attitude reset: IMU gap of {gap:.1f} s", "attitude"))
             return
         self._p, self._q, self._r = p, q, r  # low-passed by the front-end
         phi, theta = self.phi, self.theta
@@ -153,7 +154,7 @@ class VGO(EstimatorBookkeeping):
             if self._heading != "mag":
                 self.psi = psi_m
                 self._heading = "mag"
-                self._event("VGO heading from magnetometer")
+                self._event(notice("source", "VGO heading from magnetometer", "heading"))
             else:
                 self.psi = wrap_pi(self.psi + vc.heading_gain_rps * (t - (self._t_mag or t)) * wrap_pi(psi_m - self.psi))
             self._t_mag = t
@@ -185,7 +186,7 @@ class VGO(EstimatorBookkeeping):
             return
         if self._frame is None:
             self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
-            self._event(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+            self._event(notice("field", self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m)))
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
         gs, chi = fix.groundspeed_mps, fix.course_rad
         vn, ve = gs * math.cos(chi), gs * math.sin(chi)
@@ -196,7 +197,7 @@ class VGO(EstimatorBookkeeping):
         if not self._nav or dtf > self.cfg.guards.reset_gap_s:
             self._n, self._e = n, e
             self._nav = True
-            self._event("VGO navigation initialised")
+            self._event(notice("aligned", "VGO navigation initialised", "navigation"))
         else:
             k = vc.position_gain
             self._n += k * (n - self._n)
@@ -211,7 +212,7 @@ class VGO(EstimatorBookkeeping):
             if self._heading != "course":
                 self.psi = psi_c
                 self._heading = "course"
-                self._event("VGO heading from GPS course")
+                self._event(notice("source", "VGO heading from GPS course", "heading"))
             else:
                 self.psi = wrap_pi(self.psi + min(1.0, vc.course_heading_gain_rps * dtf) * wrap_pi(psi_c - self.psi))
         if moving and va_meas and self._heading == "mag":

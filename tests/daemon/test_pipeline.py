@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from mavekf.config import load_config
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.estimation.cascade import CascadedEKF
+from mavekf.estimation.events import EstimatorEvent, Severity
 from mavekf.pipeline import ATTITUDE, POSITION, STATUS, WIND, Pipeline, Sink
 
 from daemon_helpers import ScriptedAutopilot
@@ -81,6 +82,25 @@ def test_output_schedule_on_the_autopilot_clock_and_sink_hooks():
     assert all(lt is not None and lt >= 1000.0 for _, _, lt in rec.estimates)  # the source's time is passed through
     assert {r.source for r in rec.refs} == {"autopilot"}
     assert any("aligned" in t or "initialised" in t for t, _ in rec.events)
+    # the estimator's events keep the severity it gave them (not guessed from words)
+    assert any(t.startswith("attitude aligned") and sev == 5 for t, sev in rec.events)
+
+
+def test_estimator_event_severity_reaches_the_sinks():
+    rec = Recorder()
+    p = make(sinks=[rec])
+    ap = ScriptedAutopilot(imu_hz=100)
+    for m in messages(ap, 300):
+        p.process(m)
+    p.estimator.reset_all("operator asked")
+    # the old word search made any line with "diverg" a warning
+    p.estimator._event(EstimatorEvent("info", Severity.INFO, "a diverged-sounding note, but only INFO"))
+    for m in messages(ap, 100):
+        p.process(m)
+    sev = dict(rec.events)
+    assert sev["estimator reset: operator asked"] == 4
+    assert sev["a diverged-sounding note, but only INFO"] == 6
+    assert any(t.startswith("attitude aligned") and s == 5 for t, s in rec.events)
 
 
 def test_every_sample_and_reboot_resets_the_schedule():

@@ -8,6 +8,7 @@ import pytest
 
 from mavekf.constants import wrap_pi
 from mavekf.estimation.cascade import CascadedEKF
+from mavekf.estimation.events import Severity
 from mavekf.estimation.settings import EstimatorConfig
 from mavekf.estimation.vgo import VGO
 from mavekf.samples import GpsFix, ImuSample, PressureSample
@@ -172,7 +173,7 @@ def test_extreme_and_invalid_inputs_leave_the_filter_running(flight, cls):
     s = flight.imu[-1]
     for k in range(20):
         ekf.update_imu(s._replace(time_s=1.0 + 0.01 * k, boot=1))
-    assert any("reboot" in ev for ev in ekf.pop_events())
+    assert any(ev.kind == "estimator_reset" and "reboot" in ev.text for ev in ekf.pop_events())
     assert ekf.initialised and _finite_attitude(ekf.estimate)
     assert ekf.estimate.health.resets.get("all", 0) == 1
 
@@ -189,7 +190,8 @@ def test_divergence_resets_the_stage_and_reports_it(flight):
     ekf.att.p11 = 10.0  # as if the covariance had blown up
     ekf.update_imu(flight.imu[3000])
     assert ekf.estimate.health.resets.get("attitude") == 1
-    assert any("attitude stage reset" in e for e in ekf.pop_events())
+    assert any(e.kind == "stage_reset" and e.stage == "attitude" and e.severity == Severity.WARNING
+               for e in ekf.pop_events())
     assert ekf.att.p11 < 0.1
 
 
@@ -201,7 +203,7 @@ def test_reset_all_forgets_state_but_keeps_counts(flight):
     ekf.reset_all("test")
     assert not ekf.initialised and ekf.estimate is None
     assert ekf.rejected.get("imu_nonfinite") == 1 and ekf.resets["all"] == 1
-    assert "estimator reset: test" in ekf.pop_events()
+    assert "estimator reset: test" in [e.text for e in ekf.pop_events()]
 
 
 def test_gps_latency_is_compensated():
@@ -315,7 +317,7 @@ def test_persistent_magnetometer_rejection_reopens_the_heading(flight):
         getattr(ekf, "update_" + kind)(s)
         if s.time_s > t_bad + 35.0:  # re-opened after divergence_time_s = 30 s
             break
-    assert any("heading stage reset" in e for e in ekf.pop_events())
+    assert any(e.kind == "stage_reset" and e.stage == "heading" for e in ekf.pop_events())
     tr = next(x for x in flight.truth if x[0] >= ekf._t_imu - 1e-9)
     assert abs(math.degrees(wrap_pi(ekf.hdg.psi - tr[3]))) < 3.0
 

@@ -20,7 +20,7 @@ def _feed(est, times):
 def test_regular_slow_imu_widens_the_guard_and_is_integrated():
     for est in (CascadedEKF(EstimatorConfig()), VGO(EstimatorConfig())):
         _feed(est, [10.0 + 0.25 * k for k in range(40)])  # 4 Hz for 10 s
-        events = est.pop_events()
+        events = [e.text for e in est.pop_events()]
         assert any(e.startswith("IMU at 4.0 Hz") for e in events), events
         gaps = est.estimate.health.rejected.get("imu_gap", 0) if isinstance(est, CascadedEKF) else est.rejected.get("imu_gap", 0)
         assert gaps == ImuRateGuard.SAMPLES  # only the samples it took to recognise the rate
@@ -34,7 +34,7 @@ def test_dropouts_of_a_fast_imu_do_not_widen_it():
         t += 0.01 if k % 100 else 0.3 + (k % 700) / 250.0
         times.append(t)
     _feed(est, times)
-    assert not any(e.startswith("IMU at") for e in est.pop_events())
+    assert not any(e.kind == "imu_rate" for e in est.pop_events())
     assert est.estimate.health.rejected["imu_gap"] == 29
 
 
