@@ -77,6 +77,10 @@ class AltitudeStage:
         self.initialised = True
         self.consecutive = 0
 
+    def forget(self) -> None:
+        """Not initialised: the next baro sample starts it again."""
+        self.initialised = False
+
     def predict_to(self, t: float) -> bool:
         """Propagate to time ``t``; False (and nothing done) if t is not later
         or the stage is not initialised."""

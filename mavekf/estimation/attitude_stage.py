@@ -145,6 +145,14 @@ class AttitudeStage:
         self.test_ratio = 0.0
         self.initialised = True
 
+    def inflate(self, var: float, cap: float) -> None:
+        """Widen the roll and pitch variances by ``var`` (rad²) but not
+        beyond ``cap`` (nor shrink one that is already beyond it)."""
+        v = self.p11 + var
+        self.p11 = v if v < cap else (self.p11 if self.p11 > cap else cap)
+        v = self.p22 + var
+        self.p22 = v if v < cap else (self.p22 if self.p22 > cap else cap)
+
     def predict(self, p: float, q: float, r: float, dt: float) -> None:
         self.dphi = self.dtheta = 0.0
         phi, theta = self.phi, self.theta

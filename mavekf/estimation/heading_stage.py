@@ -136,12 +136,26 @@ class HeadingStage:
         self.held = False
         self.initialised = True
 
-    def predict(self, psidot: float, dt: float) -> None:
+    def predict(self, psidot: float, dt: float, extra_var: float = 0.0) -> None:
+        """ψ += ψ' dt, P += Q dt (+ ``extra_var``, rad²: the input
+        discretisation error the caller estimated)."""
         psi = self.psi + psidot * dt
         if psi > math.pi or psi <= -math.pi:
             psi = wrap_pi(psi)  # any size of step
         self.psi = psi
-        self.pp += self.qpsd * dt
+        self.pp += self.qpsd * dt + extra_var
+
+    def rotate(self, dpsi: float) -> None:
+        """Move the heading by ``dpsi`` (a change of reference, e.g. declination)."""
+        self.psi = wrap_pi(self.psi + dpsi)
+
+    def widen(self, var: float) -> None:
+        """Add ``var`` (rad²) to the covariance (an unintegrated IMU gap)."""
+        self.pp += var
+
+    def forget(self) -> None:
+        """Heading unknown: the next source re-initialises it."""
+        self.initialised = False
 
     def correct_mag(self, mb, b0, phi, theta, p11, p12, p22, dt=0.0) -> int:
         """Scalar updates of the three magnetometer axes (body axes, gauss).

@@ -214,14 +214,12 @@ class NavigationStage:
         self.cov_dt = 0.0  # covariance propagation owed, s
         self.test_ratio = 0.0
         self.rejected: dict[str, int] = {}
-        self.consecutive = 0
         self.last_nis: dict[str, float] = {}
 
     def initialise(self, n, e, vg, chi, wn, we, sds) -> None:
         self.x = [float(n), float(e), max(float(vg), 0.0), wrap_pi(float(chi)), float(wn), float(we)]
         self.P = np.diag(np.square(np.asarray(sds, dtype=float)))
         self.cov_dt = 0.0
-        self.consecutive = 0
         self.initialised = True
 
     # -- prediction -------------------------------------------------------
@@ -371,7 +369,16 @@ class NavigationStage:
     def triangle_airspeed(self) -> float:
         return float(h_airspeed(self.x)[0])
 
-    def healthy(self) -> bool:
+    def relax_wind(self, wn: float, we: float, a: float) -> None:
+        """Move the wind a fraction ``a`` towards (wn, we), m/s (dead
+        reckoning: the gust part decays towards the mean)."""
+        x = self.x
+        x[4] += a * (wn - x[4])
+        x[5] += a * (we - x[5])
+
+    def healthy(self, gated_too_long: bool = False) -> bool:
+        """Covariance finite, positive and bounded, state finite, and (the
+        supervisor's verdict) GPS not refused for longer than divergence_time_s."""
         P = self.P
         tot = float(P.sum())
         m = self.cfg.max_position_sd_m**2
@@ -379,7 +386,7 @@ class NavigationStage:
         return (
             tot == tot and abs(tot) < 1e30 and float(P.diagonal().min()) > 0.0
             and P[0, 0] < m and P[1, 1] < m and abs(sum(x)) < 1e30
-            and not self.consecutive  # set by the cascade: gated for longer than divergence_time_s
+            and not gated_too_long
         )
 
 

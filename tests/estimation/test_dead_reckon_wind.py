@@ -28,7 +28,7 @@ def _wind_error_after_outage(gust_length_m, wind=(3.0, -2.0)):
         if kind == "imu":
             ekf.update_imu(s)
             if not kicked and s.time_s > t_out + 5.0:
-                assert not ekf._gps_ok and ekf.nav.initialised
+                assert not ekf.navc.gps_ok and ekf.nav.initialised
                 ekf.nav.x[4] += 3.0  # the gust of the moment, 3 m/s off the mean
                 kicked = True
             if s.time_s > t_out + 45.0:

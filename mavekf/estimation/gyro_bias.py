@@ -1,0 +1,69 @@
+"""The cascade's residual gyro-bias integral (an extension of the paper).
+
+Stage 1 and stage 2 correct the Euler angles the gyro integrated; a steady
+correction δφ, δθ, δψ per step means the gyro drifts the other way. With the
+Euler-rate to body-rate mapping ``p = φ' − ψ' sinθ``,
+``q = θ' cosφ + ψ' sinφ cosθ``, ``r = −θ' sinφ + ψ' cosφ cosθ`` the bias
+integrates ``b -= k · M · δ`` with ``k = 1 / gyro_bias_time_constant_s``,
+each axis clamped to ``gyro_bias_limit_rps``. It learns only while the body
+rates are below ``gyro_bias_max_rate_rps`` (manoeuvres make the tilt
+reference wrong) and not for ``2 τ`` after a stage (re)initialised (its
+convergence corrections are not a bias). The front-end subtracts
+:attr:`GyroBiasLearner.bias` from the rates before the low-pass.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .frontend import GyroBias
+from .settings import AttitudeConfig
+
+
+class GyroBiasLearner:
+    __slots__ = ("bias", "k", "lim", "w2", "hold_s", "from_t", "heading_from_t")
+
+    def __init__(self, cfg: AttitudeConfig, bias: GyroBias):
+        self.bias = bias
+        tb = cfg.gyro_bias_time_constant_s
+        self.k = 1.0 / tb if tb > 0.0 else 0.0
+        self.lim = cfg.gyro_bias_limit_rps
+        self.w2 = cfg.gyro_bias_max_rate_rps**2
+        self.hold_s = 2.0 * tb
+        self.clear()
+
+    def clear(self) -> None:
+        self.bias.clear()
+        self.from_t = math.inf  # set at alignment: no learning from the initial transient
+        self.heading_from_t = math.inf
+
+    def hold(self, t: float, heading: bool = False) -> None:
+        """No learning for 2τ from ``t``: a stage (re)initialised."""
+        if heading:
+            self.heading_from_t = t + self.hold_s
+        else:
+            self.from_t = t + self.hold_s
+
+    def learns(self, t: float, pf: float, qf: float, rf: float) -> bool:
+        """Whether a stage 1 correction at ``t`` with these rates teaches the bias."""
+        return bool(self.k) and t >= self.from_t and pf * pf + qf * qf + rf * rf < self.w2
+
+    def from_attitude(self, dphi: float, dtheta: float, sf: float, cf: float) -> None:
+        """The φ, θ part (call where :meth:`learns`); ``sf, cf`` = sin φ, cos φ."""
+        kb, lim, b = self.k, self.lim, self.bias
+        v = b.p - kb * dphi
+        b.p = lim if v > lim else (-lim if v < -lim else v)
+        v = b.q - kb * dtheta * cf
+        b.q = lim if v > lim else (-lim if v < -lim else v)
+        v = b.r + kb * dtheta * sf
+        b.r = lim if v > lim else (-lim if v < -lim else v)
+
+    def from_heading(self, t: float, dpsi: float, phi: float, theta: float, pf: float, qf: float, rf: float) -> None:
+        """The ψ part, after an accepted stage 2 correction ``dpsi``."""
+        if not (self.learns(t, pf, qf, rf) and t >= self.heading_from_t):
+            return
+        kb, lim, b = self.k * dpsi, self.lim, self.bias
+        st, ct = math.sin(theta), math.cos(theta)
+        b.p = max(-lim, min(lim, b.p + kb * st))
+        b.q = max(-lim, min(lim, b.q - kb * math.sin(phi) * ct))
+        b.r = max(-lim, min(lim, b.r - kb * math.cos(phi) * ct))

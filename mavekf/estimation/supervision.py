@@ -1,0 +1,190 @@
+"""Supervision of the cascade's stages: when a stage is no longer believed,
+and what is done about it. The stages fuse; this module decides.
+
+* :class:`GateTimer` — a measurement refused at every update for longer
+  than a stage's ``divergence_time_s`` means the state, not the sensor, is
+  wrong: a short glitch (a GPS jump, a magnetic disturbance) is held off,
+  a persistent one is adopted by a reset.
+* :class:`AttitudeSupervisor` — stage 1: accelerometer gated for 5 s →
+  covariance re-opened (the state may be a few σ off); still gated 5 s
+  later → re-aligned from the accelerometer (the vehicle tumbled, or lies
+  upside down after a crash); covariance above ``max_sd_rad`` (or NaN) →
+  re-aligned. An IMU gap that was not integrated widens the covariances by
+  ``gap_rate_rps · gap`` (the vehicle may have rotated meanwhile); one above
+  ``reset_gap_s`` re-aligns.
+* :func:`tilt_from_accelerometer` — re-alignment accepts ANY attitude: roll
+  in (−π, π] (upside down included) and pitch in [−π/2, π/2] from the
+  specific force with the centripetal term removed, as long as its norm is
+  within ``align_tolerance_g`` of gravity (else it is no tilt sensor now).
+
+Every reset is counted in ``health.resets`` by stage and reported as a
+WARNING :class:`~mavekf.estimation.events.EstimatorEvent` (``stage_reset``)
+by the estimator's ``count_reset``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from .attitude_stage import AttitudeStage, accel_tilt
+from .settings import G0, EstimatorConfig
+
+
+class GateTimer:
+    """How long a stage's measurements have been refused at every update."""
+
+    __slots__ = ("limit_s", "since")
+
+    def __init__(self, limit_s: float):
+        self.limit_s = limit_s
+        self.since: Optional[float] = None
+
+    def clear(self) -> None:
+        self.since = None
+
+    def expired(self, t: float, gated: bool) -> bool:
+        """Feed one update's verdict at ``t``; True (once, and restarted)
+        when it has been gated for longer than the limit."""
+        if not gated:
+            self.since = None
+            return False
+        since = self.since
+        if since is None:
+            self.since = t
+            return False
+        if t - since > self.limit_s:
+            self.since = None
+            return True
+        return False
+
+    def note(self, t: float, gated: bool) -> None:
+        """Feed a verdict without the automatic restart (see :meth:`longer_than_limit`)."""
+        if not gated:
+            self.since = None
+        elif self.since is None:
+            self.since = t
+
+    def longer_than_limit(self, t: float) -> bool:
+        since = self.since
+        return since is not None and t - since > self.limit_s
+
+
+def tilt_from_accelerometer(ax: float, ay: float, az: float, q: float, r: float, va: float,
+                            tolerance_g: float) -> Optional[tuple[float, float]]:
+    """Roll and pitch (rad) of any attitude from one specific-force sample,
+    the centripetal term of ``v ≈ [Va, 0, 0]`` removed; None when its norm
+    is more than ``tolerance_g`` from gravity (accelerating: no tilt sensor)."""
+    gx, gy, gz = ax, ay - r * va, az + q * va
+    if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) < tolerance_g * G0:
+        return accel_tilt(gx, gy, gz)
+    return None
+
+
+REOPEN = 1
+"""Stage 1 re-opened (its covariance): count it."""
+REALIGN = 2
+"""The accelerometer stayed gated after re-opening: re-align from it."""
+DIVERGED = 3
+"""Stage 1's covariance exceeded ``max_sd_rad`` (or is NaN): re-align."""
+REFUSED: tuple = ()
+
+
+class AttitudeSupervisor:
+    """Decides stage 1's resets (see the module docstring)."""
+
+    __slots__ = ("timer", "reopened", "max_var", "initial_sd", "gap_rate", "tolerance_g")
+
+    def __init__(self, cfg: EstimatorConfig):
+        a = cfg.attitude
+        self.timer = GateTimer(a.divergence_time_s)
+        self.reopened = False
+        self.max_var = a.max_sd_rad**2
+        self.initial_sd = a.initial_sd_rad
+        self.gap_rate = cfg.guards.gap_rate_rps
+        self.tolerance_g = a.align_tolerance_g
+
+    def check(self, t: float, att: AttitudeStage) -> int:
+        """After each stage 1 update: 0, :data:`REOPEN` (the stage has been
+        re-opened here), :data:`REALIGN` or :data:`DIVERGED` (the caller
+        re-aligns)."""
+        gated = att.consecutive != 0
+        if self.timer.expired(t, gated):
+            if self.reopened:
+                # re-opening did not let the accelerometer back in: the state
+                # is off by more than a few σ: re-align from it
+                self.reopened = False
+                return REALIGN
+            att.reopen(self.initial_sd)
+            self.reopened = True
+            return REOPEN
+        if not gated:
+            self.reopened = False
+        if not (att.p11 < self.max_var and att.p22 < self.max_var):  # also catches NaN
+            return DIVERGED
+        return 0
+
+    def gap_variance(self, gap_s: float) -> float:
+        """Variance (rad²) the attitude may have gained over an unintegrated gap."""
+        g = self.gap_rate * gap_s
+        return g * g
+
+
+class Aligner:
+    """Stage 1's first alignment: average the accelerometer and remove the
+    centripetal term ω × v, v ≈ [Va, 0, 0], with the airspeed known at the
+    end of the average (it is linear, so the mean of q and r suffices): a
+    start in flight, e.g. in a turn, then aligns to gravity, not to the
+    apparent vertical.
+
+    The average is only a tilt if the vehicle did not rotate meanwhile:
+    once the gyro says it turned by more than the alignment σ
+    (``initial_sd_rad``) since the window began (a board turned by hand,
+    ten samples at 4 Hz = 2.5 s), the window restarts at this sample and
+    aligns from it alone (one sample's tilt, σ ≈ σ_a / g ≈ 3°, is within
+    that σ). Any attitude is accepted (upside down included)."""
+
+    __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot")
+
+    def __init__(self, cfg: EstimatorConfig):
+        a = cfg.attitude
+        self.need = max(1, a.align_samples)
+        self.tol = a.align_tolerance_g
+        self.max_rot = a.initial_sd_rad
+        self.clear()
+
+    def clear(self) -> None:
+        self.n = 0
+        self.sx = self.sy = self.sz = self.sq = self.sr = 0.0
+        self.rot = 0.0  # gyro rotation during the window, rad
+
+    def step(self, ax: float, ay: float, az: float, p: float, q: float, r: float, dt: float,
+             va: float) -> Optional[tuple[float, ...]]:
+        """One sample: (roll, pitch) once aligned; None while averaging;
+        :data:`REFUSED` (an empty tuple) when the sample, or the average,
+        is no tilt sensor (the caller counts ``align_accel``)."""
+        n = math.sqrt(ax * ax + ay * ay + az * az)
+        if abs(n - G0) > self.tol * G0 * 2.0:
+            return REFUSED
+        need = self.need
+        if self.n:
+            self.rot += math.sqrt(p * p + q * q + r * r) * dt
+            if self.rot > self.max_rot:
+                self.clear()
+                need = 1
+        else:
+            self.rot = 0.0
+        self.n += 1
+        self.sx += ax
+        self.sy += ay
+        self.sz += az
+        self.sq += q
+        self.sr += r
+        if self.n < need:
+            return None
+        k = 1.0 / self.n
+        tilt = tilt_from_accelerometer(self.sx * k, self.sy * k, self.sz * k, self.sq * k, self.sr * k, va, self.tol)
+        if tilt is None:
+            self.clear()
+            return REFUSED
+        return tilt
