@@ -239,7 +239,9 @@ class NavigationControl:
         self.frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
         mag = self.heading.mag
         b0_old = mag.b0
-        self._event(notice("field", mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m)))
+        text = mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m)
+        # the WMM failing (a broken coefficient file) leaves the default field: say so loudly
+        self._event((notice if mag.source in ("wmm", "config") else warning)("field", text))
         self.heading.field_changed(b0_old)
         self._event(notice("origin", f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m",
                            "navigation"))
