@@ -74,10 +74,13 @@ class GpsFix(NamedTuple):
     fix_type: int
     """0-1 no fix, 2 = 2D, 3 = 3D, 4+ = DGPS/RTK (MAVLink GPS_FIX_TYPE)."""
     lat_deg: float
+    """WGS-84 latitude, degrees."""
     lon_deg: float
+    """WGS-84 longitude, degrees."""
     alt_m: float
     """Altitude above mean sea level, m."""
     groundspeed_mps: float
+    """Horizontal speed over ground, m/s."""
     course_rad: float
     """Course over ground, rad, clockwise from true north, in [0, 2π)."""
     h_acc_m: Optional[float] = None
@@ -87,51 +90,67 @@ class GpsFix(NamedTuple):
     vel_acc_mps: Optional[float] = None
     """Speed accuracy (1σ), m/s, where known."""
     satellites: Optional[int] = None
+    """Satellites used, where known."""
     boot: int = 0
 
 
 class Estimate(NamedTuple):
     """What the estimator knows at ``time_s``; every ``*_sd`` is one standard
     deviation in the same unit. Unknown quantities are ``nan`` only here,
-    inside the program; publishers never send a non-finite value."""
+    inside the program; publishers never send a non-finite value.
+
+    Build it by keyword (``Estimate(time_s=..., roll_rad=..., ...)``): 31
+    fields by position are too easy to shift by one."""
 
     time_s: float
+    """Autopilot clock of the last sample the estimate includes, s."""
     roll_rad: float
+    """Roll φ of the body axes relative to NED (Z-Y-X Euler angles), rad."""
     pitch_rad: float
+    """Pitch θ, rad, nose up positive."""
     yaw_rad: float
-    """Heading, rad, clockwise from true north, wrapped to (-π, π]."""
+    """Heading ψ, rad, clockwise from true north, wrapped to (-π, π]."""
     roll_sd: float
     pitch_sd: float
     yaw_sd: float
     north_m: float
     """Position north of the navigation origin (first good GPS fix), m."""
     east_m: float
+    """Position east of the navigation origin, m."""
     alt_m: float
     """Altitude above mean sea level, m."""
     north_sd: float
     east_sd: float
     alt_sd: float
     lat_deg: float
+    """WGS-84 latitude of (north_m, east_m), degrees."""
     lon_deg: float
+    """WGS-84 longitude, degrees, in [-180, 180)."""
     groundspeed_mps: float
+    """Horizontal speed over ground, m/s."""
     course_rad: float
+    """Course over ground, rad, clockwise from true north, in (-π, π]."""
     groundspeed_sd: float
     course_sd: float
     wind_north_mps: float
     """Velocity of the air mass towards north, m/s (NOT the direction it comes from)."""
     wind_east_mps: float
+    """Velocity of the air mass towards east, m/s."""
     wind_north_sd: float
     wind_east_sd: float
     airspeed_mps: float
+    """True airspeed, m/s: measured (pitot) where ``health.airspeed_measured``,
+    else from the wind triangle."""
     airspeed_sd: float
     climb_rate_mps: float
     """Up positive, m/s."""
     climb_rate_sd: float
     p_rps: float
-    """Filtered body rates used by the estimator, rad/s."""
+    """Filtered body rates used by the estimator (x, y, z body axes), rad/s."""
     q_rps: float
     r_rps: float
     health: "EstimatorHealth"
+    """Flags and counters (:class:`EstimatorHealth`)."""
 
 
 class EstimatorHealth(NamedTuple):
