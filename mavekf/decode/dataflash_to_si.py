@@ -276,6 +276,8 @@ class DataflashDecoder(DecoderBookkeeping):
         course = (crs % 360.0) * DEG_RAD
         sats = getattr(m, "NSats", None)
         self.accepted["gps"] += 1
+        if fix >= 3:
+            self.gps_alt_m = alt
         return [GpsFix(tt, fix, lat, lon, alt, spd, course, h, v, s, sats, self.tb.boot)]
 
     # --------------------------------------------------------- references
@@ -296,17 +298,30 @@ class DataflashDecoder(DecoderBookkeeping):
         if t is None:
             return _EMPTY
         lat, lon = getattr(m, "Lat", 0.0), getattr(m, "Lng", 0.0)
+        # 0 is how ArduPilot says "not known yet" (before the EKF origin is set): no value, counted
         has = lat != 0.0 or lon != 0.0
+        has_alt = has and m.Alt != 0.0
+        if not has:
+            self._ignore("AHR2.no_position")
+        elif not has_alt:
+            self._ignore("AHR2.no_altitude")
         self.accepted["reference"] += 1
         return [Reference(t, "autopilot2", m.Roll * DEG_RAD, m.Pitch * DEG_RAD, wrap_pi(m.Yaw * DEG_RAD),
-                          lat if has else None, lon if has else None, m.Alt if has else None, boot=self.tb.boot)]
+                          lat if has else None, lon if has else None, self.msl_or_none("AHR2", m.Alt) if has_alt else None,
+                          boot=self.tb.boot)]
 
     def _pos(self, m):
         t = self._ref_time(m)
-        if t is None or (m.Lat == 0.0 and m.Lng == 0.0):
+        if t is None:
             return _EMPTY
+        if m.Lat == 0.0 and m.Lng == 0.0:
+            return self._ignore("POS.no_position")
+        if m.Alt == 0.0:
+            self._ignore("POS.no_altitude")
         self.accepted["reference"] += 1
-        return [Reference(t, "autopilot", lat_deg=m.Lat, lon_deg=m.Lng, alt_m=m.Alt, boot=self.tb.boot)]
+        return [Reference(t, "autopilot", lat_deg=m.Lat, lon_deg=m.Lng,
+                          alt_m=self.msl_or_none("POS", m.Alt) if m.Alt != 0.0 else None,
+                          boot=self.tb.boot)]
 
     def _wind(self, m):
         if getattr(m, "C", 0):

@@ -504,6 +504,8 @@ class MavlinkDecoder(DecoderBookkeeping):
         if tu:
             self._last_gps_tu[name] = (tb.boot, tu)
         self.accepted["gps"] += 1
+        if fix >= 3:
+            self.gps_alt_m = alt
         course = cog * CDEG_RAD
         if course >= 2.0 * math.pi:
             course -= 2.0 * math.pi
@@ -538,8 +540,15 @@ class MavlinkDecoder(DecoderBookkeeping):
         if t is None or not (-7.0 < r < 7.0 and -7.0 < p < 7.0 and -7.0 < y < 7.0 and -1000 < m.altitude < 50000):
             return self._bad_values("AHRS2", (r, p, y, m.altitude)) if t is not None else _EMPTY
         lat, lon = m.lat, m.lng
+        # 0 is how ArduPilot says "not known yet" (before the EKF origin is set): no value, counted
         has_pos = lat != 0 or lon != 0
-        return self._ref(Reference(t, "autopilot2", r, p, y, lat * DEG7 if has_pos else None, lon * DEG7 if has_pos else None, m.altitude if has_pos else None, boot=self.tb.boot))
+        has_alt = has_pos and m.altitude != 0.0
+        if not has_pos:
+            self._ignore("AHRS2.no_position")
+        elif not has_alt:
+            self._ignore("AHRS2.no_altitude")
+        return self._ref(Reference(t, "autopilot2", r, p, y, lat * DEG7 if has_pos else None, lon * DEG7 if has_pos else None,
+                                   self.msl_or_none("AHRS2", m.altitude) if has_alt else None, boot=self.tb.boot))
 
     def _wind(self, m):
         t = self.tb.now
@@ -557,7 +566,15 @@ class MavlinkDecoder(DecoderBookkeeping):
         lat, lon = m.lat * DEG7, m.lon * DEG7
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return self._bad_values("GLOBAL_POSITION_INT", (lat, lon))
-        return self._ref(Reference(t, "autopilot", lat_deg=lat, lon_deg=lon, alt_m=m.alt * 1e-3, vn_mps=m.vx * 0.01, ve_mps=m.vy * 0.01, vd_mps=m.vz * 0.01, boot=self.tb.boot))
+        if lat == 0.0 and lon == 0.0:  # "no position yet" (before the EKF origin): no value, counted
+            self._ignore("GLOBAL_POSITION_INT.no_position")
+            return _EMPTY
+        alt = m.alt * 1e-3
+        if m.alt == 0:
+            self._ignore("GLOBAL_POSITION_INT.no_altitude")
+        return self._ref(Reference(t, "autopilot", lat_deg=lat, lon_deg=lon,
+                                   alt_m=self.msl_or_none("GLOBAL_POSITION_INT", alt) if m.alt != 0 else None,
+                                   vn_mps=m.vx * 0.01, ve_mps=m.vy * 0.01, vd_mps=m.vz * 0.01, boot=self.tb.boot))
 
     def _simstate(self, m):
         t = self.tb.now

@@ -147,6 +147,26 @@ class DecoderBookkeeping:
         """Latest autopilot time, s (for stamping what we publish)."""
         return self.tb.now
 
+    ignored: dict
+    gps_alt_m: float | None = None
+    """MSL altitude of the last accepted 3D GPS fix (set by the decoder), m."""
+
+    MSL_TOLERANCE_M = 100.0
+    """An autopilot altitude this far from the GPS's MSL altitude is on another datum
+    (relative to home, or 0 before the EKF origin is set): GPS and barometric MSL
+    altitudes disagree by tens of metres at most."""
+
+    def msl_or_none(self, key: str, alt_m):
+        """``alt_m`` if it can be an MSL altitude (no GPS to tell, or within
+        :data:`MSL_TOLERANCE_M` of it); else ``None``, counted in
+        ``ignored[key + ".alt_not_msl"]``."""
+        g = self.gps_alt_m
+        if alt_m is None or g is None or abs(alt_m - g) <= self.MSL_TOLERANCE_M:
+            return alt_m
+        k = key + ".alt_not_msl"
+        self.ignored[k] = self.ignored.get(k, 0) + 1
+        return None
+
     def pop_events(self) -> list:
         ev = self.events[:]
         self.events.clear()

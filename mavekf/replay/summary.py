@@ -97,7 +97,8 @@ def build_summary(log_in, pipe, rec, estimator_kind) -> dict:
         "rejected": {"decoder": dict(sorted(decoder.rejected.items())),
                      "estimator": dict(sorted(health.rejected.items())) if health else {}},
         "ignored": dict(sorted(getattr(decoder, "ignored", {}).items())),
-        "references_unknown": dict(sorted(getattr(rec, "unknown", {}).items())),
+        "references_unknown": {k: v for k, v in sorted(getattr(decoder, "ignored", {}).items())
+                               if k.endswith((".no_position", ".no_altitude", ".alt_not_msl"))},
         "resets": dict(health.resets) if health else {},
         "vehicle": {"sysid": getattr(decoder, "sysid", None),
                     "type": getattr(decoder, "vehicle_type", getattr(decoder, "vehicle", None)),
@@ -141,8 +142,8 @@ def notes(s: dict, pipe, span: float) -> list:
         out.append(f"{len(reboots)} autopilot reboot(s) / time jump(s): the estimator was reset each time")
     unknown = sum(s["references_unknown"].values())
     if unknown:
-        out.append(f"{unknown} autopilot reference sample(s) said 'no value' (e.g. position 0,0 before the origin is set): "
-                   "left out of the statistics")
+        out.append(f"{unknown} autopilot reference sample(s) had no usable value (position 0,0 or altitude 0 before the "
+                   "origin is set, an altitude on another datum than the GPS's MSL): left out of the statistics")
     return out
 
 

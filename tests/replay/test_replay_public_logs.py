@@ -110,3 +110,23 @@ def test_dataflash_decoder_units(shared_data):
     assert 0.2 < math.sqrt(sum(v * v for v in mag)) < 0.8
     assert 90000.0 < press.static_pa < 100000.0 and press.diff_pa is None
     assert -36.0 < fix.lat_deg < -35.0 and 149.0 < fix.lon_deg < 150.0 and 0.0 <= fix.course_rad < 2 * math.pi
+
+
+@pytest.mark.parametrize("name, src, key", [
+    ("brunoolivieri__mavlink-logs__20211208-151717.tlog", "autopilot2", "AHRS2.alt_not_msl"),
+    ("dronekit__dronekit-la-testdata__log171.bin", "autopilot2", "AHR2.alt_not_msl"),
+])
+def test_references_without_a_value_are_left_out_and_counted(shared_data, name, src, key):
+    """AHRS2 / AHR2 altitudes near 0 (relative, or before the origin is set) against a
+    ~1050 m / ~580 m MSL GPS altitude made "alt RMS 325 m": they are not compared
+    as MSL altitudes now, and the summary says how many were left out."""
+    path = shared_data / name
+    if not path.exists():
+        pytest.skip(f"{name} not in {shared_data}")
+    s = replay_file(path)
+    unknown = s["references_unknown"]
+    assert unknown[key] > 50 and sum(unknown.values()) > unknown[key]  # position 0,0 too
+    assert s["errors"][src]["all"]["alt_m"]["rms"] < 10.0
+    assert s["errors"][src]["all"]["alt_m"]["n"] > 500
+    assert any("no usable value" in n for n in s["notes"])
+    assert "references without a value (left out)" in format_summary(s)
