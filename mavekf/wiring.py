@@ -105,11 +105,11 @@ def open_log(path, config=None, dialect: str = "ardupilotmega", copy_input: bool
         decoder = DataflashDecoder(cfg.input)
         source = DataflashSource(path, decoder.message_types)
     elif fmt == "ulog":
-        from mavekf.decode.ulog_to_si import ULOG_FIELDS, UlogDecoder
+        from mavekf.decode.ulog_to_si import ULOG_FALLBACKS, ULOG_FIELDS, UlogDecoder
         from mavekf.link.ulog_source import UlogSource
 
         decoder = UlogDecoder(cfg.input)
-        source = UlogSource(path, ULOG_FIELDS)
+        source = UlogSource(path, ULOG_FIELDS, ULOG_FALLBACKS)
         when = source.start_utc()
     else:
         from mavekf.decode.mavlink_to_si import MavlinkDecoder

@@ -52,8 +52,7 @@ import math
 from typing import Optional
 
 from mavekf.constants import wrap_pi
-from mavekf.decode.airspeed_calibration import AirspeedCalibration
-from mavekf.decode.timebase import NEW, DecoderBookkeeping, TimeBase
+from mavekf.decode.timebase import NEW, LogDecoder
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 DEG_RAD = math.pi / 180.0
@@ -74,30 +73,15 @@ def _time_s(m) -> Optional[float]:
     return tm * 1e-3 if tm is not None else None
 
 
-class DataflashDecoder(DecoderBookkeeping):
+class DataflashDecoder(LogDecoder):
     """DFReader messages → samples; the same duck type as ``MavlinkDecoder``
     (``feed``, ``events``, ``pop_events``, ``now``, counters), so the pipeline,
     the estimator and every sink run unchanged on DataFlash logs."""
 
     def __init__(self, config=None):
-        from mavekf.config import InputConfig
-
-        self.config = cfg = config or InputConfig()
-        self.events: list = []
-        self.tb = TimeBase(cfg.reboot_back_s, cfg.max_time_jump_s, cfg.time_confirm)
-        self.tb.events = self.events
-        self.received: dict = {}
-        self.accepted = {"imu": 0, "pressure": 0, "gps": 0, "reference": 0}
-        self.rejected: dict = {}
-        self.ignored: dict = {}
-        self.fixed_wing = False
-        self.vehicle = None
-        self.sysid = None
-        self._mag = None
+        self._start(config)
         self._arsp_last: dict = {}  # instance -> (time, q Pa or None when not to be used) of its latest ARSP
         self._arsp_pri = None  # the autopilot's primary airspeed sensor from ARSP.Pri
-        self.airspeed_cal = AirspeedCalibration(cfg, self.events)
-        self._diff_seen = cfg.airspeed == "on"
         self._last_gps = None
         self._gpa = None
         self._dispatch = {
@@ -108,14 +92,6 @@ class DataflashDecoder(DecoderBookkeeping):
         }
         self.message_types = frozenset(self._dispatch)
         """The message types this decoder reads (a source need decode no others)."""
-
-    def _ignore(self, key):
-        self.ignored[key] = self.ignored.get(key, 0) + 1
-        return _EMPTY
-
-    def _reject(self, key):
-        self.rejected[key] = self.rejected.get(key, 0) + 1
-        return _EMPTY
 
     def feed(self, m):
         t = m.get_type()

@@ -178,3 +178,36 @@ class DecoderBookkeeping:
             reason = key.rsplit(".", 1)[-1]
             out[reason] = out.get(reason, 0) + n
         return out
+
+
+class LogDecoder(DecoderBookkeeping):
+    """The state and counters a decoder of a log file (DataFlash, ULog) starts with;
+    ``_ignore`` / ``_reject`` count a message under ``"MESSAGE.reason"`` and
+    return the empty result, so a handler can ``return self._reject(...)``."""
+
+    def _start(self, config) -> None:
+        from mavekf.config import InputConfig
+        from mavekf.decode.airspeed_calibration import AirspeedCalibration
+
+        self.config = cfg = config or InputConfig()
+        self.events: list = []
+        self.tb = TimeBase(cfg.reboot_back_s, cfg.max_time_jump_s, cfg.time_confirm)
+        self.tb.events = self.events
+        self.received: dict = {}
+        self.accepted = {"imu": 0, "pressure": 0, "gps": 0, "reference": 0}
+        self.rejected: dict = {}
+        self.ignored = {}
+        self.fixed_wing = False
+        self.vehicle: str | None = None
+        self.sysid: int | None = None
+        self.airspeed_cal = AirspeedCalibration(cfg, self.events)
+        self._mag: tuple | None = None  # the latest magnetometer reading, carried by the next IMU sample
+        self._diff_seen = cfg.airspeed == "on"
+
+    def _ignore(self, key):
+        self.ignored[key] = self.ignored.get(key, 0) + 1
+        return ()
+
+    def _reject(self, key):
+        self.rejected[key] = self.rejected.get(key, 0) + 1
+        return ()
