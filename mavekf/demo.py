@@ -7,9 +7,10 @@ the RMS errors against the truth. The simulator flies its default mission
 (climb, cruise legs, loiter, descent) compressed into ``--duration`` seconds of
 flight, ``--speedup`` times faster than real time.
 
-The comparison is honest about timing: our estimate at time t is compared with
-the truth interpolated to t (truth comes at 50 Hz on the same autopilot clock),
-and the first ``--warmup`` seconds (initial alignment) are left out.
+The comparison is :mod:`mavekf.evaluation`'s, the same as ``mavekf replay``
+and the benchmarks: at each truth sample (50 Hz, on the autopilot clock) our
+estimate is interpolated to its time; the first ``--warmup`` seconds of the
+flight (initial alignment) are left out.
 """
 
 from __future__ import annotations
@@ -18,13 +19,9 @@ import math
 import subprocess
 import sys
 import time
-from collections import deque
 
-from mavekf.constants import wrap_pi
 from mavekf.pipeline import ATTITUDE, Sink
 from mavekf.sitl_process import free_udp_port, sitl_command
-
-EARTH_R = 6378137.0
 
 
 def add_arguments(parser) -> None:
@@ -39,65 +36,23 @@ def add_arguments(parser) -> None:
     parser.add_argument("-q", "--quiet", action="store_true", help="no live view")
 
 
-class _Stat:
-    __slots__ = ("n", "s", "ss", "mx")
-
-    def __init__(self):
-        self.n = 0
-        self.s = 0.0
-        self.ss = 0.0
-        self.mx = 0.0
-
-    def add(self, e: float) -> None:
-        self.n += 1
-        self.s += e
-        self.ss += e * e
-        if abs(e) > self.mx:
-            self.mx = abs(e)
-
-    def rms(self) -> float:
-        return math.sqrt(self.ss / self.n) if self.n else math.nan
-
-    def mean(self) -> float:
-        return self.s / self.n if self.n else math.nan
-
-
 QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "wind_mps", "airspeed_mps")
+"""The rows of the summary (definitions: :mod:`mavekf.evaluation`)."""
 
 
-class TruthComparison(Sink):
-    """Our estimates against the simulator's truth (a pipeline sink)."""
+class LiveView(Sink):
+    """One line, rewritten in place on a terminal (every 10 s of flight as
+    plain lines otherwise): our latest estimate beside the latest truth. Only
+    a display; the statistics are :mod:`mavekf.evaluation`'s."""
 
-    def __init__(self, warmup_s: float = 20.0, live=None):
-        self.warmup_s = warmup_s
-        self.live = live
-        self.pending = deque()
-        self.prev = None  # (t, roll, pitch, yaw, lat, lon, alt)
+    def __init__(self, stream=sys.stdout):
+        self.stream = stream
+        self.tty = stream.isatty()
+        self._next_wall = 0.0
+        self._next_sim = 0.0
+        self.truth = None  # (roll, pitch, yaw, alt)
         self.wind = [None, None]
-        self.airspeed = None
         self.phase = None
-        self.t0 = None
-        self.last = None
-        self.stats = {}
-        self.estimates = 0
-
-    def _stat(self, phase: str, q: str) -> _Stat:
-        d = self.stats.setdefault(phase, {})
-        if q not in d:
-            d[q] = _Stat()
-        return d[q]
-
-    def on_estimate(self, est, due, log_time_s, boot_time_s):
-        if not due & ATTITUDE:
-            return
-        self.estimates += 1
-        if self.t0 is None:
-            self.t0 = est.time_s
-        self.pending.append(est)
-        if len(self.pending) > 500:
-            self.pending.popleft()
-        if self.live is not None:
-            self.live(self, est)
 
     def on_reference(self, ref, log_time_s):
         if ref.source != "truth":
@@ -108,88 +63,26 @@ class TruthComparison(Sink):
             self.wind[0] = ref.wind_north_mps
         if ref.wind_east_mps is not None:
             self.wind[1] = ref.wind_east_mps
-        if ref.airspeed_mps is not None:
-            self.airspeed = ref.airspeed_mps
-        if ref.roll_rad is None or ref.alt_m is None:
-            return  # SIM_STATE (full state) is the interpolation anchor
-        cur = (ref.time_s, ref.roll_rad, ref.pitch_rad, ref.yaw_rad, ref.lat_deg, ref.lon_deg, ref.alt_m)
-        prev = self.prev
-        self.prev = cur
-        if prev is None or cur[0] <= prev[0]:
-            self.pending.clear()
+        if ref.roll_rad is not None and ref.alt_m is not None:
+            self.truth = (ref.roll_rad, ref.pitch_rad, ref.yaw_rad, ref.alt_m)
+
+    def on_estimate(self, e, due, log_time_s, boot_time_s):
+        if not due & ATTITUDE or self.truth is None:
             return
-        while self.pending and self.pending[0].time_s <= cur[0]:
-            est = self.pending.popleft()
-            if est.time_s >= prev[0]:
-                self._compare(est, prev, cur)
-
-    def _compare(self, est, a, b) -> None:
-        f = (est.time_s - a[0]) / (b[0] - a[0])
-        roll = a[1] + f * (b[1] - a[1])
-        pitch = a[2] + f * (b[2] - a[2])
-        yaw = a[3] + f * wrap_pi(b[3] - a[3])
-        lat = a[4] + f * (b[4] - a[4])
-        lon = a[5] + f * (b[5] - a[5])
-        alt = a[6] + f * (b[6] - a[6])
-        self.last = (est, roll, pitch, yaw, lat, lon, alt)
-        if est.time_s - self.t0 < self.warmup_s:
-            return
-        phase = self.phase or "flight"
-        errs = {
-            "roll_deg": math.degrees(wrap_pi(est.roll_rad - roll)),
-            "pitch_deg": math.degrees(wrap_pi(est.pitch_rad - pitch)),
-        }
-        if est.health.heading_ok:
-            errs["yaw_deg"] = math.degrees(wrap_pi(est.yaw_rad - yaw))
-        if math.isfinite(est.lat_deg) and math.isfinite(est.lon_deg):
-            dn = math.radians(est.lat_deg - lat) * EARTH_R
-            de = math.radians(est.lon_deg - lon) * EARTH_R * math.cos(math.radians(lat))
-            errs["hpos_m"] = math.hypot(dn, de)
-        if math.isfinite(est.alt_m):
-            errs["alt_m"] = est.alt_m - alt
-        wn, we = self.wind
-        if wn is not None and we is not None and math.isfinite(est.wind_north_mps):
-            errs["wind_mps"] = math.hypot(est.wind_north_mps - wn, est.wind_east_mps - we)
-        if self.airspeed is not None and math.isfinite(est.airspeed_mps):
-            errs["airspeed_mps"] = est.airspeed_mps - self.airspeed
-        for q, e in errs.items():
-            self._stat(phase, q).add(e)
-            self._stat("all", q).add(e)
-
-    def summary(self) -> dict:
-        out = {}
-        for phase, d in self.stats.items():
-            out[phase] = {q: {"rms": round(s.rms(), 3), "mean": round(s.mean(), 3), "max": round(s.mx, 3), "n": s.n} for q, s in d.items()}
-        return out
-
-
-class LiveView:
-    """One line, rewritten in place on a terminal (every 2 s of flight as plain lines otherwise)."""
-
-    def __init__(self, stream=sys.stdout):
-        self.stream = stream
-        self.tty = stream.isatty()
-        self._next_wall = 0.0
-        self._next_sim = 0.0
-
-    def __call__(self, cmp: TruthComparison, est) -> None:
         if self.tty:
             now = time.monotonic()
             if now < self._next_wall:
                 return
             self._next_wall = now + 0.2
         else:
-            if est.time_s < self._next_sim:
+            if e.time_s < self._next_sim:
                 return
-            self._next_sim = est.time_s + 10.0
-        last = cmp.last
-        if last is None:
-            return
-        e, roll, pitch, yaw, lat, lon, alt = last
-        wn, we = cmp.wind
+            self._next_sim = e.time_s + 10.0
+        roll, pitch, yaw, alt = self.truth
+        wn, we = self.wind
         w_true = f"{math.hypot(wn, we):4.1f}" if wn is not None and we is not None else "  ? "
         w_est = math.hypot(e.wind_north_mps, e.wind_east_mps) if math.isfinite(e.wind_north_mps) else math.nan
-        line = (f"t {e.time_s:6.1f} s {cmp.phase or '':8s} "
+        line = (f"t {e.time_s:6.1f} s {self.phase or '':8s} "
                 f"roll {math.degrees(e.roll_rad):+6.1f}/{math.degrees(roll):+6.1f}  "
                 f"pitch {math.degrees(e.pitch_rad):+5.1f}/{math.degrees(pitch):+5.1f}  "
                 f"yaw {math.degrees(e.yaw_rad) % 360:5.1f}/{math.degrees(yaw) % 360:5.1f}  "
@@ -206,6 +99,11 @@ class LiveView:
             self.stream.flush()
 
 
+def _rounded(stats: dict) -> dict:
+    return {ph: {q: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in st.items()} for q, st in qs.items()}
+            for ph, qs in stats.items()}
+
+
 def sitl_flight(port: int, duration: float, speedup: float, seed: int, extra=()) -> list:
     """The simulator flying to 127.0.0.1:``port``, as a separate process (it must never share code with us)."""
     return sitl_command("--out", f"udpout:127.0.0.1:{port}", "--duration", f"{duration:g}", "--speedup", f"{speedup:g}",
@@ -216,13 +114,15 @@ def run_demo(duration=120.0, speedup=10.0, seed=1, warmup=20.0, config=None, sit
     """Run the simulator and the daemon; returns (summary dict, daemon)."""
     from mavekf.config import load_config
     from mavekf.daemon import Daemon
+    from mavekf.evaluation import Recorder, summarise
 
     cfg = config or load_config()
     cfg.logging.status_interval_s = 0
     port = free_udp_port()
     view = LiveView() if live else None
-    cmp = TruthComparison(warmup, view)
-    daemon = Daemon(cfg, f"udpin:127.0.0.1:{port}", list(outs), extra_sinks=[cmp])
+    daemon = None
+    rec = Recorder(boot_of=lambda: daemon.decoder.boot if daemon is not None else 0)
+    daemon = Daemon(cfg, f"udpin:127.0.0.1:{port}", list(outs), extra_sinks=[rec] + ([view] if view else []))
     proc = subprocess.Popen(sitl_flight(port, duration, speedup, seed, sitl_args), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     wall_limit = duration / max(speedup, 0.1) + 30.0
     t0 = time.monotonic()
@@ -248,8 +148,8 @@ def run_demo(duration=120.0, speedup=10.0, seed=1, warmup=20.0, config=None, sit
         "samples": dict(d.pipeline.n_samples),
         "rejected": dict(d.decoder.rejected),
         "published": dict(d.encoder.sent),
-        "estimates_compared": cmp.estimates,
-        "errors": cmp.summary(),
+        "estimates_compared": rec.n_estimates,
+        "errors": _rounded(summarise(rec, "truth", warmup)),
         "sitl_returncode": proc.returncode,
         "sitl_stderr": err.decode("utf-8", "replace")[-2000:] if err else "",
     }

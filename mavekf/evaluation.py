@@ -1,9 +1,16 @@
 """Error statistics of our estimate against truth and against the autopilot, per flight phase.
 
+The one place where estimates are recorded and compared with a reference:
+``mavekf replay``, ``mavekf demo``, ``mavekf bench accuracy`` and
+``mavekf bench faults`` all use it.
+
 :class:`Recorder` is a pipeline sink that keeps every estimate the pipeline
-hands out and every :class:`~mavekf.samples.Reference` the decoder found
+hands out, every :class:`~mavekf.samples.Reference` the decoder found
 (simulator truth, the autopilot's ATTITUDE / AHRS2 / GLOBAL_POSITION_INT /
-WIND, DataFlash ATT / AHR2). :func:`evaluate` then compares them.
+WIND, DataFlash ATT / AHR2), the estimator's events and, once a second, its
+rejection and reset counters. :func:`error_series` forms the errors (with
+the log time of each, for time windows), :func:`evaluate` and
+:func:`summarise` turn them into statistics per phase.
 
 How errors are formed
 =====================
@@ -22,11 +29,17 @@ estimates, or in another autopilot boot, are not compared. Quantities:
 ``wind_dir_deg``                   ours − reference direction the wind comes from, wrapped;
                                    only where the reference wind exceeds 1 m/s
 
+Roll and pitch are compared where the estimator says ``attitude_ok``, yaw
+where it says ``heading_ok`` (accuracy of what it claims); with
+``only_valid=False`` (the fault benchmark) every estimate is compared, so a
+state that is lost counts against it.
+
 Statistics per (phase, quantity): ``mean`` is the mean absolute deviation
 (the paper's "deviation"), ``var`` the variance of the signed error (of the
 distance for ``hpos_m``), ``rms`` the root mean square, ``bias`` the signed
-mean, ``n`` the number of compared samples. :class:`Moments` keeps the sums
-so that several runs (seeds) pool exactly.
+mean, ``max`` the largest absolute error, ``n`` the number of compared
+samples. :class:`Moments` keeps the sums so that several runs (seeds) pool
+exactly.
 
 Phases come from the simulator's ``PHASE`` labels in the log (climb, cruise,
 loiter, descent); every sample also counts in ``all``.
@@ -37,7 +50,7 @@ from __future__ import annotations
 import math
 from array import array
 from dataclasses import dataclass
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import numpy as np
 
@@ -61,7 +74,9 @@ EST_FIELDS = (
     "att_ratio", "hdg_ratio", "nav_ratio",
     "attitude_ok", "heading_ok", "navigation_ok", "gps_ok", "mag_used", "airspeed_measured",
 )
-_COL = {name: i for i, name in enumerate(EST_FIELDS)}
+EST_INDEX = {name: i for i, name in enumerate(EST_FIELDS)}
+"""Column of each of :data:`EST_FIELDS` in :meth:`Recorder.estimates`."""
+_COL = EST_INDEX
 
 REF_FIELDS = ("roll_rad", "pitch_rad", "yaw_rad", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps",
               "vd_mps", "wind_north_mps", "wind_east_mps", "airspeed_mps")
@@ -78,12 +93,17 @@ class Recorder(Sink):
     flight at 50 estimates/s and 100 truth samples/s stays at a few tens of MB,
     where tuples of Python floats would take several times that."""
 
+    MAX_EVENTS = 1000
+
     def __init__(self, boot_of=None):
         self._est = array("d")
         self.n_estimates = 0
         self._refs: dict = {}
-        self.phases: list = []  # (boot, time, phase)
-        self.events: list = []
+        self.phases: list = []  # (boot, time, phase, log_time)
+        self.events: list = []  # (log_time, severity, text), the first MAX_EVENTS
+        self.health_snapshots: list = []
+        """(log_time, rejected counters, reset counters) of the estimator, once a second."""
+        self._next_snapshot = -math.inf
         self._boot_of = boot_of  # callable → the decoder's current boot counter
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
@@ -100,23 +120,26 @@ class Recorder(Sink):
             h.attitude_ok, h.heading_ok, h.navigation_ok, h.gps_ok, h.mag_used, h.airspeed_measured,
         ))
         self.n_estimates += 1
+        if log_time_s is not None and log_time_s >= self._next_snapshot:
+            self._next_snapshot = log_time_s + 1.0
+            self.health_snapshots.append((log_time_s, dict(h.rejected), dict(h.resets)))
 
     def on_reference(self, ref, log_time_s):
+        nan = math.nan
+        lt = nan if log_time_s is None else log_time_s
         if ref.phase is not None:
-            self.phases.append((ref.boot, ref.time_s, ref.phase))
+            self.phases.append((ref.boot, ref.time_s, ref.phase, lt))
         buf = self._refs.get(ref.source)
         if buf is None:
             buf = self._refs[ref.source] = array("d")
-        nan = math.nan
         if ref.lat_deg == 0.0 and ref.lon_deg == 0.0:
             # lat = lon = 0 is how autopilots say "no position yet" (GLOBAL_POSITION_INT,
             # AHRS2 before the EKF origin is set): not a reference for position or altitude
             ref = ref._replace(lat_deg=None, lon_deg=None, alt_m=None)
-        buf.extend((ref.boot, ref.time_s, *(nan if v is None else v for v in ref[2:14]),
-                    nan if log_time_s is None else log_time_s))
+        buf.extend((ref.boot, ref.time_s, *(nan if v is None else v for v in ref[2:14]), lt))
 
     def on_event(self, text, severity, log_time_s):
-        if len(self.events) < 1000:
+        if len(self.events) < self.MAX_EVENTS:
             self.events.append((log_time_s, severity, text))
 
     # ------------------------------------------------------------ arrays
@@ -126,10 +149,15 @@ class Recorder(Sink):
         return sorted(self._refs)
 
     def estimates(self) -> np.ndarray:
-        """One row per estimate, columns :data:`EST_FIELDS`."""
+        """One row per estimate, columns :data:`EST_FIELDS` (index: :data:`EST_INDEX`)."""
         if not self._est:
             return np.zeros((0, len(EST_FIELDS)))
         return np.frombuffer(self._est, dtype=float).reshape(-1, len(EST_FIELDS)).copy()
+
+    def estimate_columns(self, *names: str) -> tuple:
+        """The named columns of :meth:`estimates` (one array each, in order)."""
+        E = self.estimates()
+        return tuple(E[:, EST_INDEX[n]] for n in names)
 
     def references(self, source: str) -> Optional[np.ndarray]:
         """Rows (boot, time, *REF_FIELDS, log_time_s) of ``source``; nan where a message lacks the field."""
@@ -138,39 +166,48 @@ class Recorder(Sink):
             return None
         return np.frombuffer(buf, dtype=float).reshape(-1, _REF_WIDTH)
 
-    def reference_series(self, source: str, fields: tuple) -> Optional[np.ndarray]:
+    def reference_series(self, source: str, fields: tuple, log_time: bool = False) -> Optional[np.ndarray]:
         """Rows (boot, time, *fields) of the references of ``source`` that carry all ``fields``
-        (``"log_time_s"`` is one: the log time the reference arrived at)."""
+        (``"log_time_s"`` is one: the log time the reference arrived at); with ``log_time``
+        that log time is appended as a last column without being required (nan where none)."""
         R = self.references(source)
         if R is None:
             return None
         cols = [0, 1] + [_REF_WIDTH - 1 if f == "log_time_s" else 2 + REF_FIELDS.index(f) for f in fields]
+        if log_time:
+            cols.append(_REF_WIDTH - 1)
         R = R[:, cols]
-        keep = np.all(np.isfinite(R[:, 2:]), axis=1)
+        keep = np.all(np.isfinite(R[:, 2:2 + len(fields)]), axis=1)
         return R[keep] if keep.any() else None
 
 
 @dataclass
 class Moments:
-    """Sums for pooled statistics: n, Σ|e|, Σe, Σe²."""
+    """Sums for pooled statistics: n, Σ|e|, Σe, Σe², max |e|."""
 
     n: int = 0
     s_abs: float = 0.0
     s: float = 0.0
     s2: float = 0.0
+    max_abs: float = 0.0
 
     def add(self, errors: np.ndarray) -> None:
         e = errors[np.isfinite(errors)]
+        if not e.size:
+            return
         self.n += int(e.size)
-        self.s_abs += float(np.abs(e).sum())
+        a = np.abs(e)
+        self.s_abs += float(a.sum())
         self.s += float(e.sum())
         self.s2 += float((e * e).sum())
+        self.max_abs = max(self.max_abs, float(a.max()))
 
     def merge(self, other: "Moments") -> None:
         self.n += other.n
         self.s_abs += other.s_abs
         self.s += other.s
         self.s2 += other.s2
+        self.max_abs = max(self.max_abs, other.max_abs)
 
     def stats(self) -> Optional[dict]:
         if self.n == 0:
@@ -179,14 +216,14 @@ class Moments:
         mean_sq = self.s2 / n
         bias = self.s / n
         return {"mean": self.s_abs / n, "var": max(0.0, mean_sq - bias * bias), "rms": math.sqrt(mean_sq),
-                "bias": bias, "n": n}
+                "bias": bias, "max": self.max_abs, "n": n}
 
     def to_list(self) -> list:
-        return [self.n, self.s_abs, self.s, self.s2]
+        return [self.n, self.s_abs, self.s, self.s2, self.max_abs]
 
     @classmethod
     def from_list(cls, v) -> "Moments":
-        return cls(int(v[0]), float(v[1]), float(v[2]), float(v[3]))
+        return cls(int(v[0]), float(v[1]), float(v[2]), float(v[3]), float(v[4]) if len(v) > 4 else 0.0)
 
 
 def _interp(t_est, y_est, t_ref, angle=False, max_gap_s=0.5):
@@ -218,7 +255,7 @@ def _valid_mask(t_est: np.ndarray, t_ref: np.ndarray, max_gap_s: float) -> np.nd
 def _phase_labels(phases: list, boot: float, t: np.ndarray) -> np.ndarray:
     """Phase name per time (step function of the last label at or before it); '' where unknown."""
     labels = np.full(t.shape, "", dtype=object)
-    pts = [(pt, name) for (pb, pt, name) in phases if pb == boot]
+    pts = [(pt, name) for (pb, pt, name, _) in phases if pb == boot]
     if not pts:
         return labels
     pts.sort()
@@ -230,23 +267,31 @@ def _phase_labels(phases: list, boot: float, t: np.ndarray) -> np.ndarray:
     return labels
 
 
-def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5) -> dict:
-    """{quantity: (errors, phase_labels)} of our estimate against reference ``source``."""
+class ErrorSeries(NamedTuple):
+    """The errors of one quantity, one per compared reference sample."""
+
+    error: np.ndarray
+    """ours − reference (see the module docstring for each quantity)."""
+    phase: np.ndarray
+    """Flight-phase label of each sample ('' where the log has none)."""
+    log_time_s: np.ndarray
+    """Log time at which the reference sample arrived (one time line across reboots)."""
+
+
+def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5, only_valid: bool = True) -> dict:
+    """{quantity: :class:`ErrorSeries`} of our estimate against reference ``source``.
+
+    ``only_valid``: compare roll/pitch only where ``attitude_ok`` and yaw only
+    where ``heading_ok``; False compares every estimate (an unknown one,
+    nan, gives a nan error)."""
     E = rec.estimates()
-    out: dict = {}
+    parts: dict = {}
     if E.shape[0] < 2:
-        return out
-
-    def add(q, err, labels):
-        if q in out:
-            out[q] = (np.concatenate([out[q][0], err]), np.concatenate([out[q][1], labels]))
-        else:
-            out[q] = (err, labels)
-
-    boots = np.unique(E[:, _COL["boot"]])
-    for boot in boots:
-        Eb = E[E[:, _COL["boot"]] == boot]
-        t_est = Eb[:, _COL["boot_time_s"]]
+        return {}
+    C = EST_INDEX
+    for boot in np.unique(E[:, C["boot"]]):
+        Eb = E[E[:, C["boot"]] == boot]
+        t_est = Eb[:, C["boot_time_s"]]
         order = np.argsort(t_est, kind="stable")
         Eb, t_est = Eb[order], t_est[order]
         # keep strictly increasing times for interpolation
@@ -255,71 +300,73 @@ def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5) -> dict:
         if t_est.size < 2:
             continue
         # a low-rate log (1-4 Hz IMU) has estimates 0.25-1 s apart: widen the gap allowance
-        max_gap_s = max(max_gap_s, 3.0 * float(np.median(np.diff(t_est))))
-
-        def series(fields, valid_col=None, boot=boot):
-            R = rec.reference_series(source, fields)
-            if R is None:
-                return None
-            R = R[R[:, 0] == boot]
-            if R.shape[0] == 0:
-                return None
-            return R
-
-        # attitude
-        R = series(("roll_rad", "pitch_rad", "yaw_rad"))
-        if R is not None:
-            tr = R[:, 1]
-            lab = _phase_labels(rec.phases, boot, tr)
-            ok_att = _interp(t_est, Eb[:, _COL["attitude_ok"]], tr, max_gap_s=max_gap_s) > 0.5
-            ok_hdg = _interp(t_est, Eb[:, _COL["heading_ok"]], tr, max_gap_s=max_gap_s) > 0.5
-            for q, col, rcol, okm in (("roll_deg", "roll", 2, ok_att), ("pitch_deg", "pitch", 3, ok_att), ("yaw_deg", "yaw", 4, ok_hdg)):
-                e = wrap_deg((_interp(t_est, Eb[:, _COL[col]], tr, angle=True, max_gap_s=max_gap_s) - R[:, rcol]) * R2D)
-                add(q, e[okm], lab[okm])
-        # position
-        R = series(("lat_deg", "lon_deg"))
-        if R is not None:
-            tr = R[:, 1]
-            lat = _interp(t_est, Eb[:, _COL["lat_deg"]], tr, max_gap_s=max_gap_s)
-            lon = _interp(t_est, Eb[:, _COL["lon_deg"]], tr, max_gap_s=max_gap_s)
-            dn = np.radians(lat - R[:, 2]) * EARTH_RADIUS_M
-            de = np.radians(lon - R[:, 3]) * EARTH_RADIUS_M * np.cos(np.radians(R[:, 2]))
-            add("hpos_m", np.hypot(dn, de), _phase_labels(rec.phases, boot, tr))
-        R = series(("alt_m",))
-        if R is not None:
-            tr = R[:, 1]
-            add("alt_m", _interp(t_est, Eb[:, _COL["alt_m"]], tr, max_gap_s=max_gap_s) - R[:, 2], _phase_labels(rec.phases, boot, tr))
-        R = series(("vn_mps", "ve_mps"))
-        if R is not None:
-            tr = R[:, 1]
-            add("groundspeed_mps", _interp(t_est, Eb[:, _COL["groundspeed_mps"]], tr, max_gap_s=max_gap_s) - np.hypot(R[:, 2], R[:, 3]),
-                _phase_labels(rec.phases, boot, tr))
-        R = series(("airspeed_mps",))
-        if R is not None:
-            tr = R[:, 1]
-            add("airspeed_mps", _interp(t_est, Eb[:, _COL["airspeed"]], tr, max_gap_s=max_gap_s) - R[:, 2], _phase_labels(rec.phases, boot, tr))
-        # wind: north and east may come in separate references (simulator NAMED_VALUE_FLOATs)
-        Rn, Re = series(("wind_north_mps",)), series(("wind_east_mps",))
-        if Rn is not None and Re is not None and Re.shape[0] >= 1:
-            tr = Rn[:, 1]
-            wn = Rn[:, 2]
-            we = np.interp(tr, Re[:, 1], Re[:, 2]) if Re.shape[0] > 1 else np.full(tr.shape, Re[0, 2])
-            en = _interp(t_est, Eb[:, _COL["wind_n"]], tr, max_gap_s=max_gap_s)
-            ee = _interp(t_est, Eb[:, _COL["wind_e"]], tr, max_gap_s=max_gap_s)
-            lab = _phase_labels(rec.phases, boot, tr)
-            add("wind_mps", np.hypot(en, ee) - np.hypot(wn, we), lab)
-            strong = np.hypot(wn, we) > 1.0
-            d_ref = np.degrees(np.arctan2(-we, -wn))
-            d_est = np.degrees(np.arctan2(-ee, -en))
-            add("wind_dir_deg", wrap_deg(d_est - d_ref)[strong], lab[strong])
-    return out
+        gap = max(max_gap_s, 3.0 * float(np.median(np.diff(t_est))))
+        for q, err, R, sel in _boot_errors(rec, source, boot, Eb, t_est, gap, only_valid):
+            lab = _phase_labels(rec.phases, boot, R[:, 1])
+            lt = R[:, -1]
+            if sel is not None:
+                err, lab, lt = err[sel], lab[sel], lt[sel]
+            parts.setdefault(q, []).append((err, lab, lt))
+    return {q: ErrorSeries(*(np.concatenate([p[i] for p in ps]) for i in range(3))) for q, ps in parts.items()}
 
 
-def moments_by_phase(errors: dict) -> dict:
-    """{phase (incl. 'all'): {quantity: Moments}} from :func:`error_series` output."""
+def _boot_errors(rec: Recorder, source: str, boot, Eb, t_est, gap: float, only_valid: bool):
+    """(quantity, errors, reference rows with the log time last, selection or None)
+    of one boot's estimates ``Eb`` (times ``t_est``, increasing)."""
+    C = EST_INDEX
+
+    def at(col, tr, angle=False):
+        return _interp(t_est, Eb[:, C[col]], tr, angle=angle, max_gap_s=gap)
+
+    def series(fields):
+        R = rec.reference_series(source, fields, log_time=True)
+        if R is None:
+            return None
+        R = R[R[:, 0] == boot]
+        return R if R.shape[0] else None
+
+    R = series(("roll_rad", "pitch_rad", "yaw_rad"))
+    if R is not None:
+        tr = R[:, 1]
+        ok_att = at("attitude_ok", tr) > 0.5 if only_valid else None
+        ok_hdg = at("heading_ok", tr) > 0.5 if only_valid else None
+        for q, col, rcol, okm in (("roll_deg", "roll", 2, ok_att), ("pitch_deg", "pitch", 3, ok_att),
+                                  ("yaw_deg", "yaw", 4, ok_hdg)):
+            yield q, wrap_deg((at(col, tr, angle=True) - R[:, rcol]) * R2D), R, okm
+    R = series(("lat_deg", "lon_deg"))
+    if R is not None:
+        tr = R[:, 1]
+        dn = np.radians(at("lat_deg", tr) - R[:, 2]) * EARTH_RADIUS_M
+        de = np.radians(at("lon_deg", tr) - R[:, 3]) * EARTH_RADIUS_M * np.cos(np.radians(R[:, 2]))
+        yield "hpos_m", np.hypot(dn, de), R, None
+    for q, col, fields in (("alt_m", "alt_m", ("alt_m",)), ("airspeed_mps", "airspeed", ("airspeed_mps",))):
+        R = series(fields)
+        if R is not None:
+            yield q, at(col, R[:, 1]) - R[:, 2], R, None
+    R = series(("vn_mps", "ve_mps"))
+    if R is not None:
+        yield "groundspeed_mps", at("groundspeed_mps", R[:, 1]) - np.hypot(R[:, 2], R[:, 3]), R, None
+    # wind: north and east may come in separate references (simulator NAMED_VALUE_FLOATs)
+    Rn, Re = series(("wind_north_mps",)), series(("wind_east_mps",))
+    if Rn is not None and Re is not None:
+        tr = Rn[:, 1]
+        wn = Rn[:, 2]
+        we = np.interp(tr, Re[:, 1], Re[:, 2]) if Re.shape[0] > 1 else np.full(tr.shape, Re[0, 2])
+        en, ee = at("wind_n", tr), at("wind_e", tr)
+        yield "wind_mps", np.hypot(en, ee) - np.hypot(wn, we), Rn, None
+        d_ref = np.degrees(np.arctan2(-we, -wn))
+        d_est = np.degrees(np.arctan2(-ee, -en))
+        yield "wind_dir_deg", wrap_deg(d_est - d_ref), Rn, np.hypot(wn, we) > 1.0
+
+
+def moments_by_phase(errors: dict, since_log_s: Optional[float] = None) -> dict:
+    """{phase (incl. 'all'): {quantity: Moments}} from :func:`error_series` output;
+    ``since_log_s``: only samples that arrived at or after this log time."""
     out: dict = {}
-    for q, (e, lab) in errors.items():
+    for q, (e, lab, lt) in errors.items():
         fin = np.isfinite(e)
+        if since_log_s is not None:
+            fin &= lt >= since_log_s
         e, lab = e[fin], lab[fin]
         out.setdefault("all", {})[q] = m = Moments()
         m.add(e)
@@ -339,3 +386,26 @@ def stats_by_phase(moments: dict) -> dict:
 def evaluate(rec: Recorder) -> dict:
     """{source: {phase: {quantity: stats}}} for every reference source in the log."""
     return {src: stats_by_phase(moments_by_phase(error_series(rec, src))) for src in rec.sources}
+
+
+def first_log_time(rec: Recorder) -> Optional[float]:
+    """The earliest log time of an estimate or a reference (the flight's t = 0 on the log's time line)."""
+    ts = []
+    for src in rec.sources:
+        lt = rec.references(src)[:, -1]
+        if np.isfinite(lt).any():
+            ts.append(float(np.nanmin(lt)))
+    if rec.n_estimates:
+        lt = rec.estimate_columns("log_time_s")[0]
+        if np.isfinite(lt).any():
+            ts.append(float(np.nanmin(lt)))
+    ts = [t for t in ts if math.isfinite(t)]
+    return min(ts) if ts else None
+
+
+def summarise(rec: Recorder, source: str = "truth", skip_s: float = 0.0) -> dict:
+    """{phase: {quantity: stats}} against ``source``, leaving out the first
+    ``skip_s`` seconds of the log (the initial alignment)."""
+    t0 = first_log_time(rec)
+    since = None if t0 is None else t0 + skip_s
+    return stats_by_phase(moments_by_phase(error_series(rec, source), since))

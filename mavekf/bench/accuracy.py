@@ -98,6 +98,7 @@ def run_seed(job) -> dict:
         out[kind + "_wall_s"] = time.perf_counter() - t0
         out[kind + "_notes"] = s["notes"]
         out[kind + "_resets"] = s["resets"]
+        out[kind + "_pipeline_errors"] = s["pipeline_errors"]
     out["autopilot_time_s"] = s["autopilot_time_s"]
     return out
 
@@ -136,7 +137,14 @@ def run(seeds: int, duration=None, jobs: int = 2, cfg_path=None, keep=None, sitl
     finally:
         if not keep:
             shutil.rmtree(workdir, ignore_errors=True)
-    out = {"ekf": pool(results, "ekf"), "vgo": pool(results, "vgo"), "paper": PAPER, "seeds": seeds}
+    caught: dict = {"ekf": {}, "vgo": {}}
+    for r in results:
+        for kind in caught:
+            for k, v in r[kind + "_pipeline_errors"].items():
+                caught[kind][k] = caught[kind].get(k, 0) + v
+    # an estimator exception the pipeline caught (it resets and carries on) is a failure, not a figure
+    out = {"ekf": pool(results, "ekf"), "vgo": pool(results, "vgo"), "paper": PAPER, "seeds": seeds,
+           "pipeline_errors": caught}
     meta = {"wall_s": time.perf_counter() - t0, "duration_s": duration, "sitl_args": sitl_args,
             "autopilot_time_s_per_seed": [r["autopilot_time_s"] for r in results],
             "notes": sorted({n for r in results for n in r["ekf_notes"] + r["vgo_notes"]}),
@@ -172,6 +180,9 @@ def format_table(res: dict, meta: dict) -> str:
                      f"{_f(p.get('mean'), 9)} {_f(p.get('var'))} | {_f(tgt, 6)} {verdict:4s}{better}")
         L.append("")
     L.append(f"wall {meta['wall_s']:.0f} s; autopilot time per seed {', '.join(f'{t:.0f}' for t in meta['autopilot_time_s_per_seed'])} s")
+    for kind, errs in res["pipeline_errors"].items():
+        if errs:
+            L.append(f"FAILED: {kind}: estimator exceptions caught by the pipeline: {errs}")
     for n in meta["notes"]:
         L.append(f"note: {n}")
     return "\n".join(L)
@@ -199,7 +210,9 @@ def format_markdown(res: dict, meta: dict) -> str:
                      f"{c(p.get('mean'))} | {c(p.get('var'))} | {c(tgt)}{verdict} |")
         L.append("")
     L.append(f"{res['seeds']} seeds, autopilot time per seed {', '.join(f'{t:.0f}' for t in meta['autopilot_time_s_per_seed'])} s, "
-             f"wall {meta['wall_s']:.0f} s. Bold EKF rms: EKF at least as good as VGO on that row.")
+             f"wall {meta['wall_s']:.0f} s. Bold EKF rms: EKF at least as good as VGO on that row. Estimator "
+             "exceptions caught by the pipeline: " + ("; ".join(f"{k} {v}" for k, v in res["pipeline_errors"].items() if v)
+                                                       or "none") + ".")
     return "\n".join(L)
 
 
@@ -218,4 +231,4 @@ def main(args) -> int:
         print(format_markdown(res, meta))
     else:
         print(format_table(res, meta))
-    return 0
+    return 1 if any(res["pipeline_errors"].values()) else 0

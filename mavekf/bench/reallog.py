@@ -162,10 +162,10 @@ def _errors(truth: _Truth, t0: float, max_dt: float, att=None, pos=None, wind=No
 
 def _clock(rec) -> str:
     """"log" when every estimate and reference has a finite log time (tlogs, DataFlash), else "autopilot"."""
-    from mavekf.evaluation import _COL
+    from mavekf.evaluation import EST_INDEX
 
     E = rec.estimates()
-    if E.shape[0] == 0 or not np.all(np.isfinite(E[:, _COL["log_time_s"]])):
+    if E.shape[0] == 0 or not np.all(np.isfinite(E[:, EST_INDEX["log_time_s"]])):
         return "autopilot"
     for src in rec.sources:
         if not np.all(np.isfinite(rec.references(src)[:, -1])):
@@ -177,7 +177,7 @@ def compare(rec, truth_wind: Optional[tuple] = None, skip: float = 0.2, max_dt: 
     """{"reference": name, "clock": ..., "rows": {row: {quantity: stats}}} from a
     :class:`~mavekf.evaluation.Recorder`; pairs on ``clock`` ("log" time, "autopilot"
     time, or ``None``: log time where every sample has one)."""
-    from mavekf.evaluation import _COL
+    from mavekf.evaluation import EST_INDEX
 
     ref_source = "truth" if "truth" in rec.sources else ("autopilot" if "autopilot" in rec.sources else None)
     clock = clock or _clock(rec)
@@ -191,25 +191,25 @@ def compare(rec, truth_wind: Optional[tuple] = None, skip: float = 0.2, max_dt: 
         for q, e in errs.items():
             acc[row].setdefault(q, []).append(e)
 
-    boots = set(np.unique(E[:, _COL["boot"]]).tolist()) if E.shape[0] else set()
+    boots = set(np.unique(E[:, EST_INDEX["boot"]]).tolist()) if E.shape[0] else set()
     boots |= set(np.unique(rec.references(ref_source)[:, 0]).tolist())
-    tcol = _COL["log_time_s"] if clock == "log" else _COL["boot_time_s"]
+    tcol = EST_INDEX["log_time_s"] if clock == "log" else EST_INDEX["boot_time_s"]
     for boot in sorted(boots):
         truth = _Truth(rec, ref_source, boot, truth_wind, clock)
         if truth.span is None:
             continue
         t0 = truth.span[0] + skip * (truth.span[1] - truth.span[0])
-        Eb = E[E[:, _COL["boot"]] == boot]
+        Eb = E[E[:, EST_INDEX["boot"]] == boot]
         if Eb.shape[0]:
             t = Eb[:, tcol]
-            ok_att = Eb[:, _COL["attitude_ok"]] > 0.5
-            ok_hdg = Eb[:, _COL["heading_ok"]] > 0.5
-            roll = np.where(ok_att, Eb[:, _COL["roll"]], np.nan)
-            pitch = np.where(ok_att, Eb[:, _COL["pitch"]], np.nan)
-            yaw = np.where(ok_hdg, Eb[:, _COL["yaw"]], np.nan)
+            ok_att = Eb[:, EST_INDEX["attitude_ok"]] > 0.5
+            ok_hdg = Eb[:, EST_INDEX["heading_ok"]] > 0.5
+            roll = np.where(ok_att, Eb[:, EST_INDEX["roll"]], np.nan)
+            pitch = np.where(ok_att, Eb[:, EST_INDEX["pitch"]], np.nan)
+            yaw = np.where(ok_hdg, Eb[:, EST_INDEX["yaw"]], np.nan)
             add("ours", _errors(truth, t0, max_dt, att=(t, roll, pitch, yaw),
-                                pos=(t, Eb[:, _COL["lat_deg"]], Eb[:, _COL["lon_deg"]]),
-                                wind=(t, Eb[:, _COL["wind_n"]], Eb[:, _COL["wind_e"]])))
+                                pos=(t, Eb[:, EST_INDEX["lat_deg"]], Eb[:, EST_INDEX["lon_deg"]]),
+                                wind=(t, Eb[:, EST_INDEX["wind_n"]], Eb[:, EST_INDEX["wind_e"]])))
         for row in ("autopilot", "autopilot2"):
             if row == ref_source:
                 continue

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavekf.evaluation import _COL, EARTH_RADIUS_M, Recorder
+from mavekf.evaluation import EARTH_RADIUS_M, EST_INDEX, Recorder
 
 R2D = 180.0 / math.pi
 STYLE = {
@@ -33,10 +33,10 @@ def _offsets(rec: Recorder, E: np.ndarray) -> dict:
         spans[b] = (min(lo, t), max(hi, t))
 
     if E.shape[0]:
-        for b in np.unique(E[:, _COL["boot"]]):
-            sel = E[:, _COL["boot"]] == b
-            see(b, float(E[sel, _COL["boot_time_s"]].min()))
-            see(b, float(E[sel, _COL["boot_time_s"]].max()))
+        for b in np.unique(E[:, EST_INDEX["boot"]]):
+            sel = E[:, EST_INDEX["boot"]] == b
+            see(b, float(E[sel, EST_INDEX["boot_time_s"]].min()))
+            see(b, float(E[sel, EST_INDEX["boot_time_s"]].max()))
     for src in rec.sources:
         R = rec.references(src)
         for b in np.unique(R[:, 0]):
@@ -68,7 +68,7 @@ def make_report(rec: Recorder, path: str | Path, title: str = "", fmt: str | Non
 
     E = rec.estimates()
     off = _offsets(rec, E)
-    x = E[:, _COL["boot_time_s"]] + np.array([off.get(b, 0.0) for b in E[:, _COL["boot"]]]) if E.shape[0] else np.zeros(0)
+    x = E[:, EST_INDEX["boot_time_s"]] + np.array([off.get(b, 0.0) for b in E[:, EST_INDEX["boot"]]]) if E.shape[0] else np.zeros(0)
     fig, axes = plt.subplots(3, 2, figsize=(15, 11))
     fig.suptitle(title or "mavekf replay", fontsize=11)
     ax_att, ax_hdg, ax_trk, ax_alt, ax_wind, ax_ratio = axes.flat
@@ -81,15 +81,15 @@ def make_report(rec: Recorder, path: str | Path, title: str = "", fmt: str | Non
             st.pop("label")
             ax_att.plot(r[0], r[1][:, 1] * R2D, **{**st, "alpha": 0.6})
     if E.shape[0]:
-        ax_att.plot(x, E[:, _COL["roll"]] * R2D, **STYLE["ours"])
-        ax_att.plot(x, E[:, _COL["pitch"]] * R2D, color="tab:cyan", lw=1.0, label="mavekf pitch")
+        ax_att.plot(x, E[:, EST_INDEX["roll"]] * R2D, **STYLE["ours"])
+        ax_att.plot(x, E[:, EST_INDEX["pitch"]] * R2D, color="tab:cyan", lw=1.0, label="mavekf pitch")
     ax_att.set_ylabel("roll, pitch (deg)")
     ax_att.set_title("attitude (roll; pitch lighter)")
     # --- heading, on a 360° window centred on the mean heading (so a flight
     # around north does not jump between 0 and 360 all the time)
     centre = 180.0
     if E.shape[0]:
-        yv = E[:, _COL["yaw"]]
+        yv = E[:, EST_INDEX["yaw"]]
         yv = yv[np.isfinite(yv)]
         if yv.size:
             centre = math.degrees(math.atan2(np.sin(yv).mean(), np.cos(yv).mean()))
@@ -102,17 +102,17 @@ def make_report(rec: Recorder, path: str | Path, title: str = "", fmt: str | Non
         if r is not None:
             ax_hdg.plot(r[0], hdg(r[1][:, 0]), ".", ms=1.5, color=STYLE[src]["color"], label=STYLE[src]["label"])
     if E.shape[0]:
-        ax_hdg.plot(x, hdg(E[:, _COL["yaw"]]), ".", ms=1.5, color=STYLE["ours"]["color"], label="mavekf")
-        ax_hdg.plot(x, hdg(E[:, _COL["course"]]), ".", ms=1.0, color="tab:purple", alpha=0.4, label="mavekf course")
+        ax_hdg.plot(x, hdg(E[:, EST_INDEX["yaw"]]), ".", ms=1.5, color=STYLE["ours"]["color"], label="mavekf")
+        ax_hdg.plot(x, hdg(E[:, EST_INDEX["course"]]), ".", ms=1.0, color="tab:purple", alpha=0.4, label="mavekf course")
     ax_hdg.set_ylim(centre - 180.0, centre + 180.0)
     ax_hdg.set_ylabel("heading (deg)")
     ax_hdg.set_title("heading")
     # --- track
     lat0 = lon0 = None
     if E.shape[0]:
-        fin = np.isfinite(E[:, _COL["lat_deg"]])
+        fin = np.isfinite(E[:, EST_INDEX["lat_deg"]])
         if fin.any():
-            lat0, lon0 = E[fin, _COL["lat_deg"]][0], E[fin, _COL["lon_deg"]][0]
+            lat0, lon0 = E[fin, EST_INDEX["lat_deg"]][0], E[fin, EST_INDEX["lon_deg"]][0]
     for src in ("truth", "autopilot", "autopilot2"):
         r = _ref_xy(rec, src, ("lat_deg", "lon_deg"), off)
         if r is not None:
@@ -122,8 +122,8 @@ def make_report(rec: Recorder, path: str | Path, title: str = "", fmt: str | Non
             e = np.radians(r[1][:, 1] - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
             ax_trk.plot(e, n, **STYLE[src])
     if E.shape[0] and lat0 is not None:
-        n = np.radians(E[:, _COL["lat_deg"]] - lat0) * EARTH_RADIUS_M
-        e = np.radians(E[:, _COL["lon_deg"]] - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
+        n = np.radians(E[:, EST_INDEX["lat_deg"]] - lat0) * EARTH_RADIUS_M
+        e = np.radians(E[:, EST_INDEX["lon_deg"]] - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
         ax_trk.plot(e, n, **STYLE["ours"])
     if lat0 is None:
         ax_trk.text(0.5, 0.5, "no position (no GPS fix in this log)", ha="center", transform=ax_trk.transAxes)
@@ -137,9 +137,9 @@ def make_report(rec: Recorder, path: str | Path, title: str = "", fmt: str | Non
         if r is not None:
             ax_alt.plot(r[0], r[1][:, 0], **STYLE[src])
     if E.shape[0]:
-        ax_alt.plot(x, E[:, _COL["alt_m"]], **STYLE["ours"])
-        sd = E[:, _COL["alt_sd"]]
-        ax_alt.fill_between(x, E[:, _COL["alt_m"]] - 2 * sd, E[:, _COL["alt_m"]] + 2 * sd, color="tab:blue", alpha=0.15, label="mavekf ±2σ")
+        ax_alt.plot(x, E[:, EST_INDEX["alt_m"]], **STYLE["ours"])
+        sd = E[:, EST_INDEX["alt_sd"]]
+        ax_alt.fill_between(x, E[:, EST_INDEX["alt_m"]] - 2 * sd, E[:, EST_INDEX["alt_m"]] + 2 * sd, color="tab:blue", alpha=0.15, label="mavekf ±2σ")
     ax_alt.set_ylabel("altitude MSL (m)")
     ax_alt.set_title("altitude")
     # --- wind
@@ -151,15 +151,15 @@ def make_report(rec: Recorder, path: str | Path, title: str = "", fmt: str | Non
             ax_wind.plot(rn[0], rn[1][:, 0], **{**st, "label": st["label"] + " N"})
             ax_wind.plot(re[0], re[1][:, 0], **{**st, "label": st["label"] + " E", "alpha": 0.6})
     if E.shape[0]:
-        ax_wind.plot(x, E[:, _COL["wind_n"]], color="tab:blue", lw=1.0, label="mavekf N")
-        ax_wind.plot(x, E[:, _COL["wind_e"]], color="tab:red", lw=1.0, label="mavekf E")
-        ax_wind.plot(x, E[:, _COL["airspeed"]], color="tab:gray", lw=0.6, alpha=0.7, label="mavekf airspeed")
+        ax_wind.plot(x, E[:, EST_INDEX["wind_n"]], color="tab:blue", lw=1.0, label="mavekf N")
+        ax_wind.plot(x, E[:, EST_INDEX["wind_e"]], color="tab:red", lw=1.0, label="mavekf E")
+        ax_wind.plot(x, E[:, EST_INDEX["airspeed"]], color="tab:gray", lw=0.6, alpha=0.7, label="mavekf airspeed")
     ax_wind.set_ylabel("m/s (air moving towards)")
     ax_wind.set_title("wind N/E and airspeed")
     # --- innovation ratios
     if E.shape[0]:
         for col, name, c in (("att_ratio", "attitude", "tab:blue"), ("hdg_ratio", "heading", "tab:green"), ("nav_ratio", "navigation", "tab:red")):
-            y = E[:, _COL[col]]
+            y = E[:, EST_INDEX[col]]
             y = np.where(np.isfinite(y) & (y > 0), y, np.nan)
             ax_ratio.plot(x, y, lw=0.6, color=c, label=name)
         ax_ratio.set_yscale("log")

@@ -17,8 +17,9 @@ def test_bench_accuracy_json_shape(capsys):
 
     assert main(["bench", "accuracy", "--seeds", "2", "--duration", "64", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert set(res) == {"ekf", "vgo", "paper", "seeds"}
+    assert set(res) == {"ekf", "vgo", "paper", "seeds", "pipeline_errors"}
     assert res["seeds"] == 2
+    assert res["pipeline_errors"] == {"ekf": {}, "vgo": {}}  # no estimator exception caught (and reset) on the way
     for kind in ("ekf", "vgo"):
         assert set(res[kind]) == set(PHASES)
         for ph in PHASES:

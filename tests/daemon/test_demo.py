@@ -24,7 +24,7 @@ def test_demo_runs_and_reports_accuracy_against_truth():
     assert err["roll_deg"]["n"] > 1000
     # plumbing bounds (a sign or unit slip gives tens of degrees / metres), not accuracy targets
     assert err["roll_deg"]["rms"] < 3 and err["pitch_deg"]["rms"] < 3 and err["yaw_deg"]["rms"] < 6
-    assert err["hpos_m"]["rms"] < 10 and abs(err["alt_m"]["mean"]) < 10 and err["wind_mps"]["rms"] < 2
+    assert err["hpos_m"]["rms"] < 10 and abs(err["alt_m"]["bias"]) < 10 and err["wind_mps"]["rms"] < 2
     text = format_summary(s)
     assert "RMS error vs the simulator's truth" in text and "roll_deg" in text
 

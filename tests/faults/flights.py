@@ -1,11 +1,9 @@
 """Fly ``mavekf-sitl`` with faults (a separate process, as mavekf must reach
-the simulator) and replay its tlog through the production path, keeping what
-the scenario tests look at. Runs in a worker process so flights overlap."""
+the simulator) and replay its tlog through the production path, with the
+fault benchmark's own runner and errors (:mod:`mavekf.bench.faults`), keeping
+what the scenario tests look at. Runs in a worker process so flights overlap."""
 
 from __future__ import annotations
-
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
@@ -21,28 +19,30 @@ FLIGHTS = (NAV, MAG, TEMP)
 
 
 def fly(spec) -> dict:
-    from mavekf.bench.faults import errors_vs_truth, replay, run_sitl
+    from mavekf.bench.faults import flight_errors
+    from mavekf.bench.faults import fly as fly_faults
+    from mavekf.evaluation import EST_INDEX, first_log_time
 
     name, duration, seed, faults = spec
-    with tempfile.TemporaryDirectory(prefix=f"mavekf-faults-{name}-") as d:
-        tlog = Path(d) / f"{name}.tlog"
-        sim = run_sitl(tlog, faults, duration, seed, extra=("-q",))
-        if sim["returncode"] != 0:
-            return {"name": name, "sim": sim}
-        rec, pipe, src, crash = replay(tlog)
-    t0 = min(rec.truth_t[0], rec.est_t[0])
-    t, err = errors_vs_truth([x - t0 for x in rec.est_t], rec.est, [x - t0 for x in rec.truth_t], rec.truth)
-    est = np.asarray(rec.est, float)
+    sim, flight = fly_faults(faults, seed, duration)
+    if flight is None:
+        return {"name": name, "sim": sim}
+    rec, check, pipe = flight.recorder, flight.check, flight.pipeline
+    t0 = first_log_time(rec)
+    E = rec.estimates()
+    col = EST_INDEX
     return {
-        "name": name, "sim": sim, "crash": crash, "pipe_errors": dict(pipe.errors),
-        "t": t, "err": err, "roll": est[:, 0], "pitch": est[:, 1], "lat": est[:, 3],
-        "flags": np.asarray(rec.flags, bool),  # gps_ok, navigation_ok, heading_ok, mag_used
-        "events": [(x - t0, txt) for x, txt in rec.events if x is not None],
-        "snaps": [(ts - t0, rej, res) for ts, rej, res in rec.rejected_snap],
+        "name": name, "sim": sim, "crash": flight.crash, "pipe_errors": dict(pipe.errors),
+        "err": flight_errors(rec),  # {quantity: (t, error)}, t from the log's start
+        "t": E[:, col["log_time_s"]] - t0,  # one per estimate
+        "roll": E[:, col["roll"]], "pitch": E[:, col["pitch"]], "lat": E[:, col["lat_deg"]],
+        "flags": E[:, [col["gps_ok"], col["navigation_ok"], col["heading_ok"], col["mag_used"]]] > 0.5,
+        "events": [(x - t0, txt) for x, _, txt in rec.events if x is not None],
+        "snaps": [(ts - t0, rej, res) for ts, rej, res in rec.health_snapshots],
         "decoder_rejected": dict(pipe.decoder.rejected),
-        "tlog": {"bad_packets": src.stats.bad_packets, "bytes_skipped": src.stats.bytes_skipped},
-        "nonfinite_claimed_valid": rec.nonfinite, "nonfinite_published": rec.nonfinite_published,
-        "publish_errors": rec.publish_errors, "examples": rec.nonfinite_examples,
+        "tlog": {"bad_packets": flight.source.stats.bad_packets, "bytes_skipped": flight.source.stats.bytes_skipped},
+        "nonfinite_claimed_valid": check.nonfinite_claimed_valid, "nonfinite_published": check.nonfinite_published,
+        "publish_errors": check.publish_errors, "examples": check.examples,
     }
 
 
@@ -65,17 +65,21 @@ def events_between(flight, a: float, b: float) -> list:
 
 
 def window(flight, a: float, b: float):
-    sel = (flight["t"] >= a) & (flight["t"] < b)
-    return sel
+    """The estimates in ``a ≤ t < b``."""
+    return (flight["t"] >= a) & (flight["t"] < b)
+
+
+def _errors(flight, key: str, a: float, b: float):
+    t, e = flight["err"][key]
+    x = e[(t >= a) & (t < b)]
+    return x[np.isfinite(x)]
 
 
 def max_err(flight, key: str, a: float, b: float) -> float:
-    x = np.abs(flight["err"][key][window(flight, a, b)])
-    x = x[np.isfinite(x)]
+    x = np.abs(_errors(flight, key, a, b))
     return float(x.max()) if len(x) else float("nan")
 
 
 def rms_err(flight, key: str, a: float, b: float) -> float:
-    x = flight["err"][key][window(flight, a, b)]
-    x = x[np.isfinite(x)]
+    x = _errors(flight, key, a, b)
     return float(np.sqrt(np.mean(x * x))) if len(x) else float("nan")

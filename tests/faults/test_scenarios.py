@@ -1,14 +1,19 @@
-"""One test per fault scenario of issue 6, asserting the expected behaviour
-qualitatively (rejected, counted, flagged, recovered); the numbers belong to
-``mavekf bench faults``.
+"""One test per fault scenario of issue 6: the expected behaviour (rejected,
+counted, flagged, recovered), and the benchmark's own pass rule where it has
+one (``mavekf bench faults``: 60 m at the end of a 60 s GPS outage, 5 m
+through a GPS glitch, 3° of yaw through a magnetometer disturbance); other
+bounds sit within ~1.5x of the figure measured on these flights, so that a
+regression fails.
 
 Three real flights of ``mavekf-sitl`` (subprocesses, two at a time) are
 replayed through the production reader → decoder → pipeline → CascadedEKF:
 ``nav`` (link damage, GPS glitch, two 60 s GPS outages, IMU dropout, accel
 saturation, reboot, spaced so each has settled before the next), ``mag``
 (a 30° magnetometer disturbance) and ``temp`` (a 40 °C avionics temperature
-ramp). A test marked ``xfail`` states behaviour the issue asks for that the
-estimator does not have yet (reason given); it is not skipped, it runs.
+ramp), through the same runner and errors as the benchmark. A test marked
+``xfail`` (strict) states a target the estimator misses today, with the
+measured figure; it runs, and fails once the estimator meets the target, so
+the marker must then go.
 """
 
 from __future__ import annotations
@@ -61,7 +66,7 @@ def test_corrupted_bytes_rejected_counted_never_fatal(flights):
     _never_fatal(f)
     _outputs_continue(f, 55, 70)  # fewer IMU samples get through, outputs keep coming
     _attitude_ok(f, 55, 75)
-    assert max_err(f, "hpos_m", 55, 75) < 10.0
+    assert max_err(f, "hpos_m", 55, 75) < 5.0  # the benchmark's position floor (2.5 m measured)
 
 
 def test_duplicated_and_reordered_packets_dropped_and_counted(flights):
@@ -76,21 +81,21 @@ def test_duplicated_and_reordered_packets_dropped_and_counted(flights):
 def test_gps_glitch_rejected_counted_heading_held_accepted_again(flights):
     f = flights["nav"]  # position +50 m for [80, 85] s
     assert increase(f, "gps_north", 79, 82) + increase(f, "gps_east", 79, 82) >= 4  # gated and counted
-    assert max_err(f, "hpos_m", 80, 81.5) < 10.0  # the first fixes of the jump do not move the estimate
+    assert max_err(f, "hpos_m", 80, 81.5) < 5.0  # the first fixes of the jump do not move the estimate
     assert max_err(f, "yaw_deg", 80, 90) < max_err(f, "yaw_deg", 40, 80) + 2.0  # heading held
     # accepted again once consistent: fused, no more rejections, position back
     assert increase(f, "gps_north", 92, 99) + increase(f, "gps_east", 92, 99) == 0
     assert f["flags"][window(f, 92, 99)][:, 0].all()
-    assert max_err(f, "hpos_m", 92, 99) < 6.0
+    assert max_err(f, "hpos_m", 92, 99) < 5.0  # 2.4 m measured
 
 
 def test_gps_glitch_never_adopted(flights):
     f = flights["nav"]
-    # the glitch is held off for the whole 5 s (dead reckoning meanwhile)
-    assert max_err(f, "hpos_m", 80, 95) < 10.0
+    # the benchmark's rule: within 5 m for the whole 5 s and after it (until the outage at 100 s)
+    assert max_err(f, "hpos_m", 80, 100) <= 5.0
 
 
-def _outage(f, a, b, phase):
+def _outage(f, a, b, bound_m):
     # degraded state reported within the GPS timeout, GPS not claimed during the outage
     assert any("GPS lost" in e for e in events_between(f, a, a + 5)), events_between(f, a, a + 5)
     assert not f["flags"][window(f, a + 4, b)][:, 0].any()
@@ -100,7 +105,7 @@ def _outage(f, a, b, phase):
     _outputs_continue(f, a, b)
     lat = f["lat"][window(f, a + 4, b)]
     assert np.isfinite(lat).all() and np.ptp(lat) > 0
-    assert max_err(f, "hpos_m", b - 1, b) < 400.0, phase
+    assert max_err(f, "hpos_m", b - 1, b) < bound_m  # ~1.5x today's figure; the 60 m target: below
     # GPS back: fused and reported, converged, without a jump in attitude
     assert any("GPS fused" in e for e in events_between(f, b, b + 3))
     assert max_err(f, "hpos_m", b + 2, b + 10) < 6.0
@@ -113,11 +118,19 @@ def _outage(f, a, b, phase):
 
 
 def test_gps_outage_cruise_dead_reckons_and_reconverges(flights):
-    _outage(flights["nav"], 100, 160, "cruise")
+    _outage(flights["nav"], 100, 160, 120.0)  # 81 m at the end measured
 
 
 def test_gps_outage_loiter_dead_reckons_and_reconverges(flights):
-    _outage(flights["nav"], 200, 260, "loiter")
+    _outage(flights["nav"], 200, 260, 200.0)  # 134 m at the end measured
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the benchmark's 60 m at the end of a 60 s outage: this flight (seed 4) ends 81 m off in cruise and "
+    "134 m in the loiter, with the simulator's 0.12 s GPS lag and receiver accuracy figures"))
+def test_gps_outage_within_target(flights):
+    f = flights["nav"]
+    assert max_err(f, "hpos_m", 159, 160) <= 60.0 and max_err(f, "hpos_m", 259, 260) <= 60.0
 
 
 def test_imu_dropout_no_nan_counted_and_recovered(flights):
@@ -127,7 +140,7 @@ def test_imu_dropout_no_nan_counted_and_recovered(flights):
     _outputs_continue(f, 282.2, 290)
     _never_fatal(f)
     _attitude_ok(f, 282, 292)
-    assert max_err(f, "hpos_m", 285, 292) < 6.0
+    assert max_err(f, "hpos_m", 285, 292) < 7.5  # 5.2 m measured
 
 
 def test_accel_saturation_no_nan_counted_and_recovered(flights):
@@ -147,7 +160,7 @@ def test_reboot_detected_reinitialised_reported(flights):
     assert any("attitude aligned" in e for e in ev) and any("navigation initialised" in e for e in ev)
     _outputs_continue(f, 348.5, 352)
     _never_fatal(f)
-    assert max_err(f, "hpos_m", 350, 360) < 6.0
+    assert max_err(f, "hpos_m", 350, 360) < 5.0  # 2.0 m measured
     _attitude_ok(f, 358, 370)
 
 
@@ -165,9 +178,9 @@ def test_mag_disturbance_accepted_again(flights):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the benchmark's rule, yaw within 3 deg during the disturbance and the 40 s after it: seed 3 is within "
-    "3 deg during it but 3.02 deg after, with the simulator's local field anomaly (+0.5 deg declination, "
-    "+1.4 deg inclination, -4 % intensity) that the WMM does not know"))
+    "the benchmark's rule, yaw within 3° during the disturbance and the 40 s after it: seed 3 gives 2.91° "
+    "during it and 3.001° after (1.07° before it), with the simulator's local field anomaly (+0.5° "
+    "declination, +1.4° inclination, -4 % intensity) that the WMM does not know"))
 def test_mag_disturbance_heading_held_within_target(flights):
     f = flights["mag"]
     assert max_err(f, "yaw_deg", 70, 90) <= 3.0   # held by the gyro while the field is refused
@@ -179,13 +192,15 @@ def test_temperature_swing_survived(flights):
     _never_fatal(f)
     _outputs_continue(f, 10, 200, min_rate_hz=45.0)
     assert f["flags"][window(f, 10, 200)][:, 1].all()  # navigation kept throughout
-    for k in ("roll_deg", "pitch_deg", "yaw_deg"):
-        assert math.isfinite(max_err(f, k, 10, 200)) and max_err(f, k, 10, 200) < 45.0
+    # degraded but bounded: ~1.5x the 9.7° / 10.8° / 24.6° measured (the target is the xfail below)
+    for k, bound in (("roll_deg", 15.0), ("pitch_deg", 16.0), ("yaw_deg", 37.0)):
+        assert math.isfinite(max_err(f, k, 10, 200)) and max_err(f, k, 10, 200) < bound, (k, max_err(f, k, 10, 200))
 
 
-@pytest.mark.xfail(reason="no temperature coefficients in the default config, and the gyro-bias integral "
-                          "trails a bias that keeps drifting: roll/pitch/yaw errors of several degrees during "
-                          "the 40 °C ramp, against 1-2° without it (figures: mavekf bench faults)", strict=False)
+@pytest.mark.xfail(strict=True, reason=(
+    "no temperature coefficients in the default config, and the gyro-bias integral trails a bias that "
+    "keeps drifting: in the last 100 s of the 40 °C ramp roll/pitch/yaw reach 9.7° / 10.8° / 24.6° "
+    "(0.8° / 0.8° / 1.1° before the magnetometer flight's fault, same seed)"))
 def test_temperature_swing_attitude_held(flights):
     f = flights["temp"]
     _attitude_ok(f, 100, 200, bound_deg=3.0)

@@ -91,16 +91,16 @@ def test_dataflash_copter_49hz_and_its_crash(shared_data):
 
     import numpy as np
 
-    from mavekf.evaluation import _COL
+    from mavekf.evaluation import EST_INDEX
 
     s = replay_file(shared_data / "dronekit__dronekit-la-testdata__log171.bin", keep_recorder=True)
     rec = s["recorder"]
     E = rec.estimates()
     R = rec.reference_series("autopilot", ("roll_rad", "pitch_rad"))
-    t_est = E[:, _COL["boot_time_s"]]
+    t_est = E[:, EST_INDEX["boot_time_s"]]
     pre = R[R[:, 1] < 236.0]
     for col, rc, bound in (("roll", 2, 3.0), ("pitch", 3, 3.0)):
-        y = np.interp(pre[:, 1], t_est, E[:, _COL[col]])
+        y = np.interp(pre[:, 1], t_est, E[:, EST_INDEX[col]])
         err = (np.degrees(y - pre[:, rc]) + 180.0) % 360.0 - 180.0
         assert math.sqrt(np.mean(err**2)) < bound, col
-    assert abs(math.degrees(E[-1, _COL["roll"]])) > 150.0
+    assert abs(math.degrees(E[-1, EST_INDEX["roll"]])) > 150.0

@@ -85,11 +85,11 @@ def test_arsp_is_airspeed_only_on_a_plane(tmp_path, banner, plane):
     assert s["vehicle"]["fixed_wing"] is plane
     text = " | ".join(s["notes"])
     if plane:
-        from mavekf.evaluation import _COL
+        from mavekf.evaluation import EST_INDEX
 
         assert s["sensors"]["airspeed_measured"] > 0.9
         E = s["recorder"].estimates()
-        assert abs(E[-1, _COL["airspeed"]] - 20.0) < 0.3  # TAS from the logged EAS
+        assert abs(E[-1, EST_INDEX["airspeed"]] - 20.0) < 0.3  # TAS from the logged EAS
         assert "not a fixed wing" not in text
     else:
         assert s["sensors"]["airspeed_measured"] == 0.0
@@ -169,9 +169,9 @@ def _arsp_flight(path, params=(), ratio_logged=2.5, use=1, pri=0, second=None, s
 
 
 def _final_airspeed(s):
-    from mavekf.evaluation import _COL
+    from mavekf.evaluation import EST_INDEX
 
-    return s["recorder"].estimates()[-1, _COL["airspeed"]]
+    return s["recorder"].estimates()[-1, EST_INDEX["airspeed"]]
 
 
 def _airspeed_events(s):

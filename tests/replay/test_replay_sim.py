@@ -33,9 +33,9 @@ def test_estimates_and_error_statistics(replayed):
     E = rec.estimates()
     assert E.shape[0] == s["estimates"]
     # every attitude estimate finite once initialised
-    from mavekf.evaluation import _COL
+    from mavekf.evaluation import EST_INDEX
 
-    assert all(math.isfinite(v) for v in E[:, _COL["roll"]])
+    assert all(math.isfinite(v) for v in E[:, EST_INDEX["roll"]])
     truth = s["errors"]["truth"]
     assert set(truth) >= {"all", "climb", "cruise", "loiter", "descent"}
     for q in ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "groundspeed_mps", "airspeed_mps", "wind_mps"):
@@ -44,13 +44,14 @@ def test_estimates_and_error_statistics(replayed):
         for k in ("mean", "var", "rms"):
             assert math.isfinite(st[k]), (q, k)
         assert st["rms"] >= st["mean"] - 1e-9  # RMS ≥ mean absolute deviation, always
-    # loose physical bounds: a broken sign or unit gives tens of degrees / hundreds of metres
-    assert truth["all"]["roll_deg"]["rms"] < 10.0
-    assert truth["all"]["pitch_deg"]["rms"] < 10.0
-    assert truth["all"]["yaw_deg"]["rms"] < 20.0
-    assert truth["all"]["hpos_m"]["rms"] < 30.0
-    assert truth["all"]["alt_m"]["rms"] < 20.0
-    assert truth["all"]["groundspeed_mps"]["rms"] < 3.0
+    # no estimator exception was caught (and the filter reset) on the way
+    assert s["pipeline_errors"] == {}
+    # accuracy guarded near today's figures (~1.5x), so that a regression fails: measured at the
+    # simulator's field anomaly and 0.12 s GPS lag (seed 3, 60 s), RMS roll 1.48°, pitch 0.54°,
+    # yaw 1.99°, horizontal 1.97 m, altitude 4.57 m, ground speed 0.14 m/s
+    bounds = {"roll_deg": 2.2, "pitch_deg": 0.8, "yaw_deg": 3.0, "hpos_m": 3.0, "alt_m": 7.0, "groundspeed_mps": 0.2}
+    for q, bound in bounds.items():
+        assert truth["all"][q]["rms"] < bound, (q, truth["all"][q]["rms"])
     # message counts and rates per type on the autopilot clock
     raw = s["messages_by_type"]["RAW_IMU"]
     assert raw["count"] == s["samples"]["imu"]
