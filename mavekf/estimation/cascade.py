@@ -217,12 +217,12 @@ class CascadedEKF(EstimatorBookkeeping):
             att.correct(ax, ay, az, pf, qf, rf, va, dt)
         elif axes:  # saturated axes are not fused, the others are
             att.correct(ax, ay, az, pf, qf, rf, va, dt, axes & 1 != 0, axes & 2 != 0, axes & 4 != 0)
-        act = self.sup.check(t, att)
+        act = self.sup.check(t, att, ax, ay, az, qf, rf, va)
         if act:
             if act == REOPEN:
                 self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
             else:
-                self._realign(u, "accelerometer gated after re-opening: re-aligned from it"
+                self._realign(u, "accelerometer persistently gated: re-aligned from it"
                               if act == REALIGN else "covariance diverged")
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)

@@ -81,6 +81,14 @@ def tilt_from_accelerometer(ax: float, ay: float, az: float, q: float, r: float,
     return None
 
 
+def _gravity_cos(phi1: float, theta1: float, phi2: float, theta2: float) -> float:
+    """Cosine of the angle between the body-axes gravity directions of two
+    attitudes (heading does not matter)."""
+    c1, c2 = math.cos(theta1), math.cos(theta2)
+    return (math.sin(theta1) * math.sin(theta2) + math.sin(phi1) * c1 * math.sin(phi2) * c2
+            + math.cos(phi1) * c1 * math.cos(phi2) * c2)
+
+
 REOPEN = 1
 """Stage 1 re-opened (its covariance): count it."""
 REALIGN = 2
@@ -93,7 +101,7 @@ REFUSED: tuple = ()
 class AttitudeSupervisor:
     """Decides stage 1's resets (see the module docstring)."""
 
-    __slots__ = ("timer", "reopened", "max_var", "initial_sd", "gap_rate", "tolerance_g")
+    __slots__ = ("timer", "reopened", "max_var", "initial_sd", "gap_rate", "tolerance_g", "cos_linear")
 
     def __init__(self, cfg: EstimatorConfig):
         a = cfg.attitude
@@ -103,16 +111,27 @@ class AttitudeSupervisor:
         self.initial_sd = a.initial_sd_rad
         self.gap_rate = cfg.guards.gap_rate_rps
         self.tolerance_g = a.align_tolerance_g
+        # beyond ~20° of tilt error stage 1's linearised update cannot pull
+        # the state back (the same bound caps its discretisation noise)
+        self.cos_linear = math.cos(min(math.radians(20.0), a.max_sd_rad))
 
-    def check(self, t: float, att: AttitudeStage) -> int:
-        """After each stage 1 update: 0, :data:`REOPEN` (the stage has been
-        re-opened here), :data:`REALIGN` or :data:`DIVERGED` (the caller
-        re-aligns)."""
+    def check(self, t: float, att: AttitudeStage, ax: float, ay: float, az: float, q: float, r: float,
+              va: float) -> int:
+        """After each stage 1 update (with this sample's specific force, its
+        q, r and the airspeed of the centripetal term): 0, :data:`REOPEN`
+        (the stage has been re-opened here), :data:`REALIGN` or
+        :data:`DIVERGED` (the caller re-aligns).
+
+        Gated for ``divergence_time_s``: where the accelerometer, at rest or
+        in steady flight, shows a tilt further from the state than the
+        linearised update can bridge (upside down after a crash), re-opening
+        would only wait another ``divergence_time_s``, so it re-aligns at
+        once; otherwise it re-opens first."""
         gated = att.consecutive != 0
         if self.timer.expired(t, gated):
-            if self.reopened:
-                # re-opening did not let the accelerometer back in: the state
-                # is off by more than a few σ: re-align from it
+            if self.reopened or self._beyond_reach(att, ax, ay, az, q, r, va):
+                # re-opening did not (or could not) let the accelerometer back
+                # in: the state is off by more than a few σ: re-align from it
                 self.reopened = False
                 return REALIGN
             att.reopen(self.initial_sd)
@@ -123,6 +142,13 @@ class AttitudeSupervisor:
         if not (att.p11 < self.max_var and att.p22 < self.max_var):  # also catches NaN
             return DIVERGED
         return 0
+
+    def _beyond_reach(self, att: AttitudeStage, ax: float, ay: float, az: float, q: float, r: float,
+                      va: float) -> bool:
+        tilt = tilt_from_accelerometer(ax, ay, az, q, r, va, self.tolerance_g)
+        if tilt is None:
+            return False  # accelerating or tumbling: no tilt reference now
+        return _gravity_cos(tilt[0], tilt[1], att.phi, att.theta) < self.cos_linear
 
     def gap_variance(self, gap_s: float) -> float:
         """Variance (rad²) the attitude may have gained over an unintegrated gap."""

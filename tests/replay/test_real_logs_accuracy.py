@@ -86,7 +86,10 @@ def test_dataflash_copter_49hz_and_its_crash(shared_data):
     weight at 49 Hz (vibration, not unresolved motion) pitch was 4.4° RMS;
     weighted by the motion bandwidth ~2.0° (roll ~1.9°). After the crash the
     accelerometer, gated, was only re-opened every 5 s and never let back in;
-    now the attitude is re-aligned from it and ends upside down, like ATT."""
+    now the attitude is re-aligned from it and ends upside down, like ATT:
+    at the first expiry of the 5 s gate timer, since re-opening cannot pull
+    a 180° error in (5.1 s after ATT settles inverted; 10.2 s when it
+    re-opened first)."""
     import math
 
     import numpy as np
@@ -104,3 +107,6 @@ def test_dataflash_copter_49hz_and_its_crash(shared_data):
         err = (np.degrees(y - pre[:, rc]) + 180.0) % 360.0 - 180.0
         assert math.sqrt(np.mean(err**2)) < bound, col
     assert abs(math.degrees(E[-1, EST_INDEX["roll"]])) > 150.0
+    upright_ours = t_est[np.abs(np.degrees(E[:, EST_INDEX["roll"]])) <= 150.0][-1]
+    upright_ap = R[np.abs(np.degrees(R[:, 2])) <= 150.0][-1, 1]
+    assert upright_ours - upright_ap < 6.0  # the 5 s gate timer, not two of them
