@@ -119,10 +119,59 @@ def load_toml(cls: type, path: str | Path) -> Any:
         raise ConfigError(f"{path}: {exc}") from None
 
 
-def dumps_toml(obj: Any) -> str:
+def dumps_toml(obj: Any, comments: bool = False) -> str:
+    """``obj`` as TOML; with ``comments`` every key is preceded by its field's
+    docstring as ``#`` lines (what ``mavekf run --print-config`` shows)."""
     import tomli_w
 
-    return tomli_w.dumps(to_dict(obj))
+    text = tomli_w.dumps(to_dict(obj))
+    if not comments:
+        return text
+    classes = _section_classes(obj)
+    out, section = [], ""
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("[") and stripped.endswith("]"):
+            section = stripped.strip("[]")
+        elif "=" in line and not line.startswith((" ", "\t")):
+            doc = _field_docs(classes.get(section)).get(line.split("=", 1)[0].strip())
+            if doc:
+                out.extend("# " + d if d else "#" for d in doc.splitlines())
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def _section_classes(obj: Any, path: str = "") -> dict:
+    """{TOML table name: dataclass type} of a dataclass tree."""
+    out = {path: type(obj)}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            out.update(_section_classes(v, f"{path}.{f.name}" if path else f.name))
+    return out
+
+
+def _field_docs(cls) -> dict:
+    """{field: docstring} from the string literal under each annotated field
+    of ``cls`` (and its bases), dedented."""
+    import ast
+    import inspect
+    import textwrap
+
+    if cls is None:
+        return {}
+    docs: dict = {}
+    for klass in reversed(cls.__mro__[:-1]):
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError, SyntaxError):
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for a, b in zip(body, body[1:]):
+            if (isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr)
+                    and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)):
+                docs[a.target.id] = inspect.cleandoc(b.value.value)
+    return docs
 
 
 # --------------------------------------------------------------------------

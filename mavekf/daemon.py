@@ -367,7 +367,7 @@ def main(args) -> int:
         print(f"mavekf run: {exc}", file=sys.stderr)
         return 2
     if args.print_config:
-        print(dumps_toml(cfg), end="")
+        print(dumps_toml(cfg, comments=True), end="")
         return 0
     setup_logging(args.log_level or cfg.logging.level, cfg.logging.file)
     master = args.master or cfg.link.master

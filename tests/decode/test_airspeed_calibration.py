@@ -147,3 +147,18 @@ def test_events_reach_the_log_once(wire, caplog):
         for m in [heartbeat(1), param("ARSPD_RATIO", 2.2), param("ARSPD_RATIO", 2.2), scaled_pressure(1000, 950.0, 2.0)]:
             pipe.process(wire.msg(m))
     assert sum("ARSPD_RATIO=2.2" in r.getMessage() for r in caplog.records) == 1
+
+
+def test_print_config_documents_the_calibration_keys():
+    """``mavekf run --print-config`` says what each key means (its field's
+    docstring as comments) and still reads back as the defaults."""
+    import tomllib
+
+    from mavekf.config import MavekfConfig, dumps_toml, from_dict
+
+    text = dumps_toml(MavekfConfig(), comments=True)
+    lines = text.splitlines()
+    i = lines.index("airspeed_ratio = 0.0")
+    assert lines[i - 4].startswith("# ArduPilot ARSPD_RATIO of airspeed sensor 1")
+    assert "# ARSPD_RATIO used while neither the config nor the autopilot gives one" in lines
+    assert from_dict(MavekfConfig, tomllib.loads(text)) == MavekfConfig()
