@@ -295,6 +295,38 @@ class AltitudeConfig:
 
 
 @dataclass
+class PitotHealthConfig:
+    """The pitot against the wind triangle (mavekf.estimation.airspeed_health):
+    when to drop a probe that disagrees with GPS ground velocity and wind, and
+    when to take it back."""
+
+    enabled: bool = True
+    threshold_mps: float = 3.5
+    """Disagreement that counts, m/s (at least; see ``threshold_fraction``)."""
+    threshold_fraction: float = 0.25
+    """... or this fraction of the airspeed, if larger (25 %: a probe reading
+    40 % low is dropped well before it gets there)."""
+    gate_sigma: float = 3.0
+    """... and more than this many σ of the expected scatter."""
+    gust_sd_mps: float = 1.5
+    """Gusts the estimator's wind follows but the slow reference does not, 1σ,
+    m/s (light turbulence, Beard & McLain table 4.1)."""
+    drop_after_s: float = 5.0
+    """The disagreement must last this long without a break."""
+    readmit_after_s: float = 10.0
+    """Agreement (below half the limit) needed this long to use the probe again."""
+    error_time_constant_s: float = 2.0
+    """Low-pass of the disagreement, s (averages gusts and GPS noise)."""
+    reference_time_constant_s: float = 60.0
+    """Low-pass of the reference wind, s: slower than a blockage builds up, so
+    the reference does not learn the fault."""
+    min_airspeed_mps: float = 7.0
+    """Below this (on the ground, hovering) no judgement."""
+    max_gap_s: float = 5.0
+    """A longer gap between comparisons restarts the reference."""
+
+
+@dataclass
 class AirDataConfig:
     """Airspeed from differential pressure, altitude from static pressure."""
 
@@ -334,6 +366,8 @@ class AirDataConfig:
     min_static_pa: float = 1000.0
     max_static_pa: float = 120000.0
     max_abs_diff_pa: float = 6000.0
+    pitot_health: PitotHealthConfig = field(default_factory=PitotHealthConfig)
+    """Dropping a pitot that disagrees with GPS and wind ([estimator.air_data.pitot_health])."""
 
 
 @dataclass

@@ -1,0 +1,139 @@
+"""Is the pitot telling the truth? A blocked or leaking probe against the wind triangle.
+
+A pitot whose total-pressure port slowly fills (water, ice, an insect) reads
+low, and more and more so; a leak in the tubing does the same. Nothing in
+the reading itself says so. What does is the wind triangle: with a ground
+velocity **v_g** from GPS and a wind **w**, the air-relative velocity is
+**v_a** = **v_g** − **w**, and a healthy probe measures its length::
+
+    e = Va_measured − |v_g − w|          (horizontal, plus the climb rate)
+
+The catch is that the wind estimate is itself corrected with the measured
+airspeed: in straight flight an airspeed error along the heading cannot be
+told from a wind along it, so a filter's wind slowly absorbs a drifting
+probe. This monitor therefore keeps a **reference wind** of its own: the
+estimator's wind, low-passed with ``reference_time_constant_s`` (slower than
+a blockage builds up), and *frozen* while the probe is suspect or dropped,
+so that a fault cannot teach the reference its own error. Gusts, which the
+estimator's wind follows but the reference does not, are allowed for by
+``gust_sd_mps``; the error is low-passed over ``error_time_constant_s``.
+
+Verdict (ArduPilot's AP_Airspeed health check compares airspeed with ground
+speed against ARSPD_WIND_MAX in the same spirit, with GPS speed alone):
+
+* **dropped** when |e| exceeds ``max(threshold_mps, threshold_fraction·Va)``
+  for ``drop_after_s`` without a break (and ``|e| / σ_e`` > ``gate_sigma``,
+  σ_e² = σ_Va² + gust_sd² + σ_w,ref², so a noisy sensor is not dropped for
+  its noise). Then an estimator uses the wind-triangle airspeed instead, with
+  the wind carried on as in a GPS-less case;
+* **re-admitted** when |e| stays below half that limit for ``readmit_after_s``:
+  the probe agrees again with the (frozen) reference wind.
+
+No GPS velocity, no wind yet, or an airspeed below
+``min_airspeed_mps`` (on the ground, hovering): no judgement, the verdict
+stands. The monitor knows nothing about MAVLink or any estimator's state
+layout: it is fed plain floats (SI units) and is used by every estimator.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from .settings import PitotHealthConfig
+
+
+class AirspeedHealth:
+    """Pitot-health monitor; see the module docstring.
+
+    :meth:`update` returns ``"dropped"`` or ``"readmitted"`` on a change of
+    :attr:`usable` (else ``None``); :attr:`reason` says why it was dropped."""
+
+    __slots__ = ("cfg", "usable", "reason", "error_mps", "test_ratio", "_wn", "_we", "_w_var", "_t",
+                 "_bad_since", "_good_since", "_e_f")
+
+    def __init__(self, cfg: Optional[PitotHealthConfig] = None):
+        self.cfg = cfg or PitotHealthConfig()
+        self.usable = True
+        self.reason = ""
+        self.error_mps = math.nan
+        """Low-passed measured minus wind-triangle airspeed, m/s."""
+        self.test_ratio = 0.0
+        """|error| / its drop limit (> 1: disagreeing)."""
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the reference wind and the timers (the estimator re-initialised
+        its wind); the verdict stands, and a new reference is taken from the
+        next wind given (while dropped that wind owes nothing to the probe)."""
+        self._wn = self._we = math.nan
+        self._w_var = 0.0
+        self._t: Optional[float] = None
+        self._bad_since: Optional[float] = None
+        self._good_since: Optional[float] = None
+        self._e_f = math.nan
+
+    def update(self, t: float, tas_mps: float, tas_sd_mps: float, vn_mps: float, ve_mps: float, vd_mps: float,
+               wind_n_mps: float, wind_e_mps: float, wind_sd_mps: float = 0.0) -> Optional[str]:
+        """One comparison at time ``t``: the latest measured TAS (and its σ),
+        the GPS ground velocity (NED) and the estimator's wind (and its σ)."""
+        c = self.cfg
+        vals = (t, tas_mps, vn_mps, ve_mps, wind_n_mps, wind_e_mps)
+        if not c.enabled or not all(math.isfinite(v) for v in vals):
+            return None
+        vd = vd_mps if math.isfinite(vd_mps) else 0.0
+        dt = 0.0 if self._t is None else t - self._t
+        if dt < 0.0 or dt > c.max_gap_s:
+            self.reset()
+            dt = 0.0
+        self._t = t
+        if self._wn != self._wn:
+            self._wn, self._we = wind_n_mps, wind_e_mps
+            self._w_var = wind_sd_mps * wind_sd_mps if math.isfinite(wind_sd_mps) else 0.0
+        dn, de = vn_mps - self._wn, ve_mps - self._we
+        va_tri = math.sqrt(dn * dn + de * de + vd * vd)
+        if va_tri < c.min_airspeed_mps and tas_mps < c.min_airspeed_mps:
+            return None  # on the ground / hovering: the triangle says nothing
+        e = tas_mps - va_tri
+        a = 1.0 - math.exp(-dt / c.error_time_constant_s) if dt > 0.0 else 1.0
+        self._e_f = e if self._e_f != self._e_f else self._e_f + a * (e - self._e_f)
+        ef = self._e_f
+        self.error_mps = ef
+        limit = max(c.threshold_mps, c.threshold_fraction * va_tri)
+        sd_tas = tas_sd_mps if math.isfinite(tas_sd_mps) else 0.0
+        sigma = math.sqrt(sd_tas * sd_tas + c.gust_sd_mps * c.gust_sd_mps + self._w_var)
+        self.test_ratio = abs(ef) / limit
+        bad = abs(ef) > limit and abs(ef) > c.gate_sigma * sigma
+        suspect = abs(ef) > 0.5 * limit
+        if self.usable and not suspect:
+            # learn the reference only from a probe that agrees with it
+            k = 1.0 - math.exp(-dt / c.reference_time_constant_s) if dt > 0.0 else 0.0
+            self._wn += k * (wind_n_mps - self._wn)
+            self._we += k * (wind_e_mps - self._we)
+            if math.isfinite(wind_sd_mps):
+                self._w_var += k * (wind_sd_mps * wind_sd_mps - self._w_var)
+        if self.usable:
+            self._good_since = None
+            if not bad:
+                self._bad_since = None
+                return None
+            if self._bad_since is None:
+                self._bad_since = t
+            if t - self._bad_since < c.drop_after_s:
+                return None
+            self.usable = False
+            self._bad_since = None
+            self.reason = (f"airspeed {tas_mps:.1f} m/s disagrees with GPS and wind ({va_tri:.1f} m/s) "
+                           f"by {ef:+.1f} m/s for {c.drop_after_s:g} s (blocked or leaking pitot?)")
+            return "dropped"
+        if suspect:
+            self._good_since = None
+            return None
+        if self._good_since is None:
+            self._good_since = t
+        if t - self._good_since < c.readmit_after_s:
+            return None
+        self.usable = True
+        self._good_since = None
+        self.reason = ""
+        return "readmitted"
