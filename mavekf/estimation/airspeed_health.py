@@ -23,11 +23,14 @@ speed against ARSPD_WIND_MAX in the same spirit, with GPS speed alone):
 
 * **dropped** when |e| exceeds ``max(threshold_mps, threshold_fraction·Va)``
   for ``drop_after_s`` without a break (and ``|e| / σ_e`` > ``gate_sigma``,
-  σ_e² = σ_Va² + gust_sd² + σ_w,ref², so a noisy sensor is not dropped for
-  its noise). Then an estimator uses the wind-triangle airspeed instead, with
-  the wind carried on as in a GPS-less case;
-* **re-admitted** when |e| stays below half that limit for ``readmit_after_s``:
-  the probe agrees again with the (frozen) reference wind.
+  σ_e² = σ_Va² + gust_sd², so a noisy sensor is not dropped for its noise).
+  Then an estimator uses the wind-triangle airspeed instead, with the wind
+  held at :attr:`AirspeedHealth.reference_wind` (the wind from before the
+  fault) as in a GPS-less case;
+* **re-admitted** when |e| stays below ``readmit_fraction`` of that limit (or
+  σ_e, if larger) for ``readmit_after_s``: the probe agrees again with the (frozen) reference
+  wind. Stricter than the drop, because the held wind ages: a shear of a few
+  m/s in a descent must not make a still-blocked probe look healthy.
 
 No GPS velocity, no wind yet, or an airspeed below
 ``min_airspeed_mps`` (on the ground, hovering): no judgement, the verdict
@@ -50,7 +53,7 @@ class AirspeedHealth:
     :attr:`usable` (else ``None``); :attr:`reason` says why it was dropped."""
 
     __slots__ = ("cfg", "usable", "reason", "error_mps", "test_ratio", "_wn", "_we", "_w_var", "_t",
-                 "_bad_since", "_good_since", "_e_f")
+                 "_bad_since", "_good_since", "_e_f", "_t0", "_suspect_since")
 
     def __init__(self, cfg: Optional[PitotHealthConfig] = None):
         self.cfg = cfg or PitotHealthConfig()
@@ -69,9 +72,17 @@ class AirspeedHealth:
         self._wn = self._we = math.nan
         self._w_var = 0.0
         self._t: Optional[float] = None
+        self._t0: Optional[float] = None
+        self._suspect_since: Optional[float] = None
         self._bad_since: Optional[float] = None
         self._good_since: Optional[float] = None
         self._e_f = math.nan
+
+    @property
+    def reference_wind(self) -> tuple:
+        """(north, east, σ) of the reference wind, m/s: what the wind was while
+        the probe agreed (nan before the first comparison)."""
+        return self._wn, self._we, math.sqrt(self._w_var)
 
     def update(self, t: float, tas_mps: float, tas_sd_mps: float, vn_mps: float, ve_mps: float, vd_mps: float,
                wind_n_mps: float, wind_e_mps: float, wind_sd_mps: float = 0.0) -> Optional[str]:
@@ -90,6 +101,14 @@ class AirspeedHealth:
         if self._wn != self._wn:
             self._wn, self._we = wind_n_mps, wind_e_mps
             self._w_var = wind_sd_mps * wind_sd_mps if math.isfinite(wind_sd_mps) else 0.0
+            self._t0 = t
+        if self.usable and self._t0 is not None and t - self._t0 < c.warmup_s:
+            # the estimator's wind is still converging (a first heading can be
+            # tens of degrees off): follow it closely, judge nothing yet
+            k = 1.0 - math.exp(-dt / c.warmup_time_constant_s) if dt > 0.0 else 0.0
+            self._wn += k * (wind_n_mps - self._wn)
+            self._we += k * (wind_e_mps - self._we)
+            return None
         dn, de = vn_mps - self._wn, ve_mps - self._we
         va_tri = math.sqrt(dn * dn + de * de + vd * vd)
         if va_tri < c.min_airspeed_mps and tas_mps < c.min_airspeed_mps:
@@ -101,12 +120,18 @@ class AirspeedHealth:
         self.error_mps = ef
         limit = max(c.threshold_mps, c.threshold_fraction * va_tri)
         sd_tas = tas_sd_mps if math.isfinite(tas_sd_mps) else 0.0
-        sigma = math.sqrt(sd_tas * sd_tas + c.gust_sd_mps * c.gust_sd_mps + self._w_var)
+        sigma = math.sqrt(sd_tas * sd_tas + c.gust_sd_mps * c.gust_sd_mps)
         self.test_ratio = abs(ef) / limit
         bad = abs(ef) > limit and abs(ef) > c.gate_sigma * sigma
         suspect = abs(ef) > 0.5 * limit
-        if self.usable and not suspect:
-            # learn the reference only from a probe that agrees with it
+        if not suspect or not self.usable:
+            self._suspect_since = None
+        elif self._suspect_since is None:
+            self._suspect_since = t
+        if self.usable and (not suspect or t - self._suspect_since > c.max_suspect_s):
+            # learn the reference only from a probe that agrees with it, or
+            # from a disagreement too lasting and too small for a blockage
+            # (the wind itself changed: a climb or descent through a shear)
             k = 1.0 - math.exp(-dt / c.reference_time_constant_s) if dt > 0.0 else 0.0
             self._wn += k * (wind_n_mps - self._wn)
             self._we += k * (wind_e_mps - self._we)
@@ -126,7 +151,7 @@ class AirspeedHealth:
             self.reason = (f"airspeed {tas_mps:.1f} m/s disagrees with GPS and wind ({va_tri:.1f} m/s) "
                            f"by {ef:+.1f} m/s for {c.drop_after_s:g} s (blocked or leaking pitot?)")
             return "dropped"
-        if suspect:
+        if abs(ef) > max(c.readmit_fraction * limit, sigma):
             self._good_since = None
             return None
         if self._good_since is None:

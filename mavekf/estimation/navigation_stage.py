@@ -222,6 +222,18 @@ class NavigationStage:
         self.cov_dt = 0.0
         self.initialised = True
 
+    def hold_wind(self, wn: float, we: float, sd: float) -> None:
+        """Set the wind to (``wn``, ``we``) with σ ``sd`` and no correlation
+        with the rest of the state: a wind frozen while nothing observes it
+        (the pitot dropped), so the GPS rows move position and velocity only."""
+        x, P = self.x, self.P
+        x[4], x[5] = float(wn), float(we)
+        P[4, :] = 0.0
+        P[:, 4] = 0.0
+        P[5, :] = 0.0
+        P[:, 5] = 0.0
+        P[4, 4] = P[5, 5] = sd * sd
+
     # -- prediction -------------------------------------------------------
     def predict_state(self, dt: float, va: float, phi: float, psi: float, pd: float) -> None:
         """One Euler step of x' = f(x, u) in floats."""

@@ -301,25 +301,39 @@ class PitotHealthConfig:
     when to take it back."""
 
     enabled: bool = True
-    threshold_mps: float = 3.5
+    threshold_mps: float = 4.0
     """Disagreement that counts, m/s (at least; see ``threshold_fraction``)."""
-    threshold_fraction: float = 0.25
-    """... or this fraction of the airspeed, if larger (25 %: a probe reading
-    40 % low is dropped well before it gets there)."""
-    gate_sigma: float = 3.0
-    """... and more than this many σ of the expected scatter."""
+    threshold_fraction: float = 0.3
+    """... or this fraction of the airspeed, if larger (30 %: a probe reading
+    40 % low is dropped before it gets there; light turbulence, σ 1.5 m/s,
+    stays below 80 % of the limit on the simulator's flights, moderate, σ 3,
+    can cross it for a few seconds)."""
+    gate_sigma: float = 2.5
+    """... and more than this many σ of the expected scatter (sensor noise and gusts)."""
     gust_sd_mps: float = 1.5
     """Gusts the estimator's wind follows but the slow reference does not, 1σ,
     m/s (light turbulence, Beard & McLain table 4.1)."""
     drop_after_s: float = 5.0
     """The disagreement must last this long without a break."""
-    readmit_after_s: float = 10.0
-    """Agreement (below half the limit) needed this long to use the probe again."""
+    readmit_after_s: float = 20.0
+    """Agreement needed this long to use the probe again, s."""
+    readmit_fraction: float = 0.25
+    """Agreement means a disagreement below this fraction of the limit."""
     error_time_constant_s: float = 2.0
     """Low-pass of the disagreement, s (averages gusts and GPS noise)."""
-    reference_time_constant_s: float = 60.0
-    """Low-pass of the reference wind, s: slower than a blockage builds up, so
-    the reference does not learn the fault."""
+    reference_time_constant_s: float = 30.0
+    """Low-pass of the reference wind, s: about as slow as a blockage builds
+    up; the reference does not learn while the disagreement exceeds half the
+    limit (for up to ``max_suspect_s``), so it does not learn the fault."""
+    max_suspect_s: float = 20.0
+    """A disagreement above half the limit that has not grown past the limit
+    within this time is a change of the wind (a shear in a climb or descent),
+    not a blockage: the reference learns it again."""
+    warmup_s: float = 120.0
+    """After the first comparison (or a reset) the reference follows the
+    estimator's wind closely for this long and nothing is judged: the wind is
+    still converging from a first heading that can be tens of degrees off."""
+    warmup_time_constant_s: float = 5.0
     min_airspeed_mps: float = 7.0
     """Below this (on the ground, hovering) no judgement."""
     max_gap_s: float = 5.0
