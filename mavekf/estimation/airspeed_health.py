@@ -21,7 +21,8 @@ estimator's wind follows but the reference does not, are allowed for by
 Verdict (ArduPilot's AP_Airspeed health check compares airspeed with ground
 speed against ARSPD_WIND_MAX in the same spirit, with GPS speed alone):
 
-* **dropped** when |e| exceeds ``max(threshold_mps, threshold_fraction·Va)``
+* **dropped** when −e (|e| without ``low_only``) exceeds
+  ``max(threshold_mps, threshold_fraction·Va)``
   for ``drop_after_s`` without a break (and ``|e| / σ_e`` > ``gate_sigma``,
   σ_e² = σ_Va² + gust_sd², so a noisy sensor is not dropped for its noise).
   Then an estimator uses the wind-triangle airspeed instead, with the wind
@@ -62,7 +63,8 @@ class AirspeedHealth:
         self.error_mps = math.nan
         """Low-passed measured minus wind-triangle airspeed, m/s."""
         self.test_ratio = 0.0
-        """|error| / its drop limit (> 1: disagreeing)."""
+        """The disagreement that counts (−error, or |error| without
+        ``low_only``) over its drop limit (> 1: disagreeing)."""
         self.reset()
 
     def reset(self) -> None:
@@ -98,16 +100,14 @@ class AirspeedHealth:
             self.reset()
             dt = 0.0
         self._t = t
-        if self._wn != self._wn:
+        if self._t0 is None or self._wn != self._wn:
             self._wn, self._we = wind_n_mps, wind_e_mps
             self._w_var = wind_sd_mps * wind_sd_mps if math.isfinite(wind_sd_mps) else 0.0
             self._t0 = t
-        if self.usable and self._t0 is not None and t - self._t0 < c.warmup_s:
+        if self.usable and t - self._t0 < c.warmup_s:
             # the estimator's wind is still converging (a first heading can be
             # tens of degrees off): follow it closely, judge nothing yet
-            k = 1.0 - math.exp(-dt / c.warmup_time_constant_s) if dt > 0.0 else 0.0
-            self._wn += k * (wind_n_mps - self._wn)
-            self._we += k * (wind_e_mps - self._we)
+            self._learn(dt, c.warmup_time_constant_s, wind_n_mps, wind_e_mps, wind_sd_mps)
             return None
         dn, de = vn_mps - self._wn, ve_mps - self._we
         va_tri = math.sqrt(dn * dn + de * de + vd * vd)
@@ -121,42 +121,53 @@ class AirspeedHealth:
         limit = max(c.threshold_mps, c.threshold_fraction * va_tri)
         sd_tas = tas_sd_mps if math.isfinite(tas_sd_mps) else 0.0
         sigma = math.sqrt(sd_tas * sd_tas + c.gust_sd_mps * c.gust_sd_mps)
-        self.test_ratio = abs(ef) / limit
-        bad = abs(ef) > limit and abs(ef) > c.gate_sigma * sigma
+        dev = -ef if c.low_only else abs(ef)
+        self.test_ratio = max(dev, 0.0) / limit
         suspect = abs(ef) > 0.5 * limit
         if not suspect or not self.usable:
             self._suspect_since = None
         elif self._suspect_since is None:
             self._suspect_since = t
-        if self.usable and (not suspect or t - self._suspect_since > c.max_suspect_s):
+        if self.usable and (self._suspect_since is None or t - self._suspect_since > c.max_suspect_s):
             # learn the reference only from a probe that agrees with it, or
             # from a disagreement too lasting and too small for a blockage
             # (the wind itself changed: a climb or descent through a shear)
-            k = 1.0 - math.exp(-dt / c.reference_time_constant_s) if dt > 0.0 else 0.0
-            self._wn += k * (wind_n_mps - self._wn)
-            self._we += k * (wind_e_mps - self._we)
-            if math.isfinite(wind_sd_mps):
-                self._w_var += k * (wind_sd_mps * wind_sd_mps - self._w_var)
+            self._learn(dt, c.reference_time_constant_s, wind_n_mps, wind_e_mps, wind_sd_mps)
         if self.usable:
-            self._good_since = None
-            if not bad:
-                self._bad_since = None
-                return None
-            if self._bad_since is None:
-                self._bad_since = t
-            if t - self._bad_since < c.drop_after_s:
-                return None
-            self.usable = False
+            bad = dev > limit and dev > c.gate_sigma * sigma
+            return self._judge_drop(t, bad, tas_mps, va_tri, ef)
+        return self._judge_readmit(t, abs(ef) <= max(c.readmit_fraction * limit, sigma))
+
+    def _learn(self, dt: float, tau: float, wn: float, we: float, wsd: float) -> None:
+        k = 1.0 - math.exp(-dt / tau) if dt > 0.0 else 0.0
+        self._wn += k * (wn - self._wn)
+        self._we += k * (we - self._we)
+        if math.isfinite(wsd):
+            self._w_var += k * (wsd * wsd - self._w_var)
+
+    def _judge_drop(self, t: float, bad: bool, tas: float, va_tri: float, ef: float) -> Optional[str]:
+        self._good_since = None
+        if not bad:
             self._bad_since = None
-            self.reason = (f"airspeed {tas_mps:.1f} m/s disagrees with GPS and wind ({va_tri:.1f} m/s) "
-                           f"by {ef:+.1f} m/s for {c.drop_after_s:g} s (blocked or leaking pitot?)")
-            return "dropped"
-        if abs(ef) > max(c.readmit_fraction * limit, sigma):
+            return None
+        if self._bad_since is None:
+            self._bad_since = t
+        c = self.cfg
+        if t - self._bad_since < c.drop_after_s:
+            return None
+        self.usable = False
+        self._bad_since = None
+        self.reason = (f"airspeed {tas:.1f} m/s disagrees with GPS and wind ({va_tri:.1f} m/s) "
+                       f"by {ef:+.1f} m/s for {c.drop_after_s:g} s (blocked or leaking pitot?)")
+        return "dropped"
+
+    def _judge_readmit(self, t: float, agrees: bool) -> Optional[str]:
+        if not agrees:
             self._good_since = None
             return None
         if self._good_since is None:
             self._good_since = t
-        if t - self._good_since < c.readmit_after_s:
+        if t - self._good_since < self.cfg.readmit_after_s:
             return None
         self.usable = True
         self._good_since = None

@@ -308,6 +308,10 @@ class PitotHealthConfig:
     40 % low is dropped before it gets there; light turbulence, σ 1.5 m/s,
     stays below 80 % of the limit on the simulator's flights, moderate, σ 3,
     can cross it for a few seconds)."""
+    low_only: bool = True
+    """Drop only a probe that reads low: a blocked port or a leak lose
+    pressure; nothing makes a pitot read much high, while a gust along the
+    flight path does, for tens of seconds (the simulator's Dryden gusts)."""
     gate_sigma: float = 2.5
     """... and more than this many σ of the expected scatter (sensor noise and gusts)."""
     gust_sd_mps: float = 1.5
