@@ -10,7 +10,7 @@ Figures measured at the commit that added this (seed 1): dropped at 188.6 s
 includes the light turbulence the held wind cannot follow), 6.3 m/s with the
 monitor off; airspeed 1.4 vs 4.2 m/s RMS, roll 0.78 vs 1.10°; the no-fault
 flight never drops (nor six 600 s flights, seeds 1-6, nor the ArduPlane SITL
-flight and vtol.tlog of ../shared/data)."""
+flight and vtol.tlog of the public logs)."""
 
 from __future__ import annotations
 
