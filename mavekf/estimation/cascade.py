@@ -67,6 +67,7 @@ from typing import Optional
 
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
+from .airspeed_health import AirspeedHealth
 from .altitude_stage import AltitudeStage
 from .attitude_stage import AttitudeStage
 from .bookkeeping import EstimatorBookkeeping
@@ -96,6 +97,8 @@ class CascadedEKF(EstimatorBookkeeping):
         self.fe = InputFrontEnd(self.cfg, self._reject, self._event, self.reset_all,
                                 gyro_bias=bias, use_mag=self.cfg.mode != "two_stage")
         self.bias = GyroBiasLearner(self.cfg.attitude, bias)
+        # the pitot against GPS and wind; it and its verdict outlive resets
+        self.pitot = AirspeedHealth(self.cfg.air_data.pitot_health)
         self._setup()
 
     def _setup(self) -> None:
@@ -111,8 +114,9 @@ class CascadedEKF(EstimatorBookkeeping):
         self.sup = AttitudeSupervisor(c)
         self.aligner = Aligner(c)
         self.headc = HeadingControl(c, self.hdg, self.att, self.mag, self.bias, self._event, self._count_reset)
+        alt = self.alt
         self.navc = NavigationControl(c, self.nav, self.att, self.headc, fe, self._event, self._reject,
-                                      self._count_reset)
+                                      self._count_reset, self.pitot, lambda: alt.v if alt.initialised else 0.0)
         self.altc = AltitudeControl(c, self.alt, self._event, self._count_reset)
         self._t_imu: Optional[float] = None
         self._pf = self._qf = self._rf = 0.0

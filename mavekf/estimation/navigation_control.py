@@ -21,6 +21,12 @@ and the altitude stage are predicted, corrected, initialised and reset.
 * **Divergence**: the GPS position refused at every fix for
   ``navigation.divergence_time_s``, or a covariance that is no longer
   finite or bounded, re-initialises at the fix (counted, WARNING event).
+* **Pitot health** (``airspeed_health``): at each fix the measured airspeed
+  is compared with the GPS velocity and the wind; a probe that reads low
+  against them is dropped through the front-end (no measured airspeed: the
+  models use ``|v_g − w|``), the wind held at the monitor's reference wind
+  (from before the fault) while it is, and the probe taken back when it
+  agrees again. The monitor outlives resets; so does its verdict.
 * **Altitude**: baro updates at each pressure sample, GPS altitude at each
   3-D fix; the first GPS altitude measures the baro offset instead of being
   gated against it, a GPS altitude refused 11 times running re-measures it.
@@ -35,6 +41,7 @@ import numpy as np
 
 from mavekf.samples import GpsFix
 
+from .airspeed_health import AirspeedHealth
 from .altitude_stage import AltitudeStage
 from .attitude_stage import AttitudeStage
 from .events import EstimatorEvent, notice, warning
@@ -52,8 +59,16 @@ class NavigationControl:
 
     def __init__(self, cfg: EstimatorConfig, nav: NavigationStage, att: AttitudeStage, heading: HeadingControl,
                  fe: InputFrontEnd, event: Callable[[EstimatorEvent], None], reject: Callable[[str], None],
-                 count_reset: Callable[[str, str], None]):
+                 count_reset: Callable[[str, str], None], pitot: Optional[AirspeedHealth] = None,
+                 climb_rate: Optional[Callable[[], float]] = None):
         self.nav, self.att, self.heading, self.hdg, self.fe = nav, att, heading, heading.hdg, fe
+        self.pitot = pitot
+        self.climb_rate = climb_rate
+        self.airspeed_timeout = cfg.air_data.airspeed_timeout_s
+        if pitot is not None:
+            pitot.reset()  # a new stage 3: its wind is to be re-learnt
+            if not pitot.usable:
+                fe.set_airspeed_usable(False, pitot.reason)  # the front-end's restart forgot the verdict
         self._event, self._reject, self._count_reset = event, reject, count_reset
         nc = cfg.navigation
         self.nc = nc
@@ -227,6 +242,7 @@ class NavigationControl:
         else:
             self._fuse(t, n, e, gs, chi, g)
         if nav.initialised:
+            self._pitot_check(t, gs, chi)
             self._update_wind_mean(t)
         self.t_gps = t
         if not self.gps_ok:
@@ -234,6 +250,30 @@ class NavigationControl:
         self.gps_ok = True
         self.heading.from_course(t, self.t_imu, gs, nav, *rates)
         self.va_use = self.airspeed()
+
+    def _pitot_check(self, t: float, gs: float, chi: float) -> None:
+        """The probe against this fix's velocity and the wind (airspeed_health)."""
+        pitot, fe, nav = self.pitot, self.fe, self.nav
+        tv = fe.t_tas
+        if pitot is None or not fe.fixed_wing or tv is None or t - tv > self.airspeed_timeout:
+            return
+        x, P = nav.x, nav.P
+        wsd = math.sqrt(max(0.5 * (P[4, 4] + P[5, 5]), 0.0))
+        vd = -self.climb_rate() if self.climb_rate is not None else 0.0
+        verdict = pitot.update(t, fe.tas_mps, fe.tas_sd_mps, gs * math.cos(chi), gs * math.sin(chi), vd,
+                               x[4], x[5], wsd)
+        if verdict is not None:
+            fe.set_airspeed_usable(pitot.usable, pitot.reason)
+            if verdict == "readmitted":
+                wn, we, _ = pitot.reference_wind
+                nav.hold_wind(wn, we, self.nc.initial_wind_sd_mps)  # room to move again
+        if not pitot.usable:
+            # the wind the probe taught the filter is not to be trusted and
+            # nothing observes it now (the no-airspeed rows let it drift by
+            # metres per second in a loiter): hold the one from before
+            wn, we, sd = pitot.reference_wind
+            if wn == wn:
+                nav.hold_wind(wn, we, max(sd, 0.5))
 
     def _set_origin(self, fix: GpsFix) -> None:
         self.frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
