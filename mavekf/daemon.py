@@ -10,7 +10,8 @@ One thread, one ``select`` loop: messages from the master link go through the
 shared :class:`~mavekf.pipeline.Pipeline` (decoder → CascadedEKF → sinks); our
 estimates go back out on the master link and every ``--out``; requests
 addressed to us (COMMAND_LONG, FTP) are answered by
-:class:`~mavekf.publish.mavlink_out.RequestHandler`. The loop wakes as soon as a
+:class:`~mavekf.publish.mavlink_out.RequestHandler`, parameter requests by
+:class:`~mavekf.publish.params.ParameterServer`. The loop wakes as soon as a
 packet arrives (latency from a RAW_IMU to our ATTITUDE is a fraction of a
 millisecond, see ``mavekf bench latency``) and otherwise every 50 ms for the
 timers: HEARTBEAT at 1 Hz, the status line, stream requests and reconnects.
@@ -61,6 +62,7 @@ class Daemon:
         from mavekf.decode.mavlink_to_si import MavlinkDecoder
         from mavekf.link.connections import Link, setup_dialect, split_url_options
         from mavekf.publish.mavlink_out import MavlinkOutSink, Output, RequestHandler
+        from mavekf.publish.params import ParameterServer
         from mavekf.publish.si_to_mavlink import MavlinkEncoder, load_signing_key
         from mavekf.wiring import build_pipeline
 
@@ -92,6 +94,7 @@ class Daemon:
         self.decoder = MavlinkDecoder(config.input, own_compid=oc.compid)
         self.out_sink = MavlinkOutSink(self.encoder, self.outputs, oc)
         self.requests = RequestHandler(self.out_sink)
+        self.params = ParameterServer(self)
         # estimator: None = the configured kind, or an estimator object (the demo's, tests')
         self.pipeline = build_pipeline(self.decoder, config, estimator, [self.out_sink, *extra_sinks])
         self.estimator = self.pipeline.estimator
@@ -173,16 +176,23 @@ class Daemon:
                         if m._type == "COMMAND_ACK":
                             self._on_ack(m)
                         else:
-                            self.requests.handle(m, self.master_out)
+                            self._request(m, self.master_out)
             else:
                 out = self._output_of[id(link)]
                 for m in link.recv():
                     if m._type in _REQUEST_TYPES:
-                        self.requests.handle(m, out)
+                        self._request(m, out)
         now = time.monotonic()
         if now >= self._next_timers or not ready:
             self._next_timers = now + 0.02
             self._timers()
+
+    def _request(self, m, out) -> None:
+        """A request that may be addressed to us, answered on ``out`` (the Output it came in on)."""
+        if m._type in _PARAM_REQUESTS:
+            self.params.handle(m, out)
+        else:
+            self.requests.handle(m, out)
 
     def _timers(self) -> None:
         now = time.monotonic()
@@ -296,7 +306,8 @@ def _silence_hint(link) -> str:
     return f"is the autopilot or router at {link.address} sending? (it may need our HEARTBEAT first)"
 
 
-_REQUEST_TYPES = frozenset({"COMMAND_LONG", "COMMAND_INT", "FILE_TRANSFER_PROTOCOL", "COMMAND_ACK"})
+_PARAM_REQUESTS = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
+_REQUEST_TYPES = _PARAM_REQUESTS | frozenset({"COMMAND_LONG", "COMMAND_INT", "FILE_TRANSFER_PROTOCOL", "COMMAND_ACK"})
 
 
 class StatusLine:

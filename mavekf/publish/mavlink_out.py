@@ -19,9 +19,8 @@ the link the request came in on:
 MAV_CMD_REQUEST_MESSAGE for the messages we publish → that message + ACCEPTED;
 any other COMMAND_LONG / COMMAND_INT addressed to us → COMMAND_ACK UNSUPPORTED;
 FILE_TRANSFER_PROTOCOL to us → NAK "unknown command" (we serve no files).
-PARAM_REQUEST_* get no answer: we have no MAVLink parameters (the TOML file is
-our configuration), and a component without parameters stays silent. Nothing
-else is ever acted on: no command changes what the daemon does.
+Parameter requests are answered by :mod:`mavekf.publish.params` (read-only).
+Nothing else is ever acted on: no command changes what the daemon does.
 """
 
 from __future__ import annotations

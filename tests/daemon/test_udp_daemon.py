@@ -135,7 +135,11 @@ def test_answers_requests_and_ignores_the_rest():
     assert all(a.target_system == 255 and a.target_component == 190 for a in acks)
     ftp = of(ap.received, "FILE_TRANSFER_PROTOCOL")
     assert len(ftp) == 1 and ftp[0].payload[3] == 129  # NAK
-    assert not of(ap.received, "PARAM_VALUE")
+    # PARAM_REQUEST_LIST to us: our read-only parameters (tests/daemon/test_params.py); FOO is nobody's: no answer
+    from mavekf.publish.params import PARAMETERS
+
+    values = of(ap.received, "PARAM_VALUE")
+    assert len(values) == len(PARAMETERS) and not [v for v in values if v.param_id == "FOO"]
 
 
 def test_signed_output_with_key_file(tmp_path):
