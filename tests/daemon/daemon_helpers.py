@@ -143,3 +143,16 @@ def pump(ap, steps, rate_hz=400.0, extra=None):
 
 def of(msgs, name, compid=191):
     return [m for m in msgs if m.get_type() == name and m.get_srcComponent() == compid]
+
+
+def stop_process(proc, timeout=10.0):
+    """Terminate a child process (killed if it will not go) and return its (stdout, stderr)."""
+    import subprocess
+
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()

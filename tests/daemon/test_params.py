@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from mavekf.config import load_config
 from mavekf.publish.params import PARAMETERS
 
-from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
+from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump, stop_process
 
 
 class Gcs:
@@ -109,12 +109,7 @@ def test_mavproxy_fetches_our_parameters(tmp_path):
                 pump(ap, 25)
             time.sleep(0.5)
     finally:
-        mp.terminate()
-        try:
-            out, _ = mp.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            mp.kill()
-            out, _ = mp.communicate()
+        out, _ = stop_process(mp)
     assert parm.exists(), out[-2000:]
     saved = dict(line.split() for line in parm.read_text().splitlines() if line.strip())
     assert set(saved) == {p.name for p in PARAMETERS}, out[-2000:]

@@ -33,10 +33,12 @@ from pymavlink import mavutil
 from mavekf.demo import sitl_flight
 from mavekf.sitl_process import free_udp_port
 
+from daemon_helpers import stop_process
+
 pytestmark = pytest.mark.slow
 
-FLIGHT_S = 45.0
-SPEEDUP = 3.0
+FLIGHT_S = 40.0
+SPEEDUP = 2.0
 
 
 def mavproxy_exe() -> str:
@@ -64,16 +66,6 @@ class GroundStation(threading.Thread):
         self.conn.close()
 
 
-def stop(proc):
-    if proc.poll() is None:
-        proc.terminate()
-    try:
-        return proc.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.communicate()
-
-
 @pytest.fixture(scope="module")
 def through_mavproxy(tmp_path_factory):
     p_sitl, p_ekf_in, p_ekf_out, p_gcs = (free_udp_port() for _ in range(4))
@@ -96,8 +88,8 @@ def through_mavproxy(tmp_path_factory):
     finally:
         for p in (sitl, run):
             if p is not None:
-                stop(p)
-        router_out, router_err = stop(router)
+                stop_process(p)
+        router_out, router_err = stop_process(router)
         gcs.close()
     return {"msgs": gcs.msgs, "rc": run.returncode, "log": run_log, "router": router_out + router_err}
 
