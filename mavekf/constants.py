@@ -9,7 +9,7 @@ the estimator it is used to judge.
 Angle conventions: angles are radians inside the package. A heading, yaw or
 course *difference* is wrapped to (−π, π] with :func:`wrap_pi`; an angle
 measured against a prediction is shifted next to it with :func:`wrap_near`;
-error series in degrees (evaluation, benchmarks) use :func:`wrap_deg`.
+arrays (evaluation, benchmarks, CSV) use :func:`wrap_deg` and :func:`wrap_rad`.
 """
 
 from __future__ import annotations
@@ -45,5 +45,17 @@ def wrap_near(measured: float, predicted: float) -> float:
 
 
 def wrap_deg(x):
-    """Angles in degrees (a float or an array) wrapped to [−180, 180)."""
+    """Angles in degrees wrapped to [−180, 180): a float for a number, an
+    array for anything else (longitudes, error series)."""
+    if isinstance(x, (int, float)):
+        return (x + 180.0) % 360.0 - 180.0
     return (np.asarray(x, dtype=float) + 180.0) % 360.0 - 180.0
+
+
+def wrap_rad(x):
+    """Angles in radians wrapped to [−π, π): a float for a number, an array
+    for anything else (the vectorised counterpart of :func:`wrap_pi`, whose
+    interval is (−π, π])."""
+    if isinstance(x, (int, float)):
+        return (x + math.pi) % TWO_PI - math.pi
+    return (np.asarray(x, dtype=float) + math.pi) % TWO_PI - math.pi

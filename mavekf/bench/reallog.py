@@ -40,6 +40,8 @@ from typing import Optional
 
 import numpy as np
 
+from mavekf.constants import wrap_deg
+
 ROWS = (("ours", None), ("autopilot", "autopilot (ATTITUDE, GLOBAL_POSITION_INT, WIND; EKF3 on ArduPilot)"),
         ("autopilot2", "autopilot2 (AHRS2; DCM on ArduPilot)"))
 QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "wind_vec_mps")
@@ -94,10 +96,6 @@ def _nearest(t_ref: np.ndarray, t: np.ndarray, max_dt: float) -> tuple:
     return j, np.abs(t_ref[j] - t) <= max_dt
 
 
-def _wrap_deg(x):
-    return (x + 180.0) % 360.0 - 180.0
-
-
 def _series(rec, source: str, fields: tuple, boot: float, clock: str) -> np.ndarray:
     """Rows (time, *fields) of ``source`` in ``boot`` on ``clock`` ("log" or "autopilot"), sorted."""
     R = rec.reference_series(source, fields + (("log_time_s",) if clock == "log" else ()))
@@ -143,7 +141,7 @@ def _errors(truth: _Truth, t0: float, max_dt: float, att=None, pos=None, wind=No
         keep = t >= t0
         j, ok = _nearest(truth.att[:, 0], t[keep], max_dt)
         for q, k in (("roll_deg", 1), ("pitch_deg", 2), ("yaw_deg", 3)):
-            out[q] = _wrap_deg(np.degrees(att[k][keep] - truth.att[j, k]))[ok]
+            out[q] = wrap_deg(np.degrees(att[k][keep] - truth.att[j, k]))[ok]
     if pos is not None and truth.pos.shape[0]:
         t = pos[0]
         keep = t >= t0

@@ -61,7 +61,7 @@ import math
 import numpy as np
 
 from ..constants import G0 as G
-from ..constants import wrap_pi
+from ..constants import wrap_deg, wrap_pi
 from .settings import NavigationConfig
 
 PN, PE, VG, CHI, WN, WE = range(6)
@@ -190,12 +190,12 @@ class LocalFrame:
         self.re = (self.A_WGS84 / math.sqrt(w) + alt0_m) * math.cos(math.radians(lat0_deg))
 
     def to_ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        dlon = (lon_deg - self.lon0 + 180.0) % 360.0 - 180.0
+        dlon = wrap_deg(lon_deg - self.lon0)
         return math.radians(lat_deg - self.lat0) * self.rn, math.radians(dlon) * self.re
 
     def to_latlon(self, n: float, e: float) -> tuple[float, float]:
         lon = self.lon0 + math.degrees(e / self.re) if self.re > 1.0 else self.lon0
-        return self.lat0 + math.degrees(n / self.rn), (lon + 180.0) % 360.0 - 180.0
+        return self.lat0 + math.degrees(n / self.rn), wrap_deg(lon)
 
 
 class NavigationStage:

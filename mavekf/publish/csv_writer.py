@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mavekf.constants import wrap_rad
 from mavekf.evaluation import EST_FIELDS
 
 R2D = 180.0 / math.pi
@@ -120,7 +121,7 @@ def _interp_reference(rec, source: str, fields: tuple, kind: str, boot: np.ndarr
         ok = (tq >= tr[0]) & (tq <= tr[-1]) & (tr[i] - tr[i - 1] <= MAX_REF_GAP_S)
         v = np.interp(tq, tr, y)
         if kind == "angle":
-            v = (v + math.pi) % (2.0 * math.pi) - math.pi
+            v = wrap_rad(v)
         out[sel] = np.where(ok, v, np.nan)
     return out
 

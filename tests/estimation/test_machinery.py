@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from mavekf.constants import wrap_deg, wrap_near, wrap_pi
+from mavekf.constants import wrap_deg, wrap_near, wrap_pi, wrap_rad
 from mavekf.estimation import attitude_stage as s1
 from mavekf.estimation import ekf
 from mavekf.estimation import heading_stage as s2
@@ -34,6 +34,16 @@ def test_wrap_deg():
     assert np.allclose(np.sin(np.radians(w)), np.sin(np.radians(x)), atol=1e-9)
     assert np.allclose(np.cos(np.radians(w)), np.cos(np.radians(x)), atol=1e-9)
     assert wrap_deg(180.0) == -180.0 and wrap_deg(-190.0) == 170.0
+    assert isinstance(wrap_deg(540.0), float) and wrap_deg(540.0) == -180.0
+
+
+def test_wrap_rad_is_wrap_pi_for_arrays():
+    x = np.linspace(-20.0, 20.0, 4001)
+    w = wrap_rad(x)
+    assert np.all((w >= -math.pi) & (w < math.pi))
+    inside = np.abs(np.abs(w) - math.pi) > 1e-9  # the two intervals differ only at ±π
+    assert np.allclose(w[inside], [wrap_pi(a) for a in x[inside]], atol=1e-12)
+    assert isinstance(wrap_rad(4.0), float) and wrap_rad(4.0) == pytest.approx(4.0 - 2 * math.pi)
 
 
 def test_joseph_form_stays_psd_with_a_bad_gain_where_simple_form_does_not():
