@@ -69,13 +69,13 @@ def timed_events(rec, t0) -> list:
 
 def build_summary(log_in, pipe, rec, estimator_kind) -> dict:
     """The summary dict of a finished replay (``errors`` and timings are added by the caller)."""
-    from mavekf.evaluation import _COL
+    from mavekf.evaluation import EST_INDEX
 
     decoder, est = log_in.decoder, pipe.estimator
     counts = log_in.source.type_counts()
     E = rec.estimates()
-    span = autopilot_span(E, _COL)
-    first, last = log_span(log_in, E, _COL)
+    span = autopilot_span(E, EST_INDEX)
+    first, last = log_span(log_in, E, EST_INDEX)
     dur = (last - first) if first is not None and last is not None else None
     per_s = span if span > 1.0 else (dur or 0.0)
     by_type = {k: {"count": v, "rate_hz": round(v / per_s, 3) if per_s > 0 else None} for k, v in counts.items()}
@@ -109,7 +109,7 @@ def build_summary(log_in, pipe, rec, estimator_kind) -> dict:
         "pipeline_errors": dict(pipe.errors),
     }
     if E.shape[0]:
-        s["sensors"] = {name: round(float(np.mean(E[:, _COL[k]])), 3) for name, k in (
+        s["sensors"] = {name: round(float(np.mean(E[:, EST_INDEX[k]])), 3) for name, k in (
             ("magnetometer_used", "mag_used"), ("gps_ok", "gps_ok"), ("navigation_ok", "navigation_ok"),
             ("airspeed_measured", "airspeed_measured"))}
     s["notes"] = notes(s, pipe, span)
