@@ -41,13 +41,22 @@ def test_import_mavekf_loads_no_estimator():
     assert out.split() == ["False", "False"]
 
 
-@pytest.mark.parametrize("name", ["CascadedEKF", "VGO"])
-def test_every_public_member_of_an_estimator_is_documented(name):
+def _estimator_classes():
+    """Every estimator a user can select (``--estimator``), and those the package root exports."""
+    from mavekf.config import MavekfConfig
+    from mavekf.wiring import ESTIMATOR_KINDS, make_estimator
+
+    classes = {type(make_estimator(kind, MavekfConfig())) for kind in ESTIMATOR_KINDS}
+    classes |= {mavekf.CascadedEKF, mavekf.VGO}
+    return sorted(classes, key=lambda c: c.__name__)
+
+
+@pytest.mark.parametrize("cls", _estimator_classes(), ids=lambda c: c.__name__)
+def test_every_public_member_of_an_estimator_is_documented(cls):
     import inspect
 
     from mavekf.estimation.interface import Estimator
 
-    cls = getattr(mavekf, name)
     assert Estimator in cls.__mro__
     undocumented = [m for m, v in inspect.getmembers(cls)
                     if not m.startswith("_") and not isinstance(v, (int, float, str)) and not inspect.getdoc(v)]
