@@ -275,7 +275,7 @@ class DataflashDecoder(LogDecoder):
             return _EMPTY
         lat, lon = getattr(m, "Lat", 0.0), getattr(m, "Lng", 0.0)
         # 0 is how ArduPilot says "not known yet" (before the EKF origin is set): no value, counted
-        has = lat != 0.0 or lon != 0.0
+        has = not self.no_position(lat, lon)
         has_alt = has and m.Alt != 0.0
         if not has:
             self._ignore("AHR2.no_position")
@@ -290,7 +290,7 @@ class DataflashDecoder(LogDecoder):
         t = self._ref_time(m)
         if t is None:
             return _EMPTY
-        if m.Lat == 0.0 and m.Lng == 0.0:
+        if self.no_position(m.Lat, m.Lng):
             return self._ignore("POS.no_position")
         if m.Alt == 0.0:
             self._ignore("POS.no_altitude")

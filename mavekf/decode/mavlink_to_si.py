@@ -541,7 +541,7 @@ class MavlinkDecoder(DecoderBookkeeping):
             return self._bad_values("AHRS2", (r, p, y, m.altitude)) if t is not None else _EMPTY
         lat, lon = m.lat, m.lng
         # 0 is how ArduPilot says "not known yet" (before the EKF origin is set): no value, counted
-        has_pos = lat != 0 or lon != 0
+        has_pos = not self.no_position(lat * DEG7, lon * DEG7)
         has_alt = has_pos and m.altitude != 0.0
         if not has_pos:
             self._ignore("AHRS2.no_position")
@@ -566,7 +566,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         lat, lon = m.lat * DEG7, m.lon * DEG7
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return self._bad_values("GLOBAL_POSITION_INT", (lat, lon))
-        if lat == 0.0 and lon == 0.0:  # "no position yet" (before the EKF origin): no value, counted
+        if self.no_position(lat, lon):  # "no position yet" (before the EKF origin): no value, counted
             self._ignore("GLOBAL_POSITION_INT.no_position")
             return _EMPTY
         alt = m.alt * 1e-3

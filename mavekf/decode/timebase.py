@@ -156,6 +156,12 @@ class DecoderBookkeeping:
     (relative to home, or 0 before the EKF origin is set): GPS and barometric MSL
     altitudes disagree by tens of metres at most."""
 
+    @staticmethod
+    def no_position(lat_deg: float, lon_deg: float) -> bool:
+        """An autopilot position that means "not known yet": 0,0, or within ~1 km of it
+        (ArduPilot's EKF reports its offsets from a 0,0 origin before the origin is set)."""
+        return abs(lat_deg) < 0.01 and abs(lon_deg) < 0.01
+
     def msl_or_none(self, key: str, alt_m):
         """``alt_m`` if it can be an MSL altitude (no GPS to tell, or within
         :data:`MSL_TOLERANCE_M` of it); else ``None``, counted in

@@ -248,7 +248,7 @@ class UlogDecoder(LogDecoder):
         lat, lon, alt = f.get("lat"), f.get("lon"), f.get("alt")
         if tt is None or lat is None or lon is None:
             return _EMPTY
-        if lat == 0.0 and lon == 0.0:
+        if self.no_position(lat, lon):
             return self._ignore("vehicle_global_position.no_position")
         return self._ref(Reference(tt, "autopilot", lat_deg=lat, lon_deg=lon,
                                    alt_m=self.msl_or_none("vehicle_global_position", alt), boot=self.tb.boot))

@@ -115,6 +115,9 @@ def test_dataflash_decoder_units(shared_data):
 @pytest.mark.parametrize("name, src, key", [
     ("brunoolivieri__mavlink-logs__20211208-151717.tlog", "autopilot2", "AHRS2.alt_not_msl"),
     ("dronekit__dronekit-la-testdata__log171.bin", "autopilot2", "AHR2.alt_not_msl"),
+    # before its origin is set, ArduPlane's EKF reports offsets from 0,0 in GLOBAL_POSITION_INT (alt RMS was 51 m)
+    pytest.param("ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz", "autopilot", "GLOBAL_POSITION_INT.no_position",
+                 marks=pytest.mark.slow),
 ])
 def test_references_without_a_value_are_left_out_and_counted(shared_data, name, src, key):
     """AHRS2 / AHR2 altitudes near 0 (relative, or before the origin is set) against a
@@ -126,7 +129,7 @@ def test_references_without_a_value_are_left_out_and_counted(shared_data, name, 
     s = replay_file(path)
     unknown = s["references_unknown"]
     assert unknown[key] > 50 and sum(unknown.values()) > unknown[key]  # position 0,0 too
-    assert s["errors"][src]["all"]["alt_m"]["rms"] < 10.0
+    assert s["errors"][src]["all"]["alt_m"]["rms"] < 3.0
     assert s["errors"][src]["all"]["alt_m"]["n"] > 500
     assert any("no usable value" in n for n in s["notes"])
     assert "references without a value (left out)" in format_summary(s)
