@@ -153,7 +153,10 @@ class AttitudeStage:
         v = self.p22 + var
         self.p22 = v if v < cap else (self.p22 if self.p22 > cap else cap)
 
-    def predict(self, p: float, q: float, r: float, dt: float) -> None:
+    def predict(self, p: float, q: float, r: float, dt: float, extra_var: float = 0.0, cap: float = 0.0) -> None:
+        """One step on the rates ``p q r`` over ``dt``; ``extra_var`` (rad²,
+        e.g. the input-discretisation error) is added to roll and pitch
+        first, as :meth:`inflate` with ``cap`` (one call on the hot path)."""
         self.dphi = self.dtheta = 0.0
         phi, theta = self.phi, self.theta
         sf, cf = math.sin(phi), math.cos(phi)
@@ -164,6 +167,11 @@ class AttitudeStage:
         a12 = qs_rc / (ct * ct)
         a21 = -q * sf - r * cf
         p11, p12, p22 = self.p11, self.p12, self.p22
+        if extra_var:
+            v = p11 + extra_var
+            p11 = v if v < cap else (p11 if p11 > cap else cap)
+            v = p22 + extra_var
+            p22 = v if v < cap else (p22 if p22 > cap else cap)
         qd = self.qpsd * dt
         # P = Φ P Φᵀ + Q dt with Φ = I + A dt: the first-order form
         # P + (AP + PAᵀ) dt drops A P Aᵀ dt², and without it a long dt (1 Hz

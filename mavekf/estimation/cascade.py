@@ -211,21 +211,21 @@ class CascadedEKF(EstimatorBookkeeping):
         kb = kb * kb if kb < 1.0 else 1.0
         vd = dt * dt * (dp * dp + dq * dq + dr * dr) * kb * (1.0 / 12.0)
         pm, qm, rm = pf - 0.5 * dp, qf - 0.5 * dq, rf - 0.5 * dr
-        if vd:
-            att.inflate(vd, self._vd_cap)
         # predict on the interval's mean rates; the accelerometer model's
         # centripetal terms use the rates at the sample's own instant
-        att.predict(pm, qm, rm, dt)
+        att.predict(pm, qm, rm, dt, vd, self._vd_cap)
         va = self.navc.va_use if self._wing else 0.0
         if axes == 7:
             att.correct(ax, ay, az, pf, qf, rf, va, dt)
         elif axes:  # saturated axes are not fused, the others are
             att.correct(ax, ay, az, pf, qf, rf, va, dt, axes & 1 != 0, axes & 2 != 0, axes & 4 != 0)
-        act = self.sup.check(t, att, ax, ay, az, qf, rf, va)
-        if act:
+        sup = self.sup
+        # the supervisor only when it has something to decide (a call per sample costs)
+        if att.consecutive or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var):
+            act = sup.check(t, att, ax, ay, az, qf, rf, va)
             if act == REOPEN:
                 self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
-            else:
+            elif act:
                 self._realign(u, "accelerometer persistently gated: re-aligned from it"
                               if act == REALIGN else "covariance diverged")
         phi, theta = att.phi, att.theta

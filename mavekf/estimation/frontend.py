@@ -389,7 +389,9 @@ class InputFrontEnd:
 
     def _mag_reading(self, m, t: float) -> tuple:
         """(calibrated body-axes field, s since the last accepted reading),
-        or (None, 0.0) for an invalid (counted) or decimated reading."""
+        or (None, 0.0) for an invalid (counted) or decimated reading. Every
+        reading is checked, decimated or not: a bad sensor is counted at its
+        own rate."""
         try:
             mx, my, mz = m
             mx + my + mz  # noqa: B018  (numbers only)

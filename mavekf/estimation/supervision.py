@@ -101,12 +101,15 @@ REFUSED: tuple = ()
 class AttitudeSupervisor:
     """Decides stage 1's resets (see the module docstring)."""
 
-    __slots__ = ("timer", "reopened", "max_var", "initial_sd", "gap_rate", "tolerance_g", "cos_linear")
+    __slots__ = ("timer", "reopened", "idle", "max_var", "initial_sd", "gap_rate", "tolerance_g", "cos_linear")
 
     def __init__(self, cfg: EstimatorConfig):
         a = cfg.attitude
         self.timer = GateTimer(a.divergence_time_s)
         self.reopened = False
+        self.idle = True
+        """Nothing pending: :meth:`check` would return 0 while stage 1 is
+        not gated and its covariance is bounded (callers may skip it then)."""
         self.max_var = a.max_sd_rad**2
         self.initial_sd = a.initial_sd_rad
         self.gap_rate = cfg.guards.gap_rate_rps
@@ -127,6 +130,12 @@ class AttitudeSupervisor:
         linearised update can bridge (upside down after a crash), re-opening
         would only wait another ``divergence_time_s``, so it re-aligns at
         once; otherwise it re-opens first."""
+        act = self._decide(t, att, ax, ay, az, q, r, va)
+        self.idle = self.timer.since is None and not self.reopened
+        return act
+
+    def _decide(self, t: float, att: AttitudeStage, ax: float, ay: float, az: float, q: float, r: float,
+                va: float) -> int:
         gated = att.consecutive != 0
         if self.timer.expired(t, gated):
             if self.reopened or self._beyond_reach(att, ax, ay, az, q, r, va):
