@@ -164,3 +164,41 @@ def test_events_carry_their_log_time_and_the_samples_line_reads(sim_tlog):
     assert "{" not in samples and " IMU" in samples and " GPS" in samples
     i = lines.index("  events (log time since the start):")
     assert lines[i + 1].strip().startswith("+") and " s  " in lines[i + 1]
+
+
+def test_warnings_are_not_glued_onto_the_progress_bar(shared_data):
+    """On a terminal the bar is drawn on stderr; a warning during the replay (log171's
+    crash) starts a line of its own and carries the log time it happened at."""
+    import pty
+
+    path = shared_data / "dronekit__dronekit-la-testdata__log171.bin"
+    if not path.exists():
+        pytest.skip("log171.bin missing")
+    import fcntl
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # a terminal 120 columns wide
+    proc = subprocess.Popen([sys.executable, "-m", "mavekf.cli", "replay", str(path)],
+                            stdout=subprocess.PIPE, stderr=slave, stdin=subprocess.DEVNULL)
+    os.close(slave)
+    err = b""
+    while True:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:  # the child closed the terminal
+            break
+        if not chunk:
+            break
+        err += chunk
+    proc.communicate(timeout=300)
+    os.close(master)
+    assert proc.returncode == 0
+    text = err.decode(errors="replace")
+    assert "%|" in text  # the bar was drawn
+    warnings = [i for i in range(len(text)) if text.startswith("WARNING", i)]
+    assert warnings, text[-2000:]
+    for i in warnings:
+        assert i == 0 or text[i - 1] in "\r\n", repr(text[max(0, i - 80):i + 40])
+        assert text.startswith("WARNING mavekf.pipeline: [log ", i) or "[log " in text[i:i + 120]
