@@ -123,7 +123,7 @@ class AirspeedHealth:
         sigma = math.sqrt(sd_tas * sd_tas + c.gust_sd_mps * c.gust_sd_mps)
         dev = -ef if c.low_only else abs(ef)
         self.test_ratio = max(dev, 0.0) / limit
-        suspect = abs(ef) > 0.5 * limit
+        suspect = abs(ef) > c.suspect_fraction * limit
         if not suspect or not self.usable:
             self._suspect_since = None
         elif self._suspect_since is None:

@@ -301,13 +301,13 @@ class PitotHealthConfig:
     when to take it back."""
 
     enabled: bool = True
-    threshold_mps: float = 4.0
+    threshold_mps: float = 3.5
     """Disagreement that counts, m/s (at least; see ``threshold_fraction``)."""
-    threshold_fraction: float = 0.3
-    """... or this fraction of the airspeed, if larger (30 %: a probe reading
-    40 % low is dropped before it gets there; light turbulence, σ 1.5 m/s,
-    stays below 80 % of the limit on the simulator's flights, moderate, σ 3,
-    can cross it for a few seconds)."""
+    threshold_fraction: float = 0.25
+    """... or this fraction of the airspeed, if larger (25 %: a probe reading
+    40 % low is dropped before it gets there; on six 600 s simulator flights
+    in light turbulence, σ 1.5 m/s, a healthy probe stayed below 83 % of the
+    limit; moderate turbulence, σ 3, can cross it for a few seconds)."""
     low_only: bool = True
     """Drop only a probe that reads low: a blocked port or a leak lose
     pressure; nothing makes a pitot read much high, while a gust along the
@@ -329,6 +329,9 @@ class PitotHealthConfig:
     """Low-pass of the reference wind, s: about as slow as a blockage builds
     up; the reference does not learn while the disagreement exceeds half the
     limit (for up to ``max_suspect_s``), so it does not learn the fault."""
+    suspect_fraction: float = 0.5
+    """Above this fraction of the limit the disagreement is suspect: the
+    reference wind stops learning (for up to ``max_suspect_s``)."""
     max_suspect_s: float = 20.0
     """A disagreement above half the limit that has not grown past the limit
     within this time is a change of the wind (a shear in a climb or descent),

@@ -150,3 +150,8 @@ def test_scenarios_cover_issue_6_with_its_targets():
     assert t["gps_outage_cruise"] == t["gps_outage_loiter"] == ("hpos_m", 60.0, "end")
     assert t["gps_glitch"] == ("hpos_m", 5.0, "throughout")
     assert t["mag_disturbance"] == ("yaw_deg", 3.0, "throughout")
+    # the blocked pitot (issue 9): reported and dropped within 20 s of reaching 40 % low, wind carried on
+    pb = SCENARIOS["pitot_blockage"]
+    assert t["pitot_blockage"] == ("wind_mps", 2.5, "after_rms")
+    assert (pb.expect_event, pb.dropped_flag, pb.detect_within_s) == ("airspeed sensor dropped", "airspeed_measured", 20.0)
+    assert 50 <= pb.start_s and pb.end_s <= 190

@@ -150,6 +150,9 @@ def target_figure(sc: Scenario, err: dict) -> Optional[float]:
         return None
     if tg.where == "end":
         return value_at(err, tg.quantity, sc.end_s)
+    if tg.where == "after_rms":
+        st = window_stats(err, sc.end_s + sc.detect_within_s, sc.end_s + sc.after_s, (tg.quantity,))[tg.quantity]
+        return None if st is None else st["rms"]
     return worst_between(err, tg.quantity, max(sc.start_s, START_TRANSIENT_S), sc.end_s + sc.after_s)
 
 
@@ -241,9 +244,31 @@ def analyse(sc: Scenario, flight, sim: dict, ref: Optional[dict] = None) -> dict
         why.append(_recovery_why(sc, err, thr, rec_s))
     if sc.target is not None and (figure is None or figure > sc.target.bound):
         why.append(f"{sc.target.describe()}: {figure}{sc.target.unit}")
+    why += _detection(sc, rec, t0, ev, res)
     res["pass"] = not why
     res["why"] = why
     return res
+
+
+def _detection(sc: Scenario, rec, t0: float, ev: list, res: dict) -> list:
+    """The scenario's detection rules (``expect_event``, ``dropped_flag``);
+    fills ``res`` with what was seen and returns the failures."""
+    why = []
+    b = sc.end_s
+    if sc.expect_event:
+        hits = [x for x, txt in ev if sc.expect_event in txt and sc.start_s <= x <= b + sc.detect_within_s]
+        res["detected_at_s"] = hits[0] if hits else None
+        if not hits:
+            why.append(f"no '{sc.expect_event}' event between {sc.start_s:g} and {b + sc.detect_within_s:g} s")
+    if sc.dropped_flag:
+        t, flag = rec.estimate_columns("log_time_s", sc.dropped_flag)
+        t = t - t0
+        sel = (t >= b + sc.detect_within_s) & (t < b + sc.after_s)
+        share = round(float(np.mean(flag[sel] > 0.5)), 3) if sel.any() else None
+        res[f"{sc.dropped_flag}_share_after"] = share
+        if share is None or share > 0.0:
+            why.append(f"health {sc.dropped_flag} true in {share} of the after-window (from {sc.detect_within_s:g} s)")
+    return why
 
 
 def _recovery_why(sc: Scenario, err: dict, thr: dict, rec_s: Optional[float]) -> str:

@@ -34,8 +34,9 @@ BASELINE_K = 3.0
 @dataclass(frozen=True)
 class Target:
     """A scenario's own figure and bound: ``quantity`` ≤ ``bound`` in the
-    last second of the fault (``where="end"``) or at every sample during it
-    and the after-window (``where="throughout"``)."""
+    last second of the fault (``where="end"``), at every sample during it
+    and the after-window (``where="throughout"``), or as the RMS over the
+    after-window (``where="after_rms"``: a fault that stays, carried on)."""
 
     quantity: str
     bound: float
@@ -46,14 +47,16 @@ class Target:
         return "°" if self.quantity.endswith("_deg") else (" m" if self.quantity.endswith("_m") else " m/s")
 
     def describe(self) -> str:
-        what = {"hpos_m": "horizontal error", "yaw_deg": "yaw error"}.get(self.quantity, self.quantity)
-        when = "at the fault's end" if self.where == "end" else "during and after"
+        what = {"hpos_m": "horizontal error", "yaw_deg": "yaw error", "wind_mps": "wind error"}.get(self.quantity, self.quantity)
+        when = {"end": "at the fault's end", "after_rms": "RMS after the fault (from its detection deadline)"}.get(self.where, "during and after")
         return f"{what} {when} ≤ {self.bound:g}{self.unit}"
 
 
 OUTAGE_TARGET = Target("hpos_m", 60.0, "end")
 GLITCH_TARGET = Target("hpos_m", 5.0, "throughout")
 MAG_TARGET = Target("yaw_deg", 3.0, "throughout")
+PITOT_TARGET = Target("wind_mps", 2.5, "after_rms")
+"""Wind carried on with the pitot dropped (a filter that keeps fusing it: ~6 m/s)."""
 
 
 @dataclass(frozen=True)
@@ -72,12 +75,24 @@ class Scenario:
     """False: recovery thresholds are the absolute floors only (for a fault
     present from take-off, whose "baseline" would already carry it)."""
     target: Optional[Target] = None
+    expect_event: str = ""
+    """An event containing this text must come between the fault's start and
+    the end of the after-window (the fault was detected and reported)."""
+    dropped_flag: str = ""
+    """This health flag (:data:`mavekf.evaluation.EST_FIELDS`) must be false
+    from ``detect_within_s`` after the fault's end to the end of the
+    after-window (the faulty input was dropped and stays dropped)."""
+    detect_within_s: float = 20.0
+    """``expect_event`` must come by the fault's end plus this; an
+    ``after_rms`` target is measured from then on."""
 
 
-def scenario(name, fault, start, dur, phase, desc, value=None, after_s=AFTER_S, relative=True, target=None) -> Scenario:
+def scenario(name, fault, start, dur, phase, desc, value=None, after_s=AFTER_S, relative=True, target=None,
+             expect_event="", dropped_flag="", detect_within_s=20.0) -> Scenario:
     """One fault switch ``fault@start+dur[:value]`` as a :class:`Scenario`."""
     spec = f"{fault}@{start:g}+{dur:g}" + (f":{value:g}" if value is not None else "")
-    return Scenario(name, (spec,), start, start + dur, phase, desc, after_s, relative, target)
+    return Scenario(name, (spec,), start, start + dur, phase, desc, after_s, relative, target, expect_event, dropped_flag,
+                    detect_within_s)
 
 
 SCENARIOS = {s.name: s for s in (
@@ -99,4 +114,8 @@ SCENARIOS = {s.name: s for s in (
     scenario("temperature_swing", "temperature_swing", 0, 300, "all",
              "avionics temperature rises 40 °C over 300 s, then stays (recovery: the 40 s at the new temperature)", 40,
              relative=False),
+    scenario("pitot_blockage", "pitot_blockage", 130, 30, "cruise",
+             "the pitot blocks slowly: indicated airspeed 40 % low over 30 s, then stays (after: 60 s still blocked)",
+             0.4, after_s=60.0, target=PITOT_TARGET, expect_event="airspeed sensor dropped",
+             dropped_flag="airspeed_measured"),
 )}
