@@ -5,10 +5,10 @@ the tlog is replayed through the decoder, the pipeline and the cascade, and
 the same seed is flown without the fault. The cascade must say so, stop
 using the probe (health ``airspeed_measured`` false) and carry wind and
 position on; the healthy probe of the same flight must never be dropped.
-Figures measured at the commit that added this (seed 1): dropped at 188.6 s
+Figures measured at the commit that added this (seed 1): dropped at 183.0 s
 (the ramp ends at 190 s); wind error after 200 s 1.8 m/s RMS (the truth
 includes the light turbulence the held wind cannot follow), 6.3 m/s with the
-monitor off; airspeed 1.4 vs 4.2 m/s RMS, roll 0.78 vs 1.10°; the no-fault
+monitor off; airspeed 1.2 vs 4.2 m/s RMS, roll 0.76 vs 1.10°; the no-fault
 flight never drops (nor six 600 s flights, seeds 1-6, nor the ArduPlane SITL
 flight and vtol.tlog of the public logs)."""
 
