@@ -37,6 +37,8 @@ from typing import Optional
 
 from ..constants import G0  # noqa: F401 (re-exported: settings.G0 is imported by the estimators)
 
+ESTIMATOR_KINDS = ("cascade", "ins", "vgo")
+
 
 @dataclass
 class PrefilterConfig:
@@ -487,10 +489,140 @@ class VgoConfig:
 
 
 @dataclass
+class InsConfig:
+    """The full-state navigation filter (``kind = "ins"``,
+    :mod:`mavekf.estimation.ins`). Noise values are sensor figures, as
+    densities where the quantity is white (so they hold at any IMU rate),
+    not fits to one flight; see ``docs/estimator.md`` and
+    ``mavekf/estimation/ins/model.py`` for the model they enter."""
+
+    gyro_noise_rps_rthz: float = 1.5e-3
+    """Gyro white noise density in flight, rad/s/√Hz (angle random walk):
+    the MEMS sensor's own ~1.5e-4 (0.01 °/s/√Hz, ICM-20602 / MPU-6000) ×10
+    for vibration and sampling; PX4 EKF2's 0.015 rad/s per 100 Hz step is the
+    same figure."""
+    accel_noise_mps2_rthz: float = 0.035
+    """Accelerometer white noise density in flight, m/s²/√Hz (velocity
+    random walk): ~10× the datasheet's 100-400 µg/√Hz for vibration (PX4
+    EKF2's 0.35 m/s² per 100 Hz step)."""
+    gyro_bias_psd: float = 1.0e-8
+    """Gyro-bias random walk, (rad/s)²/s: σ grows 0.006 °/s per √min,
+    the temperature drift of a MEMS gyro after calibration."""
+    accel_bias_psd: float = 1.0e-5
+    """Accelerometer-bias random walk, (m/s²)²/s (σ 0.025 m/s² per √min)."""
+    wind_psd: float = 0.01
+    """Wind random walk, (m/s)²/s (0.1 m/s per √s: the mean wind changes
+    over minutes, gusts are not tracked)."""
+    baro_offset_psd: float = 1.0e-3
+    """Baro-offset random walk, m²/s (weather, warm-up: 0.25 m per √min)."""
+    pitot_scale_psd: float = 1.0e-7
+    """Pitot-scale random walk, 1/s (a fixed calibration, slowly)."""
+    mag_offset_psd: float = 1.0e-6
+    """Magnetic-heading-offset random walk, rad²/s (0.45° per √min)."""
+
+    gps_position_noise_m: float = 0.5
+    """Floor of the GPS horizontal position σ, m (the receiver's h_acc is
+    used when larger; absent h_acc: ``gps_position_default_m``)."""
+    gps_position_default_m: float = 2.5
+    gps_velocity_noise_mps: float = 0.3
+    """GPS horizontal velocity σ per axis where the fix carries no speed
+    accuracy, m/s (u-blox M8 sAcc 0.1-0.5 m/s in flight); the floor too."""
+    gps_height_noise_m: float = 2.0
+    """Floor of the GPS altitude σ, m (GPS height errors are slow; the baro
+    carries the altitude, GPS teaches its offset)."""
+    baro_noise_m: float = 1.0
+    """Barometric altitude σ per sample, m (MS5611 ~0.1 m plus static-port
+    pressure error in manoeuvres)."""
+    airspeed_noise_mps: float = 1.0
+    """True-airspeed σ per sample, m/s (probe noise σ_Δp/(ρV) of ~0.1 m/s
+    plus turbulence and probe position error)."""
+    sideslip_noise_rad: float = 0.1
+    """σ of the β ≈ 0 pseudo-measurement for a fixed wing, rad: coordinated
+    flight holds to a few degrees (rudderless wings slip more)."""
+    mag_heading_noise_rad: float = 0.1
+    """σ of the magnetometer heading per sample, rad (calibration residuals
+    and currents of tens of mgauss on a ~0.25 gauss horizontal field)."""
+    mag_fusion: str = "heading"
+    """``"heading"``: fuse the tilt-compensated heading (roll/pitch untouched
+    by field errors); ``"field"``: the 3-D field (σ ``mag_field_noise_gauss``
+    per axis) against the WMM, turned by the heading offset."""
+    mag_field_noise_gauss: float = 0.05
+    mag_max_rate_hz: float = 10.0
+    """Magnetometer samples fused at most this often (its errors are
+    correlated; more samples would not be more information)."""
+    mag_field_tolerance: float = 0.3
+    """A magnetometer vector whose magnitude differs from the model field by
+    more than this fraction is disturbed (motor current, steel): not fused,
+    counted as ``mag_disturbed``."""
+
+    gps_delay_s: float = 0.12
+    """Age of a GPS fix at its time stamp, s: the fix describes the vehicle
+    this long before ``time_s``. Measured on the shared ArduPlane SITL log
+    at 80 ms (GPS velocity aligned with the simulator truth); u-blox
+    receivers on real autopilots are 100-200 ms (ArduPilot assumes 120 ms
+    for u-blox). It is the starting value of the online estimate
+    (``estimate_gps_delay``)."""
+    estimate_gps_delay: bool = True
+    """Learn the GPS delay from the velocity innovations in manoeuvres: a
+    delay error Δ makes the innovation −a·Δ (a the acceleration)."""
+    max_gps_delay_s: float = 0.25
+    """Fusion horizon: the filter runs this far behind the newest IMU sample
+    (an output predictor brings the estimate to the present), and the
+    learnt GPS delay stays within [0, this]."""
+    filter_period_s: float = 0.01
+    """The filter's step: IMU samples are accumulated into delta angles and
+    delta velocities of at least this duration (at 50-100 Hz every sample;
+    a 400 Hz IMU is integrated 4 samples at a time; the output predictor
+    runs at the full rate)."""
+
+    gate_chi2: float = 25.0
+    """Innovation gate of every scalar update (chi-square, 1 dof: 5σ)."""
+    gps_reset_time_s: float = 5.0
+    """GPS position (or velocity) rejected for this long: the filter's
+    state, not the receiver, is the suspect; reset position/velocity to GPS."""
+    mag_reset_time_s: float = 30.0
+    """Magnetometer heading rejected this long: re-learn the heading offset
+    (or, without GPS, re-align the heading to the magnetometer)."""
+    min_flying_airspeed_mps: float = 7.0
+    """Airspeed and sideslip are fused for a fixed wing only above this
+    measured airspeed (below, on the ground or hovering, a pitot reads
+    noise and prop wash)."""
+    min_flying_groundspeed_mps: float = 5.0
+    """Without an airspeed sensor the sideslip constraint applies above this
+    GPS ground speed (a fixed wing in flight)."""
+    min_imu_rate_hz: float = 15.0
+    """Below this IMU rate (1-4 Hz ground-station tlogs) the strapdown
+    integration cannot follow the motion: the estimator hands the log to the
+    cascade, which was made for it, and says so."""
+    fake_position_noise_m: float = 10.0
+    """Without GPS and airspeed, a constant-position pseudo-measurement with
+    this σ keeps the velocity bounded so the accelerometer still levels the
+    attitude (EKF3/EKF2's non-aiding mode)."""
+
+    initial_tilt_sd_rad: float = 0.05
+    initial_yaw_sd_rad: float = 0.2
+    initial_velocity_sd_mps: float = 1.0
+    initial_gyro_bias_sd_rps: float = 0.005
+    initial_accel_bias_sd_mps2: float = 0.2
+    initial_wind_sd_mps: float = 3.0
+    initial_baro_offset_sd_m: float = 5.0
+    initial_pitot_scale_sd: float = 0.05
+    """σ of the pitot scale at start (a 10 % ratio error is 2σ)."""
+    initial_mag_offset_sd_rad: float = 0.1
+    max_gyro_bias_rps: float = 0.1
+    max_accel_bias_mps2: float = 2.0
+
+
+@dataclass
 class EstimatorConfig:
     """Root of the estimator configuration (the ``[estimator]`` section of
     the daemon's file)."""
 
+    kind: str = "cascade"
+    """Which estimator: ``"cascade"`` (the three-stage EKF), ``"ins"`` (the
+    full-state navigation filter) or ``"vgo"`` (the complementary-filter
+    baseline). ``mavekf.estimation.make_estimator`` builds it; ``--estimator``
+    on the command line overrides it."""
     mode: str = "three_stage"
     """``three_stage`` (paper) or ``two_stage``: no magnetometer, heading
     from the GPS course and the wind triangle."""
@@ -504,8 +636,13 @@ class EstimatorConfig:
     temperature: TemperatureConfig = field(default_factory=TemperatureConfig)
     guards: GuardConfig = field(default_factory=GuardConfig)
     vgo: VgoConfig = field(default_factory=VgoConfig)
+    ins: InsConfig = field(default_factory=InsConfig)
 
     def __post_init__(self) -> None:
+        if self.kind not in ESTIMATOR_KINDS:
+            raise ValueError(f"kind: expected one of {', '.join(ESTIMATOR_KINDS)}, got {self.kind!r}")
+        if self.ins.mag_fusion not in ("heading", "field"):
+            raise ValueError(f"ins.mag_fusion: expected 'heading' or 'field', got {self.ins.mag_fusion!r}")
         if self.mode not in ("three_stage", "two_stage"):
             raise ValueError(f"mode: expected 'three_stage' or 'two_stage', got {self.mode!r}")
         if self.air_data.density_temperature not in ("isa", "sample"):

@@ -1,0 +1,972 @@
+"""The full-state navigation filter behind the ``CascadedEKF`` interface.
+
+:class:`InsEstimator` integrates every IMU sample (strapdown), and corrects
+the 20-element error state of :mod:`.model` with GPS position, velocity and
+height, barometric height, true airspeed, the sideslip constraint of a fixed
+wing and the magnetometer heading, each at its time of validity
+(:mod:`.delay_buffer`). Structure and sensor handling follow the published
+descriptions of ArduPilot's EKF3 and PX4's EKF2; the derivation is in
+:mod:`.model`, the machinery in :mod:`.filter`.
+
+Life cycle
+==========
+
+1. **Rate check.** The first 8 IMU intervals decide whether the stream can
+   be integrated: below ``ins.min_imu_rate_hz`` (a 1-4 Hz ground-station
+   tlog) an aircraft turns by tens of degrees between samples and strapdown
+   integration is fiction. The estimator then says so (an event) and hands
+   everything, including the samples seen so far, to a
+   :class:`~mavekf.estimation.cascade.CascadedEKF`, whose accelerometer and
+   magnetometer model was made for such rates.
+2. **Alignment, anywhere.** Roll and pitch from the averaged accelerometer
+   (the centripetal term ``ω × v`` of a flying wing removed with the
+   airspeed or GPS speed, as the cascade does: a start in a turn aligns to
+   gravity). Heading from the magnetometer (tilt-compensated) as soon as a
+   sample arrives; without one, from the GPS course once moving (reset
+   later when a better source appears). Position and velocity from the
+   first GPS fix (in flight: the fix's velocity), which also sets the
+   navigation origin. A board rotated by hand is fine: the average restarts
+   when the gyro says it turned.
+3. **Navigation.** Filter step every ``ins.filter_period_s`` of IMU data;
+   measurements fused at the delayed horizon; the estimate comes from the
+   output predictor (the present).
+
+Vehicle types
+=============
+
+A fixed wing (``set_vehicle(True)``, the default, as the cascade) fuses the
+true airspeed and the sideslip pseudo-measurement once flying (measured
+airspeed above ``min_flying_airspeed_mps``, or GPS ground speed above
+``min_flying_groundspeed_mps`` without a pitot); this activates the wind
+states (and the pitot scale with a pitot). A multirotor or VTOL in hover
+fuses neither: its wind states stay inactive (no process noise, nothing
+observes them) and position follows GPS.
+
+Health
+======
+
+Every scalar passes a chi-square gate (``ins.gate_chi2``); rejections are
+counted by name in ``health.rejected``. GPS positions or velocities
+rejected for ``gps_reset_time_s`` (the state is the suspect, not a glitch)
+reset position/velocity to GPS; a magnetometer whose field magnitude is off
+the model by more than ``mag_field_tolerance`` is not used
+(``mag_disturbed``), one rejected for ``mag_reset_time_s`` has its heading
+offset re-learnt; covariance divergence or a NaN re-initialises the filter.
+During a GPS outage a fixed wing dead-reckons on airspeed, sideslip and the
+wind it learnt; without airspeed a constant-position pseudo-measurement
+keeps the velocity bounded (non-aiding mode). Resets are counted in
+``health.resets`` and reported as events, with the cascade's wording where
+the cascade has the same event.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
+
+from .. import air_data
+from ..attitude_stage import accel_tilt
+from ..bookkeeping import EstimatorBookkeeping
+from ..magnetics import Magnetics
+from ..navigation_stage import LocalFrame
+from ..settings import G0, EstimatorConfig
+from ..temperature import TemperatureModel
+from . import model as m
+from .delay_buffer import ImuQueue, MeasurementQueue, OutputPredictor
+from .filter import InsFilter
+
+NAN = math.nan
+_RATE_SAMPLES = 8
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+class InsEstimator(EstimatorBookkeeping):
+    """Full-state error-state EKF (module doc); same API as ``CascadedEKF``."""
+
+    def __init__(self, config: Optional[EstimatorConfig] = None):
+        self.cfg = config if config is not None else EstimatorConfig()
+        self._init_bookkeeping()
+        self._wing = True
+        self._fallback = None  # a CascadedEKF once the IMU rate is too low
+        self._rate_dts: list = []
+        self._early: list = []  # samples before the rate decision, for a fallback
+        self._rate_t = None
+        self._setup()
+
+    # ------------------------------------------------------------------ setup
+    def _setup(self) -> None:
+        c = self.cfg
+        ic = c.ins
+        self.ic = ic
+        self.mag = Magnetics(c.magnetics)
+        self.temp = TemperatureModel(c.temperature)
+        self.f: Optional[InsFilter] = None
+        self.out: Optional[OutputPredictor] = None
+        self._imuq = ImuQueue()
+        self._measq = MeasurementQueue()
+        self._t_imu = None
+        self._last = None  # (p, q, r, ax, ay, az) of the previous sample (trapezoid)
+        self._acc = [0.0] * 6
+        self._acc_dt = 0.0
+        self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        self._align_rot = 0.0
+        self._t_h = None  # horizon time
+        self._frame: Optional[LocalFrame] = None
+        self._alt_ref = None  # altitude (MSL, or baro) of p_D = 0
+        self._baro_alt = NAN
+        self._t_baro = None
+        self._va = NAN
+        self._t_va = None
+        self._va_event = False
+        self._t_gps = None  # time stamp of the last fix received
+        self._t_gps_fused = None
+        self._gps_ok = False
+        self._last_fix = None  # (t, n, e, alt, vn, ve, gs, course) before alignment
+        self._nav = False
+        self._pos_gated_since = None
+        self._vel_gated_since = None
+        self._t_mag = None
+        self._t_mag_q = None
+        self._mag_gated_since = None
+        self._heading = None  # None, "mag", "course"
+        self._wind_active = False
+        self._scale_active = False
+        self._gps_delay = ic.gps_delay_s
+        self._t_fake = None
+        self._fake_pos = None
+        self._rates = (0.0, 0.0, 0.0)
+        self._ratios = [0.0, 0.0, 0.0]  # attitude (airspeed/sideslip), heading, navigation
+        self._est = None
+        self._est_valid = False
+        self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
+        self._max_var = np.array([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
+                                 + [1e4] * 2 + [1e6, 1.0, 10.0])
+        g = c.guards
+        self._max_dt = g.max_imu_dt_s
+        self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
+        self._mag_min_dt = 1.0 / ic.mag_max_rate_hz if ic.mag_max_rate_hz > 0 else 0.0
+
+    # ------------------------------------------------------------ public API
+    @property
+    def initialised(self) -> bool:
+        if self._fallback is not None:
+            return self._fallback.initialised
+        return self.f is not None
+
+    @property
+    def delegate(self):
+        """The cascade this estimator handed a low-rate stream to, or None."""
+        return self._fallback
+
+    @property
+    def gps_delay_s(self) -> float:
+        """The GPS delay in use (learnt online when ``estimate_gps_delay``)."""
+        return self._gps_delay
+
+    def reset_all(self, reason: str) -> None:
+        if self._fallback is not None:
+            self._fallback.reset_all(reason)
+            return
+        self.resets["all"] = self.resets.get("all", 0) + 1
+        self._setup()
+        self._event(f"estimator reset: {reason}")
+
+    def set_vehicle(self, fixed_wing: bool) -> None:
+        if self._fallback is not None:
+            self._fallback.set_vehicle(fixed_wing)
+        if fixed_wing != self._wing:
+            self._wing = fixed_wing
+            self._event("INS: " + ("fixed wing: airspeed and sideslip fused in flight"
+                                   if fixed_wing else "not a fixed wing: no airspeed or sideslip fusion"))
+            if not fixed_wing and self._wind_active and self.f is not None:
+                self._wind_active = self._scale_active = False
+                self.f.set_state_variance((m.WIND, m.WIND + 1), self.ic.initial_wind_sd_mps)
+                self.f.set_state_variance((m.SCALE,), self.ic.initial_pitot_scale_sd)
+                self.f.x.w = [0.0, 0.0]
+
+    def pop_events(self) -> list:
+        ev = super().pop_events()
+        if self._fallback is not None:
+            ev += self._fallback.pop_events()
+        return ev
+
+    # ------------------------------------------------------------ rate check
+    def _decide_rate(self, s) -> bool:
+        """Collect the first intervals; True once handed to the cascade."""
+        self._early.append(s)
+        if type(s) is not ImuSample:
+            return False
+        t = s.time_s
+        if self._rate_t is not None and math.isfinite(t) and t > self._rate_t:
+            self._rate_dts.append(t - self._rate_t)
+        if math.isfinite(t):
+            self._rate_t = t
+        if len(self._rate_dts) < _RATE_SAMPLES:
+            return False
+        dt = sorted(self._rate_dts)[len(self._rate_dts) // 2]
+        early, self._early = self._early, None
+        if dt * self.ic.min_imu_rate_hz > 1.0:
+            from ..cascade import CascadedEKF
+
+            cas = CascadedEKF(self.cfg)
+            cas.set_vehicle(self._wing)
+            self._event(f"INS: IMU at {1.0 / dt:.1f} Hz is too slow to integrate (needs {self.ic.min_imu_rate_hz:.0f} Hz):"
+                        " the cascaded EKF estimates this stream")
+            cas.pop_events()  # its own "accelerometer model" line says nothing new here
+            self._fallback = cas
+            for x in early:
+                self._feed_cascade(x)
+            return True
+        self._event(f"INS: IMU at {1.0 / dt:.0f} Hz, strapdown integration")
+        for x in early[:-1]:  # the last one is being processed by the caller
+            self._dispatch(x)
+        return False
+
+    def _feed_cascade(self, s) -> None:
+        k = type(s)
+        if k is ImuSample:
+            self._fallback.update_imu(s)
+        elif k is PressureSample:
+            self._fallback.update_pressure(s)
+        elif k is GpsFix:
+            self._fallback.update_gps(s)
+
+    def _dispatch(self, s) -> None:
+        k = type(s)
+        if k is ImuSample:
+            self._imu(s)
+        elif k is PressureSample:
+            self._pressure(s)
+        elif k is GpsFix:
+            self._gps(s)
+
+    # ------------------------------------------------------------------ IMU
+    def update_imu(self, s: ImuSample) -> None:
+        if self._fallback is not None:
+            self._fallback.update_imu(s)
+            return
+        if self._early is not None:
+            if s.boot != self._boot:
+                self._check_boot(s.boot)
+            if self._decide_rate(s):
+                return
+            if self._early is not None:
+                return
+        self._imu(s)
+
+    def _imu(self, s: ImuSample) -> None:
+        t, p, q, r, ax, ay, az, mg, tc, boot = s
+        if boot != self._boot:
+            self._check_boot(boot)
+        if not all(math.isfinite(v) for v in (t, p, q, r)):
+            self._reject("imu_nonfinite")
+            return
+        g = self.cfg.guards
+        if max(abs(p), abs(q), abs(r)) > g.max_rate_rps:
+            self._reject("gyro_range")
+            return
+        acc_ok = all(math.isfinite(v) for v in (ax, ay, az))
+        if not acc_ok:
+            self._reject("accel_nonfinite")
+        elif max(abs(ax), abs(ay), abs(az)) >= self._sat:
+            self._reject("accel_saturated")
+            acc_ok = False
+        if self.temp.imu_active and tc is not None and math.isfinite(tc):
+            b = self.temp.imu_bias(tc)
+            p, q, r, ax, ay, az = p - b[0], q - b[1], r - b[2], ax - b[3], ay - b[4], az - b[5]
+        tp = self._t_imu
+        if tp is not None:
+            dt = t - tp
+            if not dt > 0.0:
+                if dt < -g.reset_gap_s:
+                    self.reset_all(f"IMU time went back {-dt:.1f} s")
+                else:
+                    self._reject("imu_dt")
+                return
+        else:
+            dt = 0.0
+        self._t_imu = t
+        if not acc_ok:
+            # gyro only: hold the last specific force (a saturated or broken
+            # axis for a sample or two), as the cascade keeps integrating the gyro
+            if self._last is None:
+                return
+            ax, ay, az = self._last[3:6]
+        self._est_valid = False
+        self._rates = (p, q, r)
+        last, self._last = self._last, (p, q, r, ax, ay, az)
+        if self.f is None:
+            self._align_step(ax, ay, az, p, q, r, dt, t)
+            if self.f is None:
+                self._mag_sample(mg, t)
+                return
+            last = None
+        if last is None or dt == 0.0:
+            self._mag_sample(mg, t)
+            return
+        if dt > self._max_dt:
+            self._reject("imu_gap")
+            if dt > g.reset_gap_s:
+                self._count_reset("attitude", f"IMU gap of {dt:.1f} s: re-aligned")
+                self._realign()
+                return
+            # not integrated sample by sample: hold the rates across it and
+            # widen the covariance by what the vehicle may have done meanwhile
+            gr = g.gap_rate_rps * dt
+            P = self.f.P
+            for i in range(3):
+                P[i, i] += gr * gr
+                P[m.VEL + i, m.VEL + i] += (G0 * gr) ** 2
+            last = self._last
+        # trapezoid of the two samples: the rate path in between is not known
+        h = 0.5 * dt
+        da = (h * (p + last[0]), h * (q + last[1]), h * (r + last[2]))
+        dv = (h * (ax + last[3]), h * (ay + last[4]), h * (az + last[5]))
+        f = self.f
+        self.out.step(da, dv, dt, f.x.bg, f.x.ba)
+        acc = self._acc
+        acc[0] += da[0]
+        acc[1] += da[1]
+        acc[2] += da[2]
+        acc[3] += dv[0]
+        acc[4] += dv[1]
+        acc[5] += dv[2]
+        self._acc_dt += dt
+        self._mag_sample(mg, t)
+        if self._acc_dt >= self.ic.filter_period_s - 1e-9:
+            self._imuq.push(t, tuple(acc[:3]), tuple(acc[3:]), self._acc_dt)
+            self.out.snapshot(t)
+            self._acc = [0.0] * 6
+            self._acc_dt = 0.0
+        self._advance(t - self.ic.max_gps_delay_s)
+
+    def _count_reset(self, stage: str, reason: str) -> None:
+        self.resets[stage] = self.resets.get(stage, 0) + 1
+        self._event(f"{stage} stage reset: {reason}")
+
+    # ------------------------------------------------------------ alignment
+    def _align_step(self, ax, ay, az, p, q, r, dt, t) -> None:
+        """Average the accelerometer (restart when the gyro says the vehicle
+        turned, as the cascade), remove the centripetal term of a wing in
+        flight, and start the filter from it."""
+        n = math.sqrt(ax * ax + ay * ay + az * az)
+        tol = self.cfg.attitude.align_tolerance_g * G0
+        if abs(n - G0) > 2.0 * tol:
+            self._reject("align_accel")
+            return
+        al = self._align
+        need = max(1, self.cfg.attitude.align_samples)
+        if al[0]:
+            self._align_rot += math.sqrt(p * p + q * q + r * r) * dt
+            if self._align_rot > self.cfg.attitude.initial_sd_rad:
+                al[:] = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
+                need = 1
+        else:
+            self._align_rot = 0.0
+        al[0] += 1
+        al[1] += ax
+        al[2] += ay
+        al[3] += az
+        al[4] += q
+        al[5] += r
+        if al[0] < need:
+            return
+        k = 1.0 / al[0]
+        va = self._flight_speed() if self._wing else 0.0
+        gx, gy, gz = al[1] * k, al[2] * k - al[5] * k * va, al[3] * k + al[4] * k * va
+        self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) > tol:
+            self._reject("align_accel")
+            return
+        roll, pitch = accel_tilt(gx, gy, gz)
+        self._start(roll, pitch, t, in_flight=va > 0.0)
+
+    def _flight_speed(self) -> float:
+        """Speed along the nose for the alignment's centripetal term."""
+        if self._t_va is not None and self._t_imu is not None and self._t_imu - self._t_va < 1.0 and self._va > 0.0:
+            return self._va
+        lf = self._last_fix
+        if lf is not None and self._t_imu is not None and self._t_imu - lf[0] < 2.0:
+            return lf[6]
+        return 0.0
+
+    def _start(self, roll: float, pitch: float, t: float, in_flight: bool) -> None:
+        ic = self.ic
+        x = m.Nominal(q=m.quat_from_euler(roll, pitch, 0.0))
+        tilt_sd = ic.initial_tilt_sd_rad * (2.0 if in_flight else 1.0)
+        sd = [tilt_sd, tilt_sd, math.pi, *([ic.initial_velocity_sd_mps] * 3), *([1e3] * 3),
+              *([ic.initial_gyro_bias_sd_rps] * 3), *([ic.initial_accel_bias_sd_mps2] * 3),
+              ic.initial_wind_sd_mps, ic.initial_wind_sd_mps, ic.initial_baro_offset_sd_m,
+              ic.initial_pitot_scale_sd, ic.initial_mag_offset_sd_rad]
+        if math.isfinite(self._baro_alt):
+            self._alt_ref = self._baro_alt
+            sd[8] = self.ic.baro_noise_m
+        self.f = InsFilter(x, sd)
+        self._t_h = t
+        self._heading = None
+        self._imuq.clear()
+        self._measq.clear()
+        self._event(f"attitude aligned: roll {math.degrees(roll):.1f} deg, pitch {math.degrees(pitch):.1f} deg")
+        lf = self._last_fix
+        if lf is not None and t - lf[0] < 2.0:
+            self._nav_from_fix(*lf[1:8])
+        self.out = OutputPredictor(x)
+        self.out.reset(x, t)
+
+    def _realign(self) -> None:
+        """Start over from the accelerometer (an IMU gap longer than
+        ``reset_gap_s``); the navigation origin is kept."""
+        frame, alt_ref = self._frame, self._alt_ref
+        self.f = None
+        self.out = None
+        self._imuq.clear()
+        self._measq.clear()
+        self._nav = False
+        self._heading = None
+        self._wind_active = self._scale_active = False
+        self._frame, self._alt_ref = frame, alt_ref
+
+    def _set_yaw(self, psi: float, sd: float, source: str) -> None:
+        """Turn the attitude about NED down to heading ``psi`` (filter and
+        output), forget the heading's correlations; the tilt is kept."""
+        f = self.f
+        _, _, yaw = m.euler(f.x.q)
+        d = _wrap(psi - yaw)
+        rz = m.quat_exp(0.0, 0.0, d)
+        f.x.q = m.quat_normalise(m.quat_mult(rz, f.x.q))  # the output follows at this step's correction
+        f.set_state_variance((m.ATT + 2,), sd)
+        first = self._heading is None
+        if source == "mag":
+            f.x.dm = 0.0
+            f.set_state_variance((m.MAGOFF,), self.ic.initial_mag_offset_sd_rad)
+        self._heading = source
+        if first or source == "course":
+            what = "magnetometer" if source == "mag" else "GPS course"
+            self._event(f"heading aligned from {what}: {math.degrees(psi):.1f} deg")
+        else:
+            self._count_reset("heading", f"heading reset to the {source}: {math.degrees(d):+.1f} deg")
+
+    # ------------------------------------------------------------ horizon
+    def _advance(self, horizon_t: float) -> None:
+        """Move the filter to ``horizon_t``: predict over the due IMU steps,
+        fuse the measurements valid by then, correct the output."""
+        f = self.f
+        ic = self.ic
+        imuq, measq = self._imuq, self._measq
+        while True:
+            step = imuq.due(horizon_t)
+            if step is None:
+                break
+            ts, da, dv, dt = step
+            qd = m.process_noise(dt, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
+                                 ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
+                                 ic.mag_offset_psd, self._wind_active, self._scale_active)
+            vn0, ve0 = f.x.v[0], f.x.v[1]
+            f.predict(da, dv, dt, qd)
+            self._acc_h = ((f.x.v[0] - vn0) / dt, (f.x.v[1] - ve0) / dt)
+            self._t_h = ts
+            fused = False
+            while True:
+                item = measq.due(ts)
+                if item is None:
+                    break
+                self._fuse(*item)
+                fused = True
+            if self._nonaiding(ts):
+                fused = True
+            if fused:
+                self._supervise(ts)
+                f = self.f
+                if f is None:
+                    return
+            self.out.correct(ts, f.x, fused)
+
+    def _supervise(self, t: float) -> None:
+        f = self.f
+        x = f.x
+        lim = self.ic.max_gyro_bias_rps
+        x.bg = [min(lim, max(-lim, b)) for b in x.bg]
+        lim = self.ic.max_accel_bias_mps2
+        x.ba = [min(lim, max(-lim, b)) for b in x.ba]
+        if not f.healthy(self._max_var):
+            self._count_reset("navigation", "covariance diverged: filter re-initialised from the next samples")
+            frame, alt_ref = self._frame, self._alt_ref
+            self._realign()
+            self._frame, self._alt_ref = frame, alt_ref
+
+    def _nonaiding(self, t: float) -> bool:
+        """No GPS (and no airspeed to dead-reckon on): hold the position
+        with a wide σ, so velocity stays bounded and the accelerometer keeps
+        levelling the attitude."""
+        gps_fresh = self._t_gps_fused is not None and t - self._t_gps_fused < self.cfg.navigation.gps_timeout_s
+        if gps_fresh:
+            self._fake_pos = None
+            return False
+        if self._dead_reckoning(t):
+            return False
+        if self._t_fake is not None and t - self._t_fake < 0.2:
+            return False
+        self._t_fake = t
+        f = self.f
+        if self._fake_pos is None:
+            self._fake_pos = (f.x.p[0], f.x.p[1])
+        r = self.ic.fake_position_noise_m ** 2
+        f.begin()
+        for i in range(2):
+            val, h = m.h_gps_position(f.x, i)
+            f.scalar(self._fake_pos[i] - val, h, r, 1e9)
+        # and zero velocity when the vehicle does not move (on the ground)
+        f.commit()
+        return True
+
+    def _dead_reckoning(self, t: float) -> bool:
+        """A flying wing with a pitot: airspeed, sideslip and wind carry
+        the velocity (no constant-position pseudo-measurement then)."""
+        return (self._wing and self._t_va is not None and t - self._t_va < self.cfg.air_data.airspeed_timeout_s
+                and self._va >= self.ic.min_flying_airspeed_mps)
+
+    # ------------------------------------------------------------ fusion
+    def _fuse(self, t: float, kind: str, data) -> None:
+        if kind == "baro":
+            self._fuse_baro(data)
+        elif kind == "tas":
+            self._fuse_air(data)
+        elif kind == "mag":
+            self._fuse_mag(t, data)
+        elif kind == "gps":
+            self._fuse_gps(t, data)
+
+    def _fuse_baro(self, h_rel: float) -> None:
+        f = self.f
+        val, h = m.h_baro(f.x)
+        f.begin()
+        ok, _ = f.scalar(h_rel - val, h, self.ic.baro_noise_m ** 2, self.ic.gate_chi2)
+        f.commit()
+        if not ok:
+            self._reject("baro_gated")
+
+    def _fuse_air(self, va: Optional[float]) -> None:
+        """True airspeed (``va``, None without a pitot) and β = 0."""
+        if not self._wing:
+            return
+        f = self.f
+        ic = self.ic
+        x = f.x
+        if va is not None and va < ic.min_flying_airspeed_mps:
+            return
+        if va is None and not (self._nav and math.hypot(x.v[0], x.v[1]) >= ic.min_flying_groundspeed_mps):
+            return
+        if not self._wind_active:
+            if not self._nav or self._heading is None:
+                return
+            # wind from the triangle: air velocity along the nose at the measured speed
+            R = m.rotation(x.q)
+            if va is not None:
+                x.w = [x.v[0] - va / x.s * R[0], x.v[1] - va / x.s * R[3]]
+            f.set_state_variance((m.WIND, m.WIND + 1), ic.initial_wind_sd_mps)
+            self._wind_active = True
+            self._scale_active = va is not None
+            self._event(f"wind states active: {x.w[0]:.1f}/{x.w[1]:.1f} m/s")
+        if va is not None and not self._scale_active:
+            self._scale_active = True
+        f.begin()
+        ratio = 0.0
+        if va is not None:
+            val, h = m.h_airspeed(x)
+            ok, rt = f.scalar(va - val, h, ic.airspeed_noise_mps ** 2, ic.gate_chi2)
+            ratio = rt
+            if not ok:
+                self._reject("airspeed_gated")
+        val, h = m.h_sideslip(x)
+        ok, rt = f.scalar(-val, h, ic.sideslip_noise_rad ** 2, ic.gate_chi2)
+        if not ok:
+            self._reject("sideslip_gated")
+        self._ratios[0] = max(ratio, rt)
+        f.commit()
+
+    def _fuse_mag(self, t: float, mb) -> None:
+        f = self.f
+        ic = self.ic
+        x = f.x
+        b0 = self.mag.b0
+        nb = math.sqrt(b0[0] ** 2 + b0[1] ** 2 + b0[2] ** 2)
+        nm = math.sqrt(mb[0] ** 2 + mb[1] ** 2 + mb[2] ** 2)
+        if self.mag.source != "default" and abs(nm - nb) > ic.mag_field_tolerance * nb:
+            self._reject("mag_disturbed")
+            return
+        roll, pitch, yaw = m.euler(x.q)
+        if abs(pitch) > math.radians(70.0):
+            return  # heading undefined near vertical; the gyro carries it
+        decl = math.atan2(b0[1], b0[0])
+        psi_m = m.tilt_compensated_heading(x.q, mb, decl)
+        self._t_mag = t
+        if self._heading != "mag":
+            if self._heading is None or not self._nav:
+                self._set_yaw(psi_m, ic.initial_yaw_sd_rad, "mag")
+                return
+            # heading known from GPS course: the magnetometer brings its offset
+            self._heading = "mag"
+            x.dm = _wrap(psi_m - yaw)
+            f.set_state_variance((m.MAGOFF,), ic.initial_yaw_sd_rad)
+            self._event(f"magnetometer in use for heading (offset {math.degrees(x.dm):+.1f} deg)")
+            return
+        f.begin()
+        if ic.mag_fusion == "heading":
+            val, h = m.h_mag_heading(x)
+            ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.gate_chi2)
+        else:
+            scale = nb / nm if nm > 0 else 1.0  # compare directions, not intensities
+            vals, H = m.h_mag_field(x, b0)
+            ok, rt = True, 0.0
+            for i in range(3):
+                o, r_ = f.scalar(mb[i] * scale - vals[i], H[i], ic.mag_field_noise_gauss ** 2, ic.gate_chi2)
+                ok, rt = ok and o, max(rt, r_)
+        f.commit()
+        self._ratios[1] = rt
+        if ok:
+            self._mag_gated_since = None
+            return
+        self._reject("mag_gated")
+        if self._mag_gated_since is None:
+            self._mag_gated_since = t
+        elif t - self._mag_gated_since > ic.mag_reset_time_s:
+            self._mag_gated_since = None
+            if self._nav and self._gps_ok:
+                x.dm = _wrap(psi_m - m.euler(x.q)[2])
+                f.set_state_variance((m.MAGOFF,), ic.initial_yaw_sd_rad)
+                self._count_reset("heading", "magnetometer persistently gated: its heading offset re-learnt")
+            else:
+                self._set_yaw(psi_m, ic.initial_yaw_sd_rad, "mag")
+
+    def _fuse_gps(self, t: float, d) -> None:
+        n, e, alt, vn, ve, sd_p, sd_v, sd_h, gs, course = d
+        f = self.f
+        ic = self.ic
+        if not self._nav:
+            self._nav_from_fix(n, e, alt, vn, ve, gs, course, sd_p, sd_v, sd_h)
+            return
+        x = f.x
+        gate = ic.gate_chi2
+        if (self._heading is None or (self._heading == "course" and f.sd(m.ATT + 2) > 0.3)) \
+                and gs >= self.cfg.navigation.min_course_speed_mps:
+            self._set_yaw(course, 0.5, "course")
+            x = f.x
+        # innovations before the update, for the delay estimate
+        yvn, yve = vn - x.v[0], ve - x.v[1]
+        f.begin()
+        okp = True
+        rp = 0.0
+        for i, z in ((0, n), (1, e)):
+            val, h = m.h_gps_position(x, i)
+            ok, rt = f.scalar(z - val, h, sd_p * sd_p, gate)
+            okp &= ok
+            rp = max(rp, rt)
+        okv = True
+        for i, z in ((0, vn), (1, ve)):
+            val, h = m.h_gps_velocity(x, i)
+            ok, rt = f.scalar(z - val, h, sd_v * sd_v, gate)
+            okv &= ok
+            rp = max(rp, rt)
+        val, h = m.h_height(x)
+        okh, _ = f.scalar((alt - self._alt_ref) - val, h, sd_h * sd_h, gate)
+        f.commit()
+        self._ratios[2] = rp
+        if not okp:
+            self._reject("gps_position_gated")
+        if not okv:
+            self._reject("gps_velocity_gated")
+        if not okh:
+            self._reject("gps_height_gated")
+        if okp or okv:
+            self._t_gps_fused = t
+            if not self._gps_ok:
+                self._event("GPS fused")
+            self._gps_ok = True
+        # a glitch is held off; rejected for gps_reset_time_s, the state is wrong
+        for ok, attr, idx, vals, sd, what in ((okp, "_pos_gated_since", (m.POS, m.POS + 1), (n, e), sd_p, "position"),
+                                            (okv, "_vel_gated_since", (m.VEL, m.VEL + 1), (vn, ve), sd_v, "velocity")):
+            if ok:
+                setattr(self, attr, None)
+                continue
+            since = getattr(self, attr)
+            if since is None:
+                setattr(self, attr, t)
+            elif t - since > ic.gps_reset_time_s:
+                setattr(self, attr, None)
+                tgt = x.p if what == "position" else x.v
+                for i, j in enumerate(idx):
+                    tgt[i] = vals[i]
+                f.set_state_variance(idx, sd)
+                self._count_reset("navigation", f"GPS {what} persistently rejected: reset to GPS")
+                self._t_gps_fused = t
+        if ic.estimate_gps_delay and okv:
+            a2 = self._acc_h[0] ** 2 + self._acc_h[1] ** 2
+            if a2 > 9.0:  # 3 m/s²: a turn or a speed change
+                est = -(yvn * self._acc_h[0] + yve * self._acc_h[1]) / a2
+                est = max(-0.05, min(0.05, est))
+                d = self._gps_delay + 0.02 * est
+                self._gps_delay = max(0.0, min(ic.max_gps_delay_s - ic.filter_period_s, d))
+
+    def _nav_from_fix(self, n, e, alt, vn, ve, gs, course, sd_p=None, sd_v=None, sd_h=None) -> None:
+        """First fix: position and velocity from GPS (and heading from the
+        course when there is none yet, moving)."""
+        f = self.f
+        ic = self.ic
+        sd_p = sd_p if sd_p is not None else ic.gps_position_default_m
+        sd_v = sd_v if sd_v is not None else ic.gps_velocity_noise_mps
+        sd_h = sd_h if sd_h is not None else max(ic.gps_height_noise_m, 3.0)
+        x = f.x
+        x.p[0], x.p[1] = n, e
+        x.v[0], x.v[1] = vn, ve
+        if self._alt_ref is None:
+            self._alt_ref = alt
+            x.p[2] = 0.0
+            f.set_state_variance((m.POS + 2,), sd_h)
+        else:
+            # altitude from GPS, the baro offset takes the difference
+            baro_rel = -x.p[2] + x.bb
+            x.p[2] = -(alt - self._alt_ref)
+            x.bb = baro_rel + x.p[2]
+            f.set_state_variance((m.POS + 2,), sd_h)
+            f.set_state_variance((m.BARO,), math.hypot(sd_h, ic.baro_noise_m))
+        f.set_state_variance((m.POS, m.POS + 1), sd_p)
+        f.set_state_variance((m.VEL, m.VEL + 1), sd_v)
+        self._nav = True  # the output predictor follows at this step's correction
+        self._t_gps_fused = self._t_h
+        if self._heading is None and gs >= self.cfg.navigation.min_course_speed_mps:
+            self._set_yaw(course, 0.5, "course")
+        self._event(f"navigation initialised: ground speed {gs:.1f} m/s")
+
+    # ------------------------------------------------------------ inputs
+    def _mag_sample(self, mg, t: float) -> None:
+        if mg is None:
+            return
+        try:
+            mx, my, mz = (float(v) for v in mg)
+        except (TypeError, ValueError):
+            self._reject("mag_invalid")
+            return
+        lim = self.cfg.magnetics.max_field_gauss
+        if not all(math.isfinite(v) and -lim < v < lim for v in (mx, my, mz)) or not (mx or my or mz):
+            self._reject("mag_invalid")
+            return
+        tq = self._t_mag_q
+        if tq is not None and 0.0 <= t - tq < self._mag_min_dt:
+            return
+        self._t_mag_q = t
+        if self.f is None or self.cfg.mode == "two_stage":
+            return
+        self._measq.push(t, "mag", self.mag.correct((mx, my, mz)))
+
+    def update_pressure(self, s: PressureSample) -> None:
+        if self._fallback is not None:
+            self._fallback.update_pressure(s)
+            return
+        if self._early is not None:
+            self._decide_rate(s)
+            if self._fallback is not None or self._early is not None:
+                return
+        self._pressure(s)
+
+    def _pressure(self, s: PressureSample) -> None:
+        if s.boot != self._boot:
+            self._check_boot(s.boot)
+        ad = self.cfg.air_data
+        t, ps, dp = s.time_s, s.static_pa, s.diff_pa
+        if not (math.isfinite(t) and math.isfinite(ps) and ad.min_static_pa <= ps <= ad.max_static_pa):
+            self._reject("pressure_invalid")
+            return
+        if dp is not None and not (math.isfinite(dp) and abs(dp) <= ad.max_abs_diff_pa):
+            self._reject("diff_pressure_invalid")
+            dp = None
+        if self._t_baro is not None and not t > self._t_baro:
+            if t < self._t_baro - self.cfg.guards.reset_gap_s:
+                self._t_baro = None
+            else:
+                self._reject("pressure_dt")
+                return
+        self._t_baro = t
+        tc = s.temperature_c if s.temperature_c is not None and math.isfinite(s.temperature_c) else None
+        if self.temp.pressure_active and tc is not None:
+            ps -= self.temp.static_bias(tc)
+            if dp is not None:
+                dp -= self.temp.diff_bias(tc)
+        h = air_data.baro_altitude(ps, ad.qnh_pa)
+        self._baro_alt = h
+        va = None
+        if dp is not None:
+            if ad.density_temperature == "sample":
+                temp_c = tc if tc is not None and -80.0 < tc < 80.0 else ad.default_temperature_c
+            else:
+                hp = h if ad.qnh_pa == air_data.P0_PA else air_data.baro_altitude(ps)
+                temp_c = air_data.T0_K - 273.15 - air_data.LAPSE_K_PER_M * hp + ad.isa_offset_c
+            rho = air_data.density(ps, temp_c)
+            va = air_data.airspeed(ad.diff_scale * (dp - ad.diff_offset_pa), rho)
+            if va > ad.max_airspeed_mps:
+                self._reject("airspeed_range")
+                va = None
+            else:
+                self._va, self._t_va = va, t
+                if not self._va_event:
+                    self._va_event = True
+                    self._event("airspeed from the differential-pressure sensor")
+        if self.f is None:
+            return
+        if self._alt_ref is None:
+            self._alt_ref = h
+        self._est_valid = False
+        self._measq.push(t, "baro", h - self._alt_ref)
+        if self._wing and (va is not None or dp is None):
+            self._measq.push(t, "tas", va)
+
+    # ------------------------------------------------------------------ GPS
+    def update_gps(self, fix: GpsFix) -> None:
+        if self._fallback is not None:
+            self._fallback.update_gps(fix)
+            return
+        if self._early is not None:
+            self._decide_rate(fix)
+            if self._fallback is not None or self._early is not None:
+                return
+        self._gps(fix)
+
+    def _gps(self, fix: GpsFix) -> None:
+        if fix.boot != self._boot:
+            self._check_boot(fix.boot)
+        nc = self.cfg.navigation
+        ic = self.ic
+        t = fix.time_s
+        vals = (t, fix.lat_deg, fix.lon_deg, fix.alt_m, fix.groundspeed_mps, fix.course_rad)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
+            self._reject("gps_invalid")
+            return
+        if fix.fix_type < nc.min_fix_type:
+            self._reject("gps_nofix")
+            return
+        if abs(fix.lat_deg) > 90.0 or abs(fix.lon_deg) > 180.0 or not (0.0 <= fix.groundspeed_mps <= nc.max_groundspeed_mps):
+            self._reject("gps_invalid")
+            return
+        if fix.h_acc_m is not None and (not math.isfinite(fix.h_acc_m) or fix.h_acc_m > nc.max_h_acc_m):
+            self._reject("gps_accuracy")
+            return
+        if self._t_gps is not None and t <= self._t_gps:
+            if t < self._t_gps - self.cfg.guards.reset_gap_s:
+                self._t_gps = None
+            else:
+                self._reject("gps_stale")
+                return
+        self._t_gps = t
+        if self._frame is None:
+            self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
+            b0_old = self.mag.b0
+            self._event(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+            b0 = self.mag.b0
+            dd = math.atan2(b0[1], b0[0]) - math.atan2(b0_old[1], b0_old[0])
+            if dd and self.f is not None and self._heading == "mag":
+                self._set_yaw(m.euler(self.f.x.q)[2] + dd, self.f.sd(m.ATT + 2), "mag")
+                self._event(f"heading moved {math.degrees(dd):+.1f} deg to the local declination")
+            self._event(f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m")
+        n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
+        gs, chi = fix.groundspeed_mps, fix.course_rad
+        vn, ve = gs * math.cos(chi), gs * math.sin(chi)
+        h_acc = fix.h_acc_m
+        sd_p = max(h_acc, ic.gps_position_noise_m) if h_acc is not None else ic.gps_position_default_m
+        va_ = fix.vel_acc_mps
+        sd_v = max(va_, ic.gps_velocity_noise_mps) if va_ is not None and math.isfinite(va_) else ic.gps_velocity_noise_mps
+        v_acc = fix.v_acc_m
+        sd_h = max(v_acc, ic.gps_height_noise_m) if v_acc is not None and math.isfinite(v_acc) else 2.0 * ic.gps_height_noise_m
+        if self.f is None:
+            self._last_fix = (t, n, e, fix.alt_m, vn, ve, gs, chi)
+            self._reject("gps_before_attitude")
+            return
+        self._est_valid = False
+        t_valid = t - self._gps_delay
+        data = (n, e, fix.alt_m, vn, ve, sd_p, sd_v, sd_h, gs, chi)
+        self._measq.push(max(t_valid, self._t_h), "gps", data)
+        if self._wing and self._t_va is None:
+            self._measq.push(max(t_valid, self._t_h), "tas", None)  # sideslip without a pitot
+
+    # ------------------------------------------------------------ estimate
+    @property
+    def estimate(self) -> Optional[Estimate]:
+        if self._fallback is not None:
+            return self._fallback.estimate
+        if self._est_valid:
+            return self._est
+        f = self.f
+        if f is None:
+            return None
+        o = self.out.x
+        x = f.x
+        P = f.P
+        t = self._t_imu
+        roll, pitch, yaw = m.euler(o.q)
+        J = m.euler_jacobian(o.q)
+        C = J @ P[0:3, 0:3] @ J.T
+        sd_roll, sd_pitch, sd_yaw = (math.sqrt(v) if v > 0 else 0.0 for v in np.diagonal(C).tolist())
+        heading_ok = self._heading is not None and sd_yaw < 0.35
+        gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self.cfg.navigation.gps_timeout_s + self.ic.max_gps_delay_s
+        if self._gps_ok and not gps_ok:
+            self._gps_ok = False
+            self._event("GPS lost: navigation dead-reckoning")
+        vn, ve, vd = o.v
+        if self._nav:
+            north, east = o.p[0], o.p[1]
+            lat, lon = self._frame.to_latlon(north, east)
+            n_sd, e_sd = f.sd(m.POS), f.sd(m.POS + 1)
+            gs = math.hypot(vn, ve)
+            chi = math.atan2(ve, vn)
+            Pv = P[3:5, 3:5]
+            if gs > 0.1:
+                gv = np.array([vn, ve]) / gs
+                cv = np.array([-ve, vn]) / (gs * gs)
+                gs_sd = math.sqrt(max(float(gv @ Pv @ gv), 0.0))
+                chi_sd = math.sqrt(max(float(cv @ Pv @ cv), 0.0))
+            else:
+                gs_sd, chi_sd = math.sqrt(max(Pv[0, 0], 0.0)), math.pi
+            chi = chi if chi >= 0.0 else chi + 2.0 * math.pi
+        else:
+            north = east = lat = lon = gs = chi = NAN
+            n_sd = e_sd = gs_sd = chi_sd = NAN
+        alt = alt_sd = NAN
+        if self._alt_ref is not None:
+            alt = self._alt_ref - o.p[2]
+            alt_sd = f.sd(m.POS + 2)
+        if self._wind_active:
+            wn, we = x.w
+            wn_sd, we_sd = f.sd(m.WIND), f.sd(m.WIND + 1)
+        else:
+            wn = we = wn_sd = we_sd = NAN
+        va_meas = self._t_va is not None and t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
+        if self._wind_active or va_meas:
+            xv = m.Nominal(q=o.q, v=o.v, w=x.w, s=x.s)
+            va, hrow = m.h_airspeed(xv)
+            if va_meas:
+                va = self._va / x.s if x.s > 0.1 else self._va
+            va_sd = math.sqrt(max(float(hrow @ P @ hrow), 0.0))
+        else:
+            va = va_sd = NAN
+        p_, q_, r_ = self._rates
+        bg = x.bg
+        health = EstimatorHealth(
+            sd_roll < 0.6 and sd_pitch < 0.6, heading_ok, self._nav and gps_ok, gps_ok,
+            self._heading == "mag" and self._t_mag is not None and t - self._t_mag <= self.cfg.heading.mag_timeout_s,
+            va_meas, self._ratios[0], self._ratios[1], self._ratios[2],
+            dict(self.rejected), dict(self.resets),
+        )
+        est = Estimate(
+            t, roll, pitch, yaw if self._heading is not None else NAN, sd_roll, sd_pitch, sd_yaw,
+            north, east, alt, n_sd, e_sd, alt_sd, lat, lon,
+            gs, chi, gs_sd, chi_sd, wn, we, wn_sd, we_sd,
+            va, va_sd, -vd, f.sd(m.VEL + 2), p_ - bg[0], q_ - bg[1], r_ - bg[2], health,
+        )
+        self._est = est
+        self._est_valid = True
+        return est

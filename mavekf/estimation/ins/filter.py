@@ -1,0 +1,120 @@
+"""The error-state Kalman filter machinery: covariance prediction and
+sequential scalar updates with gates. The model (what is predicted and
+measured) is in :mod:`.model`; this module holds no physics.
+
+Prediction
+==========
+
+``P ← F P Fᵀ + diag(Q)`` per filter step, with ``F`` from
+:func:`.model.transition`. ``F`` differs from the identity in five 3×3
+blocks only; the product is done as two dense 20×20 products anyway (numpy:
+~2 µs each, cheaper than the bookkeeping of a block-sparse form in Python).
+``P`` is re-symmetrised after each prediction.
+
+Sequential scalar updates
+=========================
+
+A group of scalar measurements taken at the same instant (a GPS fix: north,
+east, height, two velocities) is fused one scalar at a time against the
+*same* linearisation point, the standard sequential form: the error-state
+correction ``δx`` is accumulated and each later innovation is taken
+against it (``y = z − h(x̂) − H δx``), then injected once
+(:meth:`InsFilter.commit`). Each scalar:
+
+    S = H P Hᵀ + R,   test ratio = y² / (gate · S)   (≤ 1 passes)
+    K = P Hᵀ / S,     δx += K y,    P ← P − K (P Hᵀ)ᵀ
+
+``P − K S Kᵀ`` is the optimal-gain form of the Joseph update
+``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` (equal for the optimal K); it is
+symmetric by construction, and a variance that a rounding error drives
+non-positive is caught (:meth:`InsFilter.healthy`) and the covariance reset
+rather than carried (tests check symmetry and positive definiteness over long
+runs).
+
+A measurement that fails its gate is not fused; the caller counts it by name.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import model as m
+
+
+class InsFilter:
+    """Nominal state ``x`` (:class:`.model.Nominal`) and error covariance ``P``."""
+
+    def __init__(self, x: m.Nominal, sd0) -> None:
+        self.x = x
+        self.P = np.diag(np.square(np.asarray(sd0, dtype=float)))
+        self._dx = np.zeros(m.N_STATES)
+        self._open = False
+        self.n_updates = 0
+
+    # ------------------------------------------------------------ predict
+    def predict(self, dang, dvel, dt: float, qdiag: np.ndarray) -> None:
+        F = m.transition(self.x, dang, dvel, dt)
+        m.predict_nominal(self.x, dang, dvel, dt)
+        P = F @ self.P @ F.T
+        P += np.diag(qdiag)
+        self.P = 0.5 * (P + P.T)
+
+    # ------------------------------------------------------------ update
+    def begin(self) -> None:
+        """Start a group of scalar updates at one linearisation point."""
+        if self._open:
+            self._dx[:] = 0.0
+        self._open = True
+
+    def scalar(self, y0: float, h: np.ndarray, r: float, gate: float) -> tuple:
+        """Fuse one scalar with innovation ``y0 = z − h(x̂)`` (before this
+        group's corrections), Jacobian row ``h`` and variance ``r``.
+        Returns ``(accepted, test_ratio)``."""
+        if not self._open:
+            self.begin()
+        P = self.P
+        y = y0 - float(h @ self._dx)
+        pht = P @ h
+        s = float(h @ pht) + r
+        if not s > 0.0:
+            return False, math.inf
+        ratio = y * y / (gate * s)
+        if not ratio <= 1.0:  # NaN fails too
+            return False, ratio
+        k = pht / s
+        self._dx += k * y
+        P -= np.outer(k, pht)
+        self.n_updates += 1
+        return True, ratio
+
+    def commit(self) -> np.ndarray:
+        """Inject the accumulated correction into the nominal state."""
+        dx = self._dx
+        if self._open:
+            self._open = False
+            if dx.any():
+                m.inject(self.x, dx)
+                out = dx.copy()
+                dx[:] = 0.0
+                return out
+        return dx
+
+    # ------------------------------------------------------------ health
+    def healthy(self, max_var: np.ndarray) -> bool:
+        d = self.P.diagonal()
+        return bool(np.all(d > 0.0) and np.all(d < max_var) and np.all(np.isfinite(self.P)))
+
+    def sd(self, i: int) -> float:
+        v = self.P[i, i]
+        return math.sqrt(v) if v > 0.0 else 0.0
+
+    def set_state_variance(self, idx, sd: float) -> None:
+        """Forget what is known about states ``idx`` (a reset): their rows and
+        columns zeroed, variance ``sd²``."""
+        P = self.P
+        for i in idx:
+            P[i, :] = 0.0
+            P[:, i] = 0.0
+            P[i, i] = sd * sd

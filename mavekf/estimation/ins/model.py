@@ -1,0 +1,473 @@
+"""The full-state navigation filter's model, in one place: nominal state,
+strapdown prediction ``f``, error-state transition ``F``, process noise
+``Q`` and every measurement ``h`` with its Jacobian ``H``.
+
+The filter is an *error-state* (indirect) Kalman filter, the structure of
+ArduPilot's EKF3 and PX4's EKF2 and of Solà, "Quaternion kinematics for the
+error-state Kalman filter" (2017), written here from those descriptions:
+
+* a **nominal state** is propagated by the strapdown equations (integrating
+  the gyro and the accelerometer), with no approximation and no covariance;
+* a small **error state** ``δx`` carries the covariance ``P``; measurements
+  estimate ``δx``, which is then injected into the nominal state and reset
+  to zero.
+
+Nominal state (:class:`Nominal`)
+================================
+
+========  =======================================================  =====
+``q``     attitude quaternion ``[w, x, y, z]``, rotates body → NED  –
+``v``     velocity, NED                                            m/s
+``p``     position, NED, from the navigation origin (``-p_D`` is
+          the altitude above the origin altitude)                  m
+``bg``    gyro bias (body)                                         rad/s
+``ba``    accelerometer bias (body)                                m/s²
+``w``     horizontal wind (velocity of the air mass), north, east  m/s
+``bb``    barometer offset: baro altitude = altitude + ``bb``      m
+``s``     pitot scale: measured airspeed = ``s`` · true airspeed   –
+``dm``    magnetic heading offset: magnetometer heading =
+          heading + ``dm`` (local field anomaly, declination error,
+          calibration residual)                                    rad
+========  =======================================================  =====
+
+Error state (20 elements, indices below): ``δθ`` (3), ``δv`` (3), ``δp``
+(3), ``δbg`` (3), ``δba`` (3), ``δw`` (2), ``δbb``, ``δs``, ``δdm``. The
+attitude error is a small rotation in **NED** axes: ``R = (I + [δθ]×) R̂``
+(:func:`inject`); tilt errors are then ``δθ_N, δθ_E`` and the heading error
+mostly ``δθ_D``, whatever the vehicle's attitude — no Euler singularity, a
+board rolled through the full sphere is followed.
+
+Why these states (and not more)
+-------------------------------
+
+* Gyro and accelerometer biases: MEMS offsets drift with temperature by more
+  than the attitude and velocity accuracy asked for; GPS velocity observes
+  the accelerometer bias, the tilt and heading observations the gyro bias.
+* Wind: the air-relative velocity ``v − w`` is what the pitot and the
+  sideslip constraint measure; with GPS velocity they observe ``w`` (and,
+  in turns, the heading: the wind triangle closes only at the true heading).
+* Barometer offset: baro and GPS altitude differ by metres (QNH, weather);
+  altitude follows the smooth baro while GPS teaches the offset.
+* Pitot scale: a wrong pressure-to-airspeed ratio (ArduPilot's ARSPD_RATIO,
+  probe position error) makes the wind wrong by the same relative amount;
+  in turns GPS ground speed separates the two.
+* Magnetic heading offset instead of 3-D field states: the local field
+  differs from the model (WMM) by degrees, and a 3-D magnetometer fusion with
+  a wrong inclination would tilt the attitude; fusing only the
+  tilt-compensated heading keeps roll and pitch out of it (EKF3's
+  "magnetometer yaw" mode, PX4's heading fusion), and one offset state,
+  observable from GPS in turns and from the wind triangle, absorbs the
+  declination error. :func:`h_mag_field` (3-D) is here for the comparison.
+
+Discrete prediction (:func:`predict_nominal`)
+=============================================
+
+Inputs are the IMU's delta angle ``Δθ_m`` and delta velocity ``Δv_m`` over
+``dt`` (accumulated from one or several samples). With ``Δθ = Δθ_m − bg dt``
+and ``Δv = Δv_m − ba dt``::
+
+    q⁺ = q ⊗ Exp(Δθ)
+    Δv_n = R(q) (Δv + ½ Δθ × Δv)           (velocity rotation in the interval)
+    v⁺ = v + Δv_n + g dt,   g = [0, 0, g0]
+    p⁺ = p + ½ (v + v⁺) dt
+
+Earth rotation and transport rate (15 °/h) are below the gyro noise of the
+sensors this is for and are not modelled.
+
+Error-state transition (:func:`transition`), first order in ``δx`` and in
+the rotation of one step (``R_m = R(q)(I + ½[Δθ]×)`` the rotation at the
+middle of the interval)::
+
+    δθ⁺ = δθ − R_m δbg dt
+    δv⁺ = δv − [Δv_n]× δθ − R_m δba dt + ½ R(q)[Δv]× δbg dt
+    δp⁺ = δp + δv dt + ½ dt (δv⁺ − δv)
+    (biases, wind, offsets: random walks)
+
+Process noise (:func:`process_noise`) is diagonal: the gyro and
+accelerometer white noises are isotropic, so ``R Q Rᵀ = Q`` and no rotation
+is needed; velocity random walk ``σ_a² dt``, angle random walk ``σ_g² dt``,
+and random walks of the biases, wind, baro offset, pitot scale and heading
+offset, all as power spectral densities (unit²/s), independent of the rate.
+
+Measurements
+============
+
+Every ``h_*`` returns the predicted measurement and its Jacobian row(s) with
+respect to the *error state* (``H δx`` = change of ``h`` when ``δx`` is
+injected). Scalar measurements are fused one at a time (the filter's
+sequential update). See each function.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..settings import G0
+
+N_STATES = 20
+"""Size of the error state."""
+
+# error-state indices
+ATT = 0  # δθ, NED rotation, 3
+VEL = 3  # δv NED, 3
+POS = 6  # δp NED, 3
+BG = 9  # gyro bias, 3
+BA = 12  # accelerometer bias, 3
+WIND = 15  # wind N, E, 2
+BARO = 17  # baro offset
+SCALE = 18  # pitot scale
+MAGOFF = 19  # magnetic heading offset
+
+STATE_NAMES = ("att_n", "att_e", "att_d", "vn", "ve", "vd", "pn", "pe", "pd",
+               "bgx", "bgy", "bgz", "bax", "bay", "baz", "wn", "we", "baro", "scale", "mag_offset")
+
+
+# ---------------------------------------------------------------- rotations
+
+def quat_mult(a, b) -> tuple:
+    """Hamilton product ``a ⊗ b`` of ``[w, x, y, z]`` quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+def quat_exp(rx: float, ry: float, rz: float) -> tuple:
+    """Quaternion of the rotation vector ``r`` (axis · angle, rad)."""
+    a2 = rx * rx + ry * ry + rz * rz
+    if a2 < 1e-12:
+        # second-order series: exact to double precision at these angles
+        return (1.0 - a2 / 8.0, 0.5 * rx, 0.5 * ry, 0.5 * rz)
+    a = math.sqrt(a2)
+    k = math.sin(0.5 * a) / a
+    return (math.cos(0.5 * a), k * rx, k * ry, k * rz)
+
+
+def quat_log(q) -> tuple:
+    """Rotation vector of a unit quaternion (inverse of :func:`quat_exp`)."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-9:
+        return (2.0 * x, 2.0 * y, 2.0 * z)
+    k = 2.0 * math.atan2(s, w) / s
+    return (k * x, k * y, k * z)
+
+
+def quat_normalise(q) -> tuple:
+    w, x, y, z = q
+    n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return (w * n, x * n, y * n, z * n)
+
+
+def quat_conj(q) -> tuple:
+    return (q[0], -q[1], -q[2], -q[3])
+
+
+def rotation(q) -> tuple:
+    """Row-major 3×3 ``R`` (body → NED) of a unit quaternion, as 9 floats."""
+    w, x, y, z = q
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    return (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
+            2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
+            2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy))
+
+
+def rotation_matrix(q) -> np.ndarray:
+    return np.array(rotation(q)).reshape(3, 3)
+
+
+def quat_from_euler(roll: float, pitch: float, yaw: float) -> tuple:
+    """Z-Y-X (yaw, pitch, roll) Euler angles → quaternion body → NED."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
+
+
+def euler(q) -> tuple:
+    """Roll, pitch, yaw (Z-Y-X) of a quaternion, rad; yaw in (-π, π]."""
+    w, x, y, z = q
+    r20 = 2.0 * (x * z - w * y)
+    r20 = 1.0 if r20 > 1.0 else (-1.0 if r20 < -1.0 else r20)
+    return (math.atan2(2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)),
+            -math.asin(r20),
+            math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def euler_jacobian(q) -> np.ndarray:
+    """``∂(roll, pitch, yaw) / ∂δθ`` for the NED-frame attitude error:
+    ``δθ = R W δe`` with ``W`` the Euler-rate → body-rate matrix, so
+    ``δe = W⁻¹ Rᵀ δθ`` (``W⁻¹`` is the Euler kinematics matrix). Used to
+    turn the attitude covariance into roll/pitch/yaw standard deviations;
+    singular at ±90° pitch, where Euler angles are."""
+    roll, pitch, _ = euler(q)
+    sf, cf = math.sin(roll), math.cos(roll)
+    ct = math.cos(pitch)
+    ct = ct if abs(ct) > 1e-6 else math.copysign(1e-6, ct)
+    tt = math.sin(pitch) / ct
+    winv = np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / ct, cf / ct]])
+    return winv @ rotation_matrix(q).T
+
+
+def skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+# ---------------------------------------------------------------- state
+
+class Nominal:
+    """The nominal state as plain floats (the runtime reads and writes them
+    one by one; numpy scalars would cost more than the arithmetic)."""
+
+    __slots__ = ("q", "v", "p", "bg", "ba", "w", "bb", "s", "dm")
+
+    def __init__(self, q=(1.0, 0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), p=(0.0, 0.0, 0.0), bg=(0.0, 0.0, 0.0),
+                 ba=(0.0, 0.0, 0.0), w=(0.0, 0.0), bb=0.0, s=1.0, dm=0.0):
+        self.q = tuple(float(x) for x in q)
+        self.v = [float(x) for x in v]
+        self.p = [float(x) for x in p]
+        self.bg = [float(x) for x in bg]
+        self.ba = [float(x) for x in ba]
+        self.w = [float(x) for x in w]
+        self.bb = float(bb)
+        self.s = float(s)
+        self.dm = float(dm)
+
+    def copy(self) -> "Nominal":
+        return Nominal(self.q, self.v, self.p, self.bg, self.ba, self.w, self.bb, self.s, self.dm)
+
+
+def inject(x: Nominal, dx) -> None:
+    """``x ← x ⊕ δx``: the attitude error rotates in NED axes
+    (``q ← Exp(δθ) ⊗ q``), everything else adds."""
+    x.q = quat_normalise(quat_mult(quat_exp(float(dx[0]), float(dx[1]), float(dx[2])), x.q))
+    for i in range(3):
+        x.v[i] += float(dx[VEL + i])
+        x.p[i] += float(dx[POS + i])
+        x.bg[i] += float(dx[BG + i])
+        x.ba[i] += float(dx[BA + i])
+    x.w[0] += float(dx[WIND])
+    x.w[1] += float(dx[WIND + 1])
+    x.bb += float(dx[BARO])
+    x.s += float(dx[SCALE])
+    x.dm += float(dx[MAGOFF])
+
+
+def difference(a: Nominal, b: Nominal) -> np.ndarray:
+    """``a ⊖ b``: the error state that takes ``b`` to ``a``."""
+    d = np.zeros(N_STATES)
+    d[0:3] = quat_log(quat_mult(a.q, quat_conj(b.q)))
+    d[VEL:VEL + 3] = np.subtract(a.v, b.v)
+    d[POS:POS + 3] = np.subtract(a.p, b.p)
+    d[BG:BG + 3] = np.subtract(a.bg, b.bg)
+    d[BA:BA + 3] = np.subtract(a.ba, b.ba)
+    d[WIND:WIND + 2] = np.subtract(a.w, b.w)
+    d[BARO] = a.bb - b.bb
+    d[SCALE] = a.s - b.s
+    d[MAGOFF] = math.atan2(math.sin(a.dm - b.dm), math.cos(a.dm - b.dm))
+    return d
+
+
+# ---------------------------------------------------------------- prediction
+
+def predict_nominal(x: Nominal, dang, dvel, dt: float) -> None:
+    """Strapdown step (module doc) in place; ``dang``, ``dvel`` are the raw
+    delta angle (rad) and delta velocity (m/s) in body axes over ``dt``."""
+    bg, ba = x.bg, x.ba
+    ax_, ay_, az_ = dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt
+    ux, uy, uz = dvel[0] - ba[0] * dt, dvel[1] - ba[1] * dt, dvel[2] - ba[2] * dt
+    # ½ Δθ × Δv: the velocity increment turns with the body during the step
+    wx = ux + 0.5 * (ay_ * uz - az_ * uy)
+    wy = uy + 0.5 * (az_ * ux - ax_ * uz)
+    wz = uz + 0.5 * (ax_ * uy - ay_ * ux)
+    r = rotation(x.q)
+    v = x.v
+    vn = v[0] + r[0] * wx + r[1] * wy + r[2] * wz
+    ve = v[1] + r[3] * wx + r[4] * wy + r[5] * wz
+    vd = v[2] + r[6] * wx + r[7] * wy + r[8] * wz + G0 * dt
+    p = x.p
+    p[0] += 0.5 * (v[0] + vn) * dt
+    p[1] += 0.5 * (v[1] + ve) * dt
+    p[2] += 0.5 * (v[2] + vd) * dt
+    x.v = [vn, ve, vd]
+    x.q = quat_normalise(quat_mult(x.q, quat_exp(ax_, ay_, az_)))
+
+
+def transition(x: Nominal, dang, dvel, dt: float) -> np.ndarray:
+    """Error-state transition matrix ``F`` of one :func:`predict_nominal`
+    step from state ``x`` (evaluated *before* the step). Module doc."""
+    bg, ba = x.bg, x.ba
+    dth = np.array([dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt])
+    dv = np.array([dvel[0] - ba[0] * dt, dvel[1] - ba[1] * dt, dvel[2] - ba[2] * dt])
+    R = rotation_matrix(x.q)
+    Rm = R @ (np.eye(3) + 0.5 * skew(dth))
+    dvn = R @ (dv + 0.5 * np.cross(dth, dv))
+    F = np.eye(N_STATES)
+    F[0:3, BG:BG + 3] = -Rm * dt
+    dvdth = -skew(dvn)
+    dvdbg = 0.5 * R @ skew(dv) * dt
+    dvdba = -Rm * dt
+    F[3:6, 0:3] = dvdth
+    F[3:6, BG:BG + 3] = dvdbg
+    F[3:6, BA:BA + 3] = dvdba
+    F[6:9, 3:6] = np.eye(3) * dt
+    F[6:9, 0:3] = 0.5 * dt * dvdth
+    F[6:9, BG:BG + 3] = 0.5 * dt * dvdbg
+    F[6:9, BA:BA + 3] = 0.5 * dt * dvdba
+    return F
+
+
+def process_noise(dt: float, gyro_noise: float, accel_noise: float, gyro_bias_psd: float, accel_bias_psd: float,
+                  wind_psd: float, baro_psd: float, scale_psd: float, mag_offset_psd: float,
+                  wind_active: bool = True, scale_active: bool = True) -> np.ndarray:
+    """Diagonal of ``Q dt`` for one step of ``dt`` (module doc): white-noise
+    densities ``gyro_noise`` (rad/s/√Hz) and ``accel_noise`` (m/s²/√Hz),
+    random-walk PSDs for the rest (unit²/s). Inactive wind / scale states
+    (nothing observes them) get no noise, so their variance stays put."""
+    q = np.empty(N_STATES)
+    q[0:3] = gyro_noise * gyro_noise * dt
+    q[3:6] = accel_noise * accel_noise * dt
+    q[6:9] = 0.25 * accel_noise * accel_noise * dt * dt * dt
+    q[BG:BG + 3] = gyro_bias_psd * dt
+    q[BA:BA + 3] = accel_bias_psd * dt
+    q[WIND:WIND + 2] = wind_psd * dt if wind_active else 0.0
+    q[BARO] = baro_psd * dt
+    q[SCALE] = scale_psd * dt if scale_active else 0.0
+    q[MAGOFF] = mag_offset_psd * dt
+    return q
+
+
+# ---------------------------------------------------------------- measurements
+# Each returns (predicted value, Jacobian) with the Jacobian a length-N_STATES
+# numpy row (or rows) with respect to the error state.
+
+def h_gps_position(x: Nominal, axis: int):
+    """GPS north (``axis`` 0) or east (1) position in the local frame, m."""
+    h = np.zeros(N_STATES)
+    h[POS + axis] = 1.0
+    return x.p[axis], h
+
+
+def h_gps_velocity(x: Nominal, axis: int):
+    """GPS north (0), east (1) or down (2) velocity, m/s."""
+    h = np.zeros(N_STATES)
+    h[VEL + axis] = 1.0
+    return x.v[axis], h
+
+
+def h_height(x: Nominal):
+    """Height above the origin altitude (GPS altitude − origin), m: ``−p_D``."""
+    h = np.zeros(N_STATES)
+    h[POS + 2] = -1.0
+    return -x.p[2], h
+
+
+def h_baro(x: Nominal):
+    """Barometric height above the origin altitude: ``−p_D + bb``, m."""
+    h = np.zeros(N_STATES)
+    h[POS + 2] = -1.0
+    h[BARO] = 1.0
+    return -x.p[2] + x.bb, h
+
+
+def air_velocity(x: Nominal) -> tuple:
+    """Air-relative velocity ``v − w`` in NED (wind has no vertical part)."""
+    return (x.v[0] - x.w[0], x.v[1] - x.w[1], x.v[2])
+
+
+def h_airspeed(x: Nominal):
+    """Measured (indicated → true) airspeed ``s |v − w|``, m/s.
+
+    ``∂/∂v = s aᵀ/|a|``, ``∂/∂w = −s a_NE/|a|``, ``∂/∂s = |a|`` with
+    ``a = v − w``; nothing depends on the attitude (a pitot measures the
+    magnitude; its direction is the sideslip's business)."""
+    a = air_velocity(x)
+    va = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    h = np.zeros(N_STATES)
+    if va > 1e-6:
+        k = x.s / va
+        h[VEL:VEL + 3] = (k * a[0], k * a[1], k * a[2])
+        h[WIND] = -k * a[0]
+        h[WIND + 1] = -k * a[1]
+    h[SCALE] = va
+    return x.s * va, h
+
+
+def h_sideslip(x: Nominal):
+    """Sideslip pseudo-measurement ``β ≈ v_by / v_bx`` (0 for a wing in
+    coordinated flight), ``v_b = Rᵀ (v − w)`` the air velocity in body axes.
+
+    With ``R = (I + [δθ]×) R̂``: ``v_b = R̂ᵀ (a + a × δθ)``, so
+    ``∂v_b/∂δθ = R̂ᵀ [a]×``, ``∂v_b/∂v = R̂ᵀ``, ``∂v_b/∂w = −R̂ᵀ[:, 0:2]``;
+    then ``∂β = (∂v_by − β ∂v_bx) / v_bx``."""
+    a = np.array(air_velocity(x))
+    Rt = rotation_matrix(x.q).T
+    vb = Rt @ a
+    vx = vb[0] if abs(vb[0]) > 1e-3 else math.copysign(1e-3, vb[0])
+    beta = vb[1] / vx
+    d_att = Rt @ skew(a)
+    h = np.zeros(N_STATES)
+    h[0:3] = (d_att[1] - beta * d_att[0]) / vx
+    h[VEL:VEL + 3] = (Rt[1] - beta * Rt[0]) / vx
+    h[WIND:WIND + 2] = -h[VEL:VEL + 2]
+    return beta, h
+
+
+def h_mag_heading(x: Nominal):
+    """Magnetometer heading (tilt-compensated, declination applied) =
+    ``ψ + dm``. ``ψ = atan2(R₁₀, R₀₀)``; with ``δR = [δθ]× R`` the first
+    column ``c`` moves by ``δθ × c``, so
+    ``∂ψ/∂δθ = [−c₂c₀, −c₂c₁, c₀² + c₁²] / (c₀² + c₁²)``."""
+    r = rotation(x.q)
+    c0, c1, c2 = r[0], r[3], r[6]
+    d = c0 * c0 + c1 * c1
+    d = d if d > 1e-9 else 1e-9
+    h = np.zeros(N_STATES)
+    h[0] = -c2 * c0 / d
+    h[1] = -c2 * c1 / d
+    h[2] = 1.0
+    h[MAGOFF] = 1.0
+    psi = math.atan2(c1, c0) + x.dm
+    return math.atan2(math.sin(psi), math.cos(psi)), h
+
+
+def h_mag_field(x: Nominal, b0):
+    """3-D magnetometer in body axes: ``Rᵀ Rz(−dm) B0`` (``B0`` the NED
+    model field; a field turned by ``−dm`` about Down makes the magnetometer
+    indicate ``ψ + dm``, as :func:`h_mag_heading`). ``∂/∂δθ = R̂ᵀ [B]×``,
+    ``∂/∂dm = R̂ᵀ (∂Rz(−dm)/∂dm) B0``. Returns (3 values, 3×N rows)."""
+    c, s = math.cos(x.dm), math.sin(x.dm)
+    b = np.array([c * b0[0] + s * b0[1], -s * b0[0] + c * b0[1], b0[2]])
+    db = np.array([-s * b0[0] + c * b0[1], -c * b0[0] - s * b0[1], 0.0])
+    Rt = rotation_matrix(x.q).T
+    H = np.zeros((3, N_STATES))
+    H[:, 0:3] = Rt @ skew(b)
+    H[:, MAGOFF] = Rt @ db
+    return Rt @ b, H
+
+
+def tilt_compensated_heading(q, mag_body, declination: float) -> float:
+    """Heading the magnetometer indicates with the attitude's roll and pitch
+    (the measurement of :func:`h_mag_heading`): the body field levelled by
+    roll and pitch, ``ψ_m = declination − atan2(m_hy, m_hx)``. Works at any
+    attitude: the levelling uses ``R``'s roll/pitch part directly."""
+    roll, pitch, _ = euler(q)
+    sf, cf = math.sin(roll), math.cos(roll)
+    st, ct = math.sin(pitch), math.cos(pitch)
+    mx, my, mz = mag_body
+    u = sf * my + cf * mz
+    mhx = ct * mx + st * u
+    mhy = cf * my - sf * mz
+    psi = declination - math.atan2(mhy, mhx)
+    return math.atan2(math.sin(psi), math.cos(psi))
