@@ -27,6 +27,8 @@ import sys
 import time
 from typing import Optional
 
+from mavekf.estimation import CLI_CHOICES
+
 log = logging.getLogger("mavekf.daemon")
 
 
@@ -34,6 +36,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--master", metavar="URL", help="autopilot link: /dev/serial0:921600, udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT")
     parser.add_argument("--out", metavar="URL", action="append", default=[], help="also publish our estimates here (repeatable)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (see --print-config)")
+    parser.add_argument("--estimator", choices=CLI_CHOICES, default=None,
+                        help="cascade, ins or vgo (default: [estimator] kind of the config, cascade)")
     parser.add_argument("--print-config", action="store_true", help="print the configuration (defaults, or FILE's values) as TOML and exit")
     parser.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="logging level (default: [logging] level)")
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (tests, benchmarks)")
@@ -387,6 +391,10 @@ def main(args) -> int:
         return 2
     if args.status_interval is not None:
         cfg.logging.status_interval_s = args.status_interval
+    if getattr(args, "estimator", None):
+        from mavekf.estimation import estimator_kind
+
+        cfg.estimator.kind = estimator_kind(args.estimator)
     outs = list(cfg.link.outs) + list(args.out)
     try:
         daemon = Daemon(cfg, master, outs)

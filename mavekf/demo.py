@@ -20,9 +20,12 @@ import subprocess
 import sys
 import time
 
+from mavekf.constants import wrap_pi
+from mavekf.estimation import CLI_CHOICES, estimator_kind
 from mavekf.pipeline import ATTITUDE, Sink
 from mavekf.sitl_process import free_udp_port, sitl_command
 
+EARTH_R = 6378137.0
 
 def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=120.0, metavar="S", help="seconds of simulated flight (default 120)")
@@ -30,6 +33,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=1, help="simulator random seed (default 1)")
     parser.add_argument("--warmup", type=float, default=20.0, metavar="S", help="leave the first S seconds out of the statistics (default 20)")
     parser.add_argument("--config", metavar="FILE", help="daemon TOML configuration")
+    parser.add_argument("--estimator", choices=CLI_CHOICES, default=None,
+                        help="cascade, ins or vgo (default: [estimator] kind of the config, cascade)")
     parser.add_argument("--sitl-arg", action="append", default=[], metavar="ARG", help="extra argument for mavekf-sitl (repeatable), e.g. --sitl-arg=--fault=gps_outage@60+10")
     parser.add_argument("--out", metavar="URL", action="append", default=[], help="also publish our estimates here (e.g. udpout:127.0.0.1:14550 for a ground station)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -191,6 +196,8 @@ def main(args) -> int:
     except ConfigError as exc:
         print(f"mavekf demo: {exc}", file=sys.stderr)
         return 2
+    if args.estimator:
+        cfg.estimator.kind = estimator_kind(args.estimator)
     setup_logging("WARNING")
     logging.getLogger("mavekf.pipeline").setLevel(logging.ERROR)  # the live view says it better
     if not args.json:

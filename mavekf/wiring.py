@@ -31,28 +31,24 @@ from mavekf.link.log_files import LogError, log_format
 
 __all__ = ["ESTIMATOR_KINDS", "LogError", "LogInput", "build_pipeline", "make_estimator", "open_log", "run_log"]
 
-ESTIMATOR_KINDS = ("ekf", "vgo")
-"""``--estimator`` choices: the three-stage cascaded EKF (default), the VGO baseline."""
+from mavekf.estimation import CLI_CHOICES as ESTIMATOR_KINDS  # noqa: E402
+"""``--estimator`` choices: ``cascade`` (the three-stage EKF, default), ``ins``
+(the full-state navigation filter), ``vgo`` (the baseline); ``ekf`` is an old
+name of ``cascade``."""
 
 _BATCH = 256
 
 
 def make_estimator(kind: Optional[str], config):
     """The estimator ``kind`` (one of :data:`ESTIMATOR_KINDS`; ``None`` = the
-    default) built from ``config.estimator`` (``config``: a
-    :class:`~mavekf.config.MavekfConfig`)."""
-    if kind == "vgo":
-        from mavekf.estimation.vgo import VGO
+    configuration's ``[estimator] kind``) built from ``config.estimator``
+    (``config``: a :class:`~mavekf.config.MavekfConfig`)."""
+    from mavekf.estimation import make_estimator as make
 
-        return VGO(config.estimator)
-    if kind not in (None, "ekf"):
-        raise ValueError(f"unknown estimator {kind!r} (known: {', '.join(ESTIMATOR_KINDS)})")
-    from mavekf.estimation.cascade import CascadedEKF
-
-    return CascadedEKF(config.estimator)
+    return make(kind, config.estimator)
 
 
-def build_pipeline(decoder, config, estimator="ekf", sinks: Iterable = ()):
+def build_pipeline(decoder, config, estimator=None, sinks: Iterable = ()):
     """The :class:`~mavekf.pipeline.Pipeline` of ``decoder`` → estimator → ``sinks``.
 
     ``estimator``: a kind for :func:`make_estimator` (str or ``None``), or an

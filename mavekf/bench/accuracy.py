@@ -1,16 +1,19 @@
-"""``mavekf bench accuracy``: the paper's Table 3, measured here, EKF against VGO.
+"""``mavekf bench accuracy``: the paper's Table 3, measured here: the cascaded EKF, the VGO baseline and the full-state filter side by side.
 
 For each seed the default simulated mission (the paper's 15 kg flying wing and
 sensor set: climb, cruise, loiter, descent, with wind) is flown by the fake
 autopilot, **run as a separate process** (``mavekf-sitl --tlog FILE``: mavekf
 never imports the simulator, so the two cannot share a mistake), and the tlog
-is replayed through the cascaded EKF and through the VGO baseline with
-``mavekf.replay.replay_file`` — the same decoder and pipeline as ``mavekf run``.
+is replayed through the cascaded EKF, the VGO baseline and the full-state
+navigation filter (``ins``) with ``mavekf.replay.replay_file`` — the same decoder and pipeline as ``mavekf run``.
 Errors against the simulator's truth (SIM_STATE, TRUE_WN/WE/VA) are pooled
 over all seeds per phase (the simulator's PHASE labels) and quantity; see
 :mod:`mavekf.evaluation` for their exact definitions: ``mean`` is the mean
 absolute deviation (the paper's "deviation"), ``var`` the variance of the
-error, ``rms`` its root mean square.
+error, ``rms`` its root mean square. ``--estimator`` names the estimator
+whose RMS is judged against the targets (the cascade's are issue 5's, the
+full-state filter's issue 9's); the JSON keys are ``ekf`` (the cascade),
+``vgo`` and ``ins``.
 
 Seeds run in two worker processes (the machine has two cores).
 """
@@ -48,9 +51,27 @@ PAPER = {
 }
 # Issue 5 targets: half of every printed deviation (both phases), wind RMS 0.5 m/s.
 TARGETS = {"roll_deg": 0.19, "pitch_deg": 0.26, "yaw_deg": 0.7, "hpos_m": 3.0, "alt_m": 4.0, "wind_mps": 0.5}
+# Issue 9 targets for the full-state filter (cruise and loiter; wind everywhere).
+INS_TARGETS = {"roll_deg": 0.19, "pitch_deg": 0.26, "yaw_deg": 0.7, "hpos_m": 2.0, "alt_m": 3.0, "wind_mps": 0.5}
+KINDS = ("ekf", "vgo", "ins")
+"""Result keys; ``ekf`` is the cascade (``--estimator cascade``)."""
+LABELS = {"ekf": "EKF", "vgo": "VGO", "ins": "INS"}
+
+
+def _key(kind: str) -> str:
+    from mavekf.estimation import estimator_kind
+
+    k = estimator_kind(kind)
+    return "ekf" if k == "cascade" else k
+
+
+def targets_for(kind: str) -> dict:
+    return INS_TARGETS if _key(kind) == "ins" else TARGETS
 
 
 def add_arguments(parser) -> None:
+    parser.add_argument("--estimator", choices=("cascade", "ins", "vgo", "ekf"), default="cascade",
+                        help="the estimator judged against the targets (all three are printed)")
     parser.add_argument("--seeds", type=int, default=5, help="number of simulated flights (seeds 1..N; default 5)")
     parser.add_argument("--duration", type=float, default=None, help="flight time per seed, s (default: the simulator's full mission)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
@@ -89,7 +110,7 @@ def run_seed(job) -> dict:
     tlog = Path(workdir) / f"mission_seed{seed}.tlog"
     sim_s = simulate(tlog, seed, duration, extra=tuple(sitl_args.split()))
     out = {"seed": seed, "sim_wall_s": sim_s}
-    for kind in ("ekf", "vgo"):
+    for kind in KINDS:
         t0 = time.perf_counter()
         s = replay_file(tlog, cfg, estimator=kind, keep_recorder=True)
         rec = s.pop("recorder")
@@ -137,18 +158,18 @@ def run(seeds: int, duration=None, jobs: int = 2, cfg_path=None, keep=None, sitl
     finally:
         if not keep:
             shutil.rmtree(workdir, ignore_errors=True)
-    caught: dict = {"ekf": {}, "vgo": {}}
+    caught: dict = {k: {} for k in KINDS}
     for r in results:
         for kind in caught:
             for k, v in r[kind + "_pipeline_errors"].items():
                 caught[kind][k] = caught[kind].get(k, 0) + v
     # an estimator exception the pipeline caught (it resets and carries on) is a failure, not a figure
-    out = {"ekf": pool(results, "ekf"), "vgo": pool(results, "vgo"), "paper": PAPER, "seeds": seeds,
-           "pipeline_errors": caught}
+    out = {k: pool(results, k) for k in KINDS}
+    out.update({"paper": PAPER, "seeds": seeds, "pipeline_errors": caught})
     meta = {"wall_s": time.perf_counter() - t0, "duration_s": duration, "sitl_args": sitl_args,
             "autopilot_time_s_per_seed": [r["autopilot_time_s"] for r in results],
-            "notes": sorted({n for r in results for n in r["ekf_notes"] + r["vgo_notes"]}),
-            "resets": {r["seed"]: {"ekf": r["ekf_resets"], "vgo": r["vgo_resets"]} for r in results}}
+            "notes": sorted({n for r in results for k in KINDS for n in r[k + "_notes"]}),
+            "resets": {r["seed"]: {k: r[k + "_resets"] for k in KINDS} for r in results}}
     return out, meta
 
 
@@ -156,28 +177,33 @@ def _f(x, w=7, p=2):
     return f"{x:{w}.{p}f}" if x is not None and math.isfinite(x) else " " * (w - 1) + "-"
 
 
-def format_table(res: dict, meta: dict) -> str:
+def format_table(res: dict, meta: dict, judged: str = "cascade") -> str:
+    jk = _key(judged)
+    tg = targets_for(judged)
     L = [f"mavekf bench accuracy: {res['seeds']} seed(s), errors against the simulator's truth, pooled over seeds"
          + (f" [mavekf-sitl {meta['sitl_args']}]" if meta.get("sitl_args") else ""),
          "mean = mean absolute deviation, var = variance of the error, rms = root mean square (units of the row);",
-         "paper = Table 3 (cascaded EKF: deviation / variance as printed); target = issue 5 (on our RMS).", ""]
-    head = f"{'quantity':16s} | {'EKF mean':>8s} {'var':>8s} {'rms':>7s} | {'VGO mean':>8s} {'var':>8s} {'rms':>7s} | {'paper dev':>9s} {'var':>7s} | {'target':>6s} {'':4s}"
+         f"paper = Table 3 (cascaded EKF: deviation / variance as printed); target = on {LABELS[jk]}'s RMS "
+         f"({'issue 9' if jk == 'ins' else 'issue 5'}).", ""]
+    cols = " | ".join(f"{LABELS[k] + ' mean':>8s} {'var':>7s} {'rms':>6s}" for k in KINDS)
+    head = f"{'quantity':16s} | {cols} | {'paper dev':>9s} {'var':>6s} | {'target':>6s}"
     for ph in PHASES:
         L.append(f"[{ph}]")
         L.append(head)
         L.append("-" * len(head))
         for q in QUANTITIES:
-            e, v = res["ekf"][ph][q], res["vgo"][ph][q]
             p = res["paper"].get(ph, {}).get(q, {})
-            tgt = TARGETS.get(q)
+            tgt = tg.get(q)
+            e = res[jk][ph][q]
             verdict = ""
             if tgt is not None and e["rms"] is not None and (ph in ("cruise", "loiter") or q == "wind_mps"):
                 verdict = "ok" if e["rms"] <= tgt else "MISS"
-            better = ""
-            if e["rms"] is not None and v["rms"] is not None and v["rms"] < e["rms"]:
-                better = " (VGO better)" if v["rms"] < 0.98 * e["rms"] else " (VGO equal within 2%)"
-            L.append(f"{q:16s} | {_f(e['mean'], 8)} {_f(e['var'], 8)} {_f(e['rms'])} | {_f(v['mean'], 8)} {_f(v['var'], 8)} {_f(v['rms'])} | "
-                     f"{_f(p.get('mean'), 9)} {_f(p.get('var'))} | {_f(tgt, 6)} {verdict:4s}{better}")
+            rms = {k: res[k][ph][q]["rms"] for k in KINDS if res[k][ph][q]["rms"] is not None}
+            best = min(rms, key=rms.get) if rms else None
+            cells = " | ".join(f"{_f(res[k][ph][q]['mean'], 8)} {_f(res[k][ph][q]['var'])} {_f(res[k][ph][q]['rms'], 6)}"
+                               for k in KINDS)
+            L.append(f"{q:16s} | {cells} | {_f(p.get('mean'), 9)} {_f(p.get('var'), 6)} | {_f(tgt, 6)} {verdict:4s}"
+                     + (f" best: {LABELS[best]}" if best else ""))
         L.append("")
     L.append(f"wall {meta['wall_s']:.0f} s; autopilot time per seed {', '.join(f'{t:.0f}' for t in meta['autopilot_time_s_per_seed'])} s")
     for kind, errs in res["pipeline_errors"].items():
@@ -188,29 +214,39 @@ def format_table(res: dict, meta: dict) -> str:
     return "\n".join(L)
 
 
-def format_markdown(res: dict, meta: dict) -> str:
+def format_markdown(res: dict, meta: dict, judged: str = "cascade") -> str:
+    jk = _key(judged)
+    tg = targets_for(judged)
+
     def c(x, p=2):
         return f"{x:.{p}f}" if x is not None and math.isfinite(x) else "–"
 
     L = []
     for ph in PHASES:
-        L.append(f"**{ph}** (EKF | VGO | paper Table 3; mean = mean absolute deviation, var = variance, rms)")
+        L.append(f"**{ph}** (EKF = cascade | VGO | INS = full-state filter | paper Table 3; mean = mean absolute deviation, "
+                 f"var = variance, rms; target on {LABELS[jk]})")
         L.append("")
-        L.append("| quantity | EKF mean | EKF var | EKF rms | VGO mean | VGO var | VGO rms | paper dev | paper var | target (rms) |")
-        L.append("|---|---|---|---|---|---|---|---|---|---|")
+        L.append("| quantity | " + " | ".join(f"{LABELS[k]} mean | {LABELS[k]} var | {LABELS[k]} rms" for k in KINDS)
+                 + " | paper dev | paper var | target (rms) |")
+        L.append("|---|" + "---|---|---|" * len(KINDS) + "---|---|---|")
         for q in QUANTITIES:
-            e, v = res["ekf"][ph][q], res["vgo"][ph][q]
             p = res["paper"].get(ph, {}).get(q, {})
-            tgt = TARGETS.get(q) if (ph in ("cruise", "loiter") or q == "wind_mps") else None
+            tgt = tg.get(q) if (ph in ("cruise", "loiter") or q == "wind_mps") else None
+            e = res[jk][ph][q]
             verdict = ""
             if tgt is not None and e["rms"] is not None:
                 verdict = " met" if e["rms"] <= tgt else " **missed**"
-            ev = f"**{c(e['rms'])}**" if e["rms"] is not None and v["rms"] is not None and e["rms"] <= v["rms"] else c(e["rms"])
-            L.append(f"| {q} | {c(e['mean'])} | {c(e['var'])} | {ev} | {c(v['mean'])} | {c(v['var'])} | {c(v['rms'])} | "
-                     f"{c(p.get('mean'))} | {c(p.get('var'))} | {c(tgt)}{verdict} |")
+            rms = {k: res[k][ph][q]["rms"] for k in KINDS if res[k][ph][q]["rms"] is not None}
+            best = min(rms, key=rms.get) if rms else None
+            cells = []
+            for k in KINDS:
+                st = res[k][ph][q]
+                r = f"**{c(st['rms'])}**" if k == best else c(st["rms"])
+                cells.append(f"{c(st['mean'])} | {c(st['var'])} | {r}")
+            L.append(f"| {q} | " + " | ".join(cells) + f" | {c(p.get('mean'))} | {c(p.get('var'))} | {c(tgt)}{verdict} |")
         L.append("")
     L.append(f"{res['seeds']} seeds, autopilot time per seed {', '.join(f'{t:.0f}' for t in meta['autopilot_time_s_per_seed'])} s, "
-             f"wall {meta['wall_s']:.0f} s. Bold EKF rms: EKF at least as good as VGO on that row. Estimator "
+             f"wall {meta['wall_s']:.0f} s. Bold rms: the best of the three on that row. Estimator "
              "exceptions caught by the pipeline: " + ("; ".join(f"{k} {v}" for k, v in res["pipeline_errors"].items() if v)
                                                        or "none") + ".")
     return "\n".join(L)
@@ -228,7 +264,7 @@ def main(args) -> int:
     if args.json:
         print(json.dumps(res, indent=1))
     elif args.markdown:
-        print(format_markdown(res, meta))
+        print(format_markdown(res, meta, args.estimator))
     else:
-        print(format_table(res, meta))
+        print(format_table(res, meta, args.estimator))
     return 1 if any(res["pipeline_errors"].values()) else 0

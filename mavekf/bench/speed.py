@@ -258,7 +258,13 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
     }
 
 
-def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3) -> dict:
+US_PER_IMU_TARGET = {"cascade": 15.0, "vgo": 15.0, "ins": 60.0}
+"""µs per IMU sample asked of each estimator (the full-state filter's
+20-state covariance costs more: 60 µs keeps a 100 Hz IMU at 0.6 % of a core
+here, a few per cent on a Raspberry Pi)."""
+
+
+def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int = 3) -> dict:
     from mavekf.bench.accuracy import simulate
     from mavekf.decode.mavlink_to_si import MavlinkDecoder
     from mavekf.replay import replay_file
@@ -270,6 +276,9 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3)
         simulate(tlog, seed=1, duration=duration)
     tlog = Path(tlog)
     try:
+        from mavekf.estimation import estimator_kind
+
+        kind = estimator_kind(kind)
         res: dict = {"file": str(tlog), "file_mb": round(tlog.stat().st_size / 1e6, 2), "estimator": kind}
         samples = decode_samples(tlog)
         r = us_per_imu(samples, kind)
@@ -308,7 +317,8 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "ekf", repeat: int = 3)
         res["child_replay_wall_s"] = round(wall, 2)
         res["child_replay_msgs_per_s"] = child.get("replay_msgs_per_s")
         res["child_exit_code"] = rc
-        res["targets"] = {"us_per_imu_sample": 15.0, "replay_to_floor_ratio": 0.7, "replay_to_mavutil_ratio": 1.5}
+        res["targets"] = {"us_per_imu_sample": US_PER_IMU_TARGET.get(kind, 15.0), "replay_to_floor_ratio": 0.7,
+                          "replay_to_mavutil_ratio": 1.5}
         return res
     finally:
         if tmp is not None:
@@ -323,7 +333,7 @@ def format_result(r: dict) -> str:
 
     us = r["us_per_imu_sample"]
     L = [f"mavekf bench speed ({r['estimator']}): {r['file_mb']} MB tlog, {r['messages']} messages, {r['autopilot_time_s']:.0f} s of flight",
-         f"  cascade          {us:8.2f} µs per IMU sample (median of 1000-sample blocks; mean {r['us_per_imu_sample_mean']:.2f})   target ≤ {t['us_per_imu_sample']:g}: {mark(us <= t['us_per_imu_sample'])}",
+         f"  {r['estimator']:16s} {us:8.2f} µs per IMU sample (median of 1000-sample blocks; mean {r['us_per_imu_sample_mean']:.2f})   target ≤ {t['us_per_imu_sample']:g}: {mark(us <= t['us_per_imu_sample'])}",
          f"  replay           {r['replay_msgs_per_s']:8.0f} msg/s (loop; whole command {r['replay_wall_s']:.1f} s)",
          f"  parse floor      {r['parse_floor_msgs_per_s']:8.0f} msg/s (same reader, decoder's types)   ratio {r['replay_to_floor_ratio']:.2f}   target ≥ {t['replay_to_floor_ratio']}: {mark(r['replay_to_floor_ratio'] >= t['replay_to_floor_ratio'])}",
          f"  parse floor all  {r['parse_floor_all_msgs_per_s']:8.0f} msg/s (same reader, every message decoded)   ratio {r['replay_to_floor_all_ratio']:.2f}",
@@ -346,7 +356,7 @@ def format_markdown(r: dict) -> str:
         return "met" if ok else "**missed**"
 
     L = ["| figure | value | target |", "|---|---|---|",
-         f"| µs per IMU sample, whole cascade (median of 1000-sample blocks) | {r['us_per_imu_sample']:.2f} (mean {r['us_per_imu_sample_mean']:.2f}) | ≤ {t['us_per_imu_sample']:g}: {v(r['us_per_imu_sample'] <= t['us_per_imu_sample'])} |",
+         f"| µs per IMU sample, whole {r['estimator']} (median of 1000-sample blocks) | {r['us_per_imu_sample']:.2f} (mean {r['us_per_imu_sample_mean']:.2f}) | ≤ {t['us_per_imu_sample']:g}: {v(r['us_per_imu_sample'] <= t['us_per_imu_sample'])} |",
          f"| replay, msg/s (reader → decoder → pipeline → {r['estimator'].upper()} → recorder) | {r['replay_msgs_per_s']:.0f} | |",
          f"| parse floor, same reader as replay configures it, msg/s | {r['parse_floor_msgs_per_s']:.0f} | |",
          f"| replay / parse floor | {r['replay_to_floor_ratio']:.2f} | ≥ {t['replay_to_floor_ratio']}: {v(r['replay_to_floor_ratio'] >= t['replay_to_floor_ratio'])} |",

@@ -508,15 +508,23 @@ class InsConfig:
     gyro_bias_psd: float = 1.0e-8
     """Gyro-bias random walk, (rad/s)²/s: σ grows 0.006 °/s per √min,
     the temperature drift of a MEMS gyro after calibration."""
-    accel_bias_psd: float = 1.0e-5
-    """Accelerometer-bias random walk, (m/s²)²/s (σ 0.025 m/s² per √min)."""
-    wind_psd: float = 0.01
-    """Wind random walk, (m/s)²/s (0.1 m/s per √s: the mean wind changes
-    over minutes, gusts are not tracked)."""
+    accel_bias_psd: float = 1.0e-6
+    """Accelerometer-bias random walk, (m/s²)²/s (σ 0.008 m/s² per √min:
+    temperature drift of ~0.15 mg/°C)."""
+    wind_psd: float = 0.1
+    """Wind random walk, (m/s)²/s: low-altitude turbulence (Dryden, σ_g ≈
+    1-1.5 m/s over L/Va ≈ 13 s) is ``2 σ_g² Va / L`` ≈ 0.2-0.3; 0.1 follows
+    the gusts a wing feels over tens of seconds without chasing the pitot's
+    noise. A slower wind model makes the gusts appear as heading and
+    pitot-scale errors (measured on the simulator: yaw 1.6° → 0.5°)."""
     baro_offset_psd: float = 1.0e-3
     """Baro-offset random walk, m²/s (weather, warm-up: 0.25 m per √min)."""
     pitot_scale_psd: float = 1.0e-7
     """Pitot-scale random walk, 1/s (a fixed calibration, slowly)."""
+    scale_learning_accel_mps2: float = 3.0
+    """The pitot scale is learnt only while the horizontal acceleration
+    exceeds this (a turn of ~17° bank): only then does GPS separate it from
+    the along-track wind."""
     mag_offset_psd: float = 1.0e-6
     """Magnetic-heading-offset random walk, rad²/s (0.45° per √min)."""
 
@@ -603,7 +611,10 @@ class InsConfig:
     initial_yaw_sd_rad: float = 0.2
     initial_velocity_sd_mps: float = 1.0
     initial_gyro_bias_sd_rps: float = 0.005
-    initial_accel_bias_sd_mps2: float = 0.2
+    initial_accel_bias_sd_mps2: float = 0.05
+    """An autopilot calibrates its accelerometer to a few mg (the residual
+    plus temperature drift): a wide prior lets the bias absorb the initial
+    tilt error, which it cannot be told apart from in straight flight."""
     initial_wind_sd_mps: float = 3.0
     initial_baro_offset_sd_m: float = 5.0
     initial_pitot_scale_sd: float = 0.05

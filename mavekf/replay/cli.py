@@ -45,7 +45,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--jobs", type=_positive_int, default=1, metavar="N", help="worker processes for several files (default 1)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (the same file as mavekf run)")
-    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf", help="cascaded EKF (default) or the VGO baseline")
+    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default=None,
+                        help="cascade (the three-stage EKF), ins (the full-state navigation filter) or vgo (the baseline);"
+                             " default: [estimator] kind of the config, cascade")
     parser.add_argument("--dialect", default="ardupilotmega", help="pymavlink dialect for tlogs (default ardupilotmega)")
     parser.add_argument("--log-level", type=_log_level, default="WARNING", metavar="LEVEL",
                         help=f"logging level: {', '.join(LOG_LEVELS)} (default WARNING)")

@@ -18,7 +18,9 @@ import logging
 import sys
 import time
 from pathlib import Path
+from typing import Optional
 
+from mavekf.estimation import estimator_kind
 from mavekf.replay.outputs import AtomicOutput
 from mavekf.replay.summary import build_summary, reference_notes
 from mavekf.wiring import LogError, build_pipeline, open_log, run_log
@@ -60,7 +62,7 @@ def _check_found(log_in, pipe) -> None:
                        "(RAW_IMU / SCALED_IMU / HIGHRES_IMU, DataFlash IMU, ULog sensor_combined): nothing to estimate")
 
 
-def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str = "ekf",
+def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: Optional[str] = None,
                 progress: bool = False, dialect: str = "ardupilotmega", keep_recorder: bool = False,
                 reference: bool = False) -> dict:
     """Replay one log; returns the summary dict (``recorder`` included if asked).
@@ -77,6 +79,7 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: str
     # with a progress bar, read in ~1/200 of the file at a time so the bar moves smoothly
     chunk = max(1 << 16, path.stat().st_size // 200) if progress and path.is_file() else None
     log_in = open_log(path, config, dialect=dialect, copy_input=bool(out), chunk_size=chunk)
+    estimator = estimator_kind(estimator, log_in.config.estimator)
     with contextlib.ExitStack() as stack:
         outputs = {k: stack.enter_context(AtomicOutput(p)) for k, p in (("out", out), ("csv", csv), ("plot", plot)) if p}
         recorder = Recorder(boot_of=lambda: log_in.decoder.boot)

@@ -17,10 +17,10 @@ def test_bench_accuracy_json_shape(capsys):
 
     assert main(["bench", "accuracy", "--seeds", "2", "--duration", "64", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert set(res) == {"ekf", "vgo", "paper", "seeds", "pipeline_errors"}
+    assert set(res) == {"ekf", "vgo", "ins", "paper", "seeds", "pipeline_errors"}
     assert res["seeds"] == 2
-    assert res["pipeline_errors"] == {"ekf": {}, "vgo": {}}  # no estimator exception caught (and reset) on the way
-    for kind in ("ekf", "vgo"):
+    assert res["pipeline_errors"] == {"ekf": {}, "vgo": {}, "ins": {}}  # no estimator exception caught (and reset) on the way
+    for kind in ("ekf", "vgo", "ins"):
         assert set(res[kind]) == set(PHASES)
         for ph in PHASES:
             assert set(res[kind][ph]) == set(QUANTITIES)
@@ -29,9 +29,10 @@ def test_bench_accuracy_json_shape(capsys):
     # a 64-s mission (50 s of climb) still flies every phase; the attitude rows are filled and sane
     for ph in PHASES:
         for q in ("roll_deg", "pitch_deg", "hpos_m", "alt_m"):
-            st = res["ekf"][ph][q]
-            assert st["rms"] is not None and math.isfinite(st["rms"]), (ph, q)
-            assert st["rms"] >= st["mean"] - 1e-9 and st["var"] >= 0.0
+            for kind in ("ekf", "ins"):
+                st = res[kind][ph][q]
+                assert st["rms"] is not None and math.isfinite(st["rms"]), (ph, q)
+                assert st["rms"] >= st["mean"] - 1e-9 and st["var"] >= 0.0
     assert res["paper"]["cruise"]["roll_deg"]["mean"] == 0.38
     assert res["paper"]["loiter"]["hpos_m"]["var"] == 112.9
 

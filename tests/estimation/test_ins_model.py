@@ -187,3 +187,12 @@ def test_euler_jacobian():
 
         _close = numerical_jacobian(e, np.zeros(3))
         assert np.allclose(J, _close, atol=1e-5)
+
+
+def test_euler_sd_is_the_jacobian_form():
+    for _ in range(N):
+        x = _wing_state()
+        A = RNG.normal(size=(3, 3)) * 0.05
+        P3 = A @ A.T
+        J = m.euler_jacobian(x.q)
+        assert np.allclose(m.euler_sd(x.q, P3.tolist()), np.sqrt(np.diag(J @ P3 @ J.T)), rtol=1e-9)

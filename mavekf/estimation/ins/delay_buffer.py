@@ -110,11 +110,13 @@ class OutputPredictor:
         self._p = np.zeros((capacity, 3))
         self._head = 0  # oldest snapshot
         self._n = 0
+        self._times: deque = deque()  # the snapshots' times as floats (cheaper to test than numpy scalars)
 
     def reset(self, x: m.Nominal, t: float) -> None:
         self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba)
         self.t = t
         self._head = self._n = 0
+        self._times.clear()
 
     def step(self, dang, dvel, dt: float, bg, ba) -> None:
         x = self.x
@@ -126,9 +128,11 @@ class OutputPredictor:
         if self._n >= self._cap:  # horizon stalled: drop the oldest
             self._head = (self._head + 1) % self._cap
             self._n -= 1
+            self._times.popleft()
         i = (self._head + self._n) % self._cap
         x = self.x
         self._t[i] = t
+        self._times.append(t)
         self._q[i] = x.q
         self._v[i] = x.v
         self._p[i] = x.p
@@ -141,12 +145,15 @@ class OutputPredictor:
         state) move the output and newer snapshots by the difference to the
         snapshot at ``t_h``."""
         cap = self._cap
-        while self._n and self._t[self._head] < t_h - 1e-9:
+        times = self._times
+        while times and times[0] < t_h - 1e-9:
+            times.popleft()
             self._head = (self._head + 1) % cap
             self._n -= 1
-        if not self._n or abs(self._t[self._head] - t_h) > 1e-6:
+        if not times or abs(times[0] - t_h) > 1e-6:
             return
         i = self._head
+        times.popleft()
         if not changed:
             self._head = (i + 1) % cap
             self._n -= 1

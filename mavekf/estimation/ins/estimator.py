@@ -81,6 +81,9 @@ from .filter import InsFilter
 
 NAN = math.nan
 _RATE_SAMPLES = 8
+_VA = (m.VEL, m.VEL + 1, m.VEL + 2, m.WIND, m.WIND + 1)
+_VA_IDX, _VA_COLS = np.ix_(_VA, _VA)
+_SCALE_ONLY = (m.SCALE,)
 
 
 def _wrap(a: float) -> float:
@@ -94,6 +97,9 @@ class InsEstimator(EstimatorBookkeeping):
         self.cfg = config if config is not None else EstimatorConfig()
         self._init_bookkeeping()
         self._wing = True
+        self._n_counted = 0  # bumped by every rejection or reset (the estimate copies the dicts then)
+        self._counts_key = -1
+        self._counts = ({}, {})
         self._fallback = None  # a CascadedEKF once the IMU rate is too low
         self._rate_dts: list = []
         self._early: list = []  # samples before the rate decision, for a fallback
@@ -146,6 +152,8 @@ class InsEstimator(EstimatorBookkeeping):
         self._est = None
         self._est_valid = False
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
+        self._q_key = None
+        self._qd = None
         self._max_var = np.array([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
                                  + [1e4] * 2 + [1e6, 1.0, 10.0])
         g = c.guards
@@ -175,6 +183,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._fallback.reset_all(reason)
             return
         self.resets["all"] = self.resets.get("all", 0) + 1
+        self._n_counted += 1
         self._setup()
         self._event(f"estimator reset: {reason}")
 
@@ -349,7 +358,12 @@ class InsEstimator(EstimatorBookkeeping):
 
     def _count_reset(self, stage: str, reason: str) -> None:
         self.resets[stage] = self.resets.get(stage, 0) + 1
+        self._n_counted += 1
         self._event(f"{stage} stage reset: {reason}")
+
+    def _reject(self, name: str) -> None:
+        self.rejected[name] = self.rejected.get(name, 0) + 1
+        self._n_counted += 1
 
     # ------------------------------------------------------------ alignment
     def _align_step(self, ax, ay, az, p, q, r, dt, t) -> None:
@@ -409,6 +423,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._alt_ref = self._baro_alt
             sd[8] = self.ic.baro_noise_m
         self.f = InsFilter(x, sd)
+        self.f.frozen = _SCALE_ONLY  # the pitot scale moves only with the airspeed in turns (_fuse_air)
         self._t_h = t
         self._heading = None
         self._imuq.clear()
@@ -465,9 +480,13 @@ class InsEstimator(EstimatorBookkeeping):
             if step is None:
                 break
             ts, da, dv, dt = step
-            qd = m.process_noise(dt, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
-                                 ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
-                                 ic.mag_offset_psd, self._wind_active, self._scale_active)
+            key = (dt, self._wind_active, self._scale_active)
+            if key != self._q_key:  # the same dt repeats: Q is cached
+                self._q_key = key
+                self._qd = m.process_noise(dt, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
+                                           ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
+                                           ic.mag_offset_psd, self._wind_active, self._scale_active)
+            qd = self._qd
             vn0, ve0 = f.x.v[0], f.x.v[1]
             f.predict(da, dv, dt, qd)
             self._acc_h = ((f.x.v[0] - vn0) / dt, (f.x.v[1] - ve0) / dt)
@@ -573,6 +592,7 @@ class InsEstimator(EstimatorBookkeeping):
             f.set_state_variance((m.WIND, m.WIND + 1), ic.initial_wind_sd_mps)
             self._wind_active = True
             self._scale_active = va is not None
+            f.frozen = _SCALE_ONLY  # moved only by the airspeed in turns (below)
             self._event(f"wind states active: {x.w[0]:.1f}/{x.w[1]:.1f} m/s")
         if va is not None and not self._scale_active:
             self._scale_active = True
@@ -580,7 +600,13 @@ class InsEstimator(EstimatorBookkeeping):
         ratio = 0.0
         if va is not None:
             val, h = m.h_airspeed(x)
-            ok, rt = f.scalar(va - val, h, ic.airspeed_noise_mps ** 2, ic.gate_chi2)
+            # The pitot scale is observable only while the heading changes
+            # against the wind (GPS ground speed separates the two in turns);
+            # in straight flight it trades with the along-track wind, and
+            # the turbulence bias of E|v − w| (gusts make the mean airspeed
+            # exceed the airspeed of the mean wind) would walk it away.
+            turning = self._acc_h[0] ** 2 + self._acc_h[1] ** 2 > ic.scale_learning_accel_mps2 ** 2
+            ok, rt = f.scalar(va - val, h, ic.airspeed_noise_mps ** 2, ic.gate_chi2, () if turning else None)
             ratio = rt
             if not ok:
                 self._reject("airspeed_gated")
@@ -608,7 +634,8 @@ class InsEstimator(EstimatorBookkeeping):
         psi_m = m.tilt_compensated_heading(x.q, mb, decl)
         self._t_mag = t
         if self._heading != "mag":
-            if self._heading is None or not self._nav:
+            if self._heading is None or not self._nav or f.sd(m.ATT + 2) > 2.0 * ic.mag_heading_noise_rad:
+                # no heading yet, or only the GPS course's (off by the wind's crab angle)
                 self._set_yaw(psi_m, ic.initial_yaw_sd_rad, "mag")
                 return
             # heading known from GPS course: the magnetometer brings its offset
@@ -908,29 +935,32 @@ class InsEstimator(EstimatorBookkeeping):
         P = f.P
         t = self._t_imu
         roll, pitch, yaw = m.euler(o.q)
-        J = m.euler_jacobian(o.q)
-        C = J @ P[0:3, 0:3] @ J.T
-        sd_roll, sd_pitch, sd_yaw = (math.sqrt(v) if v > 0 else 0.0 for v in np.diagonal(C).tolist())
+        sd_roll, sd_pitch, sd_yaw = m.euler_sd(o.q, P[0:3, 0:3].tolist())
         heading_ok = self._heading is not None and sd_yaw < 0.35
         gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self.cfg.navigation.gps_timeout_s + self.ic.max_gps_delay_s
         if self._gps_ok and not gps_ok:
             self._gps_ok = False
             self._event("GPS lost: navigation dead-reckoning")
         vn, ve, vd = o.v
+        dg = P.diagonal().tolist()
+
+        def sd(i):
+            v = dg[i]
+            return math.sqrt(v) if v > 0.0 else 0.0
+
         if self._nav:
             north, east = o.p[0], o.p[1]
             lat, lon = self._frame.to_latlon(north, east)
-            n_sd, e_sd = f.sd(m.POS), f.sd(m.POS + 1)
+            n_sd, e_sd = sd(m.POS), sd(m.POS + 1)
             gs = math.hypot(vn, ve)
             chi = math.atan2(ve, vn)
-            Pv = P[3:5, 3:5]
+            pnn, pne, pee = dg[m.VEL], float(P[m.VEL, m.VEL + 1]), dg[m.VEL + 1]
             if gs > 0.1:
-                gv = np.array([vn, ve]) / gs
-                cv = np.array([-ve, vn]) / (gs * gs)
-                gs_sd = math.sqrt(max(float(gv @ Pv @ gv), 0.0))
-                chi_sd = math.sqrt(max(float(cv @ Pv @ cv), 0.0))
+                a, b = vn / gs, ve / gs
+                gs_sd = math.sqrt(max(a * a * pnn + 2.0 * a * b * pne + b * b * pee, 0.0))
+                chi_sd = math.sqrt(max(b * b * pnn - 2.0 * a * b * pne + a * a * pee, 0.0)) / gs
             else:
-                gs_sd, chi_sd = math.sqrt(max(Pv[0, 0], 0.0)), math.pi
+                gs_sd, chi_sd = math.sqrt(max(pnn, 0.0)), math.pi
             chi = chi if chi >= 0.0 else chi + 2.0 * math.pi
         else:
             north = east = lat = lon = gs = chi = NAN
@@ -938,34 +968,40 @@ class InsEstimator(EstimatorBookkeeping):
         alt = alt_sd = NAN
         if self._alt_ref is not None:
             alt = self._alt_ref - o.p[2]
-            alt_sd = f.sd(m.POS + 2)
+            alt_sd = sd(m.POS + 2)
         if self._wind_active:
             wn, we = x.w
-            wn_sd, we_sd = f.sd(m.WIND), f.sd(m.WIND + 1)
+            wn_sd, we_sd = sd(m.WIND), sd(m.WIND + 1)
         else:
             wn = we = wn_sd = we_sd = NAN
         va_meas = self._t_va is not None and t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
         if self._wind_active or va_meas:
-            xv = m.Nominal(q=o.q, v=o.v, w=x.w, s=x.s)
-            va, hrow = m.h_airspeed(xv)
+            a0, a1, a2 = vn - x.w[0], ve - x.w[1], vd
+            va = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
             if va_meas:
                 va = self._va / x.s if x.s > 0.1 else self._va
-            va_sd = math.sqrt(max(float(hrow @ P @ hrow), 0.0))
+            # σ of |v − w| from the velocity and wind covariance
+            k = 1.0 / va if va > 0.1 else 0.0
+            g = (a0 * k, a1 * k, a2 * k, -a0 * k, -a1 * k)
+            S = P[_VA_IDX, _VA_COLS].tolist()
+            va_sd = math.sqrt(max(sum(g[i] * S[i][j] * g[j] for i in range(5) for j in range(5)), 0.0))
         else:
             va = va_sd = NAN
         p_, q_, r_ = self._rates
         bg = x.bg
+        if self._n_counted != self._counts_key:
+            self._counts_key = self._n_counted
+            self._counts = (dict(self.rejected), dict(self.resets))
         health = EstimatorHealth(
             sd_roll < 0.6 and sd_pitch < 0.6, heading_ok, self._nav and gps_ok, gps_ok,
             self._heading == "mag" and self._t_mag is not None and t - self._t_mag <= self.cfg.heading.mag_timeout_s,
-            va_meas, self._ratios[0], self._ratios[1], self._ratios[2],
-            dict(self.rejected), dict(self.resets),
+            va_meas, self._ratios[0], self._ratios[1], self._ratios[2], self._counts[0], self._counts[1],
         )
         est = Estimate(
             t, roll, pitch, yaw if self._heading is not None else NAN, sd_roll, sd_pitch, sd_yaw,
             north, east, alt, n_sd, e_sd, alt_sd, lat, lon,
             gs, chi, gs_sd, chi_sd, wn, we, wn_sd, we_sd,
-            va, va_sd, -vd, f.sd(m.VEL + 2), p_ - bg[0], q_ - bg[1], r_ - bg[2], health,
+            va, va_sd, -vd, sd(m.VEL + 2), p_ - bg[0], q_ - bg[1], r_ - bg[2], health,
         )
         self._est = est
         self._est_valid = True

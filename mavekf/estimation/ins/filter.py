@@ -50,16 +50,22 @@ class InsFilter:
         self.x = x
         self.P = np.diag(np.square(np.asarray(sd0, dtype=float)))
         self._dx = np.zeros(m.N_STATES)
+        self._eye = np.eye(m.N_STATES)
+        self.frozen: tuple = ()
+        """Consider states: no update moves them unless it says otherwise."""
         self._open = False
         self.n_updates = 0
 
     # ------------------------------------------------------------ predict
     def predict(self, dang, dvel, dt: float, qdiag: np.ndarray) -> None:
-        F = m.transition(self.x, dang, dvel, dt)
+        F = self._eye.copy()
+        F.flat[m.TRANSITION_INDEX] += m.transition_entries(self.x, dang, dvel, dt)
         m.predict_nominal(self.x, dang, dvel, dt)
         P = F @ self.P @ F.T
-        P += np.diag(qdiag)
-        self.P = 0.5 * (P + P.T)
+        P.flat[:: m.N_STATES + 1] += qdiag
+        P += P.T
+        P *= 0.5
+        self.P = P
 
     # ------------------------------------------------------------ update
     def begin(self) -> None:
@@ -68,10 +74,13 @@ class InsFilter:
             self._dx[:] = 0.0
         self._open = True
 
-    def scalar(self, y0: float, h: np.ndarray, r: float, gate: float) -> tuple:
+    def scalar(self, y0: float, h: np.ndarray, r: float, gate: float, frozen=None) -> tuple:
         """Fuse one scalar with innovation ``y0 = z − h(x̂)`` (before this
         group's corrections), Jacobian row ``h`` and variance ``r``.
-        Returns ``(accepted, test_ratio)``."""
+        ``frozen``: state indices this measurement must not move ("consider"
+        states, Schmidt-Kalman: their uncertainty still widens S, their gain
+        is zero, and the covariance takes the Joseph form that holds for a
+        non-optimal gain). Returns ``(accepted, test_ratio)``."""
         if not self._open:
             self.begin()
         P = self.P
@@ -84,8 +93,17 @@ class InsFilter:
         if not ratio <= 1.0:  # NaN fails too
             return False, ratio
         k = pht / s
+        if frozen is None:
+            frozen = self.frozen
+        if frozen:
+            k[list(frozen)] = 0.0
+            # P − K HP − PHᵀKᵀ + K S Kᵀ (Joseph form for this K)
+            kp = np.outer(k, pht)
+            P -= kp + kp.T
+            P += np.outer(k, k) * s
+        else:
+            P -= np.outer(k, pht)
         self._dx += k * y
-        P -= np.outer(k, pht)
         self.n_updates += 1
         return True, ratio
 

@@ -220,6 +220,31 @@ def euler_jacobian(q) -> np.ndarray:
     return winv @ rotation_matrix(q).T
 
 
+def euler_sd(q, P3) -> tuple:
+    """Roll, pitch, yaw standard deviations from the 3×3 attitude-error
+    covariance ``P3`` (nested lists): the diagonal of ``J P3 Jᵀ`` with
+    ``J`` = :func:`euler_jacobian`, in plain floats (called for every
+    estimate)."""
+    roll, pitch, _ = euler(q)
+    sf, cf = math.sin(roll), math.cos(roll)
+    ct = math.cos(pitch)
+    ct = ct if abs(ct) > 1e-6 else math.copysign(1e-6, ct)
+    tt = math.sin(pitch) / ct
+    r = rotation(q)
+    winv = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct))
+    out = []
+    for w0, w1, w2 in winv:
+        # row of W⁻¹ Rᵀ: j_k = Σ_i w_i R[k][i]
+        j0 = w0 * r[0] + w1 * r[1] + w2 * r[2]
+        j1 = w0 * r[3] + w1 * r[4] + w2 * r[5]
+        j2 = w0 * r[6] + w1 * r[7] + w2 * r[8]
+        a, b, c = P3
+        v = (j0 * (a[0] * j0 + a[1] * j1 + a[2] * j2) + j1 * (b[0] * j0 + b[1] * j1 + b[2] * j2)
+             + j2 * (c[0] * j0 + c[1] * j1 + c[2] * j2))
+        out.append(math.sqrt(v) if v > 0.0 else 0.0)
+    return tuple(out)
+
+
 def skew(v) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -304,27 +329,79 @@ def predict_nominal(x: Nominal, dang, dvel, dt: float) -> None:
     x.q = quat_normalise(quat_mult(x.q, quat_exp(ax_, ay_, az_)))
 
 
+def _transition_index() -> np.ndarray:
+    """Flat indices into the N×N ``F`` of the entries :func:`transition_entries`
+    returns, in its order."""
+    idx = []
+
+    def block(r0, c0):
+        idx.extend((r0 + i) * N_STATES + c0 + j for i in range(3) for j in range(3))
+
+    block(ATT, BG)     # δθ ← δbg
+    block(VEL, ATT)    # δv ← δθ
+    block(VEL, BG)     # δv ← δbg
+    block(VEL, BA)     # δv ← δba
+    block(POS, ATT)    # δp ← δθ
+    block(POS, BG)     # δp ← δbg
+    block(POS, BA)     # δp ← δba
+    idx.extend((POS + i) * N_STATES + VEL + i for i in range(3))  # δp ← δv
+    return np.array(idx)
+
+
+TRANSITION_INDEX = _transition_index()
+
+
+def transition_entries(x: Nominal, dang, dvel, dt: float) -> list:
+    """The entries of ``F − I`` (there are no others) at
+    :data:`TRANSITION_INDEX`, in plain floats: building them with numpy 3×3
+    operations costs several times more than the arithmetic. The algebra is
+    the module doc's, written out."""
+    bg, ba = x.bg, x.ba
+    tx, ty, tz = dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt
+    ux, uy, uz = dvel[0] - ba[0] * dt, dvel[1] - ba[1] * dt, dvel[2] - ba[2] * dt
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation(x.q)
+    ht = 0.5
+    # Rm = R (I + ½[Δθ]×), [Δθ]× = [[0,-tz,ty],[tz,0,-tx],[-ty,tx,0]]
+    m00 = r00 + ht * (r01 * tz - r02 * ty)
+    m01 = r01 + ht * (-r00 * tz + r02 * tx)
+    m02 = r02 + ht * (r00 * ty - r01 * tx)
+    m10 = r10 + ht * (r11 * tz - r12 * ty)
+    m11 = r11 + ht * (-r10 * tz + r12 * tx)
+    m12 = r12 + ht * (r10 * ty - r11 * tx)
+    m20 = r20 + ht * (r21 * tz - r22 * ty)
+    m21 = r21 + ht * (-r20 * tz + r22 * tx)
+    m22 = r22 + ht * (r20 * ty - r21 * tx)
+    # Δv_n = R (Δv + ½ Δθ × Δv)
+    wx = ux + ht * (ty * uz - tz * uy)
+    wy = uy + ht * (tz * ux - tx * uz)
+    wz = uz + ht * (tx * uy - ty * ux)
+    an = r00 * wx + r01 * wy + r02 * wz
+    ae = r10 * wx + r11 * wy + r12 * wz
+    ad = r20 * wx + r21 * wy + r22 * wz
+    # ½ R [Δv]× dt, [Δv]× = [[0,-uz,uy],[uz,0,-ux],[-uy,ux,0]]
+    k = ht * dt
+    c00 = k * (r01 * uz - r02 * uy)
+    c01 = k * (-r00 * uz + r02 * ux)
+    c02 = k * (r00 * uy - r01 * ux)
+    c10 = k * (r11 * uz - r12 * uy)
+    c11 = k * (-r10 * uz + r12 * ux)
+    c12 = k * (r10 * uy - r11 * ux)
+    c20 = k * (r21 * uz - r22 * uy)
+    c21 = k * (-r20 * uz + r22 * ux)
+    c22 = k * (r20 * uy - r21 * ux)
+    a = -dt
+    rm = [a * m00, a * m01, a * m02, a * m10, a * m11, a * m12, a * m20, a * m21, a * m22]
+    b = [0.0, ad, -ae, -ad, 0.0, an, ae, -an, 0.0]  # −[Δv_n]×
+    c = [c00, c01, c02, c10, c11, c12, c20, c21, c22]
+    h = 0.5 * dt
+    return (rm + b + c + rm + [h * v for v in b] + [h * v for v in c] + [h * v for v in rm] + [dt, dt, dt])
+
+
 def transition(x: Nominal, dang, dvel, dt: float) -> np.ndarray:
     """Error-state transition matrix ``F`` of one :func:`predict_nominal`
     step from state ``x`` (evaluated *before* the step). Module doc."""
-    bg, ba = x.bg, x.ba
-    dth = np.array([dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt])
-    dv = np.array([dvel[0] - ba[0] * dt, dvel[1] - ba[1] * dt, dvel[2] - ba[2] * dt])
-    R = rotation_matrix(x.q)
-    Rm = R @ (np.eye(3) + 0.5 * skew(dth))
-    dvn = R @ (dv + 0.5 * np.cross(dth, dv))
     F = np.eye(N_STATES)
-    F[0:3, BG:BG + 3] = -Rm * dt
-    dvdth = -skew(dvn)
-    dvdbg = 0.5 * R @ skew(dv) * dt
-    dvdba = -Rm * dt
-    F[3:6, 0:3] = dvdth
-    F[3:6, BG:BG + 3] = dvdbg
-    F[3:6, BA:BA + 3] = dvdba
-    F[6:9, 3:6] = np.eye(3) * dt
-    F[6:9, 0:3] = 0.5 * dt * dvdth
-    F[6:9, BG:BG + 3] = 0.5 * dt * dvdbg
-    F[6:9, BA:BA + 3] = 0.5 * dt * dvdba
+    F.flat[TRANSITION_INDEX] += transition_entries(x, dang, dvel, dt)
     return F
 
 
