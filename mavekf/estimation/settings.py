@@ -568,15 +568,14 @@ class InsConfig:
     this long before ``time_s``. Measured on the shared ArduPlane SITL log
     at 80 ms (GPS velocity aligned with the simulator truth); u-blox
     receivers on real autopilots are 100-200 ms (ArduPilot assumes 120 ms
-    for u-blox). It is the starting value of the online estimate
-    (``estimate_gps_delay``)."""
-    estimate_gps_delay: bool = True
-    """Learn the GPS delay from the velocity innovations in manoeuvres: a
-    delay error Δ makes the innovation −a·Δ (a the acceleration)."""
+    for u-blox). An online estimate from the velocity innovations in
+    manoeuvres was tried and dropped: in a steady turn the filter absorbs a
+    delay as a heading offset, and the estimate came out biased (0.08 s
+    learnt on a log without delay)."""
     max_gps_delay_s: float = 0.25
     """Fusion horizon: the filter runs this far behind the newest IMU sample
-    (an output predictor brings the estimate to the present), and the
-    learnt GPS delay stays within [0, this]."""
+    (an output predictor brings the estimate to the present); a
+    ``gps_delay_s`` beyond it is fused at the horizon."""
     filter_period_s: float = 0.01
     """The filter's step: IMU samples are accumulated into delta angles and
     delta velocities of at least this duration (at 50-100 Hz every sample;

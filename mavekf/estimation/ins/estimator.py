@@ -175,7 +175,7 @@ class InsEstimator(EstimatorBookkeeping):
 
     @property
     def gps_delay_s(self) -> float:
-        """The GPS delay in use (learnt online when ``estimate_gps_delay``)."""
+        """The GPS delay in use, s."""
         return self._gps_delay
 
     def reset_all(self, reason: str) -> None:
@@ -647,6 +647,10 @@ class InsEstimator(EstimatorBookkeeping):
         f.begin()
         if ic.mag_fusion == "heading":
             val, h = m.h_mag_heading(x)
+            # ψ_m was levelled with the state's own roll and pitch, so its
+            # tilt sensitivity is not the model's: fuse it as a rotation about
+            # the vertical only, and keep the magnetometer out of roll/pitch
+            h[0] = h[1] = 0.0
             ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.gate_chi2)
         else:
             scale = nb / nm if nm > 0 else 1.0  # compare directions, not intensities
@@ -685,8 +689,6 @@ class InsEstimator(EstimatorBookkeeping):
                 and gs >= self.cfg.navigation.min_course_speed_mps:
             self._set_yaw(course, 0.5, "course")
             x = f.x
-        # innovations before the update, for the delay estimate
-        yvn, yve = vn - x.v[0], ve - x.v[1]
         f.begin()
         okp = True
         rp = 0.0
@@ -733,13 +735,6 @@ class InsEstimator(EstimatorBookkeeping):
                 f.set_state_variance(idx, sd)
                 self._count_reset("navigation", f"GPS {what} persistently rejected: reset to GPS")
                 self._t_gps_fused = t
-        if ic.estimate_gps_delay and okv:
-            a2 = self._acc_h[0] ** 2 + self._acc_h[1] ** 2
-            if a2 > 9.0:  # 3 m/s²: a turn or a speed change
-                est = -(yvn * self._acc_h[0] + yve * self._acc_h[1]) / a2
-                est = max(-0.05, min(0.05, est))
-                d = self._gps_delay + 0.02 * est
-                self._gps_delay = max(0.0, min(ic.max_gps_delay_s - ic.filter_period_s, d))
 
     def _nav_from_fix(self, n, e, alt, vn, ve, gs, course, sd_p=None, sd_v=None, sd_h=None) -> None:
         """First fix: position and velocity from GPS (and heading from the

@@ -1,0 +1,288 @@
+"""The full-state navigation filter (mavekf/estimation/ins/): covariance
+health, delayed fusion, in-flight alignment, the pitot scale state, a
+rotation through the full sphere, vehicle types, the low-rate fallback and
+bad input. Synthetic flights come from tests/estimation/synthetic.py (exact
+physics, not the filter's models)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mavekf.estimation import make_estimator
+from mavekf.estimation.ins import model as m
+from mavekf.estimation.ins.delay_buffer import OutputPredictor
+from mavekf.estimation.ins.estimator import InsEstimator
+from mavekf.estimation.settings import G0, EstimatorConfig
+from mavekf.samples import GpsFix, ImuSample
+
+from .synthetic import make_flight, run
+
+
+def _cfg(**ins):
+    c = EstimatorConfig()
+    c.magnetics.declination_deg = 0.0  # synthetic field: b0 = (0.20, 0.01, 0.43)
+    c.magnetics.inclination_deg = math.degrees(math.atan2(0.43, math.hypot(0.20, 0.01)))
+    c.magnetics.intensity_gauss = math.sqrt(0.20 ** 2 + 0.01 ** 2 + 0.43 ** 2)
+    for k, v in ins.items():
+        setattr(c.ins, k, v)
+    return c
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _hpos(tr, e, lat0=47.0, lon0=8.0):
+    """Horizontal distance, m, between the estimate's lat/lon and the truth
+    (synthetic.py's flat-earth frame around lat0, lon0)."""
+    rn = 6378137.0
+    dn = math.radians(e.lat_deg - lat0) * rn - tr[4]
+    de = math.radians(e.lon_deg - lon0) * rn * math.cos(math.radians(lat0)) - tr[5]
+    return math.hypot(dn, de)
+
+
+def _errors(pairs, t_from):
+    rows = [(tr, e) for tr, e in pairs if tr[0] >= t_from]
+    roll = np.array([_wrap(e.roll_rad - tr[1]) for tr, e in rows])
+    pitch = np.array([_wrap(e.pitch_rad - tr[2]) for tr, e in rows])
+    yaw = np.array([_wrap(e.yaw_rad - tr[3]) for tr, e in rows])
+    wind = np.array([math.hypot(e.wind_north_mps - tr[7], e.wind_east_mps - tr[8]) for tr, e in rows])
+    r = lambda x: float(np.degrees(np.sqrt(np.mean(x * x))))  # noqa: E731
+    return r(roll), r(pitch), r(yaw), float(np.sqrt(np.mean(wind ** 2)))
+
+
+def test_factory_builds_each_kind():
+    from mavekf.estimation.cascade import CascadedEKF
+    from mavekf.estimation.vgo import VGO
+
+    assert isinstance(make_estimator("ins"), InsEstimator)
+    assert isinstance(make_estimator("ekf"), CascadedEKF)
+    assert isinstance(make_estimator(None, EstimatorConfig(kind="vgo")), VGO)
+    with pytest.raises(ValueError):
+        EstimatorConfig(kind="kalman")
+
+
+def test_synthetic_flight_accuracy_and_healthy_covariance():
+    """A turn in wind: attitude to a fraction of a degree, wind to a few
+    tenths, and P symmetric positive definite at every step."""
+    fl = make_flight(duration_s=200.0)
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    worst = {"asym": 0.0, "min_eig": np.inf}
+
+    def check(e, _truth):
+        f = e.f
+        if f is not None and e._t_imu is not None and int(e._t_imu * 100) % 50 == 0:
+            P = f.P
+            worst["asym"] = max(worst["asym"], float(np.max(np.abs(P - P.T))))
+            worst["min_eig"] = min(worst["min_eig"], float(np.min(np.linalg.eigvalsh(P))))
+
+    pairs = run(est, fl, on_step=check)
+    roll, pitch, yaw, wind = _errors(pairs, 60.0)
+    assert roll < 0.3 and pitch < 0.3, (roll, pitch)
+    assert yaw < 1.0, yaw
+    assert wind < 0.5, wind
+    assert worst["asym"] < 1e-9 and worst["min_eig"] > 0.0, worst
+    h = pairs[-1][1].health
+    assert h.attitude_ok and h.heading_ok and h.navigation_ok and h.gps_ok and h.mag_used and h.airspeed_measured
+    e = pairs[-1][1]
+    for v in e[:-1]:
+        assert isinstance(v, float) and math.isfinite(v), e  # every field, sd's included
+
+
+def _delay(fl, lag):
+    """The same flight with every GPS fix stamped ``lag`` late (the fix
+    describes the vehicle ``lag`` before its time stamp)."""
+    fl.gps = [g._replace(time_s=g.time_s + lag) for g in fl.gps]
+    return fl
+
+
+def test_delayed_fusion_uses_the_fix_time_of_validity():
+    """Fixes 0.15 s old: fused at their time of validity (the horizon), the
+    turn costs no accuracy; fused as if current, position and attitude
+    suffer."""
+    lag = 0.15
+    res = {}
+    for name, delay in (("right", lag), ("ignored", 0.0)):
+        fl = _delay(make_flight(duration_s=200.0, va=25.0, bank_deg=35.0), lag)
+        est = InsEstimator(_cfg(gps_delay_s=delay))
+        pairs = run(est, fl)
+        rows = [(tr, e) for tr, e in pairs if tr[0] > 60.0]
+        hpos = [_hpos(tr, e) for tr, e in rows]
+        res[name] = (float(np.sqrt(np.mean(np.square(hpos)))), _errors(pairs, 60.0))
+    # 25 m/s × 0.15 s = 3.75 m behind when the lag is ignored
+    assert res["right"][0] < 1.5, res
+    assert res["ignored"][0] > 2.0 * res["right"][0], res
+    assert res["right"][1][0] < res["ignored"][1][0], res  # roll in the turn
+
+
+def test_output_predictor_correction_equals_reintegration():
+    """Correcting the output by the horizon's change is the same as
+    integrating the corrected horizon state forward again (to first order)."""
+    rng = np.random.default_rng(3)
+    x0 = m.Nominal(q=m.quat_from_euler(0.3, 0.1, 1.0), v=(20.0, 3.0, -1.0))
+    steps = [(tuple(rng.normal(0, 0.3, 3) * 0.01), tuple(rng.normal(0, 2, 3) * 0.01 + np.array([0, 0, -G0 * 0.01])), 0.01)
+             for _ in range(20)]
+    out = OutputPredictor(x0)
+    out.reset(x0, 0.0)
+    for i, (da, dv, dt) in enumerate(steps):
+        out.step(da, dv, dt, x0.bg, x0.ba)
+        out.snapshot((i + 1) * 0.01)
+    # the horizon state at t = 0.05 (5 steps), then corrected
+    xh = x0.copy()
+    for da, dv, dt in steps[:5]:
+        m.predict_nominal(xh, da, dv, dt)
+    dx = np.zeros(m.N_STATES)
+    dx[0:3] = (0.01, -0.02, 0.03)
+    dx[3:6] = (0.5, -0.3, 0.2)
+    dx[6:9] = (2.0, 1.0, -0.5)
+    m.inject(xh, dx)
+    out.correct(0.05, xh, True)
+    ref = xh.copy()
+    for da, dv, dt in steps[5:]:
+        m.predict_nominal(ref, da, dv, dt)
+    d = m.difference(out.x, ref)
+    assert np.max(np.abs(d[0:3])) < 2e-4          # rad
+    # the attitude correction also turns the specific force integrated since
+    # the horizon (0.03 rad × g × 0.15 s ≈ 0.045 m/s): not carried over
+    assert np.max(np.abs(d[3:6])) < 0.05          # m/s
+    assert np.max(np.abs(d[6:9])) < 0.01          # m
+
+
+def test_in_flight_alignment_in_a_turn():
+    """Started in the middle of a 25° banked turn with GPS and a pitot:
+    roll, pitch and heading are found within seconds."""
+    fl = make_flight(duration_s=120.0, turn=(0.0, 110.0))
+    start = 30.0
+    fl.imu = [s for s in fl.imu if s.time_s >= start]
+    fl.pressure = [s for s in fl.pressure if s.time_s >= start]
+    fl.gps = [s for s in fl.gps if s.time_s >= start - 0.3]
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    pairs = run(est, fl)
+    roll, pitch, yaw, _ = _errors(pairs, start + 10.0)
+    assert roll < 1.0 and pitch < 1.0 and yaw < 2.0, (roll, pitch, yaw)
+
+
+def test_pitot_scale_is_learnt_in_turns():
+    """A pitot reading 10 % low (scale 0.9): the state finds it in turns and
+    the wind is right; without the state's learning the wind is off."""
+    def flight():
+        fl = make_flight(duration_s=400.0, turn=(40.0, 380.0), bank_deg=30.0)
+        # Δp ∝ Va²: a 10 % low airspeed is 0.81 of the pressure
+        fl.pressure = [p._replace(diff_pa=p.diff_pa * 0.81) for p in fl.pressure]
+        return fl
+
+    est = InsEstimator(_cfg(gps_delay_s=0.0, initial_pitot_scale_sd=0.1))
+    pairs = run(est, flight())
+    assert est.f.x.s == pytest.approx(0.9, abs=0.02)
+    _, _, _, wind = _errors(pairs, 300.0)
+    assert wind < 0.5
+    est2 = InsEstimator(_cfg(gps_delay_s=0.0, initial_pitot_scale_sd=1e-6))
+    _, _, _, wind2 = _errors(run(est2, flight()), 300.0)
+    assert wind2 > 2.0 * wind
+
+
+def test_board_rotated_through_the_full_sphere():
+    """A board at rest turned by hand about all three axes at 100 Hz (roll
+    through 360°, pitch through ±90° and over, yaw): the quaternion
+    attitude follows without a singularity."""
+    cfg = _cfg()
+    est = InsEstimator(cfg)
+    b0 = np.array([0.20, 0.01, 0.43])
+    dt = 0.01
+    q = m.quat_from_euler(0.0, 0.0, 0.3)
+    worst = 0.0
+    t = 0.0
+    for k in range(6000):  # 60 s
+        t = k * dt
+        # rates: roll for 20 s, pitch for 20 s, all three for 20 s; 0.6 rad/s
+        w = (0.6, 0, 0) if t < 20 else ((0, 0.6, 0) if t < 40 else (0.35, 0.35, 0.35))
+        if t < 1.0:
+            w = (0.0, 0.0, 0.0)
+        R = m.rotation_matrix(q)
+        f = R.T @ np.array([0.0, 0.0, -G0])
+        mb = R.T @ b0
+        est.update_imu(ImuSample(t, *w, *f, tuple(mb) if k % 5 == 0 else None, 25.0))
+        q = m.quat_normalise(m.quat_mult(q, m.quat_exp(*(np.array(w) * dt))))
+        e = est.estimate
+        if e is not None and t > 2.0:
+            ro, pi, ya = m.euler(q)
+            # compare rotations, not Euler angles (they jump at ±90° pitch)
+            qe = m.quat_from_euler(e.roll_rad, e.pitch_rad, e.yaw_rad)
+            ang = np.linalg.norm(m.quat_log(m.quat_mult(qe, m.quat_conj(q))))
+            worst = max(worst, float(ang))
+    assert worst < math.radians(3.0), math.degrees(worst)
+
+
+def test_low_rate_stream_goes_to_the_cascade():
+    from mavekf.estimation.cascade import CascadedEKF
+
+    fl = make_flight(duration_s=60.0, imu_hz=4.0, mag_every=1, pressure_every=1, gps_every=1)
+    est = InsEstimator(_cfg())
+    ev = []
+    for kind, s in fl.events():
+        getattr(est, {"imu": "update_imu", "pressure": "update_pressure", "gps": "update_gps"}[kind])(s)
+        ev += est.pop_events()
+    assert isinstance(est.delegate, CascadedEKF)
+    assert any("too slow to integrate" in x for x in ev)
+    assert est.estimate is not None and est.initialised
+
+
+def test_multirotor_fuses_no_airspeed_or_sideslip():
+    fl = make_flight(duration_s=120.0, with_airspeed=False)
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    est.set_vehicle(False)
+    pairs = run(est, fl)
+    e = pairs[-1][1]
+    assert not est._wind_active and math.isnan(e.wind_north_mps)
+    assert "sideslip_gated" not in e.health.rejected
+    # position follows GPS
+    tr = pairs[-1][0]
+    assert _hpos(tr, e) < 3.0
+
+
+def test_gps_glitch_is_gated_then_reset():
+    """A 100 m jump for 2 s is refused (counted); a permanent one is
+    accepted after gps_reset_time_s (a reset, reported)."""
+    fl = make_flight(duration_s=160.0)
+    dlat = 100.0 / 6378137.0 * 180.0 / math.pi
+    fl.gps = [g._replace(lat_deg=g.lat_deg + dlat) if 80.0 <= g.time_s < 82.0 or g.time_s >= 120.0 else g for g in fl.gps]
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    pairs = run(est, fl)
+    at = {round(tr[0]): (tr, e) for tr, e in pairs}
+    tr, e = at[82]
+    assert _hpos(tr, e) < 5.0  # the glitch was held off
+    assert e.health.rejected.get("gps_position_gated", 0) >= 5
+    tr, e = pairs[-1]
+    assert abs(_hpos(tr, e) - 100.0) < 5.0  # the new position was adopted
+    assert e.health.resets.get("navigation", 0) >= 1
+
+
+def test_dead_reckoning_on_airspeed_during_a_gps_outage():
+    fl = make_flight(duration_s=200.0, turn=(60.0, 140.0))
+    fl.gps = [g for g in fl.gps if not 150.0 <= g.time_s < 180.0]
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    worst = [0.0]
+
+    def track(e, truth):
+        x = e.estimate
+        if x is not None and 150.0 <= truth[0] < 180.0:
+            worst[0] = max(worst[0], _hpos(truth, x))
+
+    run(est, fl, on_step=track)
+    assert worst[0] < 30.0, worst  # 30 s at 19 m/s ground speed: ~570 m flown
+
+
+def test_bad_input_is_counted_not_fatal():
+    est = InsEstimator(_cfg())
+    fl = make_flight(duration_s=30.0)
+    bad = [ImuSample(11.0, math.nan, 0, 0, 0, 0, -9.8), ImuSample(11.01, 0, 0, 0, math.inf, 0, -9.8),
+           GpsFix(11.0, 3, math.nan, 8.0, 500.0, 10.0, 0.0)]
+    for kind, s in fl.events():
+        getattr(est, {"imu": "update_imu", "pressure": "update_pressure", "gps": "update_gps"}[kind])(s)
+        if s.time_s > 20.0 and bad:
+            x = bad.pop()
+            (est.update_gps if isinstance(x, GpsFix) else est.update_imu)(x)
+    e = est.estimate
+    assert all(math.isfinite(v) for v in e[:-1])
+    assert e.health.rejected.get("gps_invalid") == 1 and e.health.rejected.get("imu_nonfinite") == 1
