@@ -27,11 +27,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Optional
 
+from mavekf.estimation import CLI_CHOICES
 from mavekf.link.log_files import LogError, log_format
 
 __all__ = ["ESTIMATOR_KINDS", "LogError", "LogInput", "build_pipeline", "make_estimator", "open_log", "run_log"]
 
-from mavekf.estimation import CLI_CHOICES as ESTIMATOR_KINDS  # noqa: E402
+ESTIMATOR_KINDS = CLI_CHOICES
 """``--estimator`` choices: ``cascade`` (the three-stage EKF, default), ``ins``
 (the full-state navigation filter), ``vgo`` (the baseline); ``ekf`` is an old
 name of ``cascade``."""

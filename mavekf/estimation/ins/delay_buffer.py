@@ -32,6 +32,7 @@ from __future__ import annotations
 import heapq
 import itertools
 from collections import deque
+from typing import Optional
 
 import numpy as np
 
@@ -102,7 +103,7 @@ class OutputPredictor:
 
     def __init__(self, x: m.Nominal, capacity: int = 256):
         self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba)
-        self.t = None
+        self.t: Optional[float] = None
         self._cap = capacity
         self._t = np.full(capacity, np.inf)
         self._q = np.zeros((capacity, 4))

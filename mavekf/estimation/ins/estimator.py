@@ -68,13 +68,11 @@ import numpy as np
 
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
-from .. import air_data
 from ..attitude_stage import accel_tilt
 from ..bookkeeping import EstimatorBookkeeping
-from ..magnetics import Magnetics
+from ..frontend import InputFrontEnd
 from ..navigation_stage import LocalFrame
 from ..settings import G0, EstimatorConfig
-from ..temperature import TemperatureModel
 from . import model as m
 from .delay_buffer import ImuQueue, MeasurementQueue, OutputPredictor
 from .filter import InsFilter
@@ -104,6 +102,11 @@ class InsEstimator(EstimatorBookkeeping):
         self._rate_dts: list = []
         self._early: list = []  # samples before the rate decision, for a fallback
         self._rate_t = None
+        ic = self.cfg.ins
+        # raw rates (no low-pass: the strapdown integrates them), the INS's own magnetometer rate
+        self.fe = InputFrontEnd(self.cfg, self._reject, self._event, self.reset_all, prefilter=False,
+                                use_mag=self.cfg.mode != "two_stage",
+                                mag_min_interval_s=1.0 / ic.mag_max_rate_hz if ic.mag_max_rate_hz > 0 else 0.0)
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -111,8 +114,7 @@ class InsEstimator(EstimatorBookkeeping):
         c = self.cfg
         ic = c.ins
         self.ic = ic
-        self.mag = Magnetics(c.magnetics)
-        self.temp = TemperatureModel(c.temperature)
+        self.mag = self.fe.magnetics
         self.f: Optional[InsFilter] = None
         self.out: Optional[OutputPredictor] = None
         self._imuq = ImuQueue()
@@ -184,10 +186,12 @@ class InsEstimator(EstimatorBookkeeping):
             return
         self.resets["all"] = self.resets.get("all", 0) + 1
         self._n_counted += 1
+        self.fe.restart()
         self._setup()
         self._event(f"estimator reset: {reason}")
 
     def set_vehicle(self, fixed_wing: bool) -> None:
+        self.fe.set_vehicle(fixed_wing)
         if self._fallback is not None:
             self._fallback.set_vehicle(fixed_wing)
         if fixed_wing != self._wing:
@@ -262,8 +266,6 @@ class InsEstimator(EstimatorBookkeeping):
             self._fallback.update_imu(s)
             return
         if self._early is not None:
-            if s.boot != self._boot:
-                self._check_boot(s.boot)
             if self._decide_rate(s):
                 return
             if self._early is not None:
@@ -271,38 +273,15 @@ class InsEstimator(EstimatorBookkeeping):
         self._imu(s)
 
     def _imu(self, s: ImuSample) -> None:
-        t, p, q, r, ax, ay, az, mg, tc, boot = s
-        if boot != self._boot:
-            self._check_boot(boot)
-        if not all(math.isfinite(v) for v in (t, p, q, r)):
-            self._reject("imu_nonfinite")
+        u = self.fe.imu(s)  # checked, timed, temperature-compensated, magnetometer calibrated
+        if u is None:
             return
+        t, dt, gap = u.time_s, u.dt_s, u.gap_s
+        p, q, r, ax, ay, az = u.p_rps, u.q_rps, u.r_rps, u.ax_mps2, u.ay_mps2, u.az_mps2
+        mg = u.mag_body
         g = self.cfg.guards
-        if max(abs(p), abs(q), abs(r)) > g.max_rate_rps:
-            self._reject("gyro_range")
-            return
-        acc_ok = all(math.isfinite(v) for v in (ax, ay, az))
-        if not acc_ok:
-            self._reject("accel_nonfinite")
-        elif max(abs(ax), abs(ay), abs(az)) >= self._sat:
-            self._reject("accel_saturated")
-            acc_ok = False
-        if self.temp.imu_active and tc is not None and math.isfinite(tc):
-            b = self.temp.imu_bias(tc)
-            p, q, r, ax, ay, az = p - b[0], q - b[1], r - b[2], ax - b[3], ay - b[4], az - b[5]
-        tp = self._t_imu
-        if tp is not None:
-            dt = t - tp
-            if not dt > 0.0:
-                if dt < -g.reset_gap_s:
-                    self.reset_all(f"IMU time went back {-dt:.1f} s")
-                else:
-                    self._reject("imu_dt")
-                return
-        else:
-            dt = 0.0
         self._t_imu = t
-        if not acc_ok:
+        if not (u.accel_ok and u.accel_axes == 7):
             # gyro only: hold the last specific force (a saturated or broken
             # axis for a sample or two), as the cascade keeps integrating the gyro
             if self._last is None:
@@ -317,11 +296,12 @@ class InsEstimator(EstimatorBookkeeping):
                 self._mag_sample(mg, t)
                 return
             last = None
+        if gap:
+            dt = gap
         if last is None or dt == 0.0:
             self._mag_sample(mg, t)
             return
-        if dt > self._max_dt:
-            self._reject("imu_gap")
+        if gap:  # counted by the front-end (imu_gap)
             if dt > g.reset_gap_s:
                 self._count_reset("attitude", f"IMU gap of {dt:.1f} s: re-aligned")
                 self._realign()
@@ -730,7 +710,7 @@ class InsEstimator(EstimatorBookkeeping):
             elif t - since > ic.gps_reset_time_s:
                 setattr(self, attr, None)
                 tgt = x.p if what == "position" else x.v
-                for i, j in enumerate(idx):
+                for i in range(len(idx)):
                     tgt[i] = vals[i]
                 f.set_state_variance(idx, sd)
                 self._count_reset("navigation", f"GPS {what} persistently rejected: reset to GPS")
@@ -767,25 +747,12 @@ class InsEstimator(EstimatorBookkeeping):
         self._event(f"navigation initialised: ground speed {gs:.1f} m/s")
 
     # ------------------------------------------------------------ inputs
-    def _mag_sample(self, mg, t: float) -> None:
-        if mg is None:
+    def _mag_sample(self, mb, t: float) -> None:
+        """A calibrated body-axes reading (the front-end checked, calibrated
+        and decimated it to ``ins.mag_max_rate_hz``), fused at the horizon."""
+        if mb is None or self.f is None:
             return
-        try:
-            mx, my, mz = (float(v) for v in mg)
-        except (TypeError, ValueError):
-            self._reject("mag_invalid")
-            return
-        lim = self.cfg.magnetics.max_field_gauss
-        if not all(math.isfinite(v) and -lim < v < lim for v in (mx, my, mz)) or not (mx or my or mz):
-            self._reject("mag_invalid")
-            return
-        tq = self._t_mag_q
-        if tq is not None and 0.0 <= t - tq < self._mag_min_dt:
-            return
-        self._t_mag_q = t
-        if self.f is None or self.cfg.mode == "two_stage":
-            return
-        self._measq.push(t, "mag", self.mag.correct((mx, my, mz)))
+        self._measq.push(t, "mag", mb)
 
     def update_pressure(self, s: PressureSample) -> None:
         if self._fallback is not None:
@@ -798,54 +765,22 @@ class InsEstimator(EstimatorBookkeeping):
         self._pressure(s)
 
     def _pressure(self, s: PressureSample) -> None:
-        if s.boot != self._boot:
-            self._check_boot(s.boot)
-        ad = self.cfg.air_data
-        t, ps, dp = s.time_s, s.static_pa, s.diff_pa
-        if not (math.isfinite(t) and math.isfinite(ps) and ad.min_static_pa <= ps <= ad.max_static_pa):
-            self._reject("pressure_invalid")
+        d = self.fe.pressure(s)  # checked, compensated, low-passed; ISA density and TAS
+        if d is None:
             return
-        if dp is not None and not (math.isfinite(dp) and abs(dp) <= ad.max_abs_diff_pa):
-            self._reject("diff_pressure_invalid")
-            dp = None
-        if self._t_baro is not None and not t > self._t_baro:
-            if t < self._t_baro - self.cfg.guards.reset_gap_s:
-                self._t_baro = None
-            else:
-                self._reject("pressure_dt")
-                return
-        self._t_baro = t
-        tc = s.temperature_c if s.temperature_c is not None and math.isfinite(s.temperature_c) else None
-        if self.temp.pressure_active and tc is not None:
-            ps -= self.temp.static_bias(tc)
-            if dp is not None:
-                dp -= self.temp.diff_bias(tc)
-        h = air_data.baro_altitude(ps, ad.qnh_pa)
+        t, h = d.time_s, d.baro_alt_m
         self._baro_alt = h
-        va = None
-        if dp is not None:
-            if ad.density_temperature == "sample":
-                temp_c = tc if tc is not None and -80.0 < tc < 80.0 else ad.default_temperature_c
-            else:
-                hp = h if ad.qnh_pa == air_data.P0_PA else air_data.baro_altitude(ps)
-                temp_c = air_data.T0_K - 273.15 - air_data.LAPSE_K_PER_M * hp + ad.isa_offset_c
-            rho = air_data.density(ps, temp_c)
-            va = air_data.airspeed(ad.diff_scale * (dp - ad.diff_offset_pa), rho)
-            if va > ad.max_airspeed_mps:
-                self._reject("airspeed_range")
-                va = None
-            else:
-                self._va, self._t_va = va, t
-                if not self._va_event:
-                    self._va_event = True
-                    self._event("airspeed from the differential-pressure sensor")
+        has_pitot = s.diff_pa is not None
+        va = d.tas_mps if math.isfinite(d.tas_mps) and self.fe.airspeed_measured else None
+        if va is not None:
+            self._va, self._t_va = va, t
         if self.f is None:
             return
         if self._alt_ref is None:
             self._alt_ref = h
         self._est_valid = False
         self._measq.push(t, "baro", h - self._alt_ref)
-        if self._wing and (va is not None or dp is None):
+        if self._wing and (va is not None or not has_pitot):
             self._measq.push(t, "tas", va)
 
     # ------------------------------------------------------------------ GPS
@@ -860,30 +795,11 @@ class InsEstimator(EstimatorBookkeeping):
         self._gps(fix)
 
     def _gps(self, fix: GpsFix) -> None:
-        if fix.boot != self._boot:
-            self._check_boot(fix.boot)
-        nc = self.cfg.navigation
+        gi = self.fe.gps(fix)  # checked (validity, fix type, accuracy, staleness)
+        if gi is None:
+            return
         ic = self.ic
         t = fix.time_s
-        vals = (t, fix.lat_deg, fix.lon_deg, fix.alt_m, fix.groundspeed_mps, fix.course_rad)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
-            self._reject("gps_invalid")
-            return
-        if fix.fix_type < nc.min_fix_type:
-            self._reject("gps_nofix")
-            return
-        if abs(fix.lat_deg) > 90.0 or abs(fix.lon_deg) > 180.0 or not (0.0 <= fix.groundspeed_mps <= nc.max_groundspeed_mps):
-            self._reject("gps_invalid")
-            return
-        if fix.h_acc_m is not None and (not math.isfinite(fix.h_acc_m) or fix.h_acc_m > nc.max_h_acc_m):
-            self._reject("gps_accuracy")
-            return
-        if self._t_gps is not None and t <= self._t_gps:
-            if t < self._t_gps - self.cfg.guards.reset_gap_s:
-                self._t_gps = None
-            else:
-                self._reject("gps_stale")
-                return
         self._t_gps = t
         if self._frame is None:
             self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
@@ -897,7 +813,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._event(f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m")
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
         gs, chi = fix.groundspeed_mps, fix.course_rad
-        vn, ve = gs * math.cos(chi), gs * math.sin(chi)
+        vn, ve = gi.vn_mps, gi.ve_mps
         h_acc = fix.h_acc_m
         sd_p = max(h_acc, ic.gps_position_noise_m) if h_acc is not None else ic.gps_position_default_m
         va_ = fix.vel_acc_mps

@@ -332,7 +332,7 @@ def predict_nominal(x: Nominal, dang, dvel, dt: float) -> None:
 def _transition_index() -> np.ndarray:
     """Flat indices into the N×N ``F`` of the entries :func:`transition_entries`
     returns, in its order."""
-    idx = []
+    idx: list = []
 
     def block(r0, c0):
         idx.extend((r0 + i) * N_STATES + c0 + j for i in range(3) for j in range(3))
