@@ -27,6 +27,8 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "CascadedEKF": "mavekf.estimation.cascade",
     "VGO": "mavekf.estimation.vgo",
+    "InsEstimator": "mavekf.estimation.ins.estimator",
+    "make_estimator": "mavekf.estimation",
     "EstimatorConfig": "mavekf.estimation.settings",
     "ImuSample": "mavekf.samples",
     "PressureSample": "mavekf.samples",
@@ -37,11 +39,13 @@ _EXPORTS = {
 
 __all__ = [
     "VGO", "CascadedEKF", "Estimate", "EstimatorConfig", "EstimatorHealth",
-    "GpsFix", "ImuSample", "PressureSample",
+    "GpsFix", "ImuSample", "InsEstimator", "PressureSample", "make_estimator",
 ]
 
 if TYPE_CHECKING:
+    from mavekf.estimation import make_estimator
     from mavekf.estimation.cascade import CascadedEKF
+    from mavekf.estimation.ins.estimator import InsEstimator
     from mavekf.estimation.settings import EstimatorConfig
     from mavekf.estimation.vgo import VGO
     from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample

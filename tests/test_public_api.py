@@ -47,7 +47,7 @@ def _estimator_classes():
     from mavekf.wiring import ESTIMATOR_KINDS, make_estimator
 
     classes = {type(make_estimator(kind, MavekfConfig())) for kind in ESTIMATOR_KINDS}
-    classes |= {mavekf.CascadedEKF, mavekf.VGO}
+    classes |= {mavekf.CascadedEKF, mavekf.VGO, mavekf.InsEstimator}
     return sorted(classes, key=lambda c: c.__name__)
 
 
