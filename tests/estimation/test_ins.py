@@ -63,6 +63,7 @@ def test_factory_builds_each_kind():
         EstimatorConfig(kind="kalman")
 
 
+@pytest.mark.slow
 def test_synthetic_flight_accuracy_and_healthy_covariance():
     """A turn in wind: attitude to a fraction of a degree, wind to a few
     tenths, and P symmetric positive definite at every step."""
@@ -97,6 +98,7 @@ def _delay(fl, lag):
     return fl
 
 
+@pytest.mark.slow
 def test_delayed_fusion_uses_the_fix_time_of_validity():
     """Fixes 0.15 s old: fused at their time of validity (the horizon), the
     turn costs no accuracy; fused as if current, position and attitude
@@ -163,6 +165,7 @@ def test_in_flight_alignment_in_a_turn():
     assert roll < 1.0 and pitch < 1.0 and yaw < 2.0, (roll, pitch, yaw)
 
 
+@pytest.mark.slow
 def test_pitot_scale_is_learnt_in_turns():
     """A pitot reading 10 % low (scale 0.9): the state finds it in turns and
     the wind is right; without the state's learning the wind is off."""
@@ -241,6 +244,7 @@ def test_multirotor_fuses_no_airspeed_or_sideslip():
     assert _hpos(tr, e) < 3.0
 
 
+@pytest.mark.slow
 def test_gps_glitch_is_gated_then_reset():
     """A 100 m jump for 2 s is refused (counted); a permanent one is
     accepted after gps_reset_time_s (a reset, reported)."""
@@ -258,6 +262,7 @@ def test_gps_glitch_is_gated_then_reset():
     assert e.health.resets.get("navigation", 0) >= 1
 
 
+@pytest.mark.slow
 def test_dead_reckoning_on_airspeed_during_a_gps_outage():
     fl = make_flight(duration_s=200.0, turn=(60.0, 140.0))
     fl.gps = [g for g in fl.gps if not 150.0 <= g.time_s < 180.0]
