@@ -20,12 +20,10 @@ import subprocess
 import sys
 import time
 
-from mavekf.constants import wrap_pi
 from mavekf.estimation import CLI_CHOICES, estimator_kind
 from mavekf.pipeline import ATTITUDE, Sink
 from mavekf.sitl_process import free_udp_port, sitl_command
 
-EARTH_R = 6378137.0
 
 def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=120.0, metavar="S", help="seconds of simulated flight (default 120)")
