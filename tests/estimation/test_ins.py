@@ -227,7 +227,7 @@ def test_low_rate_stream_goes_to_the_cascade():
         getattr(est, {"imu": "update_imu", "pressure": "update_pressure", "gps": "update_gps"}[kind])(s)
         ev += est.pop_events()
     assert isinstance(est.delegate, CascadedEKF)
-    assert any("too slow to integrate" in x for x in ev)
+    assert any("too slow to integrate" in getattr(x, "text", x) for x in ev)
     assert est.estimate is not None and est.initialised
 
 

@@ -62,7 +62,7 @@ the cascade has the same event.
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -70,6 +70,7 @@ from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, Pressur
 
 from ..attitude_stage import accel_tilt
 from ..bookkeeping import EstimatorBookkeeping
+from ..events import notice, warning
 from ..frontend import InputFrontEnd
 from ..navigation_stage import LocalFrame
 from ..settings import G0, EstimatorConfig
@@ -97,11 +98,11 @@ class InsEstimator(EstimatorBookkeeping):
         self._wing = True
         self._n_counted = 0  # bumped by every rejection or reset (the estimate copies the dicts then)
         self._counts_key = -1
-        self._counts = ({}, {})
-        self._fallback = None  # a CascadedEKF once the IMU rate is too low
+        self._counts: tuple = ({}, {})
+        self._fallback: Optional[Any] = None  # a CascadedEKF once the IMU rate is too low
         self._rate_dts: list = []
-        self._early: list = []  # samples before the rate decision, for a fallback
-        self._rate_t = None
+        self._early: Optional[list] = []  # samples before the rate decision, for a fallback
+        self._rate_t: Optional[float] = None
         ic = self.cfg.ins
         # raw rates (no low-pass: the strapdown integrates them), the INS's own magnetometer rate
         self.fe = InputFrontEnd(self.cfg, self._reject, self._event, self.reset_all, prefilter=False,
@@ -119,49 +120,62 @@ class InsEstimator(EstimatorBookkeeping):
         self.out: Optional[OutputPredictor] = None
         self._imuq = ImuQueue()
         self._measq = MeasurementQueue()
-        self._t_imu = None
-        self._last = None  # (p, q, r, ax, ay, az) of the previous sample (trapezoid)
+        self._t_imu: Optional[float] = None
+        self._last: Optional[tuple] = None  # (p, q, r, ax, ay, az) of the previous sample (trapezoid)
         self._acc = [0.0] * 6
         self._acc_dt = 0.0
         self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
         self._align_rot = 0.0
-        self._t_h = None  # horizon time
+        self._t_h: float = -math.inf  # horizon time
         self._frame: Optional[LocalFrame] = None
-        self._alt_ref = None  # altitude (MSL, or baro) of p_D = 0
+        self._alt_ref: Optional[float] = None  # altitude (MSL, or baro) of p_D = 0
         self._baro_alt = NAN
-        self._t_baro = None
+        self._t_baro: Optional[float] = None
         self._va = NAN
-        self._t_va = None
+        self._t_va: Optional[float] = None
         self._va_event = False
-        self._t_gps = None  # time stamp of the last fix received
-        self._t_gps_fused = None
+        self._t_gps: Optional[float] = None  # time stamp of the last fix received
+        self._t_gps_fused: Optional[float] = None
         self._gps_ok = False
-        self._last_fix = None  # (t, n, e, alt, vn, ve, gs, course) before alignment
+        self._last_fix: Optional[tuple] = None  # (t, n, e, alt, vn, ve, gs, course) before alignment
         self._nav = False
-        self._pos_gated_since = None
-        self._vel_gated_since = None
-        self._t_mag = None
-        self._t_mag_q = None
-        self._mag_gated_since = None
-        self._heading = None  # None, "mag", "course"
+        self._pos_gated_since: Optional[float] = None
+        self._vel_gated_since: Optional[float] = None
+        self._t_mag: Optional[float] = None
+        self._t_mag_q: Optional[float] = None
+        self._mag_gated_since: Optional[float] = None
+        self._heading: Optional[str] = None  # None, "mag", "course"
         self._wind_active = False
         self._scale_active = False
         self._gps_delay = ic.gps_delay_s
-        self._t_fake = None
-        self._fake_pos = None
+        self._t_fake: Optional[float] = None
+        self._fake_pos: Optional[tuple] = None
         self._rates = (0.0, 0.0, 0.0)
         self._ratios = [0.0, 0.0, 0.0]  # attitude (airspeed/sideslip), heading, navigation
-        self._est = None
+        self._est: Optional[Estimate] = None
         self._est_valid = False
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
-        self._q_key = None
-        self._qd = None
+        self._q_key: Optional[tuple] = None
+        self._qd: np.ndarray = np.zeros(m.N_STATES)
         self._max_var = np.array([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
                                  + [1e4] * 2 + [1e6, 1.0, 10.0])
         g = c.guards
         self._max_dt = g.max_imu_dt_s
         self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
         self._mag_min_dt = 1.0 / ic.mag_max_rate_hz if ic.mag_max_rate_hz > 0 else 0.0
+
+    @property
+    def _filt(self) -> InsFilter:
+        """The filter, where the code runs only once it exists."""
+        f = self.f
+        assert f is not None
+        return f
+
+    @property
+    def _outp(self) -> OutputPredictor:
+        o = self.out
+        assert o is not None
+        return o
 
     # ------------------------------------------------------------ public API
     @property
@@ -188,7 +202,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._n_counted += 1
         self.fe.restart()
         self._setup()
-        self._event(f"estimator reset: {reason}")
+        self._event(warning("estimator_reset", f"estimator reset: {reason}", "all"))
 
     def set_vehicle(self, fixed_wing: bool) -> None:
         self.fe.set_vehicle(fixed_wing)
@@ -196,8 +210,8 @@ class InsEstimator(EstimatorBookkeeping):
             self._fallback.set_vehicle(fixed_wing)
         if fixed_wing != self._wing:
             self._wing = fixed_wing
-            self._event("INS: " + ("fixed wing: airspeed and sideslip fused in flight"
-                                   if fixed_wing else "not a fixed wing: no airspeed or sideslip fusion"))
+            self._event(notice("vehicle", "INS: " + ("fixed wing: airspeed and sideslip fused in flight"
+                                                     if fixed_wing else "not a fixed wing: no airspeed or sideslip fusion")))
             if not fixed_wing and self._wind_active and self.f is not None:
                 self._wind_active = self._scale_active = False
                 self.f.set_state_variance((m.WIND, m.WIND + 1), self.ic.initial_wind_sd_mps)
@@ -213,7 +227,9 @@ class InsEstimator(EstimatorBookkeeping):
     # ------------------------------------------------------------ rate check
     def _decide_rate(self, s) -> bool:
         """Collect the first intervals; True once handed to the cascade."""
-        self._early.append(s)
+        early = self._early
+        assert early is not None
+        early.append(s)
         if type(s) is not ImuSample:
             return False
         t = s.time_s
@@ -224,32 +240,33 @@ class InsEstimator(EstimatorBookkeeping):
         if len(self._rate_dts) < _RATE_SAMPLES:
             return False
         dt = sorted(self._rate_dts)[len(self._rate_dts) // 2]
-        early, self._early = self._early, None
+        self._early = None
         if dt * self.ic.min_imu_rate_hz > 1.0:
             from ..cascade import CascadedEKF
 
             cas = CascadedEKF(self.cfg)
             cas.set_vehicle(self._wing)
-            self._event(f"INS: IMU at {1.0 / dt:.1f} Hz is too slow to integrate (needs {self.ic.min_imu_rate_hz:.0f} Hz):"
-                        " the cascaded EKF estimates this stream")
+            self._event(warning("imu_rate", f"INS: IMU at {1.0 / dt:.1f} Hz is too slow to integrate (needs "
+                                f"{self.ic.min_imu_rate_hz:.0f} Hz): the cascaded EKF estimates this stream"))
             cas.pop_events()  # its own "accelerometer model" line says nothing new here
             self._fallback = cas
             for x in early:
-                self._feed_cascade(x)
+                self._feed_cascade(cas, x)
             return True
-        self._event(f"INS: IMU at {1.0 / dt:.0f} Hz, strapdown integration")
+        self._event(notice("imu_rate", f"INS: IMU at {1.0 / dt:.0f} Hz, strapdown integration"))
         for x in early[:-1]:  # the last one is being processed by the caller
             self._dispatch(x)
         return False
 
-    def _feed_cascade(self, s) -> None:
+    @staticmethod
+    def _feed_cascade(cas, s) -> None:
         k = type(s)
         if k is ImuSample:
-            self._fallback.update_imu(s)
+            cas.update_imu(s)
         elif k is PressureSample:
-            self._fallback.update_pressure(s)
+            cas.update_pressure(s)
         elif k is GpsFix:
-            self._fallback.update_gps(s)
+            cas.update_gps(s)
 
     def _dispatch(self, s) -> None:
         k = type(s)
@@ -319,7 +336,7 @@ class InsEstimator(EstimatorBookkeeping):
         da = (h * (p + last[0]), h * (q + last[1]), h * (r + last[2]))
         dv = (h * (ax + last[3]), h * (ay + last[4]), h * (az + last[5]))
         f = self.f
-        self.out.step(da, dv, dt, f.x.bg, f.x.ba)
+        self._outp.step(da, dv, dt, f.x.bg, f.x.ba)
         acc = self._acc
         acc[0] += da[0]
         acc[1] += da[1]
@@ -331,7 +348,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._mag_sample(mg, t)
         if self._acc_dt >= self.ic.filter_period_s - 1e-9:
             self._imuq.push(t, tuple(acc[:3]), tuple(acc[3:]), self._acc_dt)
-            self.out.snapshot(t)
+            self._outp.snapshot(t)
             self._acc = [0.0] * 6
             self._acc_dt = 0.0
         self._advance(t - self.ic.max_gps_delay_s)
@@ -339,7 +356,7 @@ class InsEstimator(EstimatorBookkeeping):
     def _count_reset(self, stage: str, reason: str) -> None:
         self.resets[stage] = self.resets.get(stage, 0) + 1
         self._n_counted += 1
-        self._event(f"{stage} stage reset: {reason}")
+        self._event(warning("stage_reset", f"{stage} stage reset: {reason}", stage))
 
     def _reject(self, name: str) -> None:
         self.rejected[name] = self.rejected.get(name, 0) + 1
@@ -408,7 +425,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._heading = None
         self._imuq.clear()
         self._measq.clear()
-        self._event(f"attitude aligned: roll {math.degrees(roll):.1f} deg, pitch {math.degrees(pitch):.1f} deg")
+        self._event(notice("aligned", f"attitude aligned: roll {math.degrees(roll):.1f} deg, pitch {math.degrees(pitch):.1f} deg", "attitude"))
         lf = self._last_fix
         if lf is not None and t - lf[0] < 2.0:
             self._nav_from_fix(*lf[1:8])
@@ -431,7 +448,7 @@ class InsEstimator(EstimatorBookkeeping):
     def _set_yaw(self, psi: float, sd: float, source: str) -> None:
         """Turn the attitude about NED down to heading ``psi`` (filter and
         output), forget the heading's correlations; the tilt is kept."""
-        f = self.f
+        f = self._filt
         _, _, yaw = m.euler(f.x.q)
         d = _wrap(psi - yaw)
         rz = m.quat_exp(0.0, 0.0, d)
@@ -444,7 +461,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._heading = source
         if first or source == "course":
             what = "magnetometer" if source == "mag" else "GPS course"
-            self._event(f"heading aligned from {what}: {math.degrees(psi):.1f} deg")
+            self._event(notice("aligned", f"heading aligned from {what}: {math.degrees(psi):.1f} deg", "heading"))
         else:
             self._count_reset("heading", f"heading reset to the {source}: {math.degrees(d):+.1f} deg")
 
@@ -452,7 +469,7 @@ class InsEstimator(EstimatorBookkeeping):
     def _advance(self, horizon_t: float) -> None:
         """Move the filter to ``horizon_t``: predict over the due IMU steps,
         fuse the measurements valid by then, correct the output."""
-        f = self.f
+        f = self._filt
         ic = self.ic
         imuq, measq = self._imuq, self._measq
         while True:
@@ -482,13 +499,13 @@ class InsEstimator(EstimatorBookkeeping):
                 fused = True
             if fused:
                 self._supervise(ts)
-                f = self.f
+                f = self._filt
                 if f is None:
                     return
-            self.out.correct(ts, f.x, fused)
+            self._outp.correct(ts, f.x, fused)
 
     def _supervise(self, t: float) -> None:
-        f = self.f
+        f = self._filt
         x = f.x
         lim = self.ic.max_gyro_bias_rps
         x.bg = [min(lim, max(-lim, b)) for b in x.bg]
@@ -513,7 +530,7 @@ class InsEstimator(EstimatorBookkeeping):
         if self._t_fake is not None and t - self._t_fake < 0.2:
             return False
         self._t_fake = t
-        f = self.f
+        f = self._filt
         if self._fake_pos is None:
             self._fake_pos = (f.x.p[0], f.x.p[1])
         r = self.ic.fake_position_noise_m ** 2
@@ -543,7 +560,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._fuse_gps(t, data)
 
     def _fuse_baro(self, h_rel: float) -> None:
-        f = self.f
+        f = self._filt
         val, h = m.h_baro(f.x)
         f.begin()
         ok, _ = f.scalar(h_rel - val, h, self.ic.baro_noise_m ** 2, self.ic.gate_chi2)
@@ -555,7 +572,7 @@ class InsEstimator(EstimatorBookkeeping):
         """True airspeed (``va``, None without a pitot) and β = 0."""
         if not self._wing:
             return
-        f = self.f
+        f = self._filt
         ic = self.ic
         x = f.x
         if va is not None and va < ic.min_flying_airspeed_mps:
@@ -573,7 +590,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._wind_active = True
             self._scale_active = va is not None
             f.frozen = _SCALE_ONLY  # moved only by the airspeed in turns (below)
-            self._event(f"wind states active: {x.w[0]:.1f}/{x.w[1]:.1f} m/s")
+            self._event(notice("source", f"wind states active: {x.w[0]:.1f}/{x.w[1]:.1f} m/s", "navigation"))
         if va is not None and not self._scale_active:
             self._scale_active = True
         f.begin()
@@ -598,7 +615,7 @@ class InsEstimator(EstimatorBookkeeping):
         f.commit()
 
     def _fuse_mag(self, t: float, mb) -> None:
-        f = self.f
+        f = self._filt
         ic = self.ic
         x = f.x
         b0 = self.mag.b0
@@ -622,7 +639,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._heading = "mag"
             x.dm = _wrap(psi_m - yaw)
             f.set_state_variance((m.MAGOFF,), ic.initial_yaw_sd_rad)
-            self._event(f"magnetometer in use for heading (offset {math.degrees(x.dm):+.1f} deg)")
+            self._event(notice("source", f"magnetometer in use for heading (offset {math.degrees(x.dm):+.1f} deg)", "heading"))
             return
         f.begin()
         if ic.mag_fusion == "heading":
@@ -658,7 +675,7 @@ class InsEstimator(EstimatorBookkeeping):
 
     def _fuse_gps(self, t: float, d) -> None:
         n, e, alt, vn, ve, sd_p, sd_v, sd_h, gs, course = d
-        f = self.f
+        f = self._filt
         ic = self.ic
         if not self._nav:
             self._nav_from_fix(n, e, alt, vn, ve, gs, course, sd_p, sd_v, sd_h)
@@ -696,7 +713,7 @@ class InsEstimator(EstimatorBookkeeping):
         if okp or okv:
             self._t_gps_fused = t
             if not self._gps_ok:
-                self._event("GPS fused")
+                self._event(notice("gps_fused", "GPS fused", "navigation"))
             self._gps_ok = True
         # a glitch is held off; rejected for gps_reset_time_s, the state is wrong
         for ok, attr, idx, vals, sd, what in ((okp, "_pos_gated_since", (m.POS, m.POS + 1), (n, e), sd_p, "position"),
@@ -719,7 +736,7 @@ class InsEstimator(EstimatorBookkeeping):
     def _nav_from_fix(self, n, e, alt, vn, ve, gs, course, sd_p=None, sd_v=None, sd_h=None) -> None:
         """First fix: position and velocity from GPS (and heading from the
         course when there is none yet, moving)."""
-        f = self.f
+        f = self._filt
         ic = self.ic
         sd_p = sd_p if sd_p is not None else ic.gps_position_default_m
         sd_v = sd_v if sd_v is not None else ic.gps_velocity_noise_mps
@@ -744,7 +761,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._t_gps_fused = self._t_h
         if self._heading is None and gs >= self.cfg.navigation.min_course_speed_mps:
             self._set_yaw(course, 0.5, "course")
-        self._event(f"navigation initialised: ground speed {gs:.1f} m/s")
+        self._event(notice("aligned", f"navigation initialised: ground speed {gs:.1f} m/s", "navigation"))
 
     # ------------------------------------------------------------ inputs
     def _mag_sample(self, mb, t: float) -> None:
@@ -804,13 +821,13 @@ class InsEstimator(EstimatorBookkeeping):
         if self._frame is None:
             self._frame = LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
             b0_old = self.mag.b0
-            self._event(self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m))
+            self._event(notice("field", self.mag.set_location(fix.lat_deg, fix.lon_deg, fix.alt_m)))
             b0 = self.mag.b0
             dd = math.atan2(b0[1], b0[0]) - math.atan2(b0_old[1], b0_old[0])
             if dd and self.f is not None and self._heading == "mag":
                 self._set_yaw(m.euler(self.f.x.q)[2] + dd, self.f.sd(m.ATT + 2), "mag")
-                self._event(f"heading moved {math.degrees(dd):+.1f} deg to the local declination")
-            self._event(f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m")
+                self._event(notice("field", f"heading moved {math.degrees(dd):+.1f} deg to the local declination", "heading"))
+            self._event(notice("origin", f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m", "navigation"))
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
         gs, chi = fix.groundspeed_mps, fix.course_rad
         vn, ve = gi.vn_mps, gi.ve_mps
@@ -841,17 +858,17 @@ class InsEstimator(EstimatorBookkeeping):
         f = self.f
         if f is None:
             return None
-        o = self.out.x
+        o = self._outp.x
         x = f.x
         P = f.P
-        t = self._t_imu
+        t = self._t_imu if self._t_imu is not None else self._t_h
         roll, pitch, yaw = m.euler(o.q)
         sd_roll, sd_pitch, sd_yaw = m.euler_sd(o.q, P[0:3, 0:3].tolist())
         heading_ok = self._heading is not None and sd_yaw < 0.35
         gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self.cfg.navigation.gps_timeout_s + self.ic.max_gps_delay_s
         if self._gps_ok and not gps_ok:
             self._gps_ok = False
-            self._event("GPS lost: navigation dead-reckoning")
+            self._event(warning("gps_lost", "GPS lost: navigation dead-reckoning", "navigation"))
         vn, ve, vd = o.v
         dg = P.diagonal().tolist()
 
@@ -859,7 +876,7 @@ class InsEstimator(EstimatorBookkeeping):
             v = dg[i]
             return math.sqrt(v) if v > 0.0 else 0.0
 
-        if self._nav:
+        if self._nav and self._frame is not None:
             north, east = o.p[0], o.p[1]
             lat, lon = self._frame.to_latlon(north, east)
             n_sd, e_sd = sd(m.POS), sd(m.POS + 1)
