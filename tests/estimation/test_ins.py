@@ -291,3 +291,20 @@ def test_bad_input_is_counted_not_fatal():
     e = est.estimate
     assert all(math.isfinite(v) for v in e[:-1])
     assert e.health.rejected.get("gps_invalid") == 1 and e.health.rejected.get("imu_nonfinite") == 1
+
+
+def test_divergence_reinitialises_without_an_internal_error():
+    """A covariance driven out of its bounds (here by hand) re-initialises the
+    filter from the next samples, counted and reported, and the estimator
+    carries on."""
+    fl = make_flight(duration_s=40.0)
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    broke = False
+    for kind, s in fl.events():
+        getattr(est, {"imu": "update_imu", "pressure": "update_pressure", "gps": "update_gps"}[kind])(s)
+        if not broke and s.time_s > 20.0 and est.f is not None:
+            est.f.P[0, 0] = 1e6  # beyond max_var: the next fusion's supervision resets
+            broke = True
+    assert est.resets.get("navigation", 0) >= 1
+    e = est.estimate
+    assert e is not None and all(math.isfinite(v) for v in (e.roll_rad, e.pitch_rad))

@@ -499,9 +499,9 @@ class InsEstimator(EstimatorBookkeeping):
                 fused = True
             if fused:
                 self._supervise(ts)
-                f = self._filt
-                if f is None:
+                if self.f is None:  # diverged: re-aligning from the next samples
                     return
+                f = self.f
             self._outp.correct(ts, f.x, fused)
 
     def _supervise(self, t: float) -> None:
