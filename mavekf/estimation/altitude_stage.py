@@ -102,6 +102,19 @@ class AltitudeStage:
         ]
         return True
 
+    def at(self, t: float) -> tuple:
+        """(h, Var h, ḣ, Var ḣ) propagated to ``t`` without changing the state:
+        what the stage says at an estimate's time. Between pressure samples
+        that is a few ms, but after an input gap (a busy link drops seconds of
+        data) the last sample can be seconds old while the IMU has resumed: the
+        stale ``h`` would be off by the climb over the gap (25 m after 10 s at
+        2.5 m/s)."""
+        a, b, _, d, _, _ = self.P
+        dt = t - self.t if self.t is not None else 0.0
+        if not dt > 0.0:
+            return self.h, a, self.v, d
+        return self.h + self.v * dt, a + 2.0 * dt * b + dt * dt * d, self.v, d + self.qv * dt
+
     def update(self, z: float, r: float, baro: bool) -> bool:
         """Scalar update with z = h + b (baro) or z = h (GPS), Joseph form."""
         a, b, c, d, e, f = self.P

@@ -347,8 +347,8 @@ class CascadedEKF(EstimatorBookkeeping):
             north = east = vg = chi = wn = we = lat = lon = NAN
             n_sd = e_sd = vg_sd = chi_sd = wn_sd = we_sd = NAN
         if alt.initialised:
-            a, _, _, dd, _, _ = alt.P
-            h, h_sd, vz, vz_sd = alt.h, math.sqrt(max(a, 0.0)), alt.v, math.sqrt(max(dd, 0.0))
+            h, a, vz, dd = alt.at(t)  # at the IMU time, which may be seconds past the last pressure sample
+            h_sd, vz_sd = math.sqrt(max(a, 0.0)), math.sqrt(max(dd, 0.0))
         else:
             h = h_sd = vz = vz_sd = NAN
         if self.fe.airspeed_measured or nav.initialised:

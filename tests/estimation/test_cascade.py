@@ -406,3 +406,41 @@ def test_gyro_bias_integral_removes_a_constant_gyro_bias():
     assert out[20.0][0] < 1.0 and out[20.0][1] < 1.0 and out[20.0][2] < 3.0, out  # yaw: mag tilt coupling
     assert out[0.0][0] > 5.0 * out[20.0][0] and out[0.0][2] > 5.0 * out[20.0][2], out
     assert np.allclose(out[20.0][3], bias, atol=0.004), out
+
+
+def test_altitude_published_at_the_estimate_time_after_an_input_gap():
+    """A busy link drops seconds of data; the IMU resumes before the next
+    pressure sample. The estimate (time = the IMU's) must carry the altitude
+    at that time, not the last pressure sample's: climbing at 2.5 m/s, the
+    stale value was 25 m low after a 10 s gap (the e2e test's 'flake' on a
+    loaded machine at 10x speed-up)."""
+    fl = make_flight(seed=8, duration_s=80.0)
+    climb, t_climb = 2.5, 20.0
+    gap_imu, gap_air = (50.0, 60.0), (50.0, 60.3)  # pressure and GPS resume 0.3 s after the IMU
+
+    def h(t):
+        return 500.0 + climb * max(0.0, t - t_climb)
+
+    def pa(alt):
+        return 101325.0 * (1 - 0.0065 * alt / 288.15) ** 5.25588
+
+    ekf = CascadedEKF(_cfg())
+    errs = []
+    for kind, s in fl.events():
+        t = s.time_s
+        if gap_air[0] <= t < (gap_imu if kind == "imu" else gap_air)[1]:
+            continue
+        if t >= gap_air[1]:
+            break
+        if kind == "pressure":
+            s = s._replace(static_pa=s.static_pa + pa(h(t)) - pa(500.0))
+        elif kind == "gps":
+            s = s._replace(alt_m=s.alt_m + h(t) - 500.0)
+        getattr(ekf, "update_" + kind)(s)
+        e = ekf.estimate
+        if kind == "imu" and e is not None and e.time_s > 40.0:
+            errs.append((e.time_s, abs(e.alt_m - h(e.time_s))))
+    after = [x for t, x in errs if t >= gap_imu[1]]
+    assert len(after) > 20
+    assert max(after) < 1.0, max(after)
+    assert max(x for _, x in errs) < 1.0
