@@ -897,11 +897,10 @@ class InsEstimator(EstimatorBookkeeping):
         if self._alt_ref is not None:
             alt = self._alt_ref - o.p[2]
             alt_sd = sd(m.POS + 2)
-        if self._wind_active:
-            wn, we = x.w
-            wn_sd, we_sd = sd(m.WIND), sd(m.WIND + 1)
-        else:
-            wn = we = wn_sd = we_sd = NAN
+        # inactive wind states (nothing observes them yet, or not a wing): their
+        # value (0) with the prior σ, an estimate that says it knows little
+        wn, we = x.w
+        wn_sd, we_sd = sd(m.WIND), sd(m.WIND + 1)
         va_meas = self._t_va is not None and t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
         if self._wind_active or va_meas:
             a0, a1, a2 = vn - x.w[0], ve - x.w[1], vd
