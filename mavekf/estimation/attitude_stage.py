@@ -72,7 +72,18 @@ def A(x, u):
     )
 
 
-def h(x, u):
+def residual_body(x, res):
+    """The residual inertial acceleration ``res = [hx, hy, hz]`` (heading axes:
+    x forward-horizontal, y right-horizontal, z down) in body axes,
+    ``R_x(φ) R_y(θ) res``."""
+    phi, theta = x[0], x[1]
+    hx, hy, hz = res
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    w = st * hx + ct * hz
+    return np.array([ct * hx - st * hz, cf * hy + sf * w, -sf * hy + cf * w])
+
+
+def h(x, u, res=(0.0, 0.0, 0.0)):
     phi, theta = x[0], x[1]
     p, q, r, va = u
     sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
@@ -82,28 +93,37 @@ def h(x, u):
             r * va * ct - p * va * st - G * ct * sf,
             -q * va * ct - G * ct * cf,
         ]
-    )
+    ) + residual_body(x, res)
 
 
-def C(x, u):
+def C(x, u, res=(0.0, 0.0, 0.0)):
     phi, theta = x[0], x[1]
     p, q, r, va = u
     sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    r1, r2, r3 = residual_body(x, res)
+    w = st * res[0] + ct * res[2]
     return np.array(
         [
-            [0.0, q * va * ct + G * ct],
-            [-G * cf * ct, -r * va * st - p * va * ct + G * sf * st],
-            [G * sf * ct, (q * va + G * cf) * st],
+            [0.0, q * va * ct + G * ct - w],
+            [-G * cf * ct + r3, -r * va * st - p * va * ct + G * sf * st + sf * r1],
+            [G * sf * ct - r2, (q * va + G * cf) * st + cf * r1],
         ]
     )
 
 
-def R(u, cfg: AttitudeConfig, dt: float):
+def R(u, cfg: AttitudeConfig, dt: float, extra_psd: float = 0.0, u_theta: float = 0.0):
     """Measurement noise (diagonal) per IMU sample of period ``dt``: white
-    sensor noise plus the correlated model error as a PSD over dt, and the
-    eq 26 penalty on the x axis."""
-    s2 = cfg.accel_noise_mps2**2 + cfg.model_error_psd_m2ps3 / dt
-    return np.diag([s2 + cfg.pitch_rate_penalty * abs(u[1]), s2, s2])
+    sensor noise plus the correlated model error as a PSD over dt — the
+    steady part, the part that grows with the manoeuvre (a fraction of the
+    modelled centripetal acceleration ``|ω × v|``, at pitch ``u_theta``) and
+    ``extra_psd`` (the GPS residual's uncertainty) — and the eq 26 penalty on
+    the x axis."""
+    p, q, r, va = u
+    st, ct = math.sin(u_theta), math.cos(u_theta)
+    turn2 = va * va * (q * q + (r * ct - p * st) ** 2)  # |ω × v_b|², v_b = Va [cosθ, 0, sinθ]
+    k = cfg.turn_model_error
+    s2 = cfg.accel_noise_mps2**2 + (cfg.model_error_psd_m2ps3 + 2.0 * cfg.model_error_time_s * k * k * turn2 + extra_psd) / dt
+    return np.diag([s2 + cfg.pitch_rate_penalty * abs(q), s2, s2])
 
 
 def accel_tilt(ax: float, ay: float, az: float) -> tuple[float, float]:
@@ -117,7 +137,7 @@ class AttitudeStage:
 
     __slots__ = (
         "phi", "theta", "p11", "p12", "p22", "qpsd", "r0", "tau", "gate", "rpsd",
-        "test_ratio", "rejected", "consecutive", "initialised", "dphi", "dtheta",
+        "test_ratio", "rejected", "consecutive", "initialised", "dphi", "dtheta", "turn_psd", "manoeuvre_var",
     )
 
     def __init__(self, cfg: AttitudeConfig):
@@ -125,6 +145,8 @@ class AttitudeStage:
         self.r0 = cfg.accel_noise_mps2**2
         self.rpsd = cfg.model_error_psd_m2ps3
         self.tau = cfg.pitch_rate_penalty
+        self.turn_psd = 2.0 * cfg.model_error_time_s * cfg.turn_model_error**2
+        self.manoeuvre_var = 0.0  # the manoeuvre's share of the last R, (m/s²)² per sample
         self.gate = cfg.gate_chi2
         self.initialised = False
         self.phi = self.theta = 0.0
@@ -192,9 +214,16 @@ class AttitudeStage:
             theta = -_THETA_LIMIT
         self.phi, self.theta = phi, theta
 
-    def correct(self, ax, ay, az, p, q, r, va, dt, use_x=True, use_y=True, use_z=True) -> int:
+    def correct(self, ax, ay, az, p, q, r, va, dt, use_x=True, use_y=True, use_z=True,
+                hx=0.0, hy=0.0, extra_psd=0.0) -> int:
         """Sequential scalar updates of the three accelerometer axes; returns
         how many were accepted (the rest were gated and are counted).
+
+        ``hx, hy``: the residual inertial acceleration in heading axes
+        (:mod:`~mavekf.estimation.manoeuvre`), added to the expected specific
+        force as :func:`residual_body` (with its Jacobian); ``extra_psd`` its
+        uncertainty, (m/s²)²·s. The measurement noise also grows with the
+        modelled centripetal acceleration (:func:`R`).
 
         Unrolled by hand for speed: each axis is the same block with its own
         (z, h, c1, c2, R)."""
@@ -203,7 +232,15 @@ class AttitudeStage:
         st, ct = math.sin(theta0), math.cos(theta0)
         gct = G * ct
         pva, qva, rva = p * va, q * va, r * va
-        r0 = self.r0 + self.rpsd / dt
+        a2 = rva * ct - pva * st
+        mv = (self.turn_psd * (qva * qva + a2 * a2) + extra_psd) / dt
+        self.manoeuvre_var = mv
+        r0 = self.r0 + self.rpsd / dt + mv
+        # residual in body axes (hz = 0): r1 = cθ hx, r2 = cφ hy + sφ w, r3 = −sφ hy + cφ w, w = sθ hx
+        w = st * hx
+        r1 = ct * hx
+        r2 = cf * hy + sf * w
+        r3 = cf * w - sf * hy
         gate = self.gate
         dphi = dtheta = 0.0
         p11, p12, p22 = self.p11, self.p12, self.p22
@@ -213,9 +250,9 @@ class AttitudeStage:
         # the three axes, unrolled (x with the eq 26 penalty, then y, z)
         if use_x:
             c1 = 0.0
-            c2 = (qva + G) * ct
+            c2 = (qva + G) * ct - w
             rr = r0 + self.tau * abs(q)
-            y = (ax - (qva + G) * st) - c1 * dphi - c2 * dtheta
+            y = (ax - (qva + G) * st - r1) - c1 * dphi - c2 * dtheta
             pc1 = p11 * c1 + p12 * c2
             pc2 = p12 * c1 + p22 * c2
             s = c1 * pc1 + c2 * pc2 + rr
@@ -243,10 +280,10 @@ class AttitudeStage:
                 p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
                 accepted += 1
         if use_y:
-            c1 = -gct * cf
-            c2 = -rva * st - pva * ct + G * sf * st
+            c1 = -gct * cf + r3
+            c2 = -rva * st - pva * ct + G * sf * st + sf * r1
             rr = r0
-            y = (ay - (rva * ct - pva * st - gct * sf)) - c1 * dphi - c2 * dtheta
+            y = (ay - (a2 - gct * sf) - r2) - c1 * dphi - c2 * dtheta
             pc1 = p11 * c1 + p12 * c2
             pc2 = p12 * c1 + p22 * c2
             s = c1 * pc1 + c2 * pc2 + rr
@@ -274,10 +311,10 @@ class AttitudeStage:
                 p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
                 accepted += 1
         if use_z:
-            c1 = gct * sf
-            c2 = (qva + G * cf) * st
+            c1 = gct * sf - r2
+            c2 = (qva + G * cf) * st + cf * r1
             rr = r0
-            y = (az + qva * ct + gct * cf) - c1 * dphi - c2 * dtheta
+            y = (az + qva * ct + gct * cf - r3) - c1 * dphi - c2 * dtheta
             pc1 = p11 * c1 + p12 * c2
             pc2 = p12 * c1 + p22 * c2
             s = c1 * pc1 + c2 * pc2 + rr

@@ -74,6 +74,32 @@ class AttitudeConfig:
     (≈ 20 (m/s²)² at 100 Hz): a correlated error must not be weighted like
     independent samples, or the filter follows every gust (and its σ is
     too small). Gives a roll/pitch crossover of ~15 s against the gyro."""
+    turn_model_error: float = 0.05
+    """Extension (docs/estimator.md, "Manoeuvres"): the fraction of the
+    modelled centripetal acceleration ``|ω × v_b|`` that is uncertain (the
+    airspeed scale, α ≠ θ, sideslip, turn entry faster than the GPS residual
+    follows), as a model-error σ that grows with the manoeuvre; it enters the
+    measurement noise as a PSD over ``model_error_time_s``. 0 = the paper's
+    fixed R."""
+    model_error_time_s: float = 0.4
+    """Correlation time of the manoeuvre part of the model error, s (the
+    ~0.4 s of ``model_error_psd_m2ps3``)."""
+    manoeuvre_compensation: bool = True
+    """Extension: the residual inertial acceleration from GPS velocity
+    differences (``mavekf.estimation.manoeuvre``) is added to the
+    accelerometer's expectation; False = the paper's steady-flight model."""
+    gps_delay_s: float = 0.1
+    """Receiver delay, s: a GPS velocity describes the vehicle this long
+    before the fix's time stamp (u-blox M8 ~0.1 s; ArduPilot's GPS_DELAY_MS
+    is the same idea). Used to line up the GPS velocity differences with the
+    model's integrated acceleration."""
+    residual_time_constant_s: float = 0.5
+    """Low-pass of the GPS residual acceleration, s: a velocity difference
+    over 0.2 s carries 2σ_v²/Δt² of noise (σ_v 0.15 m/s: 1 m/s² per axis)."""
+    bias_max_manoeuvre_ratio: float = 1.0
+    """Gyro-bias learning pauses while the manoeuvre's share of the
+    accelerometer noise exceeds this multiple of the steady share (the tilt
+    reference is then not trusted), besides above ``gyro_bias_max_rate_rps``."""
     pitch_rate_penalty: float = 50.0
     """τ of eq 26 as ``R_x = R_x0 + τ |q|``; unit (m/s²)²·s/rad. At q = 0.2
     rad/s it adds 10 (m/s²)² to the x axis (+50 % at 100 Hz)."""

@@ -156,3 +156,130 @@ def run(est, flight, on_step=None):
             if e is not None:
                 out.append((flight.truth[max(ti - 1, 0)], e))
     return out
+
+
+# --------------------------------------------------------------------------- manoeuvres
+
+def _rot_x(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _rot_y(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _smooth(t, t0, t1):
+    """0 before t0, 1 after t1, a cosine ramp between."""
+    if t <= t0:
+        return 0.0
+    if t >= t1:
+        return 1.0
+    return 0.5 - 0.5 * math.cos(math.pi * (t - t0) / (t1 - t0))
+
+
+def takeoff_profile(t):
+    """(Va, γ, μ, α) of a take-off: 8 s on the runway accelerating at ~3 m/s² to
+    rotation at 18 m/s, then a climb at γ = 8° and α = 6°, levelling at 25 m/s."""
+    va = 1.0 + 24.0 * _smooth(t, 2.0, 16.0)
+    rot = _smooth(t, 9.0, 11.0)
+    level = _smooth(t, 40.0, 44.0)
+    gamma = math.radians(8.0) * rot * (1.0 - level)
+    alpha = math.radians(6.0) * rot * (1.0 - level) + math.radians(3.0) * level
+    return va, gamma, 0.0, alpha
+
+
+def bank70_profile(t):
+    """(Va, γ, μ, α) of a level 70° bank at 25 m/s: straight until 30 s, rolled in over
+    1.5 s (~50°/s), held 40 s (≈ 7 orbits' worth of heading), rolled out, straight.
+    α follows the load factor n = 1/cos μ (α = 3° n): 8.8° in the bank."""
+    mu = math.radians(70.0) * (_smooth(t, 30.0, 31.5) - _smooth(t, 70.0, 71.5))
+    alpha = math.radians(3.0) / math.cos(mu)
+    return 25.0, 0.0, mu, alpha
+
+
+def make_manoeuvre_flight(profile, duration_s=100.0, imu_hz=100.0, wind=(3.0, -2.0), chi0=math.radians(40.0),
+                          alt_m=300.0, b0=(0.20, 0.01, 0.43), gps_hz=5.0, gps_delay_s=0.1, noise=True, seed=1,
+                          lat0=47.0, lon0=8.0, on_ground_until=None) -> Flight:
+    """A flight along ``profile(t) -> (Va, γ, μ, α)`` in wind axes (coordinated: no
+    sideslip, χ' = g tan μ / Va), with the sensors from exact physics: the body
+    frame is the wind frame rotated by α about its y axis, R_b^n = R_z(χ) R_y(γ)
+    R_x(μ) R_y(α); the gyro reads the body rates of that rotation, the
+    accelerometer R_n^b (a − g) with the trajectory's inertial acceleration, the
+    GPS the ground velocity of ``gps_delay_s`` before its time stamp."""
+    rng = np.random.default_rng(seed)
+    nz = (lambda s, n=1: rng.normal(0.0, s, n) if noise else np.zeros(n))
+    dt = 1.0 / imu_hz
+    fl = Flight()
+    b0 = np.array(b0)
+    wn, we = wind
+    rn = 6378137.0
+    re = rn * math.cos(math.radians(lat0))
+    h = 1e-4
+
+    def rates_of(t, chi):
+        va, gamma, mu, alpha = profile(t)
+        return va, gamma, mu, alpha, (G * math.tan(mu) / va if va > 5.0 else 0.0)
+
+    def rot(chi, t):
+        va, gamma, mu, alpha = profile(t)
+        return _rot_z(chi) @ _rot_y(gamma) @ _rot_x(mu) @ _rot_y(alpha)
+
+    def vel(chi, t):
+        va, gamma, mu, alpha = profile(t)
+        return np.array([va * math.cos(gamma) * math.cos(chi) + wn, va * math.cos(gamma) * math.sin(chi) + we,
+                         -va * math.sin(gamma)])
+
+    chi, n, e, d = chi0, 0.0, 0.0, -alt_m
+    gps_hist = []
+    p0 = 101325.0
+    k_gps = max(1, int(round(imu_hz / gps_hz)))
+    for k in range(int(duration_s * imu_hz)):
+        t = 10.0 + k * dt
+        tt = t - 10.0
+        va, gamma, mu, alpha, chid = rates_of(tt, chi)
+        Rn = rot(chi, tt)
+        Rm, Rp = rot(chi - chid * h, tt - h), rot(chi + chid * h, tt + h)
+        W = Rn.T @ (Rp - Rm) / (2 * h)  # [ω×] = R^T Ṙ
+        omega = np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]]) * 0.5
+        a_n = (vel(chi + chid * h, tt + h) - vel(chi - chid * h, tt - h)) / (2 * h)
+        if on_ground_until is not None and tt < on_ground_until:
+            a_n[2] = 0.0  # the runway holds it
+        f_b = Rn.T @ (a_n - np.array([0.0, 0.0, G]))
+        gy = omega + nz(0.003, 3)
+        ac = f_b + nz(0.15, 3)
+        mag = tuple(float(v) for v in (Rn.T @ b0 + nz(0.005, 3))) if k % 2 == 0 else None
+        fl.imu.append(ImuSample(t, *map(float, gy), *map(float, ac), mag, 30.0))
+        alt = -d
+        if k % 5 == 0:
+            ps = p0 * (1 - 0.0065 * alt / 288.15) ** 5.25588
+            rho = ps / (287.05287 * (288.15 - 0.0065 * alt))
+            fl.pressure.append(PressureSample(t, ps + float(nz(2.0)[0]), 0.5 * rho * va * va + float(nz(2.0)[0]),
+                                              15.0 - 0.0065 * alt))
+        v = vel(chi, tt)
+        gps_hist.append((t, n, e, alt, v[0], v[1]))
+        if k % k_gps == 0 and t > 12.0:
+            # the receiver's solution describes gps_delay_s before its stamp
+            j = max(0, len(gps_hist) - 1 - int(round(gps_delay_s / dt)))
+            _, gn, ge, galt, gvn, gve = gps_hist[j]
+            gvn, gve = gvn + float(nz(0.1)[0]), gve + float(nz(0.1)[0])
+            lat = lat0 + math.degrees((gn + float(nz(0.5)[0])) / rn)
+            lon = lon0 + math.degrees((ge + float(nz(0.5)[0])) / re)
+            fl.gps.append(GpsFix(t, 3, lat, lon, galt + float(nz(1.0)[0]), math.hypot(gvn, gve),
+                                 math.atan2(gve, gvn) % (2 * math.pi), 1.0, 2.0, 0.2, 12))
+        # Euler angles of R_b^n (ZYX)
+        phi = math.atan2(Rn[2, 1], Rn[2, 2])
+        theta = -math.asin(max(-1.0, min(1.0, Rn[2, 0])))
+        psi = math.atan2(Rn[1, 0], Rn[0, 0])
+        fl.truth.append((t, phi, theta, psi, n, e, alt, wn, we, va))
+        chi += chid * dt
+        n += v[0] * dt
+        e += v[1] * dt
+        d += v[2] * dt
+    return fl

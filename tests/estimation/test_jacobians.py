@@ -43,6 +43,18 @@ def test_stage1_A_and_C():
         _close(s1.C(x, u), numerical_jacobian(lambda xx: s1.h(xx, u), x))
 
 
+def test_stage1_C_with_the_manoeuvre_residual():
+    """h with the GPS residual acceleration R_x(φ) R_y(θ) [hx, hy, hz] added (manoeuvre.py)."""
+    for phi, theta in zip(_banks(), RNG.uniform(-1.2, 1.2, N)):
+        x = np.array([phi, theta])
+        u = np.array([*RNG.uniform(-2, 2, 3), RNG.uniform(0, 30)])
+        res = RNG.uniform(-8, 8, 3)
+        _close(s1.C(x, u, res), numerical_jacobian(lambda xx: s1.h(xx, u, res), x))
+    # the residual is gravity-like: [0, 0, -g] reproduces the gravity terms of h
+    x = np.array([0.4, -0.2])
+    assert np.allclose(s1.residual_body(x, (0.0, 0.0, -s1.G)), s1.h(x, [0, 0, 0, 0]))
+
+
 def test_stage1_model_signs_at_rest_and_in_a_turn():
     # level at rest: specific force reads -g on z (docs/estimator.md §1)
     assert np.allclose(s1.h([0.0, 0.0], [0, 0, 0, 0]), [0, 0, -9.80665])

@@ -99,22 +99,37 @@ def test_attitude_float_stage_equals_generic_filter():
         F = np.eye(2) + s1.A(x, u) * dt  # the float stage: P = Φ P Φᵀ + Q dt, PSD for any dt
         Pg = F @ P @ F.T + Q * dt
         assert np.allclose([st.phi, st.theta], xg) and np.allclose([[st.p11, st.p12], [st.p12, st.p22]], Pg)
-        z = s1.h(xg, u) + RNG.normal(0, 0.5, 3)
-        st.correct(z[0], z[1], z[2], *u, dt)
-        xm, Pm, _, _ = ekf.matrix_update(xg, Pg, z - s1.h(xg, u), s1.C(xg, u), s1.R(u, cfg, dt))
+        # with the manoeuvre reference (a residual acceleration in heading axes and its PSD)
+        res = (RNG.uniform(-3, 3), RNG.uniform(-3, 3), 0.0) if RNG.uniform() < 0.7 else (0.0, 0.0, 0.0)
+        extra = RNG.uniform(0.0, 0.5)
+        z = s1.h(xg, u, res) + RNG.normal(0, 0.5, 3)
+        st.correct(z[0], z[1], z[2], *u, dt, True, True, True, res[0], res[1], extra)
+        xm, Pm, _, _ = ekf.matrix_update(xg, Pg, z - s1.h(xg, u, res), s1.C(xg, u, res), s1.R(u, cfg, dt, extra, xg[1]))
         assert np.allclose([st.phi, st.theta], xm, atol=1e-12)
         assert np.allclose([[st.p11, st.p12], [st.p12, st.p22]], Pm, atol=1e-15)
 
 
+def test_measurement_noise_grows_with_the_modelled_centripetal_acceleration():
+    """R's manoeuvre part: (k |ω × v_b|)² as a PSD over the model-error time, not the roll rate
+    about the velocity (which accelerates nothing), plus the GPS residual's PSD."""
+    cfg = AttitudeConfig(accel_noise_mps2=0.0, model_error_psd_m2ps3=0.0, pitch_rate_penalty=0.0,
+                         turn_model_error=0.1, model_error_time_s=0.5)
+    va, q, dt = 20.0, 0.5, 0.02
+    r = s1.R([0.0, q, 0.0, va], cfg, dt)
+    assert r[1, 1] == pytest.approx(2 * 0.5 * (0.1 * q * va) ** 2 / dt)
+    assert s1.R([1.0, 0.0, 0.0, va], cfg, dt)[1, 1] == pytest.approx(0.0)  # roll about v_b = Va[1, 0, 0]
+    assert s1.R([0.0, 0.0, 0.0, va], cfg, dt, extra_psd=0.3)[2, 2] == pytest.approx(0.3 / dt)
+
+
 def test_eq26_penalty_is_nonnegative_and_grows_with_abs_q():
-    cfg = AttitudeConfig(accel_noise_mps2=0.5, pitch_rate_penalty=5.0, model_error_psd_m2ps3=0.0)
+    cfg = AttitudeConfig(accel_noise_mps2=0.5, pitch_rate_penalty=5.0, model_error_psd_m2ps3=0.0, turn_model_error=0.0)
     r0 = s1.R([0, 0.0, 0, 15], cfg, 0.01)[0, 0]
     assert r0 == pytest.approx(0.25)
     for q in (-2.0, -0.3, 0.3, 2.0):
         rq = s1.R([0, q, 0, 15], cfg, 0.01)
         assert rq[0, 0] == pytest.approx(0.25 + 5.0 * abs(q)) and rq[1, 1] == pytest.approx(0.25)
     # the model-error PSD makes R per sample scale with the rate
-    cfg = AttitudeConfig(accel_noise_mps2=0.0, model_error_psd_m2ps3=0.2)
+    cfg = AttitudeConfig(accel_noise_mps2=0.0, model_error_psd_m2ps3=0.2, turn_model_error=0.0)
     assert s1.R([0, 0, 0, 15], cfg, 0.01)[1, 1] == pytest.approx(20.0)
     assert s1.R([0, 0, 0, 15], cfg, 0.002)[1, 1] == pytest.approx(100.0)
     # the printed R_x0 − τ q would be negative here

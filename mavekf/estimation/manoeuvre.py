@@ -1,0 +1,163 @@
+"""Stage 1's manoeuvre reference: the inertial acceleration that GPS velocity reveals.
+
+Why (a departure from the paper, docs/estimator.md "Manoeuvres")
+================================================================
+
+Stage 1 reads the accelerometer as a tilt sensor under the steady-flight
+model: the expected specific force is ``ω × v_b − R_n^b g`` with
+``v_b = Va [cosθ, 0, sinθ]`` (Beard & McLain §8.6). Whatever else accelerates
+the aircraft is read as tilt: the take-off run and any change of airspeed
+(``V̇a`` along x), an angle of attack that differs from the pitch angle (in a
+70° bank at 3 g, ``q Va (sin α − sin θ)`` is metres per second squared on x),
+sideslip, a wrong airspeed scale in ``ω × v``. The GPS velocity sees the
+true inertial acceleration, lagged and at 5-10 Hz: ArduPilot's DCM
+(AP_AHRS_DCM::drift_correction) integrates the accelerometer in the earth
+frame between two GPS fixes, delays that sum by one GPS interval to match the
+receiver's lag, and compares it with the velocity change of the fixes plus
+gravity; the cross product of the two vectors is its tilt error. Our stage 1
+keeps its own instantaneous model and takes from the GPS only what the model
+does not explain, so that the fast part (turn entry: the gyro times Va) stays
+instantaneous and the slow part (take-off acceleration, α in a sustained
+bank, the airspeed scale) comes from the GPS:
+
+* at every navigation step the model's inertial acceleration
+  ``a_model = R_b^n (ω × v_b)`` is integrated (north, east) together with the
+  heading's cosine and sine (for the interval's mean heading);
+* a fix at ``t_k`` (its ``time_s`` minus the receiver delay ``gps_delay_s``:
+  the instant the velocity describes) and the previous one give
+  ``Δv_gps − ∫ a_model dt`` over the same interval ``[t_{k−1}, t_k]``, read
+  from the integrals at those instants: the residual inertial acceleration,
+  mean over the interval, north and east;
+* it is rotated into *heading axes* (x forward-horizontal, y right-horizontal)
+  with the interval's mean heading: in a steady turn the residual is fixed to
+  the airframe, so in heading axes it does not rotate with the turn and stays
+  valid until the next fix although it is ~0.2-0.4 s old when used;
+* it is low-passed (``residual_time_constant_s``: differentiated GPS velocity
+  is noisy, 2 σ_v² / Δt² per axis), and stage 1 adds its body-axes form
+  ``R_x(φ) R_y(θ) [hx, hy, 0]`` to the expected specific force (its
+  Jacobian is in :mod:`~mavekf.estimation.attitude_stage`).
+
+The vertical residual is not observed (GPS_RAW_INT carries no vertical
+velocity) and taken as zero. The residual's uncertainty — GPS noise after the
+low-pass, plus how much it changed from one fix to the next (what its lag can
+be wrong by) — is returned as a PSD for stage 1's measurement noise.
+
+Plain floats; one call per navigation step and one per GPS fix.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left
+from collections import deque
+
+
+class ManoeuvreReference:
+    """Residual inertial acceleration in heading axes from GPS velocity differences.
+
+    ``hx``, ``hy`` (m/s²) are the residual (zero until two fixes are in and
+    whenever the last one is older than ``timeout_s``); ``psd`` its
+    uncertainty as a PSD, (m/s²)²·s."""
+
+    __slots__ = ("delay", "tau", "timeout", "max_interval", "corr_time", "hist", "sn", "se",
+                 "t_last", "prev", "fx", "fy", "hx", "hy", "psd", "t_fix", "n_fixes")
+
+    def __init__(self, gps_delay_s: float, residual_time_constant_s: float, timeout_s: float = 1.5,
+                 max_interval_s: float = 1.1, history_s: float = 3.0, period_s: float = 0.02):
+        self.delay = gps_delay_s
+        self.tau = residual_time_constant_s
+        self.timeout = timeout_s
+        self.max_interval = max_interval_s
+        self.corr_time = max(residual_time_constant_s, 0.2)
+        self.hist: deque = deque(maxlen=max(8, int(history_s / max(period_s, 1e-3)) + 2))
+        self.restart()
+
+    def restart(self) -> None:
+        self.hist.clear()
+        self.sn = self.se = 0.0
+        self.t_last = None
+        self.prev = None  # (t, vn, ve, sums at t)
+        self.fx = self.fy = 0.0  # low-passed residual
+        self.hx = self.hy = 0.0  # ... shrunk: what stage 1 uses
+        self.psd = 0.0
+        self.t_fix = -math.inf
+        self.n_fixes = 0
+
+    def accumulate(self, t: float, dt: float, phi: float, theta: float,
+                   p: float, q: float, r: float, va: float) -> None:
+        """Integrate the model's inertial acceleration ``ω × Va[cosθ, 0, sinθ]`` in
+        heading axes over the step ``dt`` ending at ``t``."""
+        if self.t_last is not None and t - self.t_last > self.max_interval:
+            self.restart()  # a gap: the integrals no longer join up
+        sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+        a1 = q * va * st
+        a2 = (r * ct - p * st) * va
+        a3 = -q * va * ct
+        self.sn += (ct * a1 + st * (sf * a2 + cf * a3)) * dt  # heading axes: R_y(θ)ᵀ R_x(φ)ᵀ a_b
+        self.se += (cf * a2 - sf * a3) * dt
+        self.t_last = t
+        self.hist.append((t, self.sn, self.se))
+
+    def _sums_at(self, t: float):
+        """The integrals at ``t`` (linear between the two steps around it); None outside the history."""
+        h = self.hist
+        if not h or t < h[0][0] or t > h[-1][0] + self.max_interval:
+            return None
+        if t >= h[-1][0]:
+            return h[-1][1:]
+        i = bisect_left(h, (t,))
+        if i == 0:
+            return h[0][1:]
+        a, b = h[i - 1], h[i]
+        w = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 1.0
+        return (a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]))
+
+    def fix(self, t_fix: float, vn: float, ve: float, sd_v: float, heading) -> bool:
+        """A new GPS velocity (north, east, m/s, σ per axis ``sd_v``) stamped ``t_fix``;
+        ``heading(vn_mean, ve_mean)`` gives the heading of the interval (rad) or None.
+        Returns whether the residual was updated."""
+        t = t_fix - self.delay
+        s = self._sums_at(t)
+        prev = self.prev
+        self.prev = (t, vn, ve, s) if s is not None else None
+        if s is None or prev is None or prev[3] is None:
+            return False
+        dt = t - prev[0]
+        if not 0.02 < dt <= self.max_interval:
+            return False
+        psi = heading(0.5 * (vn + prev[1]), 0.5 * (ve + prev[2]))
+        if psi is None:
+            return False
+        c, sn_ = math.cos(psi), math.sin(psi)
+        an, ae = (vn - prev[1]) / dt, (ve - prev[2]) / dt
+        s0 = prev[3]
+        hx = c * an + sn_ * ae - (s[0] - s0[0]) / dt
+        hy = -sn_ * an + c * ae - (s[1] - s0[1]) / dt
+        stale = t_fix - self.t_fix > self.timeout
+        a = 1.0 if stale or self.tau <= 0.0 else dt / (self.tau + dt)
+        fx, fy = self.fx, self.fy
+        dx, dy = hx - fx, hy - fy
+        fx += a * dx
+        fy += a * dy
+        self.fx, self.fy = fx, fy
+        # GPS noise of a velocity difference, 2σ_v²/Δt² per axis, after the
+        # low-pass (variance × a/(2−a)), both axes
+        noise = 4.0 * sd_v * sd_v / (dt * dt) * (a / (2.0 - a))
+        # Shrunk towards zero by m²/(m² + noise) (the least-squares weight of a
+        # noisy estimate of a residual of size m): in steady flight, where
+        # the residual is GPS noise, the steady model is left alone; in a
+        # manoeuvre the residual is used whole. The error that remains,
+        # m²·noise/(m² + noise), plus the step the residual took (what its lag
+        # can be wrong by), enters stage 1 as a PSD over its correlation time.
+        m2 = fx * fx + fy * fy
+        w = m2 / (m2 + noise) if m2 + noise > 0.0 else 0.0
+        self.hx, self.hy = w * fx, w * fy
+        var = w * noise + a * a * (dx * dx + dy * dy)
+        self.psd = 2.0 * var * self.corr_time
+        self.t_fix = t_fix
+        self.n_fixes += 1
+        return True
+
+    def active(self, t: float) -> bool:
+        """A residual from a recent fix (else stage 1 runs on its steady-flight model alone)."""
+        return t - self.t_fix <= self.timeout
