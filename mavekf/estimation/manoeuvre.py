@@ -151,8 +151,9 @@ class ManoeuvreReference:
         # can be wrong by), enters stage 1 as a PSD over its correlation time.
         m2 = fx * fx + fy * fy
         w = m2 / (m2 + noise) if m2 + noise > 0.0 else 0.0
+        ux, uy = w * fx - self.hx, w * fy - self.hy  # the step of what stage 1 uses
         self.hx, self.hy = w * fx, w * fy
-        var = w * noise + a * a * (dx * dx + dy * dy)
+        var = w * noise + ux * ux + uy * uy
         self.psd = 2.0 * var * self.corr_time
         self.t_fix = t_fix
         self.n_fixes += 1

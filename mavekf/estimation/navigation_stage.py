@@ -208,6 +208,7 @@ class NavigationStage:
             [cfg.position_psd_m2ps, cfg.position_psd_m2ps, cfg.groundspeed_psd_m2ps3,
              cfg.course_psd_rad2ps, cfg.wind_psd_m2ps3, cfg.wind_psd_m2ps3]
         )
+        self.coordinated = True
         self.x = [0.0] * 6
         self.P = np.eye(6)
         self.initialised = False
@@ -215,6 +216,18 @@ class NavigationStage:
         self.test_ratio = 0.0
         self.rejected: dict[str, int] = {}
         self.last_nis: dict[str, float] = {}
+
+    def set_coordinated(self, coordinated: bool) -> None:
+        """Coordinated-turn kinematics (a fixed wing: the paper's f) or, for any
+        other vehicle, constant velocity with the ``free_*`` process noise; the
+        caller then predicts with ``va = phi = pd = 0`` (f's turn and
+        speed terms vanish, and so do their Jacobian entries)."""
+        if coordinated == self.coordinated:
+            return
+        self.coordinated = coordinated
+        cfg = self.cfg
+        self.Qd[VG, VG] = cfg.groundspeed_psd_m2ps3 if coordinated else cfg.free_speed_psd_m2ps3
+        self.Qd[CHI, CHI] = cfg.course_psd_rad2ps if coordinated else cfg.free_course_psd_rad2ps
 
     def initialise(self, n, e, vg, chi, wn, we, sds) -> None:
         self.x = [float(n), float(e), max(float(vg), 0.0), wrap_pi(float(chi)), float(wn), float(we)]

@@ -74,13 +74,15 @@ class AttitudeConfig:
     (≈ 20 (m/s²)² at 100 Hz): a correlated error must not be weighted like
     independent samples, or the filter follows every gust (and its σ is
     too small). Gives a roll/pitch crossover of ~15 s against the gyro."""
-    turn_model_error: float = 0.05
+    turn_model_error: float = 0.0
     """Extension (docs/estimator.md, "Manoeuvres"): the fraction of the
     modelled centripetal acceleration ``|ω × v_b|`` that is uncertain (the
     airspeed scale, α ≠ θ, sideslip, turn entry faster than the GPS residual
     follows), as a model-error σ that grows with the manoeuvre; it enters the
     measurement noise as a PSD over ``model_error_time_s``. 0 = the paper's
-    fixed R."""
+    fixed R. Off by default: with the GPS residual (below) it measured no
+    better on the ArduPlane SITL flight nor on the simulated mission
+    (docs/RESULTS.md, "Manoeuvres")."""
     model_error_time_s: float = 0.4
     """Correlation time of the manoeuvre part of the model error, s (the
     ~0.4 s of ``model_error_psd_m2ps3``)."""
@@ -96,7 +98,7 @@ class AttitudeConfig:
     residual_time_constant_s: float = 0.5
     """Low-pass of the GPS residual acceleration, s: a velocity difference
     over 0.2 s carries 2σ_v²/Δt² of noise (σ_v 0.15 m/s: 1 m/s² per axis)."""
-    bias_max_manoeuvre_ratio: float = 1.0
+    bias_max_manoeuvre_ratio: float = 3.0
     """Gyro-bias learning pauses while the manoeuvre's share of the
     accelerometer noise exceeds this multiple of the steady share (the tilt
     reference is then not trusted), besides above ``gyro_bias_max_rate_rps``."""
@@ -114,18 +116,23 @@ class AttitudeConfig:
     ``CascadedEKF.update_imu``)."""
     initial_sd_rad: float = 0.1
     """Roll and pitch σ right after the accelerometer alignment, rad."""
-    gyro_bias_time_constant_s: float = 100.0
+    gyro_bias_time_constant_s: float = 30.0
     """Extension: the residual gyro bias is learnt as the integral of the
     stage 1 and 2 corrections mapped to body rates (the integral term of a
     Mahony-style complementary filter; a constant bias makes the
     accelerometer/magnetometer correct the same way every step), with this
     time constant; 0 disables it (the paper's filter). MEMS gyro bias drifts
-    with temperature over minutes, so the integral can be slow: with the
-    ~15 s attitude crossover, 100 s gives an overdamped loop (ζ ≈ 1.3) that
-    removes a 1 °/s bias within ~5 min (where the paper's filter keeps
-    bias × crossover ≈ 15° of roll/pitch error) while leaking little of
-    the turn-entry model error into the bias (20 s learns 5× faster but
-    leaks 5× more)."""
+    with temperature (0.03 °/s/°C: a descent warms the die by degrees) and
+    the paper's filter keeps bias × crossover (~15 s) of roll/pitch error:
+    0.3 °/s is 4.5°. 30 s follows that drift within a minute or two; it was
+    100 s while the turn-entry model error leaked into the integral, which
+    the manoeuvre reference and the pause below now keep out
+    (docs/estimator.md, "Manoeuvres")."""
+    gyro_bias_heading_time_constant_s: float = 100.0
+    """Time constant of the part of the bias integral that stage 2's
+    corrections drive (the magnetometer, course): its errors (field anomaly,
+    soft iron) vary slowly with heading, and a fast integral would turn them
+    into a yaw-rate bias. 0 = ``gyro_bias_time_constant_s``."""
     gyro_bias_max_rate_rps: float = 0.2
     """The bias is learnt only while |ω| is below this (straight flight and
     gentle turns): in manoeuvres the corrections are dominated by the
@@ -220,6 +227,17 @@ class NavigationConfig:
     """PSD of the course process noise, rad²/s."""
     wind_psd_m2ps3: float = 0.01
     """PSD of the wind random walk, (m/s)²/s (σ ≈ 0.1 m/s per √s)."""
+    free_speed_psd_m2ps3: float = 4.0
+    """Extension (docs/estimator.md, "Not a fixed wing"): ground-speed PSD,
+    (m/s)²/s, where the vehicle is not a fixed wing. Stage 3's course and
+    speed dynamics are a coordinated turn (χ' = g tanφ / Vg, V̇g from the
+    airspeed turning with ψ'), which a multirotor does not fly (it tilts to
+    translate, in any direction of its nose): its stage 3 then predicts at
+    constant velocity with this PSD (2 m/s² accelerations, stop-and-go) and
+    ``free_course_psd_rad2ps``, so that the position follows the GPS."""
+    free_course_psd_rad2ps: float = 0.5
+    """Course PSD, rad²/s, where the vehicle is not a fixed wing (a 2 m/s²
+    sideways acceleration at 3 m/s turns the course at ~0.7 rad/s)."""
     gps_position_noise_m: float = 2.5
     """GPS horizontal position σ, m, where the fix carries no accuracy
     (NEO-M8N: 2.5 m CEP; the Gauss-Markov error is absorbed here)."""
