@@ -76,6 +76,7 @@ from .frontend import GyroBias, ImuInput, InputFrontEnd
 from .gyro_bias import GyroBiasLearner
 from .heading_control import HeadingControl
 from .heading_stage import HeadingStage
+from .manoeuvre import ManoeuvreReference
 from .navigation_control import AltitudeControl, NavigationControl
 from .navigation_stage import NavigationStage
 from .settings import EstimatorConfig
@@ -118,6 +119,9 @@ class CascadedEKF(EstimatorBookkeeping):
         self.navc = NavigationControl(c, self.nav, self.att, self.headc, fe, self._event, self._reject,
                                       self._count_reset, self.pitot, lambda: alt.v if alt.initialised else 0.0)
         self.altc = AltitudeControl(c, self.alt, self._event, self._count_reset)
+        ac = c.attitude
+        self.man = ManoeuvreReference(ac.gps_delay_s, ac.residual_time_constant_s, period_s=c.navigation.predict_period_s)
+        self._man_on = ac.manoeuvre_compensation
         self._t_imu: Optional[float] = None
         self._pf = self._qf = self._rf = 0.0
         self._est: Optional[Estimate] = None
@@ -215,10 +219,15 @@ class CascadedEKF(EstimatorBookkeeping):
         # centripetal terms use the rates at the sample's own instant
         att.predict(pm, qm, rm, dt, vd, self._vd_cap)
         va = self.navc.va_use if self._wing else 0.0
+        man = self.man
+        if self._man_on and t - man.t_fix <= man.timeout:  # the GPS manoeuvre reference (manoeuvre.py)
+            mhx, mhy, mpsd = man.hx, man.hy, man.psd
+        else:
+            mhx = mhy = mpsd = 0.0
         if axes == 7:
-            att.correct(ax, ay, az, pf, qf, rf, va, dt)
+            att.correct(ax, ay, az, pf, qf, rf, va, dt, True, True, True, mhx, mhy, mpsd)
         elif axes:  # saturated axes are not fused, the others are
-            att.correct(ax, ay, az, pf, qf, rf, va, dt, axes & 1 != 0, axes & 2 != 0, axes & 4 != 0)
+            att.correct(ax, ay, az, pf, qf, rf, va, dt, axes & 1 != 0, axes & 2 != 0, axes & 4 != 0, mhx, mhy, mpsd)
         sup = self.sup
         # the supervisor only when it has something to decide (a call per sample costs)
         if att.consecutive or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var):
@@ -232,13 +241,16 @@ class CascadedEKF(EstimatorBookkeeping):
         sf, cf = math.sin(phi), math.cos(phi)
         pd = (qm * sf + rm * cf) / math.cos(theta)  # ψ' from the corrected roll and pitch
         gb = self.bias
-        if gb.k and t >= gb.from_t and pf * pf + qf * qf + rf * rf < gb.w2:
+        if (gb.k and t >= gb.from_t and pf * pf + qf * qf + rf * rf < gb.w2
+                and att.manoeuvre_var * dt <= gb.man_psd):  # not where the tilt reference is not trusted
             gb.from_attitude(att.dphi, att.dtheta, sf, cf)
         hdg = self.hdg
         if hdg.initialised:
             hdg.predict(pd, dt, vd)
         if mb is not None:
             self.headc.mag_update(mb, t, pf, qf, rf)
+        if self._man_on:
+            man.step(t, dt, phi, theta, pf, qf, rf, va)
         self.navc.advance(t, dt, pd)
 
     def _align_step(self, u: ImuInput) -> None:
@@ -311,8 +323,20 @@ class CascadedEKF(EstimatorBookkeeping):
             self._reject("gps_before_attitude")
             return
         self._est_valid = False
+        if self._man_on:
+            self.man.fix(g.fix.time_s, g.vn_mps, g.ve_mps, g.speed_sd_mps, self._manoeuvre_heading)
         self.navc.gps(g, (self._pf, self._qf, self._rf))
         self.altc.gps(g)
+
+    def _manoeuvre_heading(self) -> Optional[tuple]:
+        """Stage 2's heading and its σ (at least ``manoeuvre_heading_sd_rad``) for the manoeuvre reference:
+        the residual's heading axes must be the body's, which stage 1 turns into
+        body axes with roll and pitch alone (the air velocity's direction is not:
+        in a 70° bank at α 9° the nose points 8° into the turn)."""
+        hdg = self.hdg
+        if not hdg.initialised:
+            return None
+        return hdg.psi, max(math.sqrt(hdg.pp), self.cfg.attitude.manoeuvre_heading_sd_rad)
 
     # ------------------------------------------------------------ estimate
     def _rejected_all(self) -> dict:

@@ -5,10 +5,13 @@ correction δφ, δθ, δψ per step means the gyro drifts the other way. With t
 Euler-rate to body-rate mapping ``p = φ' − ψ' sinθ``,
 ``q = θ' cosφ + ψ' sinφ cosθ``, ``r = −θ' sinφ + ψ' cosφ cosθ`` the bias
 integrates ``b -= k · M · δ`` with ``k = 1 / gyro_bias_time_constant_s``,
-each axis clamped to ``gyro_bias_limit_rps``. It learns only while the body
-rates are below ``gyro_bias_max_rate_rps`` (manoeuvres make the tilt
-reference wrong) and not for ``2 τ`` after a stage (re)initialised (its
-convergence corrections are not a bias). The front-end subtracts
+each axis clamped to ``gyro_bias_limit_rps`` (the ψ part with its own, slower
+``gyro_bias_heading_time_constant_s``). It learns only while the body rates
+are below ``gyro_bias_max_rate_rps`` and stage 1's manoeuvre share of the
+accelerometer noise is below ``bias_max_manoeuvre_ratio`` × the steady share
+(manoeuvres make the tilt reference wrong: docs/estimator.md §14), and not for
+``2 τ`` after a stage (re)initialised (its convergence corrections are not a
+bias). The front-end subtracts
 :attr:`GyroBiasLearner.bias` from the rates before the low-pass.
 """
 
@@ -21,12 +24,16 @@ from .settings import AttitudeConfig
 
 
 class GyroBiasLearner:
-    __slots__ = ("bias", "k", "lim", "w2", "hold_s", "from_t", "heading_from_t")
+    __slots__ = ("bias", "k", "kh", "lim", "w2", "man_psd", "hold_s", "from_t", "heading_from_t")
 
     def __init__(self, cfg: AttitudeConfig, bias: GyroBias):
         self.bias = bias
         tb = cfg.gyro_bias_time_constant_s
         self.k = 1.0 / tb if tb > 0.0 else 0.0
+        th = cfg.gyro_bias_heading_time_constant_s
+        self.kh = (1.0 / th if th > 0.0 else self.k) if self.k else 0.0
+        # stage 1's manoeuvre share of R, as a PSD, above which the tilt reference is not trusted
+        self.man_psd = cfg.bias_max_manoeuvre_ratio * cfg.model_error_psd_m2ps3
         self.lim = cfg.gyro_bias_limit_rps
         self.w2 = cfg.gyro_bias_max_rate_rps**2
         self.hold_s = 2.0 * tb
@@ -62,7 +69,7 @@ class GyroBiasLearner:
         """The ψ part, after an accepted stage 2 correction ``dpsi``."""
         if not (self.learns(t, pf, qf, rf) and t >= self.heading_from_t):
             return
-        kb, lim, b = self.k * dpsi, self.lim, self.bias
+        kb, lim, b = self.kh * dpsi, self.lim, self.bias
         st, ct = math.sin(theta), math.cos(theta)
         b.p = max(-lim, min(lim, b.p + kb * st))
         b.q = max(-lim, min(lim, b.q - kb * math.sin(phi) * ct))

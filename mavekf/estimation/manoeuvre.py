@@ -1,6 +1,6 @@
 """Stage 1's manoeuvre reference: the inertial acceleration that GPS velocity reveals.
 
-Why (a departure from the paper, docs/estimator.md "Manoeuvres")
+Why (a departure from the paper, docs/estimator.md §14)
 ================================================================
 
 Stage 1 reads the accelerometer as a tilt sensor under the steady-flight
@@ -59,7 +59,7 @@ class ManoeuvreReference:
     whenever the last one is older than ``timeout_s``); ``psd`` its
     uncertainty as a PSD, (m/s²)²·s."""
 
-    __slots__ = ("delay", "tau", "timeout", "max_interval", "corr_time", "hist", "sn", "se",
+    __slots__ = ("delay", "tau", "timeout", "max_interval", "corr_time", "period", "pending", "hist", "sn", "se",
                  "t_last", "prev", "fx", "fy", "hx", "hy", "psd", "t_fix", "n_fixes")
 
     def __init__(self, gps_delay_s: float, residual_time_constant_s: float, timeout_s: float = 1.5,
@@ -69,6 +69,8 @@ class ManoeuvreReference:
         self.timeout = timeout_s
         self.max_interval = max_interval_s
         self.corr_time = max(residual_time_constant_s, 0.2)
+        self.period = period_s
+        self.pending = 0.0
         self.hist: deque = deque(maxlen=max(8, int(history_s / max(period_s, 1e-3)) + 2))
         self.restart()
 
@@ -82,6 +84,14 @@ class ManoeuvreReference:
         self.psd = 0.0
         self.t_fix = -math.inf
         self.n_fixes = 0
+
+    def step(self, t: float, dt: float, phi: float, theta: float, p: float, q: float, r: float, va: float) -> None:
+        """One IMU sample: integrate once every ``period_s`` (the model's
+        acceleration is smooth on that scale; every sample would cost more)."""
+        self.pending += dt
+        if self.pending >= self.period:
+            self.accumulate(t, self.pending, phi, theta, p, q, r, va)
+            self.pending = 0.0
 
     def accumulate(self, t: float, dt: float, phi: float, theta: float,
                    p: float, q: float, r: float, va: float) -> None:
@@ -114,7 +124,7 @@ class ManoeuvreReference:
 
     def fix(self, t_fix: float, vn: float, ve: float, sd_v: float, heading) -> bool:
         """A new GPS velocity (north, east, m/s, σ per axis ``sd_v``) stamped ``t_fix``;
-        ``heading(vn_mean, ve_mean)`` gives the heading of the interval (rad) or None.
+        ``heading()`` gives the heading (rad) and its σ, or None.
         Returns whether the residual was updated."""
         t = t_fix - self.delay
         s = self._sums_at(t)
@@ -125,11 +135,15 @@ class ManoeuvreReference:
         dt = t - prev[0]
         if not 0.02 < dt <= self.max_interval:
             return False
-        psi = heading(0.5 * (vn + prev[1]), 0.5 * (ve + prev[2]))
-        if psi is None:
+        hd = heading()
+        if hd is None:
             return False
+        psi, sd_psi = hd
         c, sn_ = math.cos(psi), math.sin(psi)
         an, ae = (vn - prev[1]) / dt, (ve - prev[2]) / dt
+        # a heading error σ_ψ turns the GPS acceleration by σ_ψ: in a 70° bank
+        # (27 m/s²) 2° of heading is ~1 m/s² of residual
+        var_psi = (an * an + ae * ae) * sd_psi * sd_psi
         s0 = prev[3]
         hx = c * an + sn_ * ae - (s[0] - s0[0]) / dt
         hy = -sn_ * an + c * ae - (s[1] - s0[1]) / dt
@@ -142,7 +156,7 @@ class ManoeuvreReference:
         self.fx, self.fy = fx, fy
         # GPS noise of a velocity difference, 2σ_v²/Δt² per axis, after the
         # low-pass (variance × a/(2−a)), both axes
-        noise = 4.0 * sd_v * sd_v / (dt * dt) * (a / (2.0 - a))
+        noise = 4.0 * sd_v * sd_v / (dt * dt) * (a / (2.0 - a)) + var_psi
         # Shrunk towards zero by m²/(m² + noise) (the least-squares weight of a
         # noisy estimate of a residual of size m): in steady flight, where
         # the residual is GPS noise, the steady model is left alone; in a

@@ -135,15 +135,18 @@ class NavigationControl:
         self.va_use = va = self.airspeed()
         phi = self.att.phi
         psi = self._psi()
+        wing = self.fe.fixed_wing
+        nav.set_coordinated(wing)
+        vk, phk, pdk = (va, phi, pd) if wing else (0.0, 0.0, 0.0)  # not a wing: constant velocity
         n = int(dt / self.period + 0.5)
         if n <= 1:
-            nav.predict_state(dt, va, phi, psi, pd)
+            nav.predict_state(dt, vk, phk, psi, pdk)
         else:
             h = dt / n
             for _ in range(n):
-                nav.predict_state(h, va, phi, psi, pd)
+                nav.predict_state(h, vk, phk, psi, pdk)
         if nav.cov_dt >= self.cov_period:
-            nav.predict_covariance(va, phi, psi, pd)
+            nav.predict_covariance(vk, phk, psi, pdk)
         nc = self.nc
         if (not self.gps_ok and nc.dead_reckon_period_s > 0.0 and self.fe.airspeed_measured
                 and self.heading.known and t - self.t_dr_fuse >= nc.dead_reckon_period_s
@@ -184,7 +187,10 @@ class NavigationControl:
         psi = self._psi()
         n = max(1, int(dt / self.period))
         for _ in range(n):
-            self.nav.predict_state(dt / n, self.va_use, self.att.phi, psi, self.pd)
+            if self.fe.fixed_wing:
+                self.nav.predict_state(dt / n, self.va_use, self.att.phi, psi, self.pd)
+            else:
+                self.nav.predict_state(dt / n, 0.0, 0.0, psi, 0.0)
 
     # --------------------------------------------------------- air data
     def airspeed(self) -> float:
@@ -311,7 +317,10 @@ class NavigationControl:
         if fe.triangle_valid():
             sd_va = self.airspeed_sd() if fe.airspeed_measured else 0.0
             rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp), fe.airspeed_measured, self.heading.known)
-        nav.predict_covariance(self.va_use, self.att.phi, self._psi(), self.pd)
+        if fe.fixed_wing:
+            nav.predict_covariance(self.va_use, self.att.phi, self._psi(), self.pd)
+        else:
+            nav.predict_covariance(0.0, 0.0, self._psi(), 0.0)
         before = self._correct(rows)
         r = nav.rejected
         self.timer.note(t, r.get("gps_north", 0) != before.get("gps_north", 0)

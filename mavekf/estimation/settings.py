@@ -75,14 +75,14 @@ class AttitudeConfig:
     independent samples, or the filter follows every gust (and its σ is
     too small). Gives a roll/pitch crossover of ~15 s against the gyro."""
     turn_model_error: float = 0.0
-    """Extension (docs/estimator.md, "Manoeuvres"): the fraction of the
+    """Extension (docs/estimator.md §14): the fraction of the
     modelled centripetal acceleration ``|ω × v_b|`` that is uncertain (the
     airspeed scale, α ≠ θ, sideslip, turn entry faster than the GPS residual
     follows), as a model-error σ that grows with the manoeuvre; it enters the
     measurement noise as a PSD over ``model_error_time_s``. 0 = the paper's
     fixed R. Off by default: with the GPS residual (below) it measured no
     better on the ArduPlane SITL flight nor on the simulated mission
-    (docs/RESULTS.md, "Manoeuvres")."""
+    (docs/RESULTS.md, "Stage 1 in manoeuvres")."""
     model_error_time_s: float = 0.4
     """Correlation time of the manoeuvre part of the model error, s (the
     ~0.4 s of ``model_error_psd_m2ps3``)."""
@@ -95,6 +95,13 @@ class AttitudeConfig:
     before the fix's time stamp (u-blox M8 ~0.1 s; ArduPilot's GPS_DELAY_MS
     is the same idea). Used to line up the GPS velocity differences with the
     model's integrated acceleration."""
+    manoeuvre_heading_sd_rad: float = 0.1
+    """Least heading σ assumed when the GPS acceleration is turned into
+    heading axes: in a steep bank the magnetometer heading is only as good
+    as the tilt that compensates it, and stage 2's own σ does not know that
+    (measured: 4° of yaw error in a synthetic 70° bank). The residual's
+    error |a| σ_ψ then sends a 27 m/s² turn's residual to stage 1 shrunk and
+    with its noise, not as a tilt."""
     residual_time_constant_s: float = 0.5
     """Low-pass of the GPS residual acceleration, s: a velocity difference
     over 0.2 s carries 2σ_v²/Δt² of noise (σ_v 0.15 m/s: 1 m/s² per axis)."""
@@ -127,7 +134,7 @@ class AttitudeConfig:
     0.3 °/s is 4.5°. 30 s follows that drift within a minute or two; it was
     100 s while the turn-entry model error leaked into the integral, which
     the manoeuvre reference and the pause below now keep out
-    (docs/estimator.md, "Manoeuvres")."""
+    (docs/estimator.md §14)."""
     gyro_bias_heading_time_constant_s: float = 100.0
     """Time constant of the part of the bias integral that stage 2's
     corrections drive (the magnetometer, course): its errors (field anomaly,
@@ -228,7 +235,7 @@ class NavigationConfig:
     wind_psd_m2ps3: float = 0.01
     """PSD of the wind random walk, (m/s)²/s (σ ≈ 0.1 m/s per √s)."""
     free_speed_psd_m2ps3: float = 4.0
-    """Extension (docs/estimator.md, "Not a fixed wing"): ground-speed PSD,
+    """Extension (docs/estimator.md §14): ground-speed PSD,
     (m/s)²/s, where the vehicle is not a fixed wing. Stage 3's course and
     speed dynamics are a coordinated turn (χ' = g tanφ / Vg, V̇g from the
     airspeed turning with ψ'), which a multirotor does not fly (it tilts to

@@ -1,0 +1,127 @@
+"""Stage 1 in accelerated flight (docs/estimator.md §14): the GPS manoeuvre
+reference alone, then a take-off and a 70° bank on synthetic truth
+(tests/estimation/synthetic.py: sensors from exact physics, the body frame
+the wind frame rotated by α, GPS lagging 0.1 s), the paper's steady-flight
+stage 1 against ours."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mavekf.estimation.cascade import CascadedEKF
+from mavekf.estimation.manoeuvre import ManoeuvreReference
+from mavekf.estimation.settings import EstimatorConfig
+
+from . import synthetic as S
+
+
+def psi_lag(hist, j):
+    """The heading at the middle of the last GPS interval (the test's heading source)."""
+    return hist[max(0, j - 5)][3]
+
+
+def _turn(ref, accel_x, omega, va=25.0, delay=0.1, sd_v=0.0, seconds=20.0, seed=0):
+    """Feed a level turn at ``omega`` decelerating by ``accel_x`` (heading axes) with the
+    steady model saying nothing (va = 0 in the model: all of it is residual)."""
+    rng = np.random.default_rng(seed)
+    dt, gps_every = 0.02, 10
+    hist = []
+    psi, v = 0.3, va
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        ref.step(t, dt, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        hist.append((t, v * math.cos(psi), v * math.sin(psi), psi))
+        if k % gps_every == 0 and t > 1.0:
+            j = max(0, len(hist) - 1 - int(round(delay / dt)))
+            _, vn, ve, _ = hist[j]
+            ref.fix(t, vn + rng.normal(0, sd_v) if sd_v else vn, ve + rng.normal(0, sd_v) if sd_v else ve,
+                    max(sd_v, 0.05), lambda: (psi_lag(hist, j), 0.0))
+        psi += omega * dt
+        v += accel_x * dt
+
+
+def test_reference_recovers_the_inertial_acceleration_in_heading_axes():
+    """A steady 0.5 rad/s turn from 25 m/s decelerating at 1 m/s², GPS lagging 0.1 s:
+    in heading axes the residual is [−1, Va ω] (it does not rotate with the turn)."""
+    ref = ManoeuvreReference(gps_delay_s=0.1, residual_time_constant_s=0.5)
+    _turn(ref, -1.0, 0.5, seconds=10.0)
+    # Va ω of ~0.9 s before the end: the last interval's middle (0.1 s), low-passed (~0.5 s),
+    # the fix's 0.1 s sampling and the 0.1 s delay: the lag stage 1's noise accounts for
+    va_then = 25.0 - 1.0 * 9.1
+    assert ref.active(10.0)
+    assert ref.hx == pytest.approx(-1.0, abs=0.1)
+    assert ref.hy == pytest.approx(va_then * 0.5, rel=0.03)
+
+
+def test_gps_noise_in_steady_flight_is_shrunk_away():
+    """Straight and level with σ_v = 0.15 m/s: the velocity differences carry ~1 m/s² of noise;
+    stage 1 is handed a fraction of it and its uncertainty, not the noise as acceleration."""
+    ref = ManoeuvreReference(gps_delay_s=0.1, residual_time_constant_s=0.5)
+    hs = []
+    for seed in range(5):
+        _turn(ref, 0.0, 0.0, sd_v=0.15, seconds=30.0, seed=seed)
+        hs.append(math.hypot(ref.hx, ref.hy))
+        assert ref.psd > 0.0
+    assert max(hs) < 0.35
+    assert math.hypot(ref.fx, ref.fy) >= max(ref.hx, ref.hy)
+
+
+def _errors(flight, compensate, t0, t1):
+    cfg = EstimatorConfig()
+    cfg.attitude.manoeuvre_compensation = compensate
+    est = CascadedEKF(cfg)
+    rows = []
+
+    def step(e, tr):
+        if e.att.initialised and t0 <= tr[0] - 10.0 < t1:
+            rows.append((e.att.phi - tr[1], e.att.theta - tr[2]))
+
+    S.run(est, flight, on_step=step)
+    a = np.degrees(np.array(rows))
+    return np.sqrt(np.mean(a**2, axis=0)), np.max(np.abs(a), axis=0)
+
+
+@pytest.fixture(scope="module")
+def takeoff():
+    return S.make_manoeuvre_flight(S.takeoff_profile, duration_s=60.0, on_ground_until=10.0)
+
+
+@pytest.fixture(scope="module")
+def bank70():
+    return S.make_manoeuvre_flight(S.bank70_profile, duration_s=100.0)
+
+
+@pytest.mark.slow
+def test_takeoff_pitch(takeoff):
+    """Ground roll at ~3 m/s² then rotation and climb: the steady-flight model reads the
+    acceleration as nose-up pitch (paper's stage 1: 5.7° RMS, 9.7° max over 3-40 s); the
+    GPS residual takes it out (measured 1.0° RMS, 1.8° max)."""
+    rms_paper, max_paper = _errors(takeoff, False, 3.0, 40.0)
+    rms, mx = _errors(takeoff, True, 3.0, 40.0)
+    assert rms[1] < 1.5 and mx[1] < 2.7
+    assert rms[1] < 0.3 * rms_paper[1]
+    assert rms[0] < 0.1
+
+
+@pytest.mark.slow
+def test_bank70(bank70):
+    """A level 70° bank held 40 s (α 8.8° ≠ θ, 2.9 g), entry and exit at ~50°/s, 30-90 s.
+    Measured: roll 0.48° RMS (paper's stage 1 0.59°), pitch 0.35° (paper 0.13°: its eq 26
+    penalty all but switches the x axis off at q = 1 rad/s), max 1.0°."""
+    rms_paper, _ = _errors(bank70, False, 30.0, 90.0)
+    rms, mx = _errors(bank70, True, 30.0, 90.0)
+    assert rms[0] < 0.75 and rms[1] < 0.55
+    assert max(mx) < 1.6
+    assert rms[0] < rms_paper[0]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="pitch in the held 70° bank 0.35° RMS vs the paper's stage 1 0.13°: "
+                                       "the residual's heading-axes error (4° of yaw in the bank) reaches x")
+def test_bank70_pitch_no_worse_than_the_paper(bank70):
+    rms_paper, _ = _errors(bank70, False, 30.0, 90.0)
+    rms, _ = _errors(bank70, True, 30.0, 90.0)
+    assert rms[1] <= rms_paper[1]

@@ -1,0 +1,62 @@
+"""Issue 10 on recorded flights: the position follows the GPS on logs that are
+not fixed-wing fliers, and the cascade on the shared ArduPlane SITL flight.
+
+Multirotor tlogs (1-2 Hz IMU, ArduCopter): stage 3 predicted the course with
+the fixed-wing coordinated turn (χ' = g tanφ / Vg), which a multirotor tilting
+to translate does not fly; the GPS was gated and the position ran 34-53 m RMS
+from the autopilot's GLOBAL_POSITION_INT (13 navigation resets on 20211202).
+With constant-velocity kinematics for a non-wing (docs/estimator.md §14) it
+is ~2 m. Bounds ~1.5x the measured values (`mavekf bench reallog LOG --skip 0`).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from mavekf.bench.reallog import run
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, measured_m", [
+    ("brunoolivieri__mavlink-logs__20211202-132614.tlog", 2.3),   # was 52.6 m
+    ("brunoolivieri__mavlink-logs__20211208-151717.tlog", 2.0),   # was 33.7 m (two reboots)
+    ("code-lever__mavlink-log__2013-10-13_16-58-51.tlog", 2.3),   # was 45.8 m (aggressive, 20 m/s)
+])
+def test_multirotor_position_follows_gps(shared_data, name, measured_m):
+    res = run(shared_data / name, skip=0.0)
+    assert res["reference"] == "autopilot"
+    hpos = res["rows"]["ours"]["hpos_m"]
+    assert hpos["rms"] < 1.5 * measured_m and hpos["rms"] < 10.0
+    assert hpos["n"] > 100
+
+
+@pytest.mark.slow
+def test_vtol_position_follows_gps(shared_data):
+    """ArduPlane quadplane SITL (3.8 Hz IMU): 3.9 m RMS against SIMSTATE."""
+    res = run(shared_data / "ArduPilot__UAVLogViewer__vtol.tlog", skip=0.0)
+    assert res["rows"]["ours"]["hpos_m"]["rms"] < 6.0
+
+
+@pytest.fixture(scope="module")
+def arduplane(shared_data):
+    return run(shared_data / "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz", truth_wind="9@250")
+
+
+@pytest.mark.slow
+def test_arduplane_cascade(arduplane):
+    """The shared ArduPlane SITL flight (banks to 71°, 119°/s), issue 10's yardstick:
+    before the manoeuvre reference and the bias changes 1.82 / 1.78 / 4.20°, wind 2.18 m/s;
+    measured 1.41 / 1.42 / 3.16°, 1.56 m/s (docs/RESULTS.md)."""
+    ours = arduplane["rows"]["ours"]
+    assert ours["roll_deg"]["rms"] < 1.65 and ours["pitch_deg"]["rms"] < 1.65
+    assert ours["yaw_deg"]["rms"] < 3.6 and ours["wind_vec_mps"]["rms"] < 1.8
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade 1.41 / 1.42 / 3.16°, wind 1.56 m/s "
+                                       "vs DCM 0.43 / 0.47 / 1.07° and wind 1.0 m/s")
+def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
+    ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
+    for q in ("roll_deg", "pitch_deg", "yaw_deg"):
+        assert ours[q]["rms"] <= dcm[q]["rms"], q
+    assert ours["wind_vec_mps"]["rms"] <= 1.0
