@@ -50,6 +50,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_left
 from collections import deque
+from typing import Optional
 
 
 class ManoeuvreReference:
@@ -77,8 +78,8 @@ class ManoeuvreReference:
     def restart(self) -> None:
         self.hist.clear()
         self.sn = self.se = 0.0
-        self.t_last = None
-        self.prev = None  # (t, vn, ve, sums at t)
+        self.t_last: Optional[float] = None
+        self.prev: Optional[tuple] = None  # (t, vn, ve, sums at t)
         self.fx = self.fy = 0.0  # low-passed residual
         self.hx = self.hy = 0.0  # ... shrunk: what stage 1 uses
         self.psd = 0.0
