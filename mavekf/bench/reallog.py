@@ -41,6 +41,7 @@ from typing import Optional
 import numpy as np
 
 from mavekf.constants import wrap_deg
+from mavekf.wiring import ESTIMATOR_KINDS
 
 ROWS = (("ours", None), ("autopilot", "autopilot (ATTITUDE, GLOBAL_POSITION_INT, WIND; EKF3 on ArduPilot)"),
         ("autopilot2", "autopilot2 (AHRS2; DCM on ArduPilot)"))
@@ -50,7 +51,8 @@ EARTH_RADIUS_M = 6378137.0
 
 def add_arguments(parser) -> None:
     parser.add_argument("log", metavar="LOG", help="a .tlog or DataFlash .bin log (with simulator truth, or at least the autopilot's estimate)")
-    parser.add_argument("--estimator", choices=("ekf", "vgo"), default="ekf", help="our estimator, as mavekf replay --estimator (default ekf)")
+    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf",
+                        help="our estimator, as mavekf replay --estimator (default ekf, the cascade)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (the same file as mavekf run)")
     parser.add_argument("--truth-wind", metavar="SPEED@FROM_DEG", default=None,
                         help="constant truth wind for logs that do not carry it, e.g. 9@250 (m/s, the direction it comes from)")

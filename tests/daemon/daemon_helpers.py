@@ -141,6 +141,17 @@ def pump(ap, steps, rate_hz=400.0, extra=None):
     ap.drain()
 
 
+def settle(daemon, imu_expected, timeout_s=5.0):
+    """Wait until the daemon thread has decoded ``imu_expected`` RAW_IMU (or the
+    deadline passes) and return the count: on a loaded machine the datagrams may
+    still sit in its socket buffer when ``pump`` returns, which is neither loss
+    nor an error of the daemon's."""
+    deadline = time.monotonic() + timeout_s
+    while daemon.decoder.accepted["imu"] < imu_expected and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return daemon.decoder.accepted["imu"]
+
+
 def of(msgs, name, compid=191):
     return [m for m in msgs if m.get_type() == name and m.get_srcComponent() == compid]
 

@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import load_config
 
-from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
+from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump, settle
 
 
 def finite_fields(m):
@@ -76,7 +76,7 @@ def test_garbage_corrupt_and_absurd_packets_mixed_with_good_data():
     with DaemonThread(f"udpin:127.0.0.1:{port}") as d:
         ap = UdpAutopilot(port)
         pump(ap, 600, extra=extra)
-        assert d.decoder.accepted["imu"] == 600  # no good RAW_IMU lost among the garbage
+        assert settle(d, 600) == 600  # no good RAW_IMU lost among the garbage
         assert d.master.bad_frames >= n_bad["corrupt"]  # each corrupt packet counted (and pieces of the random bytes)
         rej = d.decoder.rejected_by_reason()
         assert rej.get("nonfinite", 0) >= 2 * (600 // 7) and rej.get("absurd", 0) >= 600 // 7
