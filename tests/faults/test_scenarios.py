@@ -177,14 +177,15 @@ def test_mag_disturbance_accepted_again(flights):
     assert increase(f, "mag_gated", 95, 120) < increase(f, "mag_gated", 70, 90) / 4
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the benchmark's rule, yaw within 3° during the disturbance and the 40 s after it: seed 3 gives 2.91° "
-    "during it and 3.001° after (1.07° before it), with the simulator's local field anomaly (+0.5° "
-    "declination, +1.4° inclination, -4 % intensity) that the WMM does not know"))
 def test_mag_disturbance_heading_held_within_target(flights):
+    """The benchmark's rule: yaw within 3° during the disturbance and the 40 s after it, with the
+    simulator's local field anomaly (+0.5° declination, +1.4° inclination, -4 % intensity) that the
+    WMM does not know. 2.59° during and 2.68° after at ee1178e; missed by a hair (3.001°) before stage
+    1's manoeuvre terms."""
     f = flights["mag"]
-    assert max_err(f, "yaw_deg", 70, 90) <= 3.0   # held by the gyro while the field is refused
-    assert max_err(f, "yaw_deg", 90, 130) <= 3.0  # and back on the true field
+    during, after = max_err(f, "yaw_deg", 70, 90), max_err(f, "yaw_deg", 90, 130)
+    assert during <= 3.0, during  # held by the gyro while the field is refused
+    assert after <= 3.0, after    # and back on the true field
 
 
 def test_temperature_swing_survived(flights):
