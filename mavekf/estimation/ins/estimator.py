@@ -279,15 +279,20 @@ class InsEstimator(EstimatorBookkeeping):
 
     # ------------------------------------------------------------------ IMU
     def update_imu(self, s: ImuSample) -> None:
+        if not self._taken_elsewhere(s, "update_imu"):
+            self._imu(s)
+
+    def _taken_elsewhere(self, s, method: str) -> bool:
+        """True when this filter does not process ``s`` now: the cascade
+        estimates a too-slow stream, or ``s`` waits in the buffer while the
+        first IMU intervals decide (``_decide_rate`` replays it if the
+        strapdown filter is chosen)."""
         if self._fallback is not None:
-            self._fallback.update_imu(s)
-            return
+            getattr(self._fallback, method)(s)
+            return True
         if self._early is not None:
-            if self._decide_rate(s):
-                return
-            if self._early is not None:
-                return
-        self._imu(s)
+            return self._decide_rate(s) or self._early is not None
+        return False
 
     def _imu(self, s: ImuSample) -> None:
         u = self.fe.imu(s)  # checked, timed, temperature-compensated, magnetometer calibrated
@@ -772,14 +777,8 @@ class InsEstimator(EstimatorBookkeeping):
         self._measq.push(t, "mag", mb)
 
     def update_pressure(self, s: PressureSample) -> None:
-        if self._fallback is not None:
-            self._fallback.update_pressure(s)
-            return
-        if self._early is not None:
-            self._decide_rate(s)
-            if self._fallback is not None or self._early is not None:
-                return
-        self._pressure(s)
+        if not self._taken_elsewhere(s, "update_pressure"):
+            self._pressure(s)
 
     def _pressure(self, s: PressureSample) -> None:
         d = self.fe.pressure(s)  # checked, compensated, low-passed; ISA density and TAS
@@ -802,14 +801,8 @@ class InsEstimator(EstimatorBookkeeping):
 
     # ------------------------------------------------------------------ GPS
     def update_gps(self, fix: GpsFix) -> None:
-        if self._fallback is not None:
-            self._fallback.update_gps(fix)
-            return
-        if self._early is not None:
-            self._decide_rate(fix)
-            if self._fallback is not None or self._early is not None:
-                return
-        self._gps(fix)
+        if not self._taken_elsewhere(fix, "update_gps"):
+            self._gps(fix)
 
     def _gps(self, fix: GpsFix) -> None:
         gi = self.fe.gps(fix)  # checked (validity, fix type, accuracy, staleness)
