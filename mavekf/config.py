@@ -235,6 +235,17 @@ class InputConfig:
     (ArduPilot's default; an ideal probe would be 2/1.225 = 1.633)."""
     px4_airspeed_scale: float = 0.0
     """PX4 ASPD_SCALE_1 (CAS = scale * IAS); 0 = the autopilot's, 1 where unknown."""
+    gps_delay_s: float = -1.0
+    """GPS receiver lag, s: a fix describes the vehicle this long before its
+    time stamp. < 0 = from the log or the autopilot (the simulator's
+    SIM_GPS1_LAG_MS, GPS_DELAY_MS, ArduPilot's lag for the GPS_TYPE, PX4's
+    EKF2_GPS_DELAY: mavekf/decode/gps_delay.py); >= 0 = this value, which
+    wins (a disagreement is logged once). Every estimator uses it."""
+    default_gps_delay_s: float = 0.12
+    """GPS lag while neither the config nor the log gives one: ArduPilot's
+    figure for the u-blox 7/8 series (AP_GPS_UBLOX::get_lag), the most
+    common receiver on both autopilots (PX4's EKF2_GPS_DELAY default is
+    0.11 s)."""
     hdop_sigma_m: float = 0.0
     """If > 0 and the receiver gives no h_acc/v_acc: 1σ = HDOP (VDOP) × this, m."""
     reject_log_interval_s: float = 10.0

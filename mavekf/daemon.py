@@ -269,14 +269,16 @@ class Daemon:
         self._req_mode = mode
 
     def _param_requests(self, now: float) -> None:
-        """Ask a plane's autopilot for its airspeed calibration (ARSPD_RATIO and
-        friends, PX4's ASPD_SCALE_1) with PARAM_REQUEST_READ until it has answered,
+        """Ask the autopilot for the parameters the estimator needs (a plane's
+        airspeed calibration, ARSPD_RATIO and friends, PX4's ASPD_SCALE_1; the GPS
+        lag, GPS_DELAY_MS / GPS_TYPE or EKF2_GPS_DELAY: mavekf/decode/autopilot_params.py)
+        with PARAM_REQUEST_READ until it has answered,
         at most 5 times 3 s apart (a parameter the firmware lacks gets no answer);
         the answers reach the decoder as PARAM_VALUE like any other message."""
         dec = self.decoder
-        if now < self._param_next or self._param_tries >= 5 or not (dec.fixed_wing or self.cfg.input.airspeed == "on"):
-            return
-        names = dec.airspeed_cal.wanted_params(dec.autopilot_type)
+        if now < self._param_next or self._param_tries >= 5 or getattr(dec, "autopilot_type", None) is None:
+            return  # (the HEARTBEAT says what to ask: ArduPilot's names or PX4's, a plane's airspeed)
+        names = dec.autopilot_params.wanted_params(dec.autopilot_type, dec.fixed_wing or self.cfg.input.airspeed == "on")
         if not names:
             return
         from pymavlink.dialects.v20 import ardupilotmega as mavlink

@@ -92,6 +92,10 @@ class GpsFix(NamedTuple):
     satellites: Optional[int] = None
     """Satellites used, where known."""
     boot: int = 0
+    delay_s: Optional[float] = None
+    """Receiver lag, s: the fix describes the vehicle at ``time_s - delay_s``
+    (the decoders fill it from the log or the config: mavekf/decode/gps_delay.py);
+    None = unknown, the estimator's own default."""
 
 
 class Estimate(NamedTuple):

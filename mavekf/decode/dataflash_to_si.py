@@ -116,8 +116,7 @@ class DataflashDecoder(LogDecoder):
 
     def _parm(self, m):
         name = getattr(m, "Name", "")
-        if name.startswith(("ARSPD", "ASPD_", "SENS_DPRES")):
-            self.airspeed_cal.param(name, getattr(m, "Value", None))
+        self.autopilot_params.param(name, getattr(m, "Value", None))
         if name in ("ARSPD_TYPE", "ARSPD_ENABLE") and bool(getattr(m, "Value", 0)):
             # An airspeed sensor configured: only planes have these parameters
             if not self.fixed_wing:
@@ -254,7 +253,7 @@ class DataflashDecoder(LogDecoder):
         self.accepted["gps"] += 1
         if fix >= 3:
             self.gps_alt_m = alt
-        return [GpsFix(tt, fix, lat, lon, alt, spd, course, h, v, s, sats, self.tb.boot)]
+        return [GpsFix(tt, fix, lat, lon, alt, spd, course, h, v, s, sats, self.tb.boot, self.autopilot_params.gps.delay_s)]
 
     # --------------------------------------------------------- references
 

@@ -60,7 +60,7 @@ from typing import Optional
 
 from mavekf.config import InputConfig
 from mavekf.constants import G0
-from mavekf.decode.airspeed_calibration import AirspeedCalibration
+from mavekf.decode.autopilot_params import AutopilotParams
 from mavekf.decode.timebase import DUPLICATE, REORDERED, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
@@ -185,7 +185,8 @@ class MavlinkDecoder(DecoderBookkeeping):
         self._last_gps: dict = {}
         self._last_gps_tu: dict = {}  # name -> (boot, time_usec) of the last accepted fix
         self._diff_seen = cfg.airspeed == "on"
-        self.airspeed_cal = AirspeedCalibration(cfg, self.events)
+        self.autopilot_params = AutopilotParams(cfg, self.events)
+        self.airspeed_cal = self.autopilot_params.airspeed
         self._other_diff: Optional[tuple] = None  # (time, hPa) of the primary airspeed sensor when it rides in a stream not selected
         self._highres_pa = None  # HIGHRES_IMU pressures in Pa (PX4) rather than hPa: decided on the first one
         self._dispatch = {
@@ -509,13 +510,14 @@ class MavlinkDecoder(DecoderBookkeeping):
         course = cog * CDEG_RAD
         if course >= 2.0 * math.pi:
             course -= 2.0 * math.pi
-        return [GpsFix(t, fix, lat, lon, alt, vel * 0.01, course, h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats, tb.boot)]
+        return [GpsFix(t, fix, lat, lon, alt, vel * 0.01, course, h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats, tb.boot,
+                       self.autopilot_params.gps.delay_s)]
 
     def _param_value(self, m):
         pid = m.param_id
         if isinstance(pid, bytes):
             pid = pid.decode("ascii", "replace")
-        self.airspeed_cal.param(pid.rstrip("\x00"), m.param_value)
+        self.autopilot_params.param(pid.rstrip("\x00"), m.param_value)
         return _EMPTY
 
     # ----------------------------------------------------------- references
@@ -577,6 +579,8 @@ class MavlinkDecoder(DecoderBookkeeping):
                                    vn_mps=m.vx * 0.01, ve_mps=m.vy * 0.01, vd_mps=m.vz * 0.01, boot=self.tb.boot))
 
     def _simstate(self, m):
+        if self.autopilot_params.gps.source == "default":
+            self.autopilot_params.gps.simulator()  # ArduPilot SITL's own truth message
         t = self.tb.now
         r, p, y = m.roll, m.pitch, m.yaw
         if t is None or not (-7.0 < r < 7.0 and -7.0 < p < 7.0 and -7.0 < y < 7.0):

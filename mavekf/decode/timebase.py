@@ -193,7 +193,7 @@ class LogDecoder(DecoderBookkeeping):
 
     def _start(self, config) -> None:
         from mavekf.config import InputConfig
-        from mavekf.decode.airspeed_calibration import AirspeedCalibration
+        from mavekf.decode.autopilot_params import AutopilotParams
 
         self.config = cfg = config or InputConfig()
         self.events: list = []
@@ -206,7 +206,8 @@ class LogDecoder(DecoderBookkeeping):
         self.fixed_wing = False
         self.vehicle: str | None = None
         self.sysid: int | None = None
-        self.airspeed_cal = AirspeedCalibration(cfg, self.events)
+        self.autopilot_params = AutopilotParams(cfg, self.events)
+        self.airspeed_cal = self.autopilot_params.airspeed
         self._mag: tuple | None = None  # the latest magnetometer reading, carried by the next IMU sample
         self._diff_seen = cfg.airspeed == "on"
 

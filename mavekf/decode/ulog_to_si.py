@@ -119,7 +119,7 @@ class UlogDecoder(LogDecoder):
         elif name == "MAV_SYS_ID":
             self.sysid = int(value)
         else:
-            self.airspeed_cal.param(name, value)
+            self.autopilot_params.param(name, value)
         return _EMPTY
 
     def _status(self, f, t):
@@ -224,7 +224,7 @@ class UlogDecoder(LogDecoder):
             self.gps_alt_m = alt
         return [GpsFix(tt, fix, lat, lon, alt, spd, crs % (2.0 * math.pi) if math.isfinite(crs) else crs,
                        positive("eph"), positive("epv"), positive("s_variance_m_s"),
-                       int(sats) if sats is not None else None, self.tb.boot)]
+                       int(sats) if sats is not None else None, self.tb.boot, self.autopilot_params.gps.delay_s)]
 
     # --------------------------------------------------------- references
 

@@ -615,14 +615,26 @@ class InsConfig:
     counted as ``mag_disturbed``."""
 
     gps_delay_s: float = 0.12
-    """Age of a GPS fix at its time stamp, s: the fix describes the vehicle
-    this long before ``time_s``. Measured on the shared ArduPlane SITL log
-    at 80 ms (GPS velocity aligned with the simulator truth); u-blox
+    """Age of a GPS fix at its time stamp, s, for fixes that do not carry
+    their own (``GpsFix.delay_s``: every decoder fills it from the log, the
+    autopilot or ``[input] gps_delay_s``, mavekf/decode/gps_delay.py).
+    Measured on the shared ArduPlane SITL log at 80 ms (GPS velocity aligned
+    with the simulator truth; SITL applies SIM_GPS1_LAG_MS = 100 ms); u-blox
     receivers on real autopilots are 100-200 ms (ArduPilot assumes 120 ms
-    for u-blox). An online estimate from the velocity innovations in
+    for the u-blox 7/8). An online estimate from the velocity innovations in
     manoeuvres was tried and dropped: in a steady turn the filter absorbs a
     delay as a heading offset, and the estimate came out biased (0.08 s
     learnt on a log without delay)."""
+    gps_delay_sd_s: float = 0.04
+    """1σ of the GPS lag, s: a fix misplaced in time by it is off by the
+    horizontal acceleration (velocity) and speed (position) times it, added
+    to the fix's variance (EKF3 scales its GPS noise with the acceleration
+    the same way). 40 ms is the spread between the lags assumed for one
+    receiver family (u-blox M8: ArduPilot 120 ms, PX4 110 ms; the shared
+    SITL flight measured at 80 ms against SITL's 100 ms). Without it a
+    wrong lag is explained as attitude: on the shared flight, 0.12 s
+    instead of 0.08 s cost roll/pitch/yaw 0.27/0.41/1.09° against
+    0.23/0.31/0.98° with it (docs/RESULTS.md)."""
     max_gps_delay_s: float = 0.25
     """Fusion horizon: the filter runs this far behind the newest IMU sample
     (an output predictor brings the estimate to the present); a

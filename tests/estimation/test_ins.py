@@ -91,10 +91,11 @@ def test_synthetic_flight_accuracy_and_healthy_covariance():
         assert isinstance(v, float) and math.isfinite(v), e  # every field, sd's included
 
 
-def _delay(fl, lag):
+def _delay(fl, lag, carried=None):
     """The same flight with every GPS fix stamped ``lag`` late (the fix
-    describes the vehicle ``lag`` before its time stamp)."""
-    fl.gps = [g._replace(time_s=g.time_s + lag) for g in fl.gps]
+    describes the vehicle ``lag`` before its time stamp); ``carried``: the
+    lag the fix says it has (``GpsFix.delay_s``, as a decoder fills it)."""
+    fl.gps = [g._replace(time_s=g.time_s + lag, delay_s=carried) for g in fl.gps]
     return fl
 
 
@@ -102,13 +103,15 @@ def _delay(fl, lag):
 def test_delayed_fusion_uses_the_fix_time_of_validity():
     """Fixes 0.15 s old: fused at their time of validity (the horizon), the
     turn costs no accuracy; fused as if current, position and attitude
-    suffer."""
+    suffer. The lag a fix carries (the decoder's, from the log) wins over
+    the configured default."""
     lag = 0.15
     res = {}
-    for name, delay in (("right", lag), ("ignored", 0.0)):
-        fl = _delay(make_flight(duration_s=200.0, va=25.0, bank_deg=35.0), lag)
+    for name, delay, carried in (("right", lag, None), ("ignored", 0.0, None), ("carried", 0.0, lag)):
+        fl = _delay(make_flight(duration_s=200.0, va=25.0, bank_deg=35.0), lag, carried)
         est = InsEstimator(_cfg(gps_delay_s=delay))
         pairs = run(est, fl)
+        assert est.gps_delay_s == (carried if carried is not None else delay)
         rows = [(tr, e) for tr, e in pairs if tr[0] > 60.0]
         hpos = [_hpos(tr, e) for tr, e in rows]
         res[name] = (float(np.sqrt(np.mean(np.square(hpos)))), _errors(pairs, 60.0))
@@ -116,6 +119,7 @@ def test_delayed_fusion_uses_the_fix_time_of_validity():
     assert res["right"][0] < 1.5, res
     assert res["ignored"][0] > 2.0 * res["right"][0], res
     assert res["right"][1][0] < res["ignored"][1][0], res  # roll in the turn
+    assert res["carried"] == res["right"], res
 
 
 def test_output_predictor_correction_equals_reintegration():

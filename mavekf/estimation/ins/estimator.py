@@ -108,6 +108,7 @@ class InsEstimator(EstimatorBookkeeping):
         self.fe = InputFrontEnd(self.cfg, self._reject, self._event, self.reset_all, prefilter=False,
                                 use_mag=self.cfg.mode != "two_stage",
                                 mag_min_interval_s=1.0 / ic.mag_max_rate_hz if ic.mag_max_rate_hz > 0 else 0.0)
+        self._gps_delay = ic.gps_delay_s  # until a fix says its own (GpsFix.delay_s); kept across resets
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -147,7 +148,6 @@ class InsEstimator(EstimatorBookkeeping):
         self._heading: Optional[str] = None  # None, "mag", "course"
         self._wind_active = False
         self._scale_active = False
-        self._gps_delay = ic.gps_delay_s
         self._t_fake: Optional[float] = None
         self._fake_pos: Optional[tuple] = None
         self._rates = (0.0, 0.0, 0.0)
@@ -691,18 +691,25 @@ class InsEstimator(EstimatorBookkeeping):
                 and gs >= self.cfg.navigation.min_course_speed_mps:
             self._set_yaw(course, 0.5, "course")
             x = f.x
+        # the delay is known to ±gps_delay_sd_s: a fix misplaced in time by
+        # that is off by the acceleration (velocity) and the speed (position)
+        # times it, the more the harder the vehicle manoeuvres
+        tau = ic.gps_delay_sd_s
+        ah2 = self._acc_h[0] ** 2 + self._acc_h[1] ** 2
+        r_v = sd_v * sd_v + tau * tau * ah2
+        r_p = sd_p * sd_p + tau * tau * (x.v[0] ** 2 + x.v[1] ** 2)
         f.begin()
         okp = True
         rp = 0.0
         for i, z in ((0, n), (1, e)):
             val, h = m.h_gps_position(x, i)
-            ok, rt = f.scalar(z - val, h, sd_p * sd_p, gate)
+            ok, rt = f.scalar(z - val, h, r_p, gate)
             okp &= ok
             rp = max(rp, rt)
         okv = True
         for i, z in ((0, vn), (1, ve)):
             val, h = m.h_gps_velocity(x, i)
-            ok, rt = f.scalar(z - val, h, sd_v * sd_v, gate)
+            ok, rt = f.scalar(z - val, h, r_v, gate)
             okv &= ok
             rp = max(rp, rt)
         val, h = m.h_height(x)
@@ -835,6 +842,10 @@ class InsEstimator(EstimatorBookkeeping):
             self._reject("gps_before_attitude")
             return
         self._est_valid = False
+        d = fix.delay_s
+        if d is not None and d != self._gps_delay and 0.0 <= d:
+            self._event(notice("gps_delay", f"INS: GPS fixes fused {1e3 * d:.0f} ms before their time stamp (was {1e3 * self._gps_delay:.0f} ms)", "navigation"))
+            self._gps_delay = d
         t_valid = t - self._gps_delay
         data = (n, e, fix.alt_m, vn, ve, sd_p, sd_v, sd_h, gs, chi)
         self._measq.push(max(t_valid, self._t_h), "gps", data)
