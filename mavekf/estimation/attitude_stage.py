@@ -48,6 +48,7 @@ import math
 import numpy as np
 
 from ..constants import G0 as G
+from ..constants import wrap_pi
 from .settings import AttitudeConfig
 
 _THETA_LIMIT = math.radians(85.0)  # tanθ and 1/cos²θ stay finite
@@ -158,7 +159,7 @@ class AttitudeStage:
         self.dphi = self.dtheta = 0.0  # the last correction (for the gyro-bias integral)
 
     def initialise(self, phi: float, theta: float, sd: float) -> None:
-        phi = math.atan2(math.sin(phi), math.cos(phi))
+        phi = wrap_pi(phi)
         theta = max(-_THETA_LIMIT, min(_THETA_LIMIT, theta))
         self.phi, self.theta = phi, theta
         self.p11 = self.p22 = sd * sd
@@ -207,7 +208,7 @@ class AttitudeStage:
         phi += (p + qs_rc * tt) * dt
         theta += (q * cf - r * sf) * dt
         if phi > math.pi or phi <= -math.pi:
-            phi = math.atan2(math.sin(phi), math.cos(phi))  # any size of step
+            phi = wrap_pi(phi)  # the range test inline: the call only on the rare wrap
         if theta > _THETA_LIMIT:
             theta = _THETA_LIMIT
         elif theta < -_THETA_LIMIT:
@@ -351,7 +352,7 @@ class AttitudeStage:
         self.dphi, self.dtheta = dphi, dtheta
         phi = phi0 + dphi
         if phi > math.pi or phi <= -math.pi:
-            phi = math.atan2(math.sin(phi), math.cos(phi))  # any size of step
+            phi = wrap_pi(phi)  # the range test inline: the call only on the rare wrap
         theta = theta0 + dtheta
         if theta > _THETA_LIMIT:
             theta = _THETA_LIMIT

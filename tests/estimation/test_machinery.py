@@ -204,3 +204,16 @@ def test_attitude_predict_keeps_covariance_psd_at_long_dt():
         st.p12 = RNG.uniform(-0.9, 0.9) * st.p11
         st.predict(*RNG.uniform(-4, 4, 3), RNG.uniform(0.5, 1.5))
         assert st.p11 > 0 and st.p22 > 0 and st.p11 * st.p22 >= st.p12**2 * (1 - 1e-12)
+
+
+def test_stage1_roll_wraps_with_wrap_pi():
+    """Stage 1 wraps roll with :func:`wrap_pi` (its hot paths test the range inline and
+    call it only on a wrap): initialise, a predict across ±π and a large step agree with it."""
+    st = s1.AttitudeStage(AttitudeConfig())
+    st.initialise(7.0, 0.0, 0.1)
+    assert st.phi == wrap_pi(7.0)
+    for phi0, rate, dt in ((3.1, 2.0, 0.05), (-3.1, -2.0, 0.05), (0.0, 50.0, 0.2), (math.pi, 0.0, 0.01)):
+        st.initialise(phi0, 0.0, 0.1)
+        st.predict(rate, 0.0, 0.0, dt)
+        assert -math.pi < st.phi <= math.pi
+        assert st.phi == pytest.approx(wrap_pi(phi0 + rate * dt), abs=1e-12)
