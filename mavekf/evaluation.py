@@ -15,10 +15,28 @@ the log time of each, for time windows), :func:`evaluate` and
 How errors are formed
 =====================
 
-At each reference sample time the estimate is *interpolated* (linearly, angles
-unwrapped first) between the two estimates around it; reference samples
-outside the estimate's span, or in a gap of more than ``max_gap_s`` between
-estimates, or in another autopilot boot, are not compared. Quantities:
+Two ways of pairing an estimate with its reference, one set of formulas for
+the errors of a pair (:func:`error_series`, ``pairing=``):
+
+``"interpolate"`` (replay, demo, ``bench accuracy``, ``bench faults``)
+    At each reference sample time the estimate is *interpolated* (linearly,
+    angles unwrapped first) between the two estimates around it; reference
+    samples outside the estimate's span, or in a gap of more than
+    ``max_gap_s`` between estimates, or in another autopilot boot, are not
+    compared. Times are the autopilot's (the reference's own).
+``"nearest"`` (``bench reallog``, the way issue 10 measures recorded flights)
+    Each estimate is paired with the reference sample *nearest in time* in
+    the same boot, not interpolated, on the ``clock`` given: ``"log"`` time
+    (SIMSTATE / AHRS2 / WIND carry no time of their own, and the decoder
+    stamps them with the autopilot time of the message before them, so
+    nearest in autopilot time is not nearest in fact) or ``"autopilot"``
+    time. Pairs further apart than ``max_dt`` are not compared (the truth
+    wind, slower and smooth, ``max_dt + 0.5`` s). The estimate may be ours
+    or another reference source (``of="autopilot"``: the autopilot's own
+    estimate against the truth). A log without a truth wind may be given a
+    constant one (``truth_wind``).
+
+Quantities:
 
 ``roll_deg, pitch_deg, yaw_deg``   ours − reference, wrapped to ±180°
 ``hpos_m``                         horizontal distance between the two positions (≥ 0)
@@ -28,6 +46,10 @@ estimates, or in another autopilot boot, are not compared. Quantities:
 ``wind_mps``                       ours − reference wind *speed*
 ``wind_dir_deg``                   ours − reference direction the wind comes from, wrapped;
                                    only where the reference wind exceeds 1 m/s
+``wind_vec_mps``                   |ours − reference| of the horizontal wind vector (≥ 0)
+
+With ``pairing="nearest"`` the quantities are roll, pitch, yaw, ``hpos_m``
+and ``wind_vec_mps``.
 
 Roll and pitch are compared where the estimator says ``attitude_ok``, yaw
 where it says ``heading_ok`` (accuracy of what it claims); with
@@ -57,6 +79,7 @@ import numpy as np
 from mavekf.constants import wrap_deg
 from mavekf.pipeline import Sink
 
+# the quantities of the accuracy tables; error_series also gives wind_vec_mps (bench reallog's)
 QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "airspeed_mps",
               "groundspeed_mps", "wind_mps", "wind_dir_deg")
 PHASES = ("climb", "cruise", "loiter", "descent")
@@ -76,7 +99,6 @@ EST_FIELDS = (
 )
 EST_INDEX = {name: i for i, name in enumerate(EST_FIELDS)}
 """Column of each of :data:`EST_FIELDS` in :meth:`Recorder.estimates`."""
-_COL = EST_INDEX
 
 REF_FIELDS = ("roll_rad", "pitch_rad", "yaw_rad", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps",
               "vd_mps", "wind_north_mps", "wind_east_mps", "airspeed_mps")
@@ -268,22 +290,66 @@ def _phase_labels(phases: list, boot: float, t: np.ndarray) -> np.ndarray:
 
 
 class ErrorSeries(NamedTuple):
-    """The errors of one quantity, one per compared reference sample."""
+    """The errors of one quantity, one per compared pair."""
 
     error: np.ndarray
     """ours − reference (see the module docstring for each quantity)."""
     phase: np.ndarray
     """Flight-phase label of each sample ('' where the log has none)."""
     log_time_s: np.ndarray
-    """Log time at which the reference sample arrived (one time line across reboots)."""
+    """Log time of each pair (one time line across reboots): the reference sample's
+    arrival when interpolating, the estimate's when pairing nearest."""
+    boot: np.ndarray
+    """Autopilot boot of each pair."""
+    time_s: np.ndarray
+    """Time of each pair on the pairing clock (the autopilot's when interpolating)."""
 
 
-def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5, only_valid: bool = True) -> dict:
-    """{quantity: :class:`ErrorSeries`} of our estimate against reference ``source``.
+# ------------------------------------------------------------ the errors of a pair
 
+def attitude_error_deg(est_rad, ref_rad) -> np.ndarray:
+    """ours − reference angle, degrees wrapped to [−180, 180)."""
+    return wrap_deg((est_rad - ref_rad) * R2D)
+
+
+def hpos_error_m(lat, lon, lat_ref, lon_ref) -> np.ndarray:
+    """Horizontal distance (m) between two positions in degrees (flat earth at the reference)."""
+    dn = np.radians(lat - lat_ref) * EARTH_RADIUS_M
+    de = np.radians(lon - lon_ref) * EARTH_RADIUS_M * np.cos(np.radians(lat_ref))
+    return np.hypot(dn, de)
+
+
+def wind_errors(en, ee, wn, we) -> dict:
+    """{wind_mps, wind_dir_deg, wind_vec_mps} of ours (``en``, ``ee``) against the
+    reference wind (``wn``, ``we``), m/s towards north and east; the direction
+    error is nan where the reference wind is 1 m/s or less."""
+    d_ref = np.degrees(np.arctan2(-we, -wn))
+    d_est = np.degrees(np.arctan2(-ee, -en))
+    return {"wind_mps": np.hypot(en, ee) - np.hypot(wn, we),
+            "wind_dir_deg": np.where(np.hypot(wn, we) > 1.0, wrap_deg(d_est - d_ref), np.nan),
+            "wind_vec_mps": np.hypot(en - wn, ee - we)}
+
+
+# ------------------------------------------------------------ pairing
+
+def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5, only_valid: bool = True, *,
+                 pairing: str = "interpolate", of: str = "ours", clock: str = "autopilot",
+                 max_dt: float = 0.1, truth_wind: Optional[tuple] = None) -> dict:
+    """{quantity: :class:`ErrorSeries`} of an estimate against reference ``source``.
+
+    ``pairing``: ``"interpolate"`` (ours at each reference time) or
+    ``"nearest"`` (each estimate with the nearest reference sample on
+    ``clock``, ``"log"`` or ``"autopilot"``, within ``max_dt`` s); see the
+    module docstring. ``of``: whose estimate, ``"ours"`` or (nearest only) a
+    reference source of the recorder. ``truth_wind``: (north, east) m/s, a
+    constant reference wind where ``source`` has none (nearest only).
     ``only_valid``: compare roll/pitch only where ``attitude_ok`` and yaw only
     where ``heading_ok``; False compares every estimate (an unknown one,
     nan, gives a nan error)."""
+    if pairing == "nearest":
+        return _nearest_series(rec, source, of, clock, max_dt, truth_wind, only_valid)
+    if pairing != "interpolate" or of != "ours":
+        raise ValueError(f"error_series: pairing {pairing!r} of {of!r} (interpolation compares ours only)")
     E = rec.estimates()
     parts: dict = {}
     if E.shape[0] < 2:
@@ -302,12 +368,21 @@ def error_series(rec: Recorder, source: str, max_gap_s: float = 0.5, only_valid:
         # a low-rate log (1-4 Hz IMU) has estimates 0.25-1 s apart: widen the gap allowance
         gap = max(max_gap_s, 3.0 * float(np.median(np.diff(t_est))))
         for q, err, R, sel in _boot_errors(rec, source, boot, Eb, t_est, gap, only_valid):
-            lab = _phase_labels(rec.phases, boot, R[:, 1])
-            lt = R[:, -1]
-            if sel is not None:
-                err, lab, lt = err[sel], lab[sel], lt[sel]
-            parts.setdefault(q, []).append((err, lab, lt))
-    return {q: ErrorSeries(*(np.concatenate([p[i] for p in ps]) for i in range(3))) for q, ps in parts.items()}
+            _add_part(parts, rec, q, err, boot, R[:, 1], R[:, 1], R[:, -1], sel)
+    return _join(parts)
+
+
+def _add_part(parts: dict, rec: Recorder, q: str, err, boot, t_boot, t_clock, log_t, sel=None) -> None:
+    lab = _phase_labels(rec.phases, boot, t_boot)
+    b = np.full(err.shape, float(boot))
+    cols = (err, lab, log_t, b, t_clock)
+    if sel is not None:
+        cols = tuple(c[sel] for c in cols)
+    parts.setdefault(q, []).append(cols)
+
+
+def _join(parts: dict) -> dict:
+    return {q: ErrorSeries(*(np.concatenate([p[i] for p in ps]) for i in range(5))) for q, ps in parts.items()}
 
 
 def _boot_errors(rec: Recorder, source: str, boot, Eb, t_est, gap: float, only_valid: bool):
@@ -332,13 +407,11 @@ def _boot_errors(rec: Recorder, source: str, boot, Eb, t_est, gap: float, only_v
         ok_hdg = at("heading_ok", tr) > 0.5 if only_valid else None
         for q, col, rcol, okm in (("roll_deg", "roll", 2, ok_att), ("pitch_deg", "pitch", 3, ok_att),
                                   ("yaw_deg", "yaw", 4, ok_hdg)):
-            yield q, wrap_deg((at(col, tr, angle=True) - R[:, rcol]) * R2D), R, okm
+            yield q, attitude_error_deg(at(col, tr, angle=True), R[:, rcol]), R, okm
     R = series(("lat_deg", "lon_deg"))
     if R is not None:
         tr = R[:, 1]
-        dn = np.radians(at("lat_deg", tr) - R[:, 2]) * EARTH_RADIUS_M
-        de = np.radians(at("lon_deg", tr) - R[:, 3]) * EARTH_RADIUS_M * np.cos(np.radians(R[:, 2]))
-        yield "hpos_m", np.hypot(dn, de), R, None
+        yield "hpos_m", hpos_error_m(at("lat_deg", tr), at("lon_deg", tr), R[:, 2], R[:, 3]), R, None
     for q, col, fields in (("alt_m", "alt_m", ("alt_m",)), ("airspeed_mps", "airspeed", ("airspeed_mps",))):
         R = series(fields)
         if R is not None:
@@ -352,18 +425,135 @@ def _boot_errors(rec: Recorder, source: str, boot, Eb, t_est, gap: float, only_v
         tr = Rn[:, 1]
         wn = Rn[:, 2]
         we = np.interp(tr, Re[:, 1], Re[:, 2]) if Re.shape[0] > 1 else np.full(tr.shape, Re[0, 2])
-        en, ee = at("wind_n", tr), at("wind_e", tr)
-        yield "wind_mps", np.hypot(en, ee) - np.hypot(wn, we), Rn, None
-        d_ref = np.degrees(np.arctan2(-we, -wn))
-        d_est = np.degrees(np.arctan2(-ee, -en))
-        yield "wind_dir_deg", wrap_deg(d_est - d_ref), Rn, np.hypot(wn, we) > 1.0
+        errs = wind_errors(at("wind_n", tr), at("wind_e", tr), wn, we)
+        yield "wind_mps", errs["wind_mps"], Rn, None
+        yield "wind_dir_deg", errs["wind_dir_deg"], Rn, np.hypot(wn, we) > 1.0
+        yield "wind_vec_mps", errs["wind_vec_mps"], Rn, None
+
+
+def nearest(t_ref: np.ndarray, t: np.ndarray, max_dt: float) -> tuple:
+    """Index into ``t_ref`` (sorted) of the sample nearest each ``t``, and the mask of pairs within ``max_dt``."""
+    if t_ref.size == 0:
+        return np.zeros(t.shape, dtype=int), np.zeros(t.shape, dtype=bool)
+    i = np.clip(np.searchsorted(t_ref, t), 1, max(1, t_ref.size - 1))
+    if t_ref.size == 1:
+        j = np.zeros(t.shape, dtype=int)
+    else:
+        j = np.where(np.abs(t_ref[i - 1] - t) <= np.abs(t_ref[i] - t), i - 1, i)
+    return j, np.abs(t_ref[j] - t) <= max_dt
+
+
+def default_clock(rec: Recorder) -> str:
+    """"log" when every estimate and reference has a finite log time (tlogs, DataFlash), else "autopilot"."""
+    E = rec.estimates()
+    if E.shape[0] == 0 or not np.all(np.isfinite(E[:, EST_INDEX["log_time_s"]])):
+        return "autopilot"
+    for src in rec.sources:
+        if not np.all(np.isfinite(rec.references(src)[:, -1])):
+            return "autopilot"
+    return "log"
+
+
+def clock_series(rec: Recorder, source: str, fields: tuple, boot, clock: str) -> np.ndarray:
+    """Rows (time on ``clock``, *fields, autopilot time, log time) of ``source`` in ``boot``
+    that carry all ``fields``, sorted in time; no rows where there are none."""
+    R = rec.reference_series(source, fields, log_time=True)
+    if R is None:
+        return np.zeros((0, 3 + len(fields)))
+    R = R[R[:, 0] == boot]
+    t = R[:, -1] if clock == "log" else R[:, 1]
+    R = np.column_stack([t, R[:, 2:2 + len(fields)], R[:, 1], R[:, -1]])[np.isfinite(t)]
+    return R[np.argsort(R[:, 0], kind="stable")]
+
+
+def reference_span(rec: Recorder, source: str, boot, clock: str) -> Optional[tuple]:
+    """(first, last) time on ``clock`` of the attitude or position of ``source`` in ``boot``; None if neither."""
+    spans = [S[:, 0] for S in (clock_series(rec, source, _ATT, boot, clock), clock_series(rec, source, _POS, boot, clock))
+             if S.shape[0]]
+    return (min(float(x[0]) for x in spans), max(float(x[-1]) for x in spans)) if spans else None
+
+
+_ATT = ("roll_rad", "pitch_rad", "yaw_rad")
+_POS = ("lat_deg", "lon_deg")
+_WIND = ("wind_north_mps", "wind_east_mps")
+
+
+def _boots(rec: Recorder, source: str, of: str) -> list:
+    boots = set(np.unique(rec.references(source)[:, 0]).tolist())
+    if of == "ours":
+        E = rec.estimates()
+        boots |= set(np.unique(E[:, EST_INDEX["boot"]]).tolist()) if E.shape[0] else set()
+    return sorted(boots)
+
+
+def _estimate_groups(rec: Recorder, of: str, boot, clock: str, only_valid: bool) -> dict:
+    """{"att" | "pos" | "wind": (clock time, autopilot time, log time, values...)} of estimator ``of`` in ``boot``."""
+    if of != "ours":
+        out = {}
+        for key, fields in (("att", _ATT), ("pos", _POS), ("wind", _WIND)):
+            S = clock_series(rec, of, fields, boot, clock)
+            if S.shape[0]:
+                out[key] = (S[:, 0], S[:, -2], S[:, -1], *S[:, 1:-2].T)
+        return out
+    E = rec.estimates()
+    C = EST_INDEX
+    Eb = E[E[:, C["boot"]] == boot] if E.shape[0] else E
+    if not Eb.shape[0]:
+        return {}
+    tb, tl = Eb[:, C["boot_time_s"]], Eb[:, C["log_time_s"]]
+    times = (tl if clock == "log" else tb, tb, tl)
+    roll, pitch, yaw = Eb[:, C["roll"]], Eb[:, C["pitch"]], Eb[:, C["yaw"]]
+    if only_valid:
+        ok_att, ok_hdg = Eb[:, C["attitude_ok"]] > 0.5, Eb[:, C["heading_ok"]] > 0.5
+        roll, pitch, yaw = np.where(ok_att, roll, np.nan), np.where(ok_att, pitch, np.nan), np.where(ok_hdg, yaw, np.nan)
+    return {"att": (*times, roll, pitch, yaw), "pos": (*times, Eb[:, C["lat_deg"]], Eb[:, C["lon_deg"]]),
+            "wind": (*times, Eb[:, C["wind_n"]], Eb[:, C["wind_e"]])}
+
+
+def _nearest_series(rec: Recorder, source: str, of: str, clock: str, max_dt: float,
+                    truth_wind: Optional[tuple], only_valid: bool) -> dict:
+    if clock not in ("log", "autopilot"):
+        raise ValueError(f"error_series: clock {clock!r} (log or autopilot)")
+    parts: dict = {}
+    if rec.references(source) is None or (of != "ours" and rec.references(of) is None):
+        return {}
+    for boot in _boots(rec, source, of):
+        groups = _estimate_groups(rec, of, boot, clock, only_valid)
+        att = clock_series(rec, source, _ATT, boot, clock)
+        if "att" in groups and att.shape[0]:
+            t, tb, tl, *rpy = groups["att"]
+            j, ok = nearest(att[:, 0], t, max_dt)
+            for q, k in (("roll_deg", 0), ("pitch_deg", 1), ("yaw_deg", 2)):
+                _add_part(parts, rec, q, attitude_error_deg(rpy[k], att[j, 1 + k]), boot, tb, t, tl, ok)
+        pos = clock_series(rec, source, _POS, boot, clock)
+        if "pos" in groups and pos.shape[0]:
+            t, tb, tl, lat, lon = groups["pos"]
+            j, ok = nearest(pos[:, 0], t, max_dt)
+            _add_part(parts, rec, "hpos_m", hpos_error_m(lat, lon, pos[j, 1], pos[j, 2]), boot, tb, t, tl, ok)
+        if "wind" in groups:
+            t, tb, tl, en, ee = groups["wind"]
+            wn = clock_series(rec, source, _WIND[:1], boot, clock)
+            we = clock_series(rec, source, _WIND[1:], boot, clock)
+            if wn.shape[0] and we.shape[0]:
+                jn, okn = nearest(wn[:, 0], t, max_dt + 0.5)  # truth wind is slower (10 Hz) and smooth
+                je, oke = nearest(we[:, 0], t, max_dt + 0.5)
+                ok = okn & oke
+                rn, re = np.where(ok, wn[jn, 1], np.nan), np.where(ok, we[je, 1], np.nan)
+            elif truth_wind is not None:
+                rn, re = np.full(t.shape, truth_wind[0]), np.full(t.shape, truth_wind[1])
+            else:
+                continue
+            if reference_span(rec, source, boot, clock) is not None:
+                _add_part(parts, rec, "wind_vec_mps", wind_errors(en, ee, rn, re)["wind_vec_mps"], boot, tb, t, tl)
+    return _join(parts)
 
 
 def moments_by_phase(errors: dict, since_log_s: Optional[float] = None) -> dict:
     """{phase (incl. 'all'): {quantity: Moments}} from :func:`error_series` output;
     ``since_log_s``: only samples that arrived at or after this log time."""
     out: dict = {}
-    for q, (e, lab, lt) in errors.items():
+    for q, es in errors.items():
+        e, lab, lt = es.error, es.phase, es.log_time_s
         fin = np.isfinite(e)
         if since_log_s is not None:
             fin &= lt >= since_log_s

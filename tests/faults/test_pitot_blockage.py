@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from mavekf.config import MavekfConfig
-from mavekf.evaluation import _COL
+from mavekf.evaluation import EST_INDEX
 from mavekf.replay import replay_file
 from mavekf.sitl_process import sitl_command
 
@@ -49,12 +49,12 @@ def _wind_error(s):
     """|w_est − w_true| per estimate (truth: the simulator's TRUE_WN/WE), with times."""
     rec = s["recorder"]
     E = rec.estimates()
-    t = E[:, _COL["boot_time_s"]]
+    t = E[:, EST_INDEX["boot_time_s"]]
     Rn = rec.reference_series("truth", ("wind_north_mps",))
     Re = rec.reference_series("truth", ("wind_east_mps",))
     wn = np.interp(t, Rn[:, 1], Rn[:, 2])
     we = np.interp(t, Re[:, 1], Re[:, 2])
-    return t, np.hypot(E[:, _COL["wind_n"]] - wn, E[:, _COL["wind_e"]] - we), E
+    return t, np.hypot(E[:, EST_INDEX["wind_n"]] - wn, E[:, EST_INDEX["wind_e"]] - we), E
 
 
 def _drops(s):
@@ -74,7 +74,7 @@ def test_blocked_pitot_is_detected_reported_and_dropped(flights):
     t_rel = t - t[0]
     after = t_rel > t_drop + 2.0
     assert after.sum() > 1000
-    assert not E[after, _COL["airspeed_measured"]].any()
+    assert not E[after, EST_INDEX["airspeed_measured"]].any()
     # wind and position carried on
     assert float(np.sqrt(np.mean(werr[after] ** 2))) < 2.7
     assert s["errors"]["truth"]["all"]["hpos_m"]["rms"] < 6.0
