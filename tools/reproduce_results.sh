@@ -1,0 +1,139 @@
+#!/usr/bin/env bash
+# Re-run the command of every figure in docs/RESULTS.md, in the order of its sections, one after another.
+#
+#   tools/reproduce_results.sh [--list] [--only NAME]... [--skip NAME]... [OUT_DIR]
+#
+# Each step's output goes to OUT_DIR/NAME.out (stderr NAME.err); OUT_DIR/SUMMARY.md gets one row per
+# step: the command, its exit status, wall time, CPU time of the step and its children, and the load
+# average before it, with the commit measured. Steps run one at a time under `nice -n 10` (the machine
+# is shared); the benchmarks with worker processes use their default of two. The minutes in the list
+# are rough wall times on the 2-core VM at a load average of ~3; all steps together are about 95 minutes.
+# Paste the figures into RESULTS.md from the .out files with the commit and load from SUMMARY.md.
+#
+# The public logs are read where the tests read them: $MAVEKF_SHARED_DATA, else the `shared/data`
+# folder beside the checkout. The configurations the "before" rows need are written to OUT_DIR/configs.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+REPO=$(pwd)
+DATA="${MAVEKF_SHARED_DATA:-$(dirname "$REPO")/shared/data}"
+PLANE="$DATA/ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz"
+if [ -x "$REPO/.venv/bin/mavekf" ]; then BIN="$REPO/.venv/bin"; else BIN="$(dirname "$(command -v mavekf)")"; fi
+MK="$BIN/mavekf"
+PY="$BIN/python"
+
+LIST=0; ONLY=(); SKIP=(); OUT=""
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --list) LIST=1 ;;
+        --only) ONLY+=("$2"); shift ;;
+        --skip) SKIP+=("$2"); shift ;;
+        -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+        -*) echo "reproduce_results.sh: unknown option $1" >&2; exit 2 ;;
+        *) OUT="$1" ;;
+    esac
+    shift
+done
+OUT="${OUT:-$REPO/results-$(git rev-parse --short HEAD)}"
+CFG="$OUT/configs"
+
+# NAME | minutes | RESULTS.md section (the figure) | command (a bash word list; $MK, $PLANE, $DATA, $CFG expand)
+STEPS=$(cat <<'EOF'
+accuracy|10|Accuracy: paper Table 3 (5 seeds, four phase tables)|$MK bench accuracy --seeds 5 --markdown
+accuracy_still_air|4|Accuracy: what limits them, "no turbulence" row|$MK bench accuracy --seeds 2 --sitl-args=--turbulence=none --markdown
+accuracy_ideal_sensors|4|Accuracy: what limits them, "ideal sensors" row|$MK bench accuracy --seeds 2 --sitl-args=--ideal-sensors --markdown
+speed|6|Speed: cascade cost, replay throughput, memory|$MK bench speed --markdown
+public_logs|3|Replaying the public logs (table)|$MK replay $DATA/*.tlog $DATA/*.bin --jobs 2 --json
+latency|1|Latency: simulator stream rows|$MK bench latency
+latency_no_truth|1|Latency: without truth messages rows|$MK bench latency --no-truth
+faults|18|Faults: 10 scenarios x 3 seeds (both tables)|$MK bench faults --markdown
+reallog_cascade|1|Airspeed calibration "ArduPilot's calibration" row; Stage 1 "EKF3", "DCM", "cascade now" rows|$MK bench reallog $PLANE --truth-wind 9@250
+reallog_half_rho|1|Airspeed calibration "read as 1/2 rho V^2" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/old.toml
+pitot_blockage|3|A pitot that blocks slowly (3 seeds)|$MK bench faults --only pitot_blockage --markdown
+ins_reallog|1|Full-state filter, ArduPlane: default gps_delay_s row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250
+ins_reallog_d08|1|Full-state filter, ArduPlane: gps_delay_s = 0.08 row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d08.toml
+ins_accuracy|4|Full-state filter: simulated paper mission (2 seeds)|$MK bench accuracy --estimator ins --seeds 2 --markdown
+ins_speed|6|Full-state filter: cost|$MK bench speed --estimator ins
+ins_faults|7|Full-state filter: faults on seed 1|$MK bench faults --estimator ins --seeds 1 --markdown
+stage1_before|1|Stage 1: "none (today.toml)" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/today.toml
+stage1_residual|1|Stage 1: "GPS residual acceleration" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual.toml
+stage1_pause|1|Stage 1: "+ bias pause" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/pause.toml
+stage1_bias30|1|Stage 1: "faster bias integral alone" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/bias30.toml
+stage1_turn|1|Stage 1: "noise growing with omega x v alone" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/turn.toml
+stage1_residual_turn|1|Stage 1: "residual + turn_model_error" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual_turn.toml
+stage1_mission|4|Stage 1: the paper mission, "now" column|$MK bench accuracy --seeds 2 --json
+stage1_mission_before|4|Stage 1: the paper mission, "before" column|$MK bench accuracy --seeds 2 --json --config $CFG/today.toml
+nonwing_20211202|1|Stage 1: logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211202-132614.tlog --skip 0
+nonwing_20211208|1|Stage 1: logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211208-151717.tlog --skip 0
+nonwing_codelever|1|Stage 1: logs that are not fixed-wing fliers|$MK bench reallog $DATA/code-lever__mavlink-log__2013-10-13_16-58-51.tlog --skip 0
+nonwing_vtol|1|Stage 1: logs that are not fixed-wing fliers (vtol)|$MK bench reallog $DATA/ArduPilot__UAVLogViewer__vtol.tlog --skip 0
+profile_cascade|2|Stage 1: cost (µs per IMU sample)|$PY tools/profile_cascade.py
+EOF
+)
+
+wanted() {
+    local n=$1 x
+    for x in "${SKIP[@]+"${SKIP[@]}"}"; do [ "$x" = "$n" ] && return 1; done
+    [ ${#ONLY[@]} -eq 0 ] && return 0
+    for x in "${ONLY[@]}"; do [ "$x" = "$n" ] && return 0; done
+    return 1
+}
+
+if [ "$LIST" = 1 ]; then
+    total=0
+    while IFS='|' read -r name min what cmd; do
+        wanted "$name" || continue
+        printf '%-24s ~%3s min  %s\n%26s%s\n' "$name" "$min" "$what" "" "$cmd"
+        total=$((total + min))
+    done <<< "$STEPS"
+    echo "total ~$total min"
+    exit 0
+fi
+
+[ -d "$DATA" ] || { echo "reproduce_results.sh: public logs not found at $DATA (set MAVEKF_SHARED_DATA)" >&2; exit 2; }
+mkdir -p "$CFG"
+# "before" settings of docs/RESULTS.md: airspeed read as 1/2 rho V^2 (2/rho0), this log's measured GPS delay,
+# and stage 1 without the issue-10 changes (today.toml), then each change alone
+printf '[input]\nairspeed_ratio = 1.632653\n' > "$CFG/old.toml"
+printf '[estimator.ins]\ngps_delay_s = 0.08\n' > "$CFG/d08.toml"
+today() { printf '[estimator.attitude]\nmanoeuvre_compensation = %s\ngyro_bias_time_constant_s = %s\nbias_max_manoeuvre_ratio = %s\nturn_model_error = %s\n' "$@"; }
+today false 100 1e9 0.0 > "$CFG/today.toml"
+today true 100 1e9 0.0 > "$CFG/residual.toml"
+today true 100 3.0 0.0 > "$CFG/pause.toml"
+today false 30 1e9 0.0 > "$CFG/bias30.toml"
+today false 100 1e9 0.05 > "$CFG/turn.toml"
+today true 100 1e9 0.05 > "$CFG/residual_turn.toml"
+
+commit=$(git rev-parse --short HEAD)
+dirty=$(git status --porcelain --untracked-files=no | head -c1)
+{
+    echo "# docs/RESULTS.md re-run at $commit${dirty:+ (with uncommitted changes)}, $(date -u '+%Y-%m-%d %H:%M UTC')"
+    echo
+    echo "| step | figure | command | exit | wall s | CPU s | load before |"
+    echo "|---|---|---|---|---|---|---|"
+} > "$OUT/SUMMARY.md"
+export MAVEKF_SHARED_DATA="$DATA"
+while IFS='|' read -r name min what cmd; do
+    wanted "$name" || continue
+    words=$(eval "echo $cmd")
+    load=$(cut -d' ' -f1-3 /proc/loadavg)
+    echo "== $name (~$min min): $words"
+    t0=$(date +%s)
+    rc=0
+    # CPU time of the step and its children (worker processes, the simulator): bash's `times` after it
+    ( eval "nice -n 10 $cmd" > "$OUT/$name.out" 2> "$OUT/$name.err"; times > "$OUT/$name.times" ) || rc=$?
+    wall=$(( $(date +%s) - t0 ))
+    cpu=$("$PY" - "$OUT/$name.times" <<'PYEOF'
+import re, sys
+try:
+    lines = open(sys.argv[1]).read().split("\n")
+    child = lines[1].split()  # children's user and system time, e.g. 1m2.500s
+    parts = [re.match(r"(\d+)m([\d.]+)s", x).groups() for x in child]
+    print("%.0f" % sum(int(m) * 60 + float(s) for m, s in parts))
+except Exception:
+    print("-")
+PYEOF
+)
+    echo "| $name | $what | \`${words//|/\\|}\` | $rc | $wall | $cpu | $load |" >> "$OUT/SUMMARY.md"
+    echo "   exit $rc, ${wall} s wall, ${cpu} s CPU (load before: $load)"
+done <<< "$STEPS"
+echo "summary: $OUT/SUMMARY.md"
