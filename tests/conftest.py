@@ -23,3 +23,22 @@ def shared_data() -> Path:
     if not d.is_dir():
         pytest.skip(f"public flight logs not found at {d} (set MAVEKF_SHARED_DATA)")
     return d
+
+
+ARDUPLANE = "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz"
+
+
+@pytest.fixture(scope="session")
+def arduplane_replay(shared_data):
+    """The shared ArduPlane SITL flight (real ArduPilot firmware, 23 MB of tlog read
+    from its .xz) replayed once with the default configuration and estimator:
+    ``(summary, recorder)`` of :func:`mavekf.replay.replay_file`. Several slow tests
+    look at this one replay (a replay is ~25 s of CPU); they must not modify it."""
+    path = shared_data / ARDUPLANE
+    if not path.exists():
+        pytest.skip(f"{ARDUPLANE} not in {shared_data}")
+    from mavekf.replay import replay_file
+
+    s = replay_file(path, keep_recorder=True)
+    rec = s.pop("recorder")
+    return s, rec

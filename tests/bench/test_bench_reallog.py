@@ -101,16 +101,28 @@ def test_cli_rejects_a_bad_wind_and_a_missing_log(tmp_path, capsys):
     assert "SPEED@FROM_DEG" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_reproduces_the_issue_reference_figures(shared_data, capsys):
-    """The shared ArduPlane SITL flight, read compressed: ArduPilot's EKF3 (ATTITUDE,
-    GLOBAL_POSITION_INT, WIND) 0.20 / 0.33 / 0.80°, 0.95 m, 0.57 m/s and DCM (AHRS2)
-    0.43 / 0.47 / 1.07° against SIMSTATE, as issue 10 and the data README state them."""
+def test_cli_json_and_table(bench_tlog, capsys):
+    """The command on a simulator log (with its truth wind): JSON with every row, and the table."""
     from mavekf.cli import main
 
-    log = shared_data / "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz"
-    assert main(["bench", "reallog", str(log), "--truth-wind", "9@250", "--json"]) == 0
+    assert main(["bench", "reallog", str(bench_tlog), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
+    assert res["reference"] == "truth" and res["clock"] == "log" and res["truth_wind"] is None
+    ours = res["rows"]["ours"]
+    assert set(ours) == {"roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "wind_vec_mps"}
+    assert all(ours[q]["n"] > 100 and math.isfinite(ours[q]["rms"]) for q in ours)
+    assert main(["bench", "reallog", str(bench_tlog)]) == 0
+    table = capsys.readouterr().out
+    assert "mavekf ekf" in table and "wind_vec_mps" in table and "RMS against truth" in table
+
+
+@pytest.mark.slow
+def test_reproduces_the_issue_reference_figures(arduplane_replay):
+    """The shared ArduPlane SITL flight, read compressed: ArduPilot's EKF3 (ATTITUDE,
+    GLOBAL_POSITION_INT, WIND) 0.20 / 0.33 / 0.80°, 0.95 m, 0.57 m/s and DCM (AHRS2)
+    0.43 / 0.47 / 1.07° against SIMSTATE, as issue 10 and the data README state them
+    (``mavekf bench reallog LOG --truth-wind 9@250``; the one shared replay of tests/conftest.py)."""
+    res = compare(arduplane_replay[1], parse_wind("9@250"))
     ekf3, dcm = res["rows"]["autopilot"], res["rows"]["autopilot2"]
     for q, want in (("roll_deg", 0.20), ("pitch_deg", 0.33), ("yaw_deg", 0.80), ("hpos_m", 0.95), ("wind_vec_mps", 0.57)):
         assert ekf3[q]["rms"] == pytest.approx(want, abs=0.01), q

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import pytest
 
-from mavekf.bench.reallog import run
+from mavekf.bench.reallog import compare, parse_wind, run
 
 
 @pytest.mark.slow
@@ -38,8 +38,9 @@ def test_vtol_position_follows_gps(shared_data):
 
 
 @pytest.fixture(scope="module")
-def arduplane(shared_data):
-    return run(shared_data / "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz", truth_wind="9@250")
+def arduplane(arduplane_replay):
+    """``bench reallog``'s comparison of the one shared replay (tests/conftest.py), truth wind 9 m/s from 250°."""
+    return compare(arduplane_replay[1], parse_wind("9@250"))
 
 
 @pytest.mark.slow

@@ -79,8 +79,11 @@ def test_an_interrupted_replay_leaves_no_half_file(sim_tlog, tmp_path):
     big = tmp_path / "long.tlog"
     big.write_bytes(sim_tlog.read_bytes() * 6)  # six flights back to back (reboots): several seconds of replay
     out = tmp_path / "est.tlog"
+    # SIGINT at its default in the child: a suite run in the background (``pytest &``) ignores it, the
+    # child inherits that and Python then installs no KeyboardInterrupt handler (the replay ran to the end)
     proc = subprocess.Popen([sys.executable, "-m", "mavekf.cli", "replay", str(big), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while not any(x.name.endswith(".part") for x in tmp_path.iterdir()):
         assert proc.poll() is None and time.monotonic() - t0 < 60

@@ -71,13 +71,8 @@ def test_compressed_dataflash_and_ulog_replay_as_the_plain_ones(shared_data, tmp
 
 
 @pytest.mark.slow
-def test_the_shared_arduplane_flight_replays_from_its_xz(shared_data, tmp_path):
-    path = shared_data / "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz"
-    if not path.exists():
-        pytest.skip("the ArduPlane SITL flight is not in the shared data")
-    p = cli("replay", path, "--json")
-    assert p.returncode == 0, p.stderr[-2000:]
-    s = json.loads(p.stdout)
+def test_the_shared_arduplane_flight_replays_from_its_xz(arduplane_replay):
+    s, _ = arduplane_replay  # replay_file on the .xz (the CLI's JSON is tested on the simulator's logs)
     assert s["format"] == "tlog" and s["estimates"] > 10000
     assert s["errors"]["truth"]["all"]["roll_deg"]["rms"] < 5.0
 

@@ -115,9 +115,6 @@ def test_dataflash_decoder_units(shared_data):
 @pytest.mark.parametrize("name, src, key", [
     ("brunoolivieri__mavlink-logs__20211208-151717.tlog", "autopilot2", "AHRS2.alt_not_msl"),
     ("dronekit__dronekit-la-testdata__log171.bin", "autopilot2", "AHR2.alt_not_msl"),
-    # before its origin is set, ArduPlane's EKF reports offsets from 0,0 in GLOBAL_POSITION_INT (alt RMS was 51 m)
-    pytest.param("ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz", "autopilot", "GLOBAL_POSITION_INT.no_position",
-                 marks=pytest.mark.slow),
 ])
 def test_references_without_a_value_are_left_out_and_counted(shared_data, name, src, key):
     """AHRS2 / AHR2 altitudes near 0 (relative, or before the origin is set) against a
@@ -126,7 +123,17 @@ def test_references_without_a_value_are_left_out_and_counted(shared_data, name, 
     path = shared_data / name
     if not path.exists():
         pytest.skip(f"{name} not in {shared_data}")
-    s = replay_file(path)
+    _left_out_and_counted(replay_file(path), src, key)
+
+
+@pytest.mark.slow
+def test_arduplane_positions_before_the_origin_are_left_out_and_counted(arduplane_replay):
+    """Before its origin is set, ArduPlane's EKF reports offsets from 0,0 in
+    GLOBAL_POSITION_INT (alt RMS was 51 m)."""
+    _left_out_and_counted(arduplane_replay[0], "autopilot", "GLOBAL_POSITION_INT.no_position")
+
+
+def _left_out_and_counted(s, src, key):
     unknown = s["references_unknown"]
     assert unknown[key] > 50 and sum(unknown.values()) > unknown[key]  # position 0,0 too
     assert s["errors"][src]["all"]["alt_m"]["rms"] < 3.0
