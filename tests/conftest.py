@@ -29,16 +29,33 @@ ARDUPLANE = "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz"
 
 
 @pytest.fixture(scope="session")
-def arduplane_replay(shared_data):
-    """The shared ArduPlane SITL flight (real ArduPilot firmware, 23 MB of tlog read
-    from its .xz) replayed once with the default configuration and estimator:
-    ``(summary, recorder)`` of :func:`mavekf.replay.replay_file`. Several slow tests
-    look at this one replay (a replay is ~25 s of CPU); they must not modify it."""
-    path = shared_data / ARDUPLANE
-    if not path.exists():
-        pytest.skip(f"{ARDUPLANE} not in {shared_data}")
+def public_replay(shared_data):
+    """``public_replay(NAME)`` → ``(summary, recorder)`` of :func:`mavekf.replay.replay_file`
+    on the public log NAME with the default configuration and estimator, replayed once per
+    session however many tests look at it (the summary is a fresh copy each time; the
+    recorder is shared: read it, do not feed it). Skips when the log is missing."""
+    import copy
+
     from mavekf.replay import replay_file
 
-    s = replay_file(path, keep_recorder=True)
-    rec = s.pop("recorder")
-    return s, rec
+    cache: dict = {}
+
+    def replay(name: str):
+        if name not in cache:
+            path = shared_data / name
+            if not path.exists():
+                pytest.skip(f"{name} not in {shared_data}")
+            s = replay_file(path, keep_recorder=True)
+            cache[name] = (s, s.pop("recorder"))
+        s, rec = cache[name]
+        return copy.deepcopy(s), rec
+
+    return replay
+
+
+@pytest.fixture(scope="session")
+def arduplane_replay(public_replay):
+    """The shared ArduPlane SITL flight (real ArduPilot firmware, 23 MB of tlog read
+    from its .xz): ``(summary, recorder)``, replayed once (~25 s of CPU) for every slow
+    test that looks at it."""
+    return public_replay(ARDUPLANE)

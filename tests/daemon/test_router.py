@@ -37,7 +37,7 @@ from daemon_helpers import stop_process
 
 pytestmark = pytest.mark.slow
 
-FLIGHT_S = 40.0
+FLIGHT_S = 30.0  # ~3300 of our messages reach the ground station (the test asks for 2000)
 SPEEDUP = 2.0
 
 

@@ -26,6 +26,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mavekf.constants import wrap_pi
 from mavekf.demo import sitl_flight
 from mavekf.sitl_process import free_udp_port as free_port
 
@@ -142,10 +143,6 @@ def rms(xs):
     return math.sqrt(sum(x * x for x in xs) / len(xs))
 
 
-def wrap(a):
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 def test_daemon_exits_cleanly_and_logs_status(flight):
     assert flight["rc"] == 0, flight["log"][-3000:]
     assert "in imu" in flight["log"] and "cpu" in flight["log"]  # the status line
@@ -166,7 +163,7 @@ def test_attitude_heartbeat_from_191_match_truth(flight):
         for dt in (0, -10, 10, -5, 5):
             tr = att_truth.get(a.time_boot_ms + dt)
             if tr:
-                errs.append((wrap(a.roll - tr[0]), wrap(a.pitch - tr[1]), wrap(a.yaw - tr[2])))
+                errs.append((wrap_pi(a.roll - tr[0]), wrap_pi(a.pitch - tr[1]), wrap_pi(a.yaw - tr[2])))
                 break
     assert len(errs) > 5 * (FLIGHT_S - WARMUP_S) * 0.8  # the truth comes at 10 Hz
     r, p, y = (math.degrees(rms([e[i] for e in errs])) for i in range(3))

@@ -9,12 +9,12 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import InputConfig
+from mavekf.constants import G0 as G  # the milli-g's definition
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
 
-G = 9.80665
 Q_PER_PA = 0.5 * 1.225 * 1.9936
 """ArduPilot's press_diff Δp means EAS = √(ARSPD_RATIO·Δp), default ratio 1.9936;
 the decoder delivers q = ½·ρ0·EAS²."""

@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mavekf.constants import G0 as G
+from mavekf.constants import wrap_pi
 from mavekf.samples import GpsFix, ImuSample, PressureSample
-
-G = 9.80665
 
 
 def dcm(phi, theta, psi):
@@ -127,7 +127,7 @@ def make_flight(
             lat = lat0 + math.degrees(pn_m / rn)
             lon = lon0 + math.degrees(pe_m / re)
             fl.gps.append(GpsFix(t, 3, lat, lon, alt_m + float(nz(2.0)[0]), gs, crs, 1.5, 3.0, 0.2, 12))
-        fl.truth.append((t, phi, theta, math.atan2(math.sin(psi), math.cos(psi)), n, e, alt_m, wn, we, va))
+        fl.truth.append((t, phi, theta, wrap_pi(psi), n, e, alt_m, wn, we, va))
         psi += psidot * dt
         n += vn * dt
         e += ve * dt

@@ -5,13 +5,12 @@ import math
 
 import pytest
 
+from mavekf.constants import G0 as G
 from mavekf.estimation.cascade import CascadedEKF
 from mavekf.estimation.events import Severity
 from mavekf.estimation.settings import EstimatorConfig
 from mavekf.estimation.supervision import REFUSED, Aligner, GateTimer, tilt_from_accelerometer
 from mavekf.samples import ImuSample
-
-G = 9.80665
 
 
 def _still(ekf, t0, t1, ay=0.0, az=-G, hz=100.0):

@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-G0 = 9.80665
+from sitl.parameters import G0  # a stream as the simulator makes it
+
 # Where the synthetic aircraft flies (a plain field in Germany).
 LAT0_DEG = 48.1
 LON0_DEG = 11.5

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mavekf.bench.faults import SCENARIOS, combine, flight_errors, recovery_time, value_at, window_stats
+from mavekf.constants import wrap_rad
 from mavekf.evaluation import Recorder, error_series
 from mavekf.samples import Reference
 
@@ -32,7 +33,7 @@ def _estimate(t, roll, pitch, yaw, lat, lon, heading_ok=True):
 
 def _truth(t):
     # yaw sweeping through ±180°, lat/lon moving north-east
-    yaw = ((np.radians(170.0 + 2.0 * t) + math.pi) % (2 * math.pi)) - math.pi
+    yaw = wrap_rad(np.radians(170.0 + 2.0 * t))
     return np.column_stack([np.radians(5.0) * np.ones_like(t), np.zeros_like(t), yaw,
                             34.0 + 1e-5 * t, 108.0 + 1e-5 * t])
 

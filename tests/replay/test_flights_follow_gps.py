@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import pytest
 
-from mavekf.bench.reallog import compare, parse_wind, run
+from mavekf.bench.reallog import compare, parse_wind
 
 
 @pytest.mark.slow
@@ -22,8 +22,8 @@ from mavekf.bench.reallog import compare, parse_wind, run
     ("brunoolivieri__mavlink-logs__20211208-151717.tlog", 2.0),   # was 33.7 m (two reboots)
     ("code-lever__mavlink-log__2013-10-13_16-58-51.tlog", 2.3),   # was 45.8 m (aggressive, 20 m/s)
 ])
-def test_multirotor_position_follows_gps(shared_data, name, measured_m):
-    res = run(shared_data / name, skip=0.0)
+def test_multirotor_position_follows_gps(public_replay, name, measured_m):
+    res = compare(public_replay(name)[1], skip=0.0)  # bench reallog LOG --skip 0
     assert res["reference"] == "autopilot"
     hpos = res["rows"]["ours"]["hpos_m"]
     assert hpos["rms"] < 1.5 * measured_m and hpos["rms"] < 10.0
@@ -31,9 +31,9 @@ def test_multirotor_position_follows_gps(shared_data, name, measured_m):
 
 
 @pytest.mark.slow
-def test_vtol_position_follows_gps(shared_data):
+def test_vtol_position_follows_gps(public_replay):
     """ArduPlane quadplane SITL (3.8 Hz IMU): 3.9 m RMS against SIMSTATE."""
-    res = run(shared_data / "ArduPilot__UAVLogViewer__vtol.tlog", skip=0.0)
+    res = compare(public_replay("ArduPilot__UAVLogViewer__vtol.tlog")[1], skip=0.0)
     assert res["rows"]["ours"]["hpos_m"]["rms"] < 6.0
 
 

@@ -12,16 +12,14 @@ from __future__ import annotations
 
 import pytest
 
-from mavekf.replay import replay_file
-
 
 def _rms(summary, ref, q):
     return summary["errors"][ref]["all"][q]["rms"]
 
 
 @pytest.fixture(scope="module")
-def vtol(shared_data):
-    return replay_file(shared_data / "ArduPilot__UAVLogViewer__vtol.tlog")
+def vtol(public_replay):
+    return public_replay("ArduPilot__UAVLogViewer__vtol.tlog")[0]
 
 
 def test_vtol_attitude_vs_truth(vtol):
@@ -44,25 +42,25 @@ def test_vtol_attitude_vs_truth(vtol):
 
 
 @pytest.mark.slow
-def test_one_hz_copter_stays_sane(shared_data):
+def test_one_hz_copter_stays_sane(public_replay):
     """Real ArduCopter 4.1, RAW_IMU at ~1 Hz, vs the autopilot's ATTITUDE.
 
     Before the discretisation fix: roll 64.7°, pitch 25.9°, yaw 83.7° and 33
     attitude resets; after: ~5°, ~9°, ~12°, ≤ 2 attitude resets."""
-    s = replay_file(shared_data / "brunoolivieri__mavlink-logs__20211202-132614.tlog")
+    s, _ = public_replay("brunoolivieri__mavlink-logs__20211202-132614.tlog")
     assert _rms(s, "autopilot", "roll_deg") < 10.0
     assert _rms(s, "autopilot", "pitch_deg") < 15.0
     assert _rms(s, "autopilot", "yaw_deg") < 25.0
     assert s["resets"].get("attitude", 0) <= 5
 
 
-def test_heading_before_b0_is_known_southern_hemisphere(shared_data):
+def test_heading_before_b0_is_known_southern_hemisphere(public_replay):
     """ArduPlane on the bench, no GPS fix ever: B0 stays the default (+60°
     inclination) while the real field points up (~-66°). With the default
     vertical component the joint gate refused 813 of 813 samples and yaw
     was 8.6-8.8° RMS vs ATTITUDE; with the levelled measured field (only the
     declination from B0) none is refused and yaw is ~5.9°."""
-    s = replay_file(shared_data / "MarcusUWA__EAICS__flight.tlog")
+    s, _ = public_replay("MarcusUWA__EAICS__flight.tlog")
     assert s["rejected"]["estimator"].get("mag_gated", 0) < 50
     assert _rms(s, "autopilot", "yaw_deg") < 7.5
 
@@ -78,7 +76,7 @@ def test_vtol_navigation_through_hover_and_transition(vtol):
 
 
 @pytest.mark.slow
-def test_dataflash_copter_49hz_and_its_crash(shared_data):
+def test_dataflash_copter_49hz_and_its_crash(public_replay):
     """Real ArduCopter 3.3 DataFlash, IMU 49 Hz, vs the autopilot's ATT. The
     flight ends in a crash, the copter upside down (ATT roll ~180°).
 
@@ -94,18 +92,16 @@ def test_dataflash_copter_49hz_and_its_crash(shared_data):
 
     import numpy as np
 
-    from mavekf.evaluation import EST_INDEX
+    from mavekf.evaluation import EST_INDEX, error_series
 
-    s = replay_file(shared_data / "dronekit__dronekit-la-testdata__log171.bin", keep_recorder=True)
-    rec = s["recorder"]
+    _, rec = public_replay("dronekit__dronekit-la-testdata__log171.bin")
     E = rec.estimates()
     R = rec.reference_series("autopilot", ("roll_rad", "pitch_rad"))
     t_est = E[:, EST_INDEX["boot_time_s"]]
-    pre = R[R[:, 1] < 236.0]
-    for col, rc, bound in (("roll", 2, 3.0), ("pitch", 3, 3.0)):
-        y = np.interp(pre[:, 1], t_est, E[:, EST_INDEX[col]])
-        err = (np.degrees(y - pre[:, rc]) + 180.0) % 360.0 - 180.0
-        assert math.sqrt(np.mean(err**2)) < bound, col
+    errors = error_series(rec, "autopilot", only_valid=False)  # every estimate, claimed valid or not
+    for q, bound in (("roll_deg", 3.0), ("pitch_deg", 3.0)):
+        e = errors[q].error[errors[q].time_s < 236.0]
+        assert math.sqrt(np.mean(e[np.isfinite(e)] ** 2)) < bound, q
     assert abs(math.degrees(E[-1, EST_INDEX["roll"]])) > 150.0
     upright_ours = t_est[np.abs(np.degrees(E[:, EST_INDEX["roll"]])) <= 150.0][-1]
     upright_ap = R[np.abs(np.degrees(R[:, 2])) <= 150.0][-1, 1]

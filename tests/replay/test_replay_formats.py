@@ -51,9 +51,14 @@ def same_replay(a: dict, b: dict) -> None:
             assert b["errors"][src]["all"][q]["rms"] == pytest.approx(st["rms"], rel=1e-9), (src, q)
 
 
+@pytest.fixture(scope="module")
+def plain(sim_tlog):
+    """The plain simulator tlog replayed once, for every compression to be compared with."""
+    return replay_file(sim_tlog)
+
+
 @pytest.mark.parametrize("kind", ["xz", "gz", "bz2", "zst"])
-def test_compressed_tlog_replays_as_the_plain_one(sim_tlog, tmp_path, kind):
-    plain = replay_file(sim_tlog)
+def test_compressed_tlog_replays_as_the_plain_one(sim_tlog, plain, tmp_path, kind):
     packed = compress(sim_tlog, tmp_path / f"flight.tlog.{kind}", kind)
     s = replay_file(packed, out=tmp_path / "copy.tlog")
     same_replay(plain, s)
@@ -62,6 +67,8 @@ def test_compressed_tlog_replays_as_the_plain_one(sim_tlog, tmp_path, kind):
 
 
 def test_compressed_dataflash_and_ulog_replay_as_the_plain_ones(shared_data, tmp_path):
+    # both replays here, back to back: a log without a date gets the WMM at today's date,
+    # which moves on between a replay now and one a minute ago (1e-9 in the yaw RMS)
     for name, kind in (("dronekit__dronekit-la-testdata__log171.bin", "gz"), (ULOG, "xz")):
         path = shared_data / name
         if not path.exists():

@@ -21,11 +21,8 @@ EXPECT = {
 
 
 @pytest.mark.parametrize("name", sorted(EXPECT))
-def test_public_log_replays(shared_data, name):
-    path = shared_data / name
-    if not path.exists():
-        pytest.skip(f"{name} not in {shared_data}")
-    s = replay_file(path)
+def test_public_log_replays(public_replay, name):
+    s, _ = public_replay(name)
     notes, refs = EXPECT[name]
     text = " | ".join(s["notes"])
     for n in notes:
@@ -43,12 +40,9 @@ def test_public_log_replays(shared_data, name):
     assert format_summary(s)
 
 
-def test_vtol_sitl_against_truth(shared_data):
+def test_vtol_sitl_against_truth(public_replay):
     """ArduPlane SITL: our attitude tracks SIMSTATE even at 3.8 Hz IMU (loose bound: the IMU rate limits it)."""
-    path = shared_data / "ArduPilot__UAVLogViewer__vtol.tlog"
-    if not path.exists():
-        pytest.skip("vtol.tlog missing")
-    s = replay_file(path)
+    s, _ = public_replay("ArduPilot__UAVLogViewer__vtol.tlog")
     t = s["errors"]["truth"]["all"]
     assert t["roll_deg"]["n"] > 500
     assert t["hpos_m"]["rms"] < 100.0
@@ -116,14 +110,11 @@ def test_dataflash_decoder_units(shared_data):
     ("brunoolivieri__mavlink-logs__20211208-151717.tlog", "autopilot2", "AHRS2.alt_not_msl"),
     ("dronekit__dronekit-la-testdata__log171.bin", "autopilot2", "AHR2.alt_not_msl"),
 ])
-def test_references_without_a_value_are_left_out_and_counted(shared_data, name, src, key):
+def test_references_without_a_value_are_left_out_and_counted(public_replay, name, src, key):
     """AHRS2 / AHR2 altitudes near 0 (relative, or before the origin is set) against a
     ~1050 m / ~580 m MSL GPS altitude made "alt RMS 325 m": they are not compared
     as MSL altitudes now, and the summary says how many were left out."""
-    path = shared_data / name
-    if not path.exists():
-        pytest.skip(f"{name} not in {shared_data}")
-    _left_out_and_counted(replay_file(path), src, key)
+    _left_out_and_counted(public_replay(name)[0], src, key)
 
 
 @pytest.mark.slow

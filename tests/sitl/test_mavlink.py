@@ -11,10 +11,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl.cli import main as sitl_main
 from sitl.emitter import Emitter
+from sitl.parameters import G0 as G
 from sitl.parameters import SensorParams, SimParams
 from sitl.simulation import Simulation
 
-G = 9.80665
 EPOCH_US = 1750000000 * 10**6
 
 
