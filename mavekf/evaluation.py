@@ -85,6 +85,7 @@ QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "airspeed_m
 PHASES = ("climb", "cruise", "loiter", "descent")
 EARTH_RADIUS_M = 6378137.0
 R2D = 180.0 / math.pi
+_NAN = math.nan
 
 # Columns of the recorded estimate array (one row per estimate).
 EST_FIELDS = (
@@ -129,36 +130,31 @@ class Recorder(Sink):
         self._boot_of = boot_of  # callable → the decoder's current boot counter
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
+        # one row of EST_FIELDS by slices (called at every 50 Hz output of a
+        # replay): roll .. climb_rate_sd are the Estimate's fields 1-26 in
+        # order, then the health's three test ratios and its six flags
         h = est.health
-        self._est.extend((
-            log_time_s if log_time_s is not None else math.nan, boot_time_s,
-            self._boot_of() if self._boot_of is not None else 0,
-            est.roll_rad, est.pitch_rad, est.yaw_rad, est.roll_sd, est.pitch_sd, est.yaw_sd,
-            est.north_m, est.east_m, est.alt_m, est.north_sd, est.east_sd, est.alt_sd,
-            est.lat_deg, est.lon_deg, est.groundspeed_mps, est.course_rad, est.groundspeed_sd, est.course_sd,
-            est.wind_north_mps, est.wind_east_mps, est.wind_north_sd, est.wind_east_sd,
-            est.airspeed_mps, est.airspeed_sd, est.climb_rate_mps, est.climb_rate_sd,
-            h.attitude_test_ratio, h.heading_test_ratio, h.navigation_test_ratio,
-            h.attitude_ok, h.heading_ok, h.navigation_ok, h.gps_ok, h.mag_used, h.airspeed_measured,
-        ))
+        self._est.extend((log_time_s if log_time_s is not None else math.nan, boot_time_s,
+                          self._boot_of() if self._boot_of is not None else 0) + est[1:27] + h[6:9] + h[:6])
         self.n_estimates += 1
         if log_time_s is not None and log_time_s >= self._next_snapshot:
             self._next_snapshot = log_time_s + 1.0
             self.health_snapshots.append((log_time_s, dict(h.rejected), dict(h.resets)))
 
     def on_reference(self, ref, log_time_s):
-        nan = math.nan
-        lt = nan if log_time_s is None else log_time_s
+        lt = math.nan if log_time_s is None else log_time_s
         if ref.phase is not None:
             self.phases.append((ref.boot, ref.time_s, ref.phase, lt))
         buf = self._refs.get(ref.source)
         if buf is None:
             buf = self._refs[ref.source] = array("d")
+        vals = ref[2:14]
         if ref.lat_deg == 0.0 and ref.lon_deg == 0.0:
             # lat = lon = 0 is how autopilots say "no position yet" (GLOBAL_POSITION_INT,
             # AHRS2 before the EKF origin is set): not a reference for position or altitude
-            ref = ref._replace(lat_deg=None, lon_deg=None, alt_m=None)
-        buf.extend((ref.boot, ref.time_s, *(nan if v is None else v for v in ref[2:14]), lt))
+            vals = vals[:3] + (None, None, None) + vals[6:]
+        # a reference fills only the fields its message carries: nan for the others
+        buf.extend((ref.boot, ref.time_s, *[_NAN if v is None else v for v in vals], lt))
 
     def on_event(self, text, severity, log_time_s):
         if len(self.events) < self.MAX_EVENTS:

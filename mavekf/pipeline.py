@@ -176,7 +176,7 @@ class Pipeline:
         self._boot = None
         self.last_estimate = None
         self.n_messages = 0
-        self.n_samples = {"imu": 0, "pressure": 0, "gps": 0, "reference": 0}
+        self._n_imu = self._n_pressure = self._n_gps = self._n_ref = 0
         self.n_estimates = 0
         self.errors: dict = {}
         self._err_log_t: dict = {}
@@ -195,13 +195,26 @@ class Pipeline:
 
     # ------------------------------------------------------------------
 
+    @property
+    def n_samples(self) -> dict:
+        """Samples fused (and references seen) so far, by kind."""
+        return {"imu": self._n_imu, "pressure": self._n_pressure, "gps": self._n_gps, "reference": self._n_ref}
+
     def process(self, msg, log_time_s: Optional[float] = None) -> None:
         """Decode one message, fuse its samples, and hand what is due to the sinks."""
+        # The hot path of replay (~10⁵ calls/s): counters are plain ints, a
+        # sink is called directly inside the try (no wrapper call per sink),
+        # and the output schedule is looked at only when an output can be due.
         self.n_messages += 1
-        for f in self._on_input:
-            self._call(f, msg, log_time_s)
-        samples = self.decoder.feed(msg)
-        if self.decoder.events:
+        if self._on_input:
+            for f in self._on_input:
+                try:
+                    f(msg, log_time_s)
+                except Exception as exc:
+                    self._sink_error(f, exc)
+        dec = self.decoder
+        samples = dec.feed(msg)
+        if dec.events:
             self._log_time = log_time_s
             self._decoder_events()
         if not samples:
@@ -212,17 +225,18 @@ class Pipeline:
             try:
                 if kind is ImuSample:
                     ekf.update_imu(s)
-                    self.n_samples["imu"] += 1
-                    self._after_imu(s.time_s, log_time_s)
+                    self._n_imu += 1
+                    if s.time_s >= self._next_due:
+                        self._outputs(s.time_s, log_time_s)
+                elif kind is Reference:
+                    self._n_ref += 1
+                    self._reference(s, log_time_s)
                 elif kind is PressureSample:
                     ekf.update_pressure(s)
-                    self.n_samples["pressure"] += 1
+                    self._n_pressure += 1
                 elif kind is GpsFix:
                     ekf.update_gps(s)
-                    self.n_samples["gps"] += 1
-                elif kind is Reference:
-                    self.n_samples["reference"] += 1
-                    self._reference(s, log_time_s)
+                    self._n_gps += 1
             except Exception as exc:  # a bug must cost one sample, not the flight
                 self._error("estimator", exc)
                 try:
@@ -230,9 +244,8 @@ class Pipeline:
                 except Exception as exc2:
                     self._error("estimator_reset", exc2)
 
-    def _after_imu(self, t: float, log_time_s) -> None:
-        if t < self._next_due:
-            return
+    def _outputs(self, t: float, log_time_s) -> None:
+        """The outputs due at IMU time ``t`` (``t >= self._next_due``): build the estimate, call the sinks."""
         due = 0
         nxt = math.inf
         last = self._last_out
@@ -255,11 +268,17 @@ class Pipeline:
         self.last_estimate = est
         self.n_estimates += 1
         for f in self._on_estimate:
-            self._call(f, est, due, log_time_s, t)
+            try:
+                f(est, due, log_time_s, t)
+            except Exception as exc:
+                self._sink_error(f, exc)
 
     def _reference(self, ref: Reference, log_time_s) -> None:
         for f in self._on_reference:
-            self._call(f, ref, log_time_s)
+            try:
+                f(ref, log_time_s)
+            except Exception as exc:
+                self._sink_error(f, exc)
         cc = self.crosscheck
         if cc is not None and ref.roll_rad is not None and ref.source != "truth":
             r = cc.check(ref, self.last_estimate)
@@ -308,7 +327,10 @@ class Pipeline:
         try:
             f(*args)
         except Exception as exc:
-            self._error(getattr(f, "__qualname__", "sink"), exc)
+            self._sink_error(f, exc)
+
+    def _sink_error(self, f, exc: Exception) -> None:
+        self._error(getattr(f, "__qualname__", "sink"), exc)
 
     def _error(self, where: str, exc: Exception) -> None:
         self.errors[where] = n = self.errors.get(where, 0) + 1

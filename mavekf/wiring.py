@@ -141,22 +141,27 @@ def run_log(pipeline, source, progress: Optional[Callable[[float], None]] = None
 
     Messages are read in batches and then processed: alternating pymavlink's
     decode and the estimator one message at a time thrashes the CPU caches
-    (measured: ~27 -> ~21 µs per message on the 2-core VM). ``progress`` is
-    called with ``source.progress()`` (0..1) every 2048 messages and at the
-    end. Returns the number of messages fed."""
+    (measured: ~27 -> ~21 µs per message on the 2-core VM); a source with a
+    ``batches()`` method (the tlog reader) hands its own lists over.
+    ``progress`` is called with ``source.progress()`` (0..1) about every 2048
+    messages and at the end. Returns the number of messages fed."""
     process = pipeline.process
-    it = iter(source)
-    islice = itertools.islice
+    batches = getattr(source, "batches", None)
+    if batches is not None:
+        it = batches()  # the tlog reader hands over lists of records itself
+    else:
+        records = iter(source)
+        islice = itertools.islice
+        it = iter(lambda: list(islice(records, _BATCH)), [])
     n = 0
+    nxt = 0x800
     try:
-        while True:
-            batch = list(islice(it, _BATCH))
-            if not batch:
-                break
+        for batch in it:
             for lt, msg in batch:
                 process(msg, lt)
             n += len(batch)
-            if progress is not None and not n & 0x7FF:
+            if progress is not None and n >= nxt:
+                nxt = n + 0x800
                 progress(source.progress())
         if progress is not None:
             progress(1.0)

@@ -3,12 +3,22 @@
 Figures (one run, same machine, same file):
 
 ``us_per_imu_sample``
-    The whole cascade — stage-1 prediction and correction at every IMU sample
-    plus the amortised magnetometer (stage 2), pressure and GPS (stage 3)
-    updates — on samples decoded beforehand from a simulated log, so neither
-    parsing nor decoding is counted. The log is cut into blocks of 1000 IMU
-    samples (with the pressure and GPS samples between them); the median of
-    the per-block µs/IMU sample is reported (robust to a scheduler hiccup).
+    What the daemon pays the estimator per IMU sample: its updates (for the
+    cascade stage-1 prediction and correction at every IMU sample plus the
+    amortised magnetometer, pressure and GPS updates) *and* the ``Estimate``
+    built whenever an output is due at the ``[output]`` default rates, both
+    driven by the real :class:`~mavekf.pipeline.Pipeline` with no sink, on
+    samples decoded beforehand from a simulated log (neither parsing nor
+    decoding is counted). The log is cut into blocks of 1000 IMU samples
+    (with the pressure and GPS samples between them); the median of the
+    per-block µs/IMU sample is reported (robust to a scheduler hiccup).
+    ``us_per_imu_updates_only`` is the same without the outputs.
+``kinds``
+    For each estimator kind (cascade, ins, vgo) side by side: both µs per IMU
+    sample figures and its replay rate on the same file.
+``jobs``
+    ``mavekf replay --jobs 1`` and ``--jobs N`` (default 2) on a folder of
+    copies of the first minutes of the log, wall time of each and the speed-up.
 ``replay_msgs_per_s``
     ``mavekf replay`` (the real code path: reader → decoder → pipeline →
     estimator → recorder for the error statistics) on a 20-minute simulated
@@ -24,6 +34,9 @@ Figures (one run, same machine, same file):
 ``peak_rss_mb``
     Peak resident memory of a ``mavekf replay FILE --json`` child process
     (``wait4`` rusage), i.e. the whole command including its imports.
+``load_average``
+    The machine's 1-minute load average before and after (``os.getloadavg``):
+    on a shared machine a figure means little without it.
 """
 
 from __future__ import annotations
@@ -46,6 +59,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--tlog", metavar="FILE", help="use this tlog instead of simulating one")
     parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf")
     parser.add_argument("--repeat", type=int, default=3, help="best of N interleaved runs of each measurement (default 3)")
+    parser.add_argument("--kinds", default="cascade,ins,vgo",
+                        help="estimator kinds measured side by side (comma-separated; default cascade,ins,vgo; '' for none)")
+    parser.add_argument("--jobs", type=int, default=2, metavar="N",
+                        help="also time `mavekf replay --jobs 1` against `--jobs N` on a folder of logs (0: skip; default 2)")
 
 
 def decode_samples(tlog: Path) -> list:
@@ -65,13 +82,32 @@ def decode_samples(tlog: Path) -> list:
     return out
 
 
-def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
+class _Decoded:
+    """The pipeline's decoder interface over samples decoded beforehand."""
+
+    events = ()
+
+    def feed(self, s):
+        return (s,)
+
+
+def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000, outputs: bool = True) -> dict:
+    """µs of CPU per IMU sample: the estimator's updates, plus (``outputs``) the
+    ``Estimate`` built for every output due at the ``[output]`` default rates,
+    through the real :class:`~mavekf.pipeline.Pipeline` (no sink)."""
     from mavekf.config import MavekfConfig
+    from mavekf.pipeline import Pipeline
     from mavekf.samples import GpsFix, ImuSample, PressureSample
     from mavekf.wiring import make_estimator
 
-    est = make_estimator(kind, MavekfConfig())
-    ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
+    cfg = MavekfConfig()
+    est = make_estimator(kind, cfg)
+    if outputs:
+        pipe = Pipeline(_Decoded(), est, (), cfg.output)
+        ui = up = ug = pipe.process
+    else:
+        pipe = None
+        ui, up, ug = est.update_imu, est.update_pressure, est.update_gps
     per = []
     n_imu = 0
     perf = clock
@@ -93,7 +129,39 @@ def us_per_imu(samples: list, kind: str = "ekf", block: int = 1000) -> dict:
     total = perf() - total0
     # the first block holds initialisation; keep it (median is robust) but report both
     return {"median": statistics.median(per) if per else None, "mean": total * 1e6 / max(1, n_imu),
-            "blocks": len(per), "imu_samples": n_imu, "initialised": bool(getattr(est, "initialised", False))}
+            "blocks": len(per), "imu_samples": n_imu, "initialised": bool(getattr(est, "initialised", False)),
+            "estimates": pipe.n_estimates if pipe is not None else 0,
+            "errors": dict(pipe.errors) if pipe is not None else {}}
+
+
+def jobs_scaling(tlog: Path, jobs: int = 2, files: int = 4, mb: float = 5.0) -> dict:
+    """Wall time of ``mavekf replay F1 .. Fn --jobs 1`` and ``--jobs N`` (fresh
+    processes) on ``files`` copies of the first ``mb`` MB of ``tlog`` (a cut
+    tlog: its last record is counted as a truncated tail)."""
+    import os
+    import resource
+
+    with tempfile.TemporaryDirectory(prefix="mavekf-jobs-") as d:
+        with open(tlog, "rb") as f:
+            head = f.read(int(mb * 1e6))
+        paths = []
+        for i in range(files):
+            p = Path(d) / f"log{i}.tlog"
+            p.write_bytes(head)
+            paths.append(str(p))
+        out = {"jobs": jobs, "files": files, "file_mb": round(len(head) / 1e6, 2), "cores": os.cpu_count()}
+        for n in (1, jobs):
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-m", "mavekf.cli", "replay", *paths, "--jobs", str(n), "--json"],
+                               capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            out[f"wall_s_jobs{n}"] = round(wall, 2)
+            out[f"cpu_s_jobs{n}"] = round((c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime), 2)
+            out[f"exit_code_jobs{n}"] = r.returncode
+        out["speedup"] = round(out["wall_s_jobs1"] / out[f"wall_s_jobs{jobs}"], 2) if out[f"wall_s_jobs{jobs}"] > 0 else None
+        return out
 
 
 # Throughputs are messages per second of *CPU time* of this (single-threaded)
@@ -264,7 +332,8 @@ US_PER_IMU_TARGET = {"cascade": 15.0, "vgo": 15.0, "ins": 60.0}
 here, a few per cent on a Raspberry Pi)."""
 
 
-def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int = 3) -> dict:
+def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int = 3,
+        kinds=("cascade", "ins", "vgo"), jobs: int = 2) -> dict:
     from mavekf.bench.accuracy import simulate
     from mavekf.decode.mavlink_to_si import MavlinkDecoder
     from mavekf.replay import replay_file
@@ -276,15 +345,26 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int 
         simulate(tlog, seed=1, duration=duration)
     tlog = Path(tlog)
     try:
+        import os
+
         from mavekf.estimation import estimator_kind
 
         kind = estimator_kind(kind)
-        res: dict = {"file": str(tlog), "file_mb": round(tlog.stat().st_size / 1e6, 2), "estimator": kind}
+        kinds = list(dict.fromkeys([kind, *(estimator_kind(k) for k in kinds)]))
+        res: dict = {"file": str(tlog), "file_mb": round(tlog.stat().st_size / 1e6, 2), "estimator": kind,
+                     "load_average": {"before": round(os.getloadavg()[0], 2)}}
         samples = decode_samples(tlog)
-        r = us_per_imu(samples, kind)
-        res["us_per_imu_sample"] = round(r["median"], 2) if r["median"] else None
-        res["us_per_imu_sample_mean"] = round(r["mean"], 2)
-        res["imu_samples"] = r["imu_samples"]
+        per_kind: dict = {}
+        for k in kinds:
+            r = us_per_imu(samples, k)
+            u = us_per_imu(samples, k, outputs=False)
+            per_kind[k] = {"us_per_imu_sample": round(r["median"], 2) if r["median"] else None,
+                           "us_per_imu_sample_mean": round(r["mean"], 2),
+                           "us_per_imu_updates_only": round(u["median"], 2) if u["median"] else None,
+                           "estimates_per_imu_sample": round(r["estimates"] / max(1, r["imu_samples"]), 3),
+                           "imu_samples": r["imu_samples"], "pipeline_errors": r["errors"]}
+        res.update({f: per_kind[kind][f] for f in ("us_per_imu_sample", "us_per_imu_sample_mean",
+                                                   "us_per_imu_updates_only", "imu_samples")})
         del samples
         wanted = MavlinkDecoder().message_types
         # interleaved, best of N each: the machine is shared, and a slow run
@@ -297,6 +377,16 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int 
             mav_rate = max(mav_rate, r_m)
             s = replay_file(tlog, estimator=kind)
             rep = max(rep, s["messages"] / s["replay_loop_cpu_s"])
+        per_kind[kind]["replay_msgs_per_s"] = round(rep)
+        for k in kinds[1:]:
+            best = 0.0
+            for _ in range(repeat):
+                sk = replay_file(tlog, estimator=k)
+                best = max(best, sk["messages"] / sk["replay_loop_cpu_s"])
+            per_kind[k]["replay_msgs_per_s"] = round(best)
+        for v in per_kind.values():
+            v["replay_to_mavutil_ratio"] = round(v["replay_msgs_per_s"] / mav_rate, 3)
+        res["kinds"] = per_kind
         res.update({
             "messages": s["messages"],
             "autopilot_time_s": s["autopilot_time_s"],
@@ -317,6 +407,9 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int 
         res["child_replay_wall_s"] = round(wall, 2)
         res["child_replay_msgs_per_s"] = child.get("replay_msgs_per_s")
         res["child_exit_code"] = rc
+        if jobs and jobs > 1:
+            res["jobs"] = jobs_scaling(tlog, jobs)
+        res["load_average"]["after"] = round(os.getloadavg()[0], 2)
         res["targets"] = {"us_per_imu_sample": US_PER_IMU_TARGET.get(kind, 15.0), "replay_to_floor_ratio": 0.7,
                           "replay_to_mavutil_ratio": 1.5}
         return res
@@ -333,12 +426,23 @@ def format_result(r: dict) -> str:
 
     us = r["us_per_imu_sample"]
     L = [f"mavekf bench speed ({r['estimator']}): {r['file_mb']} MB tlog, {r['messages']} messages, {r['autopilot_time_s']:.0f} s of flight",
-         f"  {r['estimator']:16s} {us:8.2f} µs per IMU sample (median of 1000-sample blocks; mean {r['us_per_imu_sample_mean']:.2f})   target ≤ {t['us_per_imu_sample']:g}: {mark(us <= t['us_per_imu_sample'])}",
+         f"  {r['estimator']:16s} {us:8.2f} µs per IMU sample, updates + Estimate for the outputs at the default rates (median of 1000-sample blocks; mean {r['us_per_imu_sample_mean']:.2f}; updates only {r['us_per_imu_updates_only']:.2f})   target ≤ {t['us_per_imu_sample']:g}: {mark(us <= t['us_per_imu_sample'])}",
          f"  replay           {r['replay_msgs_per_s']:8.0f} msg/s (loop; whole command {r['replay_wall_s']:.1f} s)",
          f"  parse floor      {r['parse_floor_msgs_per_s']:8.0f} msg/s (same reader, decoder's types)   ratio {r['replay_to_floor_ratio']:.2f}   target ≥ {t['replay_to_floor_ratio']}: {mark(r['replay_to_floor_ratio'] >= t['replay_to_floor_ratio'])}",
          f"  parse floor all  {r['parse_floor_all_msgs_per_s']:8.0f} msg/s (same reader, every message decoded)   ratio {r['replay_to_floor_all_ratio']:.2f}",
          f"  mavutil loop     {r['mavutil_loop_msgs_per_s']:8.0f} msg/s (recv_match)   ratio {r['replay_to_mavutil_ratio']:.2f}   target ≥ {t['replay_to_mavutil_ratio']}: {mark(r['replay_to_mavutil_ratio'] >= t['replay_to_mavutil_ratio'])}",
          f"  peak RSS         {r['peak_rss_mb']:8.1f} MB (mavekf replay FILE --json, fresh process, VmHWM)"]
+    for k, v in r.get("kinds", {}).items():
+        L.append(f"  {k:8s} {v['us_per_imu_sample']:7.2f} µs per IMU sample ({v['us_per_imu_updates_only']:.2f} updates only)   "
+                 f"replay {v['replay_msgs_per_s']:7.0f} msg/s = {v['replay_to_mavutil_ratio']:.2f}× the mavutil loop")
+    j = r.get("jobs")
+    if j:
+        wall_n = j[f"wall_s_jobs{j['jobs']}"]
+        L.append(f"  --jobs {j['jobs']}: {j['files']} logs of {j['file_mb']} MB in {wall_n:.1f} s wall "
+                 f"against {j['wall_s_jobs1']:.1f} s with --jobs 1: {j['speedup']:.2f}× on {j['cores']} cores")
+    la = r.get("load_average")
+    if la:
+        L.append(f"  load average {la['before']} before, {la.get('after')} after")
     b = r.get("breakdown")
     if b:
         L.append(f"  where the time goes (µs per message of the file, first {b['messages']} messages, {b['imu_per_message']} IMU samples per message):")
@@ -356,7 +460,7 @@ def format_markdown(r: dict) -> str:
         return "met" if ok else "**missed**"
 
     L = ["| figure | value | target |", "|---|---|---|",
-         f"| µs per IMU sample, whole {r['estimator']} (median of 1000-sample blocks) | {r['us_per_imu_sample']:.2f} (mean {r['us_per_imu_sample_mean']:.2f}) | ≤ {t['us_per_imu_sample']:g}: {v(r['us_per_imu_sample'] <= t['us_per_imu_sample'])} |",
+         f"| µs per IMU sample, {r['estimator']}: updates + `Estimate` for the outputs at the default rates (median of 1000-sample blocks) | {r['us_per_imu_sample']:.2f} (mean {r['us_per_imu_sample_mean']:.2f}; updates only {r['us_per_imu_updates_only']:.2f}) | ≤ {t['us_per_imu_sample']:g}: {v(r['us_per_imu_sample'] <= t['us_per_imu_sample'])} |",
          f"| replay, msg/s (reader → decoder → pipeline → {r['estimator'].upper()} → recorder) | {r['replay_msgs_per_s']:.0f} | |",
          f"| parse floor, same reader as replay configures it, msg/s | {r['parse_floor_msgs_per_s']:.0f} | |",
          f"| replay / parse floor | {r['replay_to_floor_ratio']:.2f} | ≥ {t['replay_to_floor_ratio']}: {v(r['replay_to_floor_ratio'] >= t['replay_to_floor_ratio'])} |",
@@ -365,8 +469,22 @@ def format_markdown(r: dict) -> str:
          f"| replay / mavutil loop | {r['replay_to_mavutil_ratio']:.2f} | ≥ {t['replay_to_mavutil_ratio']}: {v(r['replay_to_mavutil_ratio'] >= t['replay_to_mavutil_ratio'])} |",
          f"| peak RSS of `mavekf replay FILE --json` (VmHWM), MB | {r['peak_rss_mb']:.1f} | |",
          "",
-         f"File: {r['file_mb']} MB, {r['messages']} messages, {r['autopilot_time_s']:.0f} s of flight, {r['imu_samples']} IMU samples.",
+         f"File: {r['file_mb']} MB, {r['messages']} messages, {r['autopilot_time_s']:.0f} s of flight, {r['imu_samples']} IMU samples."
+         + (f" Load average {r['load_average']['before']} before, {r['load_average'].get('after')} after." if r.get("load_average") else ""),
          ]
+    kinds = r.get("kinds")
+    if kinds:
+        L += ["", "| estimator | µs per IMU sample (updates + outputs) | updates only | replay msg/s | replay / mavutil loop |",
+              "|---|---|---|---|---|"]
+        L += [f"| {k} | {x['us_per_imu_sample']:.2f} | {x['us_per_imu_updates_only']:.2f} | {x['replay_msgs_per_s']:.0f} | {x['replay_to_mavutil_ratio']:.2f} |"
+              for k, x in kinds.items()]
+    j = r.get("jobs")
+    if j:
+        n = j["jobs"]
+        wall_n, cpu_n = j[f"wall_s_jobs{n}"], j[f"cpu_s_jobs{n}"]
+        L += ["", f"`mavekf replay` of {j['files']} logs ({j['file_mb']} MB each): --jobs 1 {j['wall_s_jobs1']:.1f} s, "
+              f"--jobs {n} {wall_n:.1f} s wall: {j['speedup']:.2f}× on {j['cores']} cores "
+              f"(CPU {j['cpu_s_jobs1']:.1f} s and {cpu_n:.1f} s)."]
     if b:
         L += ["", "Where a replay's time goes, µs per message of the file (each stage timed alone on the first "
               f"{b['messages']} messages; {b['imu_per_message']} IMU samples per message):", "",
@@ -381,7 +499,8 @@ def format_markdown(r: dict) -> str:
 
 def main(args) -> int:
     try:
-        r = run(args.duration, args.tlog, args.estimator, max(1, args.repeat))
+        kinds = [k for k in args.kinds.split(",") if k.strip()]
+        r = run(args.duration, args.tlog, args.estimator, max(1, args.repeat), kinds, args.jobs)
     except (FileNotFoundError, RuntimeError) as exc:
         print(f"mavekf bench speed: {exc}", file=sys.stderr)
         return 1

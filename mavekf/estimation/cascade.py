@@ -83,6 +83,8 @@ from .settings import EstimatorConfig
 from .supervision import REALIGN, REFUSED, REOPEN, Aligner, AttitudeSupervisor, tilt_from_accelerometer
 
 NAN = math.nan
+_estimate = Estimate._make
+_health = EstimatorHealth._make
 
 
 class CascadedEKF(EstimatorBookkeeping):
@@ -384,31 +386,30 @@ class CascadedEKF(EstimatorBookkeeping):
             self._counts_key = key
             self._counts = (self._rejected_all(), dict(self.resets))
         rejected, resets = self._counts
-        health = EstimatorHealth(
-            attitude_ok=att.healthy(self.sup.max_var),
-            heading_ok=hdg.initialised and hdg.pp < 0.1225,  # σ_ψ < 0.35 rad
-            navigation_ok=nav.initialised and gps_ok,
-            gps_ok=gps_ok,
-            mag_used=self.headc.source == "mag",
-            airspeed_measured=self.fe.airspeed_measured,
-            attitude_test_ratio=att.test_ratio,
-            heading_test_ratio=hdg.test_ratio,
-            navigation_test_ratio=nav.test_ratio,
-            rejected=rejected,
-            resets=resets,
-        )
+        # positional (_make): by keyword, NamedTuple's __new__ costs ~2 µs of
+        # the ~7 µs an estimate takes, built at every 50 Hz output; the order is
+        # the field order of mavekf.samples (tests/estimation/test_estimate_build.py)
+        health = _health((
+            att.healthy(self.sup.max_var),  # attitude_ok
+            hdg.initialised and hdg.pp < 0.1225,  # heading_ok: σ_ψ < 0.35 rad
+            nav.initialised and gps_ok,  # navigation_ok
+            gps_ok,
+            self.headc.source == "mag",  # mag_used
+            self.fe.airspeed_measured,
+            att.test_ratio, hdg.test_ratio, nav.test_ratio,
+            rejected, resets,
+        ))
         p11, p22 = att.p11, att.p22
-        est = Estimate(
-            time_s=t, roll_rad=att.phi, pitch_rad=att.theta, yaw_rad=yaw,
-            roll_sd=math.sqrt(p11) if p11 > 0.0 else 0.0, pitch_sd=math.sqrt(p22) if p22 > 0.0 else 0.0,
-            yaw_sd=yaw_sd,
-            north_m=north, east_m=east, alt_m=h, north_sd=n_sd, east_sd=e_sd, alt_sd=h_sd,
-            lat_deg=lat, lon_deg=lon,
-            groundspeed_mps=vg, course_rad=chi, groundspeed_sd=vg_sd, course_sd=chi_sd,
-            wind_north_mps=wn, wind_east_mps=we, wind_north_sd=wn_sd, wind_east_sd=we_sd,
-            airspeed_mps=va, airspeed_sd=va_sd, climb_rate_mps=vz, climb_rate_sd=vz_sd,
-            p_rps=self._pf, q_rps=self._qf, r_rps=self._rf, health=health,
-        )
+        est = _estimate((
+            t, att.phi, att.theta, yaw,
+            math.sqrt(p11) if p11 > 0.0 else 0.0, math.sqrt(p22) if p22 > 0.0 else 0.0, yaw_sd,
+            north, east, h, n_sd, e_sd, h_sd,
+            lat, lon,
+            vg, chi, vg_sd, chi_sd,
+            wn, we, wn_sd, we_sd,
+            va, va_sd, vz, vz_sd,
+            self._pf, self._qf, self._rf, health,
+        ))
         self._est = est
         self._est_valid = True
         return est

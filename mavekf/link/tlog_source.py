@@ -27,12 +27,14 @@ unreadable file raises ``OSError`` as usual. A compressed file (``.tlog.xz``,
 
 from __future__ import annotations
 
+import itertools
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Optional
 
 _CHUNK = 1 << 22  # 4 MiB: large enough to amortise reads, small enough for a Pi's RAM
+_BATCH_BYTES = 1 << 14
 _MIN_RECORD = 8 + 8  # timestamp + the smallest MAVLink v1 packet (empty payload)
 _V1 = 0xFE
 _V2 = 0xFD
@@ -171,10 +173,16 @@ class TlogSource:
         return names
 
     def __iter__(self) -> Iterator[tuple[float, object]]:
+        return itertools.chain.from_iterable(self._records())
+
+    def batches(self) -> Iterator[list[tuple[float, object]]]:
+        """The records as lists of ``(log_time_s, message)``, a few hundred at a
+        time (what replay's loop wants: no generator step per record)."""
         return self._records()
 
-    # The hot loop: every local lookup hoisted, one struct call per record.
-    def _records(self) -> Iterator[tuple[float, object]]:
+    # The hot loop: every local lookup hoisted, one struct call per record;
+    # records are collected into a list per buffer refill and the list yielded.
+    def _records(self) -> Iterator[list[tuple[float, object]]]:
         stats = self.stats
         counts = stats.counts_by_id
         decode = self._mav.decode
@@ -190,7 +198,7 @@ class TlogSource:
         chunk_size = self.chunk_size
         last_ts = None
         resyncing = False
-        buf = b""
+        buf = bytearray()  # a slice of a bytearray is the bytearray decode() wants: one copy per packet
         pos = 0
         eof = False
         from mavekf.link.log_files import LogFile
@@ -214,6 +222,11 @@ class TlogSource:
                         break
                     continue
                 limit = n - 300 if not eof else n
+                # a batch of ~16 KiB of the file (~300 records): small enough
+                # that the consumer's working set stays in the CPU caches
+                limit = min(limit, pos + _BATCH_BYTES)
+                out: list = []
+                append = out.append
                 while pos < limit:
                     if n - pos < _MIN_RECORD:
                         # eof here (else limit stops us earlier): a cut-off record.
@@ -252,11 +265,11 @@ class TlogSource:
                             ok = buf[pos + 9] <= max_len.get(msgid, 255) and _next_record_plausible(buf, end, n, last_ts)
                             if ok and yield_raw:
                                 cls = mavlink_map.get(msgid)
-                                msg = RawPacket(msgid, buf[pos + 8:end],
+                                msg = RawPacket(msgid, bytes(buf[pos + 8:end]),
                                                 cls.msgname if cls is not None else f"UNKNOWN_{msgid}")
                         else:
                             try:
-                                msg = decode(bytearray(buf[pos + 8:end]))
+                                msg = decode(buf[pos + 8:end])
                             except (MAVError, struct.error, TypeError, ValueError, IndexError):
                                 if not resyncing:
                                     stats.bad_packets += 1
@@ -284,7 +297,7 @@ class TlogSource:
                                 last_ts = ts
                             pos = end
                             if msg is not None:
-                                yield ts * 1e-6, msg
+                                append((ts * 1e-6, msg))
                             continue
                     # Damage: search forward for the next candidate magic byte
                     # (C-speed find), counting the bytes we give up on.
@@ -298,6 +311,8 @@ class TlogSource:
                         nxt = n
                     stats.bytes_skipped += nxt - pos
                     pos = nxt
+                if out:
+                    yield out
                 if pos >= n and eof:
                     break
         if last_ts is not None:
