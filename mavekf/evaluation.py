@@ -78,6 +78,7 @@ import numpy as np
 
 from mavekf.constants import wrap_deg
 from mavekf.pipeline import Sink
+from mavekf.samples import Estimate, EstimatorHealth
 
 # the quantities of the accuracy tables; error_series also gives wind_vec_mps (bench reallog's)
 QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "airspeed_mps",
@@ -107,6 +108,9 @@ REF_FIELDS = ("roll_rad", "pitch_rad", "yaw_rad", "lat_deg", "lon_deg", "alt_m",
 # (nan where the source has none): messages without a time of their own (SIMSTATE,
 # AHRS2, WIND) are paired best by when they were logged.
 _REF_WIDTH = 3 + len(REF_FIELDS)
+# The Estimate / EstimatorHealth fields of a recorded row, in EST_FIELDS order after boot
+_EST_ROW = Estimate._fields[1:27]
+_HEALTH_ROW = EstimatorHealth._fields[6:9] + EstimatorHealth._fields[:6]
 
 
 class Recorder(Sink):
@@ -134,8 +138,12 @@ class Recorder(Sink):
         # replay): roll .. climb_rate_sd are the Estimate's fields 1-26 in
         # order, then the health's three test ratios and its six flags
         h = est.health
-        self._est.extend((log_time_s if log_time_s is not None else math.nan, boot_time_s,
-                          self._boot_of() if self._boot_of is not None else 0) + est[1:27] + h[6:9] + h[:6])
+        head = (log_time_s if log_time_s is not None else math.nan, boot_time_s,
+                self._boot_of() if self._boot_of is not None else 0)
+        if type(est) is Estimate and type(h) is EstimatorHealth:
+            self._est.extend(head + est[1:27] + h[6:9] + h[:6])
+        else:  # anything with the same attributes (a foreign estimator, a test)
+            self._est.extend(head + tuple(getattr(est, n) for n in _EST_ROW) + tuple(getattr(h, n) for n in _HEALTH_ROW))
         self.n_estimates += 1
         if log_time_s is not None and log_time_s >= self._next_snapshot:
             self._next_snapshot = log_time_s + 1.0
