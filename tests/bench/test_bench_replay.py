@@ -62,12 +62,22 @@ def test_accuracy_pooling_is_exact():
 def test_bench_speed_keys(bench_tlog):
     from mavekf.bench.speed import format_result, run
 
-    r = run(tlog=bench_tlog, repeat=1)
-    for k in ("us_per_imu_sample", "replay_msgs_per_s", "parse_floor_msgs_per_s", "replay_to_floor_ratio",
+    r = run(tlog=bench_tlog, repeat=1, kinds=("cascade", "vgo"), jobs=2)
+    for k in ("us_per_imu_sample", "us_per_imu_updates_only", "replay_msgs_per_s", "parse_floor_msgs_per_s", "replay_to_floor_ratio",
               "mavutil_loop_msgs_per_s", "replay_to_mavutil_ratio", "peak_rss_mb"):
         assert isinstance(r[k], (int, float)) and r[k] > 0, k
     assert r["child_exit_code"] == 0
     assert r["mavutil_messages"] == r["messages"]  # all three read the same file completely
     assert r["replay_to_floor_ratio"] == pytest.approx(r["replay_msgs_per_s"] / r["parse_floor_msgs_per_s"], rel=1e-2)
     assert 20.0 < r["peak_rss_mb"] < 2000.0
-    assert "µs per IMU sample" in format_result(r)
+    # the outputs' Estimate is counted: at least the updates alone (2 % for timing noise)
+    assert r["us_per_imu_sample"] >= 0.98 * r["us_per_imu_updates_only"]
+    assert set(r["kinds"]) == {"cascade", "vgo"}
+    for v in r["kinds"].values():
+        assert v["pipeline_errors"] == {} and 0.5 < v["estimates_per_imu_sample"] < 0.6  # 50-56 Hz of a 100 Hz IMU
+        assert v["replay_to_mavutil_ratio"] == pytest.approx(v["replay_msgs_per_s"] / r["mavutil_loop_msgs_per_s"], rel=1e-2)
+    j = r["jobs"]
+    assert j["exit_code_jobs1"] == j["exit_code_jobs2"] == 0 and j["speedup"] > 0
+    assert r["load_average"]["before"] >= 0.0
+    text = format_result(r)
+    assert "µs per IMU sample" in text and "--jobs 2" in text and "vgo" in text
