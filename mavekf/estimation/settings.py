@@ -647,6 +647,9 @@ class InsConfig:
 
     gate_chi2: float = 25.0
     """Innovation gate of every scalar update (chi-square, 1 dof: 5σ)."""
+    wind_hold_period_s: float = 1.0
+    """With the pitot dropped, the wind from before the fault is fused this
+    often as a pseudo-measurement (``InsEstimator._hold_wind``)."""
     gps_reset_time_s: float = 5.0
     """GPS position (or velocity) rejected for this long: the filter's
     state, not the receiver, is the suspect; reset position/velocity to GPS."""

@@ -125,6 +125,7 @@ def test_gps_rows(axis):
         x = _random_state()
         _check(m.h_gps_position(x, axis)[1], lambda y: m.h_gps_position(y, axis)[0], x)
         _check(m.h_gps_velocity(x, axis)[1], lambda y: m.h_gps_velocity(y, axis)[0], x)
+        _check(m.h_wind(x, axis)[1], lambda y: m.h_wind(y, axis)[0], x)
 
 
 def test_height_and_baro_rows():

@@ -19,6 +19,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from mavekf.bench.faults.analysis import flight_errors
 from mavekf.config import MavekfConfig
 from mavekf.evaluation import EST_INDEX
 from mavekf.replay import replay_file
@@ -98,3 +99,39 @@ def test_healthy_pitot_is_never_dropped(flights):
     s = replay_file(clean, keep_recorder=True)
     assert _drops(s) == []
     assert s["sensors"]["airspeed_measured"] > 0.99
+
+
+def test_ins_drops_the_blocked_pitot_and_carries_the_wind_on(flights):
+    """The full-state filter with the same monitor: the blocked probe is
+    dropped once, by the ramp's end plus 15 s, never re-admitted; its wind
+    restarts from the monitor's reference, which then holds it loosely (a
+    pseudo-measurement) while β = 0 carries it on; the airspeed samples
+    still queued at the fusion horizon when it is dropped are not fused
+    (they pulled the wind back 3 m/s towards the blockage); the heading does
+    not drift; the healthy probe is kept. Seed 1 at the commit that added
+    this: dropped at 186 s, wind 1.7 m/s RMS after (5.1 without the hold:
+    the wind walks along the nose in the descent), yaw 0.8° (a hard reset
+    of the wind at every fix instead: yaw 5-9° in a loiter)."""
+    blocked, clean = flights
+    cfg = MavekfConfig()
+    cfg.estimator.kind = "ins"
+    s = replay_file(blocked, config=cfg, keep_recorder=True)
+    drops = _drops(s)
+    assert len(drops) == 1, [e["text"] for e in s["events"]]
+    t_drop = drops[0]["t_s"] - s["events"][0]["t_s"]
+    assert START < t_drop < START + RAMP + 15.0, t_drop
+    assert not [e for e in s["events"] if "usable again" in e["text"]]
+    t, werr, E = _wind_error(s)
+    after = (t - t[0]) > t_drop + 2.0
+    assert after.sum() > 1000
+    assert not E[after, EST_INDEX["airspeed_measured"]].any()
+    wind_rms = float(np.sqrt(np.mean(werr[after] ** 2)))
+    assert wind_rms < 2.5, wind_rms
+    ty, yaw = flight_errors(s["recorder"])["yaw_deg"]
+    sel = ty > t_drop + 2.0
+    yaw_rms = float(np.sqrt(np.nanmean(yaw[sel] ** 2)))
+    assert yaw_rms < 2.0, yaw_rms
+    assert s["errors"]["truth"]["all"]["hpos_m"]["rms"] < 6.0
+    c = replay_file(clean, config=cfg, keep_recorder=True)
+    assert _drops(c) == []
+    assert c["sensors"]["airspeed_measured"] > 0.99

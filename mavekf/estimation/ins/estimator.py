@@ -68,6 +68,7 @@ import numpy as np
 
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
+from ..airspeed_health import AirspeedHealth
 from ..attitude_stage import accel_tilt
 from ..bookkeeping import EstimatorBookkeeping
 from ..events import notice, warning
@@ -109,6 +110,8 @@ class InsEstimator(EstimatorBookkeeping):
                                 use_mag=self.cfg.mode != "two_stage",
                                 mag_min_interval_s=1.0 / ic.mag_max_rate_hz if ic.mag_max_rate_hz > 0 else 0.0)
         self._gps_delay = ic.gps_delay_s  # until a fix says its own (GpsFix.delay_s); kept across resets
+        # the pitot against GPS and wind (the cascade's monitor); it and its verdict outlive resets
+        self.pitot = AirspeedHealth(self.cfg.air_data.pitot_health)
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -149,6 +152,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._wind_active = False
         self._scale_active = False
         self._t_fake: Optional[float] = None
+        self._t_hold: Optional[float] = None
         self._fake_pos: Optional[tuple] = None
         self._rates = (0.0, 0.0, 0.0)
         self._ratios = [0.0, 0.0, 0.0]  # attitude (airspeed/sideslip), heading, navigation
@@ -201,6 +205,9 @@ class InsEstimator(EstimatorBookkeeping):
         self.resets["all"] = self.resets.get("all", 0) + 1
         self._n_counted += 1
         self.fe.restart()
+        self.pitot.reset()  # a new wind is to be learnt
+        if not self.pitot.usable:
+            self.fe.set_airspeed_usable(False, self.pitot.reason)  # the front-end's restart forgot the verdict
         self._setup()
         self._event(warning("estimator_reset", f"estimator reset: {reason}", "all"))
 
@@ -558,7 +565,7 @@ class InsEstimator(EstimatorBookkeeping):
         if kind == "baro":
             self._fuse_baro(data)
         elif kind == "tas":
-            self._fuse_air(data)
+            self._fuse_air(t, data)
         elif kind == "mag":
             self._fuse_mag(t, data)
         elif kind == "gps":
@@ -573,13 +580,16 @@ class InsEstimator(EstimatorBookkeeping):
         if not ok:
             self._reject("baro_gated")
 
-    def _fuse_air(self, va: Optional[float]) -> None:
-        """True airspeed (``va``, None without a pitot) and β = 0."""
+    def _fuse_air(self, t: float, va: Optional[float]) -> None:
+        """True airspeed (``va``, None without a pitot) and β = 0; with the
+        pitot dropped, the wind held loosely at the monitor's reference."""
         if not self._wing:
             return
         f = self._filt
         ic = self.ic
         x = f.x
+        if va is not None and not self.pitot.usable:
+            va = None  # queued before the probe was dropped: β = 0 alone
         if va is not None and va < ic.min_flying_airspeed_mps:
             return
         if va is None and not (self._nav and math.hypot(x.v[0], x.v[1]) >= ic.min_flying_groundspeed_mps):
@@ -617,7 +627,35 @@ class InsEstimator(EstimatorBookkeeping):
         if not ok:
             self._reject("sideslip_gated")
         self._ratios[0] = max(ratio, rt)
+        if va is None and not self.pitot.usable:
+            self._hold_wind(t)
         f.commit()
+
+    def _hold_wind(self, t: float) -> None:
+        """The pitot dropped: nothing measures the wind along the nose any
+        more (β = 0 sees only its cross component, and that with a gain of
+        1/Va that grows as the airspeed estimate shrinks: on a 320 s flight
+        the wind walked 9 m/s along the nose in the descent). The mean wind
+        persists for minutes, so the wind from before the fault (the
+        monitor's reference) is fused at ``wind_hold_period_s`` with σ² =
+        its own variance + ``pitot_health.gust_sd_mps``²: a leash, not a
+        clamp (a steady-state σ of ~0.8 m/s with the default wind noise),
+        which β = 0 in turns can still pull."""
+        ic = self.ic
+        if self._t_hold is not None and 0.0 <= t - self._t_hold < ic.wind_hold_period_s:
+            return
+        wn, we, sd = self.pitot.reference_wind
+        if wn != wn:
+            return
+        self._t_hold = t
+        f = self._filt
+        gust = self.cfg.air_data.pitot_health.gust_sd_mps
+        r = sd * sd + gust * gust
+        for i, z in ((0, wn), (1, we)):
+            val, h = m.h_wind(f.x, i)
+            ok, _ = f.scalar(z - val, h, r, ic.gate_chi2)
+            if not ok:
+                self._reject("wind_hold_gated")
 
     def _fuse_mag(self, t: float, mb) -> None:
         f = self._filt
@@ -691,13 +729,7 @@ class InsEstimator(EstimatorBookkeeping):
                 and gs >= self.cfg.navigation.min_course_speed_mps:
             self._set_yaw(course, 0.5, "course")
             x = f.x
-        # the delay is known to ±gps_delay_sd_s: a fix misplaced in time by
-        # that is off by the acceleration (velocity) and the speed (position)
-        # times it, the more the harder the vehicle manoeuvres
-        tau = ic.gps_delay_sd_s
-        ah2 = self._acc_h[0] ** 2 + self._acc_h[1] ** 2
-        r_v = sd_v * sd_v + tau * tau * ah2
-        r_p = sd_p * sd_p + tau * tau * (x.v[0] ** 2 + x.v[1] ** 2)
+        r_p, r_v = self._gps_variances(sd_p, sd_v)
         f.begin()
         okp = True
         rp = 0.0
@@ -722,14 +754,23 @@ class InsEstimator(EstimatorBookkeeping):
             self._reject("gps_velocity_gated")
         if not okh:
             self._reject("gps_height_gated")
+        if okv:
+            self._pitot_check(t)
         if okp or okv:
             self._t_gps_fused = t
             if not self._gps_ok:
                 self._event(notice("gps_fused", "GPS fused", "navigation"))
             self._gps_ok = True
-        # a glitch is held off; rejected for gps_reset_time_s, the state is wrong
-        for ok, attr, idx, vals, sd, what in ((okp, "_pos_gated_since", (m.POS, m.POS + 1), (n, e), sd_p, "position"),
-                                            (okv, "_vel_gated_since", (m.VEL, m.VEL + 1), (vn, ve), sd_v, "velocity")):
+        self._gps_resets(t, okp, okv, (n, e), (vn, ve), sd_p, sd_v)
+
+    def _gps_resets(self, t: float, okp: bool, okv: bool, ne: tuple, v: tuple, sd_p: float, sd_v: float) -> None:
+        """A glitch is held off; rejected for ``gps_reset_time_s``, the state
+        is wrong: position (velocity) reset to the fix."""
+        f = self._filt
+        x = f.x
+        ic = self.ic
+        for ok, attr, idx, vals, sd, what in ((okp, "_pos_gated_since", (m.POS, m.POS + 1), ne, sd_p, "position"),
+                                            (okv, "_vel_gated_since", (m.VEL, m.VEL + 1), v, sd_v, "velocity")):
             if ok:
                 setattr(self, attr, None)
                 continue
@@ -744,6 +785,44 @@ class InsEstimator(EstimatorBookkeeping):
                 f.set_state_variance(idx, sd)
                 self._count_reset("navigation", f"GPS {what} persistently rejected: reset to GPS")
                 self._t_gps_fused = t
+
+    def _gps_variances(self, sd_p: float, sd_v: float) -> tuple:
+        """Horizontal position and velocity variances of a fix: the
+        receiver's, plus what a lag known only to ±``gps_delay_sd_s`` adds,
+        the speed (position) and the acceleration (velocity) times it, the
+        more the harder the vehicle manoeuvres."""
+        tau2 = self.ic.gps_delay_sd_s ** 2
+        v = self._filt.x.v
+        a = self._acc_h
+        return (sd_p * sd_p + tau2 * (v[0] * v[0] + v[1] * v[1]),
+                sd_v * sd_v + tau2 * (a[0] * a[0] + a[1] * a[1]))
+
+    def _pitot_check(self, t: float) -> None:
+        """The probe against the filter's velocity and wind at this fix
+        (mavekf/estimation/airspeed_health.py); a dropped probe leaves the
+        wind held at the monitor's reference, as in the cascade."""
+        fe, pitot, f = self.fe, self.pitot, self._filt
+        tv = fe.t_tas
+        if not (self._wing and self._wind_active) or tv is None or self._t_imu is None \
+                or self._t_imu - tv > self.cfg.air_data.airspeed_timeout_s:
+            return
+        x, P = f.x, f.P
+        wsd = math.sqrt(max(0.5 * (P[m.WIND, m.WIND] + P[m.WIND + 1, m.WIND + 1]), 0.0))
+        s = x.s if x.s > 0.5 else 1.0
+        verdict = pitot.update(t, fe.tas_mps / s, fe.tas_sd_mps / s, x.v[0], x.v[1], x.v[2], x.w[0], x.w[1], wsd)
+        if verdict is None:
+            return
+        fe.set_airspeed_usable(pitot.usable, pitot.reason)
+        if verdict == "readmitted":
+            f.set_state_variance((m.WIND, m.WIND + 1), self.ic.initial_wind_sd_mps)  # room to move again
+            return
+        # dropped: the wind the probe taught while it drifted is not to be
+        # trusted; restart it from the monitor's reference (the wind from
+        # before the fault), and let β = 0 in turns observe it from now on
+        wn, we, sd = pitot.reference_wind
+        if wn == wn:
+            x.w = [wn, we]
+            f.set_state_variance((m.WIND, m.WIND + 1), max(sd, 1.0))
 
     def _nav_from_fix(self, n, e, alt, vn, ve, gs, course, sd_p=None, sd_v=None, sd_h=None) -> None:
         """First fix: position and velocity from GPS (and heading from the
@@ -803,8 +882,8 @@ class InsEstimator(EstimatorBookkeeping):
             self._alt_ref = h
         self._est_valid = False
         self._measq.push(t, "baro", h - self._alt_ref)
-        if self._wing and (va is not None or not has_pitot):
-            self._measq.push(t, "tas", va)
+        if self._wing and (va is not None or not has_pitot or not self.pitot.usable):
+            self._measq.push(t, "tas", va)  # None: β = 0 alone (no pitot, or a dropped one)
 
     # ------------------------------------------------------------------ GPS
     def update_gps(self, fix: GpsFix) -> None:

@@ -443,6 +443,13 @@ def h_gps_velocity(x: Nominal, axis: int):
     return x.v[axis], h
 
 
+def h_wind(x: Nominal, axis: int):
+    """Wind north (0) or east (1), m/s (a held wind as a pseudo-measurement)."""
+    h = np.zeros(N_STATES)
+    h[WIND + axis] = 1.0
+    return x.w[axis], h
+
+
 def h_height(x: Nominal):
     """Height above the origin altitude (GPS altitude − origin), m: ``−p_D``."""
     h = np.zeros(N_STATES)
