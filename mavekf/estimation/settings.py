@@ -650,6 +650,12 @@ class InsConfig:
     wind_hold_period_s: float = 1.0
     """With the pitot dropped, the wind from before the fault is fused this
     often as a pseudo-measurement (``InsEstimator._hold_wind``)."""
+    mag_gate_chi2: float = 9.0
+    """The magnetometer's gate (3σ; EKF3's MAG_I_GATE and PX4 EKF2's
+    EKF2_MAG_GATE/EKF2_HDG_GATE are 3σ and 2.6σ): a field disturbed by a
+    current or steel rotates the heading it gives by tens of degrees while
+    keeping its magnitude, and the heading offset state's own σ widens the
+    innovation's, so a 5σ gate let a 30° disturbance through."""
     gps_reset_time_s: float = 5.0
     """GPS position (or velocity) rejected for this long: the filter's
     state, not the receiver, is the suspect; reset position/velocity to GPS."""

@@ -691,13 +691,13 @@ class InsEstimator(EstimatorBookkeeping):
             # tilt sensitivity is not the model's: fuse it as a rotation about
             # the vertical only, and keep the magnetometer out of roll/pitch
             h[0] = h[1] = 0.0
-            ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.gate_chi2)
+            ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.mag_gate_chi2)
         else:
             scale = nb / nm if nm > 0 else 1.0  # compare directions, not intensities
             vals, H = m.h_mag_field(x, b0)
             ok, rt = True, 0.0
             for i in range(3):
-                o, r_ = f.scalar(mb[i] * scale - vals[i], H[i], ic.mag_field_noise_gauss ** 2, ic.gate_chi2)
+                o, r_ = f.scalar(mb[i] * scale - vals[i], H[i], ic.mag_field_noise_gauss ** 2, ic.mag_gate_chi2)
                 ok, rt = ok and o, max(rt, r_)
         f.commit()
         self._ratios[1] = rt
