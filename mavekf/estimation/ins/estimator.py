@@ -161,6 +161,8 @@ class InsEstimator(EstimatorBookkeeping):
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
         self._q_key: Optional[tuple] = None
         self._qd: np.ndarray = np.zeros(m.N_STATES)
+        self._q13: tuple = (self._qd, self._qd)
+        self._q_dt = -1.0
         self._max_var = np.array([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
                                  + [1e4] * 2 + [1e6, 1.0, 10.0])
         g = c.guards
@@ -489,12 +491,21 @@ class InsEstimator(EstimatorBookkeeping):
             if step is None:
                 break
             ts, da, dv, dt = step
-            key = (dt, self._wind_active, self._scale_active)
-            if key != self._q_key:  # the same dt repeats: Q is cached
+            key = (self._wind_active, self._scale_active)
+            if key != self._q_key:  # Q = Q1·dt + Q3·dt³ (only the position term is cubic)
                 self._q_key = key
-                self._qd = m.process_noise(dt, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
-                                           ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
-                                           ic.mag_offset_psd, self._wind_active, self._scale_active)
+                q1 = m.process_noise(1.0, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
+                                     ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
+                                     ic.mag_offset_psd, self._wind_active, self._scale_active)
+                q3 = np.zeros(m.N_STATES)
+                q3[m.POS:m.POS + 3] = q1[m.POS:m.POS + 3]
+                q1[m.POS:m.POS + 3] = 0.0
+                self._q13 = (q1, q3)
+                self._q_dt = -1.0
+            if dt != self._q_dt:  # the same dt repeats: Q is cached
+                self._q_dt = dt
+                q1, q3 = self._q13
+                self._qd = q1 * dt + q3 * (dt * dt * dt)
             qd = self._qd
             vn0, ve0 = f.x.v[0], f.x.v[1]
             f.predict(da, dv, dt, qd)
