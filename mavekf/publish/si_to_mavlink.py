@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import struct
 from pathlib import Path
 from typing import Optional
 
@@ -167,6 +168,60 @@ class WindVariability:
         return math.sqrt(self._var[0] + self._var[1])
 
 
+try:
+    import fastcrc
+
+    _crc16 = fastcrc.crc16.mcrf4xx
+except Exception:  # pymavlink's own packing then
+    _crc16 = None
+
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_TYPE_INFO: dict = {}
+"""``(crc_extra as one byte, message id)`` by message class."""
+
+
+def _take_payload(_mav, _crc_extra, payload, force_mavlink1=False):
+    return payload
+
+
+def wire_payload(msg) -> bytes:
+    """``msg``'s MAVLink 2 payload as pymavlink packs it: the class's own
+    ``pack`` puts the fields in wire order and hands them to ``_pack``, which
+    it looks up on the message, so a ``_pack`` set on the message for the
+    moment returns them; then MAVLink 2's trailing zeros are trimmed (one byte
+    kept). Kept on the message (``_wire_payload``): a message sent on several
+    links is packed once; our messages are never changed after they are built."""
+    p = msg.__dict__.get("_wire_payload")
+    if p is None:
+        msg._pack = _take_payload
+        try:
+            p = msg.pack(None)
+        finally:
+            del msg._pack
+        p = p.rstrip(b"\x00") or p[:1]
+        msg._wire_payload = p
+    return p
+
+
+def frame(msg, seq: int, sysid: int, compid: int) -> bytes:
+    """The unsigned MAVLink 2 frame pymavlink's ``msg.pack(mav)`` writes for a
+    ``mav`` with these ``seq``, ``srcSystem`` and ``srcComponent`` (the same
+    bytes, ``tests/daemon/test_output_encoding.py``: header, payload trimmed,
+    X.25 CRC over header and payload with the type's CRC_EXTRA), without
+    pymavlink's header object, byte-array copies and Python-level CRC wrapper,
+    and with the payload packed once per message (:func:`wire_payload`)."""
+    cls = type(msg)
+    info = _TYPE_INFO.get(cls)
+    if info is None:
+        info = _TYPE_INFO[cls] = (bytes((cls.crc_extra,)), msg._header.msgId)
+    extra, msg_id = info
+    payload = wire_payload(msg)
+    head = _HEADER.pack(0xFD, len(payload), 0, 0, seq, sysid, compid, msg_id & 0xFFFF, msg_id >> 16)
+    crc = _crc16(extra, _crc16(payload, _crc16(head[1:], 0xFFFF)))  # type: ignore[misc]
+    return head + payload + _CRC.pack(crc)
+
+
 class MavlinkStream:
     """One link's outgoing MAVLink stream: our ids, and its own sequence number.
 
@@ -174,7 +229,8 @@ class MavlinkStream:
     QGroundControl) count lost packets from the gaps in each sender's sequence
     numbers *on the link they read*, so every link we send on needs a sequence
     that advances by one per packet on that link: one stream per link, and a
-    message sent on three links is packed three times (about 5 µs each).
+    message sent on three links is framed three times (its payload once, see
+    :func:`frame`; pymavlink's own packing when signing).
 
     With signing, each stream signs with its own ``link_id`` (its index), so a
     receiver's per-(link id, system, component) timestamp check holds per link.
@@ -202,7 +258,10 @@ class MavlinkStream:
 
     def pack(self, msg) -> bytes:
         mav = self.mav
-        data = msg.pack(mav)
+        if mav.signing.sign_outgoing or _crc16 is None:
+            data = msg.pack(mav)
+        else:
+            data = frame(msg, mav.seq, mav.srcSystem, mav.srcComponent)
         mav.seq = (mav.seq + 1) & 0xFF  # pymavlink's pack() does not advance it (only its send() does)
         name = msg._type
         self.sent[name] = self.sent.get(name, 0) + 1
