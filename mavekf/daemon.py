@@ -118,6 +118,9 @@ class Daemon:
         self._imu_count_seen = 0
         self._status = StatusLine(self)
         self.status_interval_s = config.logging.status_interval_s
+        self._conns = None  # the links' connections when the poll set was built
+        self._poller = None
+        self._fd_links: dict = {}
 
     # ---------------------------------------------------------------- loop
 
@@ -154,24 +157,41 @@ class Daemon:
             self.close()
         return 0
 
+    def _wait(self, timeout: float) -> list:
+        """The links with data (or an error) after waiting up to ``timeout``.
+        The descriptors are registered once (``poll``) and again only when a
+        link's connection changed (lost, reopened), not on every wake-up."""
+        conns = [link.conn for link in self.links]
+        if conns != self._conns:
+            self._conns = conns
+            self._fd_links = {}
+            for link in self.links:
+                fd = link.fileno()
+                if fd is not None:
+                    self._fd_links[fd] = link
+            if hasattr(select, "poll"):
+                self._poller = select.poll()
+                for fd in self._fd_links:
+                    self._poller.register(fd, select.POLLIN)
+        fd_links = self._fd_links
+        if not fd_links:
+            time.sleep(timeout)
+            return []
+        try:
+            if self._poller is not None:
+                return [fd_links[fd] for fd, _ in self._poller.poll(timeout * 1000.0)]
+            ready, _, _ = select.select(list(fd_links), [], [], timeout)
+            return [fd_links[fd] for fd in ready]
+        except (OSError, ValueError, KeyError):
+            self._conns = None  # a descriptor went bad under us: register again
+            time.sleep(min(timeout, 0.01))
+            return []
+
     def step(self, timeout: float) -> None:
         """Wait up to ``timeout`` for data, process all of it, run the timers."""
-        fdmap = {}
-        for link in self.links:
-            fd = link.fileno()
-            if fd is not None:
-                fdmap[fd] = link
-        ready = ()
-        if fdmap:
-            try:
-                ready, _, _ = select.select(list(fdmap), [], [], timeout)
-            except (OSError, ValueError):
-                time.sleep(min(timeout, 0.01))
-        else:
-            time.sleep(timeout)
+        ready = self._wait(timeout)
         master = self.master
-        for fd in ready:
-            link = fdmap[fd]
+        for link in ready:
             if link is master:
                 process = self.pipeline.process
                 for m in master.recv():

@@ -270,6 +270,8 @@ class Link:
         c = self.conn
         if c is None:
             return []
+        if self.kind in ("udpin", "udpout"):
+            return self._recv_udp(c, limit)
         out = []
         udp = self.kind.startswith("udp")
         try:
@@ -289,6 +291,40 @@ class Link:
                         out.append(m)
         except Exception as exc:
             self._lost(exc)
+        return out
+
+    def _recv_udp(self, c, limit: int) -> list:
+        # the socket itself, not pymavlink's mavudp.recv (a call, a try and the
+        # client bookkeeping per datagram): a udpin link replies to every
+        # address that has sent to it (mavudp.write), hence ``clients``
+        sock = c.port
+        server = c.udp_server
+        clients = c.clients
+        mav = c.mav
+        out = []
+        got = 0
+        try:
+            for _ in range(limit):
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                    break  # (refused: an ICMP for something we sent; pymavlink ignores it too)
+                got += len(data)
+                if server:
+                    if addr not in clients:
+                        clients.add(addr)
+                    if c.timeout > 0:
+                        c.clients_last_alive[addr] = time.time()
+                for m in parse_datagram(mav, data):
+                    if m._type == "BAD_DATA":
+                        self.bad_frames += 1
+                    else:
+                        out.append(m)
+        except Exception as exc:
+            self._lost(exc)
+        if got:
+            self.bytes_in += got
+            self.last_rx = time.monotonic()
         return out
 
     @staticmethod
