@@ -15,12 +15,19 @@ Method (everything real, on UDP loopback):
    ``perf_counter()`` readings is the latency, on one clock, including both
    kernel UDP hops, pymavlink parsing, decoding, the cascaded EKF update and
    packing.
-4. CPU: ``psutil`` reads the daemon process's user+system CPU time over the
-   measurement window (after a warm-up); per IMU sample it is that time
-   divided by the RAW_IMU packets sent in the window — everything the daemon
-   does (the other 40-odd % of the messages, heartbeats, output) included.
+4. CPU: the daemon process's CPU time over the measurement window (after a
+   warm-up), from the kernel's scheduler account (``/proc/PID/task/*/schedstat``,
+   ns; ``psutil``'s tick-counted user + system elsewhere); per IMU sample it is
+   that time divided by the RAW_IMU packets sent in the window — everything
+   the daemon does (the other messages, heartbeats, output on two links, the
+   wake-ups) included.
 
-Targets (issue 4): median latency < 1 ms; CPU < 5 % of one core at 100 Hz.
+CPU time is not immune to a loaded machine: a process woken ~280 times a
+second onto a core another process keeps busy finds its caches cold, and its
+CPU time per sample grows with the load average (which the report gives).
+
+Targets (issues 4, 14): median latency < 1 ms; CPU < 5 % of one core at
+100 Hz, ≤ 150 µs per IMU sample with and without the truth messages.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ import sys
 import tempfile
 import time
 
+from mavekf.estimation import CLI_CHOICES, estimator_kind
 from mavekf.sitl_process import free_udp_port
 
 
@@ -42,6 +50,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="measurement window at 100 Hz, s (default 20; 1 kHz uses half)")
     parser.add_argument("--warmup", type=float, default=5.0, metavar="S", help="seconds sent before measuring (default 5)")
     parser.add_argument("--rates", default="100,1000", help="RAW_IMU rates to measure, Hz (default 100,1000)")
+    parser.add_argument("--estimator", choices=CLI_CHOICES, default=None, help="the daemon's estimator (default: the configuration's, cascade)")
     parser.add_argument("--no-truth", action="store_true", help="the simulator without its truth messages (SIMSTATE, SIM_STATE, NAMED_VALUE_*): the stream a real ArduPilot sends")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -73,7 +82,7 @@ def _packets(path: str) -> list:
     return out
 
 
-def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = True) -> dict:
+def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = True, estimator=None) -> dict:
     import psutil
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -90,7 +99,8 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
         lsock.bind(("127.0.0.1", p_listen))
         lsock.setblocking(False)
         daemon = subprocess.Popen([sys.executable, "-m", "mavekf.cli", "run", "--master", f"udpin:127.0.0.1:{p_daemon}",
-                                   "--out", f"udpout:127.0.0.1:{p_listen}", "--config", cfg, "--duration", f"{total + 10:g}"],
+                                   "--out", f"udpout:127.0.0.1:{p_listen}", "--config", cfg, "--duration", f"{total + 10:g}",
+                                   "--estimator", estimator_kind(estimator)],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         try:
             proc = psutil.Process(daemon.pid)
@@ -113,8 +123,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
                 if now >= due:
                     if t_us is not None:
                         if cpu0 is None and t_rel >= warmup_s:
-                            c = proc.cpu_times()
-                            cpu0 = (c.user + c.system, time.perf_counter())
+                            cpu0 = (_cpu_seconds(proc), time.perf_counter())
                         if cpu0 is not None:
                             imu_in_window += 1
                         sent[int(t_us / 1000.0 + 0.5)] = time.perf_counter()
@@ -124,8 +133,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
                 r, _, _ = select.select([lsock], [], [], due - now)
                 if r:
                     _receive(lsock, parser, sent, latencies, cpu0 is not None)
-            c = proc.cpu_times()
-            cpu1 = (c.user + c.system, time.perf_counter())
+            cpu1 = (_cpu_seconds(proc), time.perf_counter())
             end = time.perf_counter() + 0.3
             while time.perf_counter() < end:
                 r, _, _ = select.select([lsock], [], [], 0.05)
@@ -146,6 +154,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
     lat = sorted(latencies)
     return {
         "imu_rate_hz": imu_rate,
+        "estimator": estimator_kind(estimator),
         "truth_messages": truth,
         "messages_per_s": round(len(packets) / total, 1),
         "window_s": round(wall, 2),
@@ -157,6 +166,26 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
         "cpu_percent_of_one_core": round(100.0 * cpu_s / wall, 2),
         "cpu_us_per_imu_sample": round(1e6 * cpu_s / max(imu_in_window, 1), 1),
     }
+
+
+def _cpu_seconds(proc) -> float:
+    """CPU time of ``proc`` (a ``psutil.Process``), all its threads, s.
+
+    On Linux the scheduler's own account (``/proc/PID/task/*/schedstat``, ns
+    of run time): ``psutil``'s user + system times are counted in clock ticks
+    (10 ms), a step of ~10 % of the ~100 ms the daemon uses in a 20-s window,
+    and sampled at the tick, which misattributes a process that runs for a
+    fraction of a tick at a time. Elsewhere ``psutil``."""
+    base = f"/proc/{proc.pid}/task"
+    try:
+        total = 0
+        for tid in os.listdir(base):
+            with open(f"{base}/{tid}/schedstat") as f:
+                total += int(f.read().split()[0])
+        return total * 1e-9
+    except (OSError, ValueError, IndexError):
+        c = proc.cpu_times()
+        return c.user + c.system
 
 
 def _receive(lsock, parser, sent, latencies, record: bool) -> None:
@@ -180,14 +209,15 @@ def main(args) -> int:
         window = args.duration if r <= 200 else args.duration / 2
         if not args.json:
             print(f"measuring at {r:g} Hz RAW_IMU for {window:g} s (+{args.warmup:g} s warm-up)...", flush=True)
-        results.append(measure(r, window, args.warmup, not args.no_truth))
+        results.append(measure(r, window, args.warmup, not args.no_truth, args.estimator))
     if args.json:
         print(json.dumps({"results": results, "cpu_count": os.cpu_count(), "load_average": os.getloadavg()}, indent=2))
         return 0
-    print(f"input: the simulator's stream {'without' if args.no_truth else 'with'} its truth messages; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"input: the simulator's stream {'without' if args.no_truth else 'with'} its truth messages; estimator {estimator_kind(args.estimator)}; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11}")
     for x in results:
         print(f"{x['imu_rate_hz']:7g} {x['messages_per_s']:7.0f} {x['latency_median_ms']:10.3f} {x['latency_p99_ms']:8.3f} {x['latency_max_ms']:8.3f} "
               f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f}")
-    print("targets: median < 1 ms; CPU < 5 % of one core at 100 Hz")
+    print("targets: median < 1 ms; CPU < 5 % of one core and <= 150 µs per IMU sample at 100 Hz")
     return 0
