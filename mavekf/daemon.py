@@ -121,6 +121,27 @@ class Daemon:
         self._conns = None  # the links' connections when the poll set was built
         self._poller = None
         self._fd_links: dict = {}
+        self._decode_what_is_read()
+
+    def _decode_what_is_read(self) -> None:
+        """UDP links decode only what something here reads (the rest is framed
+        and counted, :func:`~mavekf.link.connections.parse_datagram`): the
+        master the decoder's types and the requests, the other links the
+        requests. A sink that sees every input (a tlog copy) wants all; the
+        simulator's truth messages are decoded only for a sink that takes
+        references (the cross-check ignores truth)."""
+        from mavekf.decode.mavlink_to_si import TRUTH_TYPES
+
+        pipeline = self.pipeline
+        types = getattr(self.decoder, "message_types", None)
+        if types is None or pipeline._on_input:
+            self.master.want(None)
+        else:
+            if not pipeline._on_reference:
+                types = types - TRUTH_TYPES
+            self.master.want(types | _REQUEST_TYPES)
+        for link in self.outs:
+            link.want(_REQUEST_TYPES)
 
     # ---------------------------------------------------------------- loop
 

@@ -118,6 +118,11 @@ class Link:
         """Garbage, CRC failures and unknown message ids seen (dropped here)."""
         self.write_failures = 0
         """Writes that failed (dropped), since the start."""
+        self.wanted: Optional[frozenset] = None
+        """Message ids to decode on a UDP link (``None``: all; see :func:`parse_datagram`);
+        the daemon sets what its decoder and request handlers read (:meth:`want`)."""
+        self.skipped_frames = 0
+        """UDP datagrams of one whole frame of a type not in :attr:`wanted`: framed, not decoded."""
         self._fail_window = [0, None, 0.0]  # failures since the last warning, last error, time of the last warning
         self._next_try = 0.0
         self._down_logged = False
@@ -265,6 +270,14 @@ class Link:
         if self.conn is None and time.monotonic() >= self._next_try:
             self.open()
 
+    def want(self, names) -> None:
+        """Decode only messages of these type names on a UDP link (``None``: all)."""
+        if names is None:
+            self.wanted = None
+            return
+        names = {str(n).upper() for n in names}
+        self.wanted = frozenset(i for i, cls in setup_dialect(self.dialect).mavlink_map.items() if cls.msgname in names)
+
     def recv(self, limit: int = 1000) -> list:
         """Every complete message waiting on the link (never blocks)."""
         c = self.conn
@@ -283,7 +296,7 @@ class Link:
                     break
                 self.bytes_in += len(data)
                 self.last_rx = time.monotonic()
-                for m in (parse_datagram(c.mav, data) if udp else parse_all(c.mav, data)):
+                for m in (parse_datagram_robust(c.mav, data) if udp else parse_all(c.mav, data)):
                     if m._type == "BAD_DATA":
                         # line noise, a corrupt or truncated frame, an unknown message id
                         self.bad_frames += 1
@@ -301,6 +314,7 @@ class Link:
         server = c.udp_server
         clients = c.clients
         mav = c.mav
+        wanted = self.wanted
         out = []
         got = 0
         try:
@@ -315,7 +329,11 @@ class Link:
                         clients.add(addr)
                     if c.timeout > 0:
                         c.clients_last_alive[addr] = time.time()
-                for m in parse_datagram(mav, data):
+                msgs = parse_datagram(mav, data, wanted)
+                if msgs is None:
+                    self.skipped_frames += 1
+                    continue
+                for m in msgs:
                     if m._type == "BAD_DATA":
                         self.bad_frames += 1
                     else:
@@ -465,8 +483,52 @@ def parse_all(mav, data: bytes) -> list:
     return out
 
 
-def parse_datagram(mav, data: bytes) -> list:
-    """All messages in one UDP datagram. MAVLink packets never span datagrams,
+def parse_datagram(mav, data: bytes, wanted: Optional[frozenset] = None) -> Optional[list]:
+    """All messages in one UDP datagram.
+
+    A datagram that is exactly one MAVLink 2 frame (what autopilots, routers
+    and the simulator send: its length byte, flags and size agree, as
+    pymavlink's parser reads them) goes straight to pymavlink's ``decode``
+    (CRC, signature, payload, message object): pymavlink's stream parser
+    would only find the same frame boundaries, at ~2 µs more a message. With
+    ``wanted`` (message ids), such a frame of a known type not wanted is not
+    decoded at all: ``None`` is returned (the caller counts it; its CRC is not
+    checked, as nobody reads it). Anything else (several frames, MAVLink 1,
+    garbage, a CRC failure, an unknown id, a payload longer than its type)
+    goes through :func:`parse_datagram_robust` as a whole."""
+    n = len(data)
+    if n >= 12 and data[0] == 0xFD and not mav.buf_index and not mav.buf:
+        flags = data[2]
+        if flags <= 1 and n == data[1] + (25 if flags else 12):
+            msg_id = data[7] | data[8] << 8 | data[9] << 16
+            size = _max_payload(mav).get(msg_id)
+            if size is not None and data[1] <= size:
+                if wanted is not None and msg_id not in wanted:
+                    return None
+                try:
+                    m = mav.decode(bytearray(data))
+                except Exception:
+                    m = None  # a CRC failure, a bad signature: counted by the robust path
+                if m is not None:
+                    return [m]
+    return parse_datagram_robust(mav, data)
+
+
+_MAX_PAYLOAD: dict = {}
+
+
+def _max_payload(mav) -> dict:
+    """``{message id: longest payload}`` of ``mav``'s dialect (its known ids)."""
+    module = sys.modules[type(mav).__module__]
+    sizes = _MAX_PAYLOAD.get(module)
+    if sizes is None:
+        sizes = _MAX_PAYLOAD[module] = {i: cls.unpacker.size for i, cls in module.mavlink_map.items()}
+    return sizes
+
+
+def parse_datagram_robust(mav, data: bytes) -> list:
+    """All messages in one UDP datagram, by pymavlink's stream parser. MAVLink
+    packets never span datagrams,
     so a frame still incomplete at the datagram's end is a false start (a
     stray magic byte, a corrupted length), not the beginning of the next
     datagram: the parser restarts one byte after it until the datagram is
