@@ -22,6 +22,10 @@ Method (everything real, on UDP loopback):
    the daemon does (the other messages, heartbeats, output on two links, the
    wake-ups) included.
 
+5. Steady CPU (``cpu_us_per_imu_sample_steady``, :func:`measure_steady`): the
+   same flight through the same daemon code in this process, one datagram
+   per step without the waits of real time: the code's own cost.
+
 CPU time is not immune to a loaded machine: a process woken ~280 times a
 second onto a core another process keeps busy finds its caches cold, and its
 CPU time per sample grows with the load average (which the report gives).
@@ -82,18 +86,30 @@ def _packets(path: str) -> list:
     return out
 
 
-def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = True, estimator=None) -> dict:
+_CONFIG = "[link]\nrequest_streams = false\n[logging]\nlevel = \"WARNING\"\nstatus_interval_s = 0.0\n"
+"""The daemon's configuration here: the defaults (ATTITUDE at 50 Hz, two links'
+profiles), no stream requests (the fake autopilot ignores them), no status line."""
+
+
+def flight_packets(imu_rate: float, duration_s: float, truth: bool = True) -> list:
+    """``(time s, bytes, RAW_IMU time_usec or None)`` of a simulator flight of ``duration_s``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tlog = os.path.join(tmp, f"imu{imu_rate:g}.tlog")
+        _sitl_tlog(tlog, imu_rate, duration_s + 1.0, truth)
+        return [p for p in _packets(tlog) if p[0] <= duration_s]
+
+
+def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = True, estimator=None, packets=None) -> dict:
     import psutil
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     total = warmup_s + window_s
+    if packets is None:
+        packets = flight_packets(imu_rate, total, truth)
     with tempfile.TemporaryDirectory() as tmp:
-        tlog = os.path.join(tmp, f"imu{imu_rate:g}.tlog")
-        _sitl_tlog(tlog, imu_rate, total + 1.0, truth)
-        packets = [p for p in _packets(tlog) if p[0] <= total]
         cfg = os.path.join(tmp, "bench.toml")
         with open(cfg, "w") as f:
-            f.write("[link]\nrequest_streams = false\n[logging]\nlevel = \"WARNING\"\nstatus_interval_s = 0.0\n")
+            f.write(_CONFIG)
         p_daemon, p_listen = free_udp_port(), free_udp_port()
         lsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         lsock.bind(("127.0.0.1", p_listen))
@@ -168,6 +184,69 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
     }
 
 
+def measure_steady(packets: list, warmup_s: float, estimator=None) -> dict:
+    """The daemon's CPU per IMU sample without real time: the same
+    :class:`~mavekf.daemon.Daemon` (configuration, estimator, a udpin master and
+    a udpout link, real loopback sockets) in this process, sent one datagram of
+    the flight at a time and stepped once per datagram (one wake-up each: every
+    packet read, decoded, estimated, encoded and written as live), its timers
+    run at the flight's 50 Hz; CPU is this thread's time inside the daemon's
+    steps only (``time.thread_time``), over the packets after ``warmup_s``.
+
+    Without the waits between packets, the caches stay warm and other
+    processes seldom get in between: this is the code's own cost, much less
+    sensitive to a loaded machine than the live figure, and a floor for it."""
+    import gc
+
+    from mavekf.config import load_config
+    from mavekf.daemon import Daemon
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "bench.toml")
+        with open(path, "w") as f:
+            f.write(_CONFIG)
+        cfg = load_config(path)
+    cfg.estimator.kind = estimator_kind(estimator, cfg.estimator)
+    p_daemon, p_listen = free_udp_port(), free_udp_port()
+    lsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    lsock.bind(("127.0.0.1", p_listen))
+    lsock.setblocking(False)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    daemon = Daemon(cfg, f"udpin:127.0.0.1:{p_daemon}", [f"udpout:127.0.0.1:{p_listen}"])
+    dest = ("127.0.0.1", p_daemon)
+    cpu = 0.0
+    n_imu = n_out = 0
+    next_timers = 0.0
+    tt = time.thread_time
+    gc.collect()
+    gc.freeze()  # as Daemon.run does
+    daemon.started = time.monotonic()
+    try:
+        for t_rel, data, t_us in packets:
+            sock.sendto(data, dest)
+            c0 = tt()
+            daemon.step(0.0)
+            if t_rel >= next_timers:
+                next_timers = t_rel + 0.02
+                daemon._timers()
+            c1 = tt()
+            if t_rel >= warmup_s:
+                cpu += c1 - c0
+                n_imu += t_us is not None
+            while True:
+                try:
+                    lsock.recv(65535)
+                except BlockingIOError:
+                    break
+                n_out += 1
+    finally:
+        daemon.close()
+        gc.unfreeze()
+        lsock.close()
+        sock.close()
+    return {"cpu_us_per_imu_sample_steady": round(1e6 * cpu / max(n_imu, 1), 1), "steady_datagrams_out": n_out}
+
+
 def _cpu_seconds(proc) -> float:
     """CPU time of ``proc`` (a ``psutil.Process``), all its threads, s.
 
@@ -209,15 +288,19 @@ def main(args) -> int:
         window = args.duration if r <= 200 else args.duration / 2
         if not args.json:
             print(f"measuring at {r:g} Hz RAW_IMU for {window:g} s (+{args.warmup:g} s warm-up)...", flush=True)
-        results.append(measure(r, window, args.warmup, not args.no_truth, args.estimator))
+        packets = flight_packets(r, args.warmup + window, not args.no_truth)
+        res = measure(r, window, args.warmup, not args.no_truth, args.estimator, packets)
+        res.update(measure_steady(packets, args.warmup, args.estimator))
+        results.append(res)
     if args.json:
         print(json.dumps({"results": results, "cpu_count": os.cpu_count(), "load_average": os.getloadavg()}, indent=2))
         return 0
     print(f"input: the simulator's stream {'without' if args.no_truth else 'with'} its truth messages; estimator {estimator_kind(args.estimator)}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11}")
+    print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11} {'steady µs/IMU':>14}")
     for x in results:
         print(f"{x['imu_rate_hz']:7g} {x['messages_per_s']:7.0f} {x['latency_median_ms']:10.3f} {x['latency_p99_ms']:8.3f} {x['latency_max_ms']:8.3f} "
-              f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f}")
+              f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f} {x['cpu_us_per_imu_sample_steady']:14.1f}")
+    print("steady: the same daemon stepped datagram by datagram, no real time (warm caches): the code's own cost")
     print("targets: median < 1 ms; CPU < 5 % of one core and <= 150 µs per IMU sample at 100 Hz")
     return 0
