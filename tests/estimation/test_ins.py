@@ -313,3 +313,23 @@ def test_divergence_reinitialises_without_an_internal_error():
     assert est.resets.get("navigation", 0) >= 1
     e = est.estimate
     assert e is not None and all(math.isfinite(v) for v in (e.roll_rad, e.pitch_rad))
+
+
+def test_magnetometer_offset_survives_a_realignment():
+    """The field is 8° off the model (a local anomaly): the filter learns
+    the magnetometer's heading offset in the turn. A 2 s IMU gap then
+    re-aligns it (counted, reported); the learnt offset is the sensor's and
+    the place's, not the attitude's, so the heading comes back from the
+    magnetometer minus that offset at once (dropping it left the heading
+    off by the anomaly, or by the GPS course's crab angle, for minutes)."""
+    a = math.radians(8.0)
+    b0 = (0.20 * math.cos(a) - 0.01 * math.sin(a), 0.20 * math.sin(a) + 0.01 * math.cos(a), 0.43)
+    fl = make_flight(duration_s=200.0, turn=(40.0, 130.0), b0=b0)
+    fl.imu = [s for s in fl.imu if not 160.0 <= s.time_s < 162.0]
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    pairs = run(est, fl)
+    assert est.resets.get("attitude", 0) == 1
+    before = [abs(_wrap(e.yaw_rad - tr[3])) for tr, e in pairs if 150.0 <= tr[0] < 160.0]
+    after = [abs(_wrap(e.yaw_rad - tr[3])) for tr, e in pairs if 163.0 <= tr[0] < 200.0]
+    assert math.degrees(max(before)) < 2.0, math.degrees(max(before))
+    assert math.degrees(max(after)) < 2.5, math.degrees(max(after))

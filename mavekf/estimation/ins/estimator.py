@@ -112,6 +112,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._gps_delay = ic.gps_delay_s  # until a fix says its own (GpsFix.delay_s); kept across resets
         # the pitot against GPS and wind (the cascade's monitor); it and its verdict outlive resets
         self.pitot = AirspeedHealth(self.cfg.air_data.pitot_health)
+        self._mag_offset: Optional[tuple] = None  # (offset, σ) learnt before a re-alignment or reset
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -206,6 +207,7 @@ class InsEstimator(EstimatorBookkeeping):
             return
         self.resets["all"] = self.resets.get("all", 0) + 1
         self._n_counted += 1
+        self._keep_mag_offset()
         self.fe.restart()
         self.pitot.reset()  # a new wind is to be learnt
         if not self.pitot.usable:
@@ -341,6 +343,12 @@ class InsEstimator(EstimatorBookkeeping):
             # widen the covariance by what the vehicle may have done meanwhile
             gr = g.gap_rate_rps * dt
             P = self.f.P
+            if P[0, 0] + gr * gr >= self._max_var[0]:
+                # the tilt it may have taken is beyond what the filter can
+                # carry (it would be reset as diverged at the next step)
+                self._count_reset("attitude", f"IMU gap of {dt:.1f} s: re-aligned")
+                self._realign()
+                return
             for i in range(3):
                 P[i, i] += gr * gr
                 P[m.VEL + i, m.VEL + i] += (G0 * gr) ** 2
@@ -450,6 +458,7 @@ class InsEstimator(EstimatorBookkeeping):
         """Start over from the accelerometer (an IMU gap longer than
         ``reset_gap_s``); the navigation origin is kept."""
         frame, alt_ref = self._frame, self._alt_ref
+        self._keep_mag_offset()
         self.f = None
         self.out = None
         self._imuq.clear()
@@ -459,17 +468,39 @@ class InsEstimator(EstimatorBookkeeping):
         self._wind_active = self._scale_active = False
         self._frame, self._alt_ref = frame, alt_ref
 
+    def _keep_mag_offset(self) -> None:
+        """Before the filter is dropped (a re-alignment, a reset): remember
+        the magnetometer's learnt heading offset. It belongs to the sensor
+        and the place (a field anomaly off the model, a residual soft-iron
+        error), not to the attitude, and re-learning it takes minutes of
+        manoeuvring, during which a heading from the raw magnetometer (or
+        the GPS course, off by the crab angle) is that far off."""
+        f = self.f
+        if f is not None and self._heading == "mag" and f.sd(m.MAGOFF) < self.ic.initial_mag_offset_sd_rad:
+            self._mag_offset = (f.x.dm, f.sd(m.MAGOFF))
+
     def _set_yaw(self, psi: float, sd: float, source: str) -> None:
         """Turn the attitude about NED down to heading ``psi`` (filter and
         output), forget the heading's correlations; the tilt is kept."""
         f = self._filt
+        # a new alignment to the magnetometer (not a move of it) after a re-alignment or reset
+        kept = self._mag_offset if source == "mag" and self._heading != "mag" else None
+        if kept is not None:
+            # the offset learnt before: heading ψ_m − offset, its σ² that of
+            # one reading plus the offset's, correlated with the offset
+            psi -= kept[0]
+            sd = math.sqrt(self.ic.mag_heading_noise_rad ** 2 + kept[1] ** 2)
         _, _, yaw = m.euler(f.x.q)
         d = _wrap(psi - yaw)
         rz = m.quat_exp(0.0, 0.0, d)
         f.x.q = m.quat_normalise(m.quat_mult(rz, f.x.q))  # the output follows at this step's correction
         f.set_state_variance((m.ATT + 2,), sd)
         first = self._heading is None
-        if source == "mag":
+        if kept is not None:
+            f.x.dm = kept[0]
+            f.set_state_variance((m.MAGOFF,), kept[1])
+            f.P[m.ATT + 2, m.MAGOFF] = f.P[m.MAGOFF, m.ATT + 2] = -kept[1] ** 2
+        elif source == "mag":
             f.x.dm = 0.0
             f.set_state_variance((m.MAGOFF,), self.ic.initial_mag_offset_sd_rad)
         self._heading = source
@@ -685,8 +716,10 @@ class InsEstimator(EstimatorBookkeeping):
         psi_m = m.tilt_compensated_heading(x.q, mb, decl)
         self._t_mag = t
         if self._heading != "mag":
-            if self._heading is None or not self._nav or f.sd(m.ATT + 2) > 2.0 * ic.mag_heading_noise_rad:
-                # no heading yet, or only the GPS course's (off by the wind's crab angle)
+            if self._heading is None or not self._nav or f.sd(m.ATT + 2) > 2.0 * ic.mag_heading_noise_rad \
+                    or self._mag_offset is not None:
+                # no heading yet, or only the GPS course's (off by the wind's
+                # crab angle), or the offset is known from before a re-alignment
                 self._set_yaw(psi_m, ic.initial_yaw_sd_rad, "mag")
                 return
             # heading known from GPS course: the magnetometer brings its offset
