@@ -172,13 +172,17 @@ class OutputPredictor:
         x.p = [x.p[0] + dp[0] + dv[0] * lag, x.p[1] + dp[1] + dv[1] * lag, x.p[2] + dp[2] + dv[2] * lag]
         n = self._n
         if n:
-            idx = (self._head + np.arange(n)) % cap
             w, a, b, c = dq
-            # left multiplication by dq as a 4×4 matrix on [w, x, y, z]
-            L = np.array([[w, -a, -b, -c], [a, w, -c, b], [b, c, w, -a], [c, -b, a, w]])
-            self._q[idx] = self._q[idx] @ L.T
-            self._v[idx] += dv
-            self._p[idx] += dp + np.outer(self._t[idx] - t_h, dv)
+            # left multiplication by dq as a 4×4 matrix on [w, x, y, z], transposed
+            LT = np.array([[w, a, b, c], [-a, w, c, -b], [-b, -c, w, a], [-c, b, -a, w]])
+            h0 = self._head
+            h1 = h0 + n
+            # the ring as one or two slices (views: no fancy-index copies)
+            for s0, s1 in (((h0, h1),) if h1 <= cap else ((h0, cap), (0, h1 - cap))):
+                q = self._q[s0:s1]
+                q[:] = q.dot(LT)
+                self._v[s0:s1] += dv
+                self._p[s0:s1] += dp + (self._t[s0:s1] - t_h)[:, None] * dv
 
     @property
     def depth(self) -> int:

@@ -82,8 +82,15 @@ from .filter import InsFilter
 NAN = math.nan
 _RATE_SAMPLES = 8
 _VA = (m.VEL, m.VEL + 1, m.VEL + 2, m.WIND, m.WIND + 1)
-_VA_IDX, _VA_COLS = np.ix_(_VA, _VA)
 _SCALE_ONLY = (m.SCALE,)
+_N = m.N_STATES
+# flat indices into P of what an estimate reports: the 3×3 attitude block;
+# position, wind and climb-rate variances; the horizontal velocity block;
+# the velocity-and-wind block of the airspeed's σ
+_EST_IDX = np.array([i * _N + j for i in range(3) for j in range(3)]
+                    + [i * _N + i for i in (m.POS, m.POS + 1, m.POS + 2, m.WIND, m.WIND + 1, m.VEL + 2, m.VEL, m.VEL + 1)]
+                    + [m.VEL * _N + m.VEL + 1]
+                    + [i * _N + j for i in _VA for j in _VA])
 
 
 def _wrap(a: float) -> float:
@@ -987,35 +994,34 @@ class InsEstimator(EstimatorBookkeeping):
             return None
         o = self._outp.x
         x = f.x
-        P = f.P
+        # every covariance entry the estimate needs, in one numpy call (the
+        # estimate is built at the output rate: numpy per-call overhead, not
+        # arithmetic, was its cost)
+        pv = f.P.take(_EST_IDX).tolist()
         t = self._t_imu if self._t_imu is not None else self._t_h
         roll, pitch, yaw = m.euler(o.q)
-        sd_roll, sd_pitch, sd_yaw = m.euler_sd(o.q, P[0:3, 0:3].tolist())
+        sd_roll, sd_pitch, sd_yaw = m.euler_sd(o.q, (pv[0:3], pv[3:6], pv[6:9]))
         heading_ok = self._heading is not None and sd_yaw < 0.35
         gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self.cfg.navigation.gps_timeout_s + self.ic.max_gps_delay_s
         if self._gps_ok and not gps_ok:
             self._gps_ok = False
             self._event(warning("gps_lost", "GPS lost: navigation dead-reckoning", "navigation"))
         vn, ve, vd = o.v
-        dg = P.diagonal().tolist()
-
-        def sd(i):
-            v = dg[i]
-            return math.sqrt(v) if v > 0.0 else 0.0
-
+        pn, pe, pd, pwn, pwe, pvd, pnn, pee, pne = pv[9:18]
+        sqrt = math.sqrt
         if self._nav and self._frame is not None:
             north, east = o.p[0], o.p[1]
             lat, lon = self._frame.to_latlon(north, east)
-            n_sd, e_sd = sd(m.POS), sd(m.POS + 1)
+            n_sd = sqrt(pn) if pn > 0.0 else 0.0
+            e_sd = sqrt(pe) if pe > 0.0 else 0.0
             gs = math.hypot(vn, ve)
             chi = math.atan2(ve, vn)
-            pnn, pne, pee = dg[m.VEL], float(P[m.VEL, m.VEL + 1]), dg[m.VEL + 1]
             if gs > 0.1:
                 a, b = vn / gs, ve / gs
-                gs_sd = math.sqrt(max(a * a * pnn + 2.0 * a * b * pne + b * b * pee, 0.0))
-                chi_sd = math.sqrt(max(b * b * pnn - 2.0 * a * b * pne + a * a * pee, 0.0)) / gs
+                gs_sd = sqrt(max(a * a * pnn + 2.0 * a * b * pne + b * b * pee, 0.0))
+                chi_sd = sqrt(max(b * b * pnn - 2.0 * a * b * pne + a * a * pee, 0.0)) / gs
             else:
-                gs_sd, chi_sd = math.sqrt(max(pnn, 0.0)), math.pi
+                gs_sd, chi_sd = sqrt(max(pnn, 0.0)), math.pi
             chi = chi if chi >= 0.0 else chi + 2.0 * math.pi
         else:
             north = east = lat = lon = gs = chi = NAN
@@ -1023,24 +1029,30 @@ class InsEstimator(EstimatorBookkeeping):
         alt = alt_sd = NAN
         if self._alt_ref is not None:
             alt = self._alt_ref - o.p[2]
-            alt_sd = sd(m.POS + 2)
+            alt_sd = sqrt(pd) if pd > 0.0 else 0.0
         # inactive wind states (nothing observes them yet, or not a wing): their
         # value (0) with the prior σ, an estimate that says it knows little
         wn, we = x.w
-        wn_sd, we_sd = sd(m.WIND), sd(m.WIND + 1)
+        wn_sd = sqrt(pwn) if pwn > 0.0 else 0.0
+        we_sd = sqrt(pwe) if pwe > 0.0 else 0.0
         va_meas = self._t_va is not None and t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
         if self._wind_active or va_meas:
-            a0, a1, a2 = vn - x.w[0], ve - x.w[1], vd
-            va = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+            a0, a1, a2 = vn - wn, ve - we, vd
+            va = sqrt(a0 * a0 + a1 * a1 + a2 * a2)
             if va_meas:
                 va = self._va / x.s if x.s > 0.1 else self._va
-            # σ of |v − w| from the velocity and wind covariance
+            # σ of |v − w| from the velocity and wind covariance: g S gᵀ
             k = 1.0 / va if va > 0.1 else 0.0
             g = (a0 * k, a1 * k, a2 * k, -a0 * k, -a1 * k)
-            S = P[_VA_IDX, _VA_COLS].tolist()
-            va_sd = math.sqrt(max(sum(g[i] * S[i][j] * g[j] for i in range(5) for j in range(5)), 0.0))
+            S = pv[18:43]
+            v2 = 0.0
+            for i in range(5):
+                r0 = 5 * i
+                v2 += g[i] * (S[r0] * g[0] + S[r0 + 1] * g[1] + S[r0 + 2] * g[2] + S[r0 + 3] * g[3] + S[r0 + 4] * g[4])
+            va_sd = sqrt(v2) if v2 > 0.0 else 0.0
         else:
             va = va_sd = NAN
+        vd_sd = sqrt(pvd) if pvd > 0.0 else 0.0
         p_, q_, r_ = self._rates
         bg = x.bg
         if self._n_counted != self._counts_key:
@@ -1055,7 +1067,7 @@ class InsEstimator(EstimatorBookkeeping):
             t, roll, pitch, yaw if self._heading is not None else NAN, sd_roll, sd_pitch, sd_yaw,
             north, east, alt, n_sd, e_sd, alt_sd, lat, lon,
             gs, chi, gs_sd, chi_sd, wn, we, wn_sd, we_sd,
-            va, va_sd, -vd, sd(m.VEL + 2), p_ - bg[0], q_ - bg[1], r_ - bg[2], health,
+            va, va_sd, -vd, vd_sd, p_ - bg[0], q_ - bg[1], r_ - bg[2], health,
         )
         self._est = est
         self._est_valid = True

@@ -9,7 +9,8 @@ Prediction
 :func:`.model.transition`. ``F`` differs from the identity in five 3×3
 blocks only; the product is done as two dense 20×20 products anyway (numpy:
 ~2 µs each, cheaper than the bookkeeping of a block-sparse form in Python).
-``P`` is re-symmetrised after each prediction.
+``P`` is re-symmetrised every 8th prediction (the product is symmetric to
+a rounding error per step).
 
 Sequential scalar updates
 =========================
@@ -50,7 +51,8 @@ class InsFilter:
         self.x = x
         self.P = np.diag(np.square(np.asarray(sd0, dtype=float)))
         self._dx = np.zeros(m.N_STATES)
-        self._eye = np.eye(m.N_STATES)
+        self._F = np.eye(m.N_STATES)
+        self._n_predict = 0
         self.frozen: tuple = ()
         """Consider states: no update moves them unless it says otherwise."""
         self._open = False
@@ -58,13 +60,17 @@ class InsFilter:
 
     # ------------------------------------------------------------ predict
     def predict(self, dang, dvel, dt: float, qdiag: np.ndarray) -> None:
-        F = self._eye.copy()
-        F.flat[m.TRANSITION_INDEX] += m.transition_entries(self.x, dang, dvel, dt)
+        F = self._F  # the identity but at TRANSITION_INDEX (none on the diagonal), overwritten each step
+        F.put(m.TRANSITION_INDEX, m.transition_entries(self.x, dang, dvel, dt))
         m.predict_nominal(self.x, dang, dvel, dt)
-        P = F @ self.P @ F.T
+        P = F.dot(self.P).dot(F.T)  # .dot: less call overhead than @ at 20×20
         P.flat[:: m.N_STATES + 1] += qdiag
-        P += P.T
-        P *= 0.5
+        self._n_predict += 1
+        if not self._n_predict & 7:
+            # (F P) Fᵀ is symmetric to a rounding error per step: restore it
+            # every 8th step rather than pay two 20×20 operations each time
+            P += P.T
+            P *= 0.5
         self.P = P
 
     # ------------------------------------------------------------ update
@@ -84,9 +90,9 @@ class InsFilter:
         if not self._open:
             self.begin()
         P = self.P
-        y = y0 - float(h @ self._dx)
-        pht = P @ h
-        s = float(h @ pht) + r
+        y = y0 - float(h.dot(self._dx))
+        pht = P.dot(h)
+        s = float(h.dot(pht)) + r
         if not s > 0.0:
             return False, math.inf
         ratio = y * y / (gate * s)
@@ -98,11 +104,11 @@ class InsFilter:
         if frozen:
             k[list(frozen)] = 0.0
             # P − K HP − PHᵀKᵀ + K S Kᵀ (Joseph form for this K)
-            kp = np.outer(k, pht)
+            kp = k[:, None] * pht
             P -= kp + kp.T
-            P += np.outer(k, k) * s
+            P += k[:, None] * (k * s)
         else:
-            P -= np.outer(k, pht)
+            P -= k[:, None] * pht
         self._dx += k * y
         self.n_updates += 1
         return True, ratio
@@ -122,7 +128,8 @@ class InsFilter:
     # ------------------------------------------------------------ health
     def healthy(self, max_var: np.ndarray) -> bool:
         d = self.P.diagonal()
-        return bool(np.all(d > 0.0) and np.all(d < max_var) and np.all(np.isfinite(self.P)))
+        # a NaN or an infinity anywhere makes the sum non-finite
+        return bool(d.min() > 0.0 and (d < max_var).all() and math.isfinite(self.P.sum()))
 
     def sd(self, i: int) -> float:
         v = self.P[i, i]
