@@ -99,16 +99,18 @@ class InsFilter:
         if not ratio <= 1.0:  # NaN fails too
             return False, ratio
         k = pht / s
+        P -= k[:, None] * pht
         if frozen is None:
             frozen = self.frozen
         if frozen:
+            # the Joseph form P − K HP − PHᵀKᵀ + K S Kᵀ for this K (K = PHᵀ/S
+            # with the frozen rows zeroed) is the optimal update with the
+            # frozen block's own reduction added back: their (co)variances
+            # stay, their cross-covariances with the rest update as usual
+            for i in frozen:
+                for j in frozen:
+                    P[i, j] += pht[i] * pht[j] / s
             k[list(frozen)] = 0.0
-            # P − K HP − PHᵀKᵀ + K S Kᵀ (Joseph form for this K)
-            kp = k[:, None] * pht
-            P -= kp + kp.T
-            P += k[:, None] * (k * s)
-        else:
-            P -= k[:, None] * pht
         self._dx += k * y
         self.n_updates += 1
         return True, ratio

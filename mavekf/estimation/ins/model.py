@@ -276,17 +276,19 @@ class Nominal:
 def inject(x: Nominal, dx) -> None:
     """``x ← x ⊕ δx``: the attitude error rotates in NED axes
     (``q ← Exp(δθ) ⊗ q``), everything else adds."""
-    x.q = quat_normalise(quat_mult(quat_exp(float(dx[0]), float(dx[1]), float(dx[2])), x.q))
+    d = dx.tolist() if isinstance(dx, np.ndarray) else [float(v) for v in dx]  # one conversion, not 20 numpy scalars
+    x.q = quat_normalise(quat_mult(quat_exp(d[0], d[1], d[2]), x.q))
+    v, p, bg, ba = x.v, x.p, x.bg, x.ba
     for i in range(3):
-        x.v[i] += float(dx[VEL + i])
-        x.p[i] += float(dx[POS + i])
-        x.bg[i] += float(dx[BG + i])
-        x.ba[i] += float(dx[BA + i])
-    x.w[0] += float(dx[WIND])
-    x.w[1] += float(dx[WIND + 1])
-    x.bb += float(dx[BARO])
-    x.s += float(dx[SCALE])
-    x.dm += float(dx[MAGOFF])
+        v[i] += d[VEL + i]
+        p[i] += d[POS + i]
+        bg[i] += d[BG + i]
+        ba[i] += d[BA + i]
+    x.w[0] += d[WIND]
+    x.w[1] += d[WIND + 1]
+    x.bb += d[BARO]
+    x.s += d[SCALE]
+    x.dm += d[MAGOFF]
 
 
 def difference(a: Nominal, b: Nominal) -> np.ndarray:
