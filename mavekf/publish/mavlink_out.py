@@ -136,18 +136,19 @@ class MavlinkOutSink(Sink):
             o.send((msg,))
 
     def _build(self, name, est, t):
+        # wire=True: framed and sent, never read (no pymavlink object built)
         enc = self.enc
         if name == "ATTITUDE":
-            return enc.attitude_msg(est, t)
+            return enc.attitude_msg(est, t, True)
         if name == "ATTITUDE_QUATERNION":
-            return enc.attitude_quaternion_msg(est, t)
+            return enc.attitude_quaternion_msg(est, t, True)
         if name == "WIND":
-            return enc.wind_msg(est)
+            return enc.wind_msg(est, True)
         if name == "WIND_COV":
-            return enc.wind_cov_msg(est, t)
+            return enc.wind_cov_msg(est, t, True)
         if name == "GLOBAL_POSITION_INT":
-            return enc.global_position_msg(est, t)
-        return enc.estimator_status_msg(est, t)
+            return enc.global_position_msg(est, t, True)
+        return enc.estimator_status_msg(est, t, True)
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
         self.last_estimate = est

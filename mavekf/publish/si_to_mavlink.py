@@ -179,19 +179,80 @@ _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 _TYPE_INFO: dict = {}
 """``(crc_extra as one byte, message id)`` by message class."""
+_LAYOUT: dict = {}
+"""``(struct pack, wire order)`` by message class: positions in the constructor's
+argument order, ``(position, n)`` for an array of n numbers."""
 
 
 def _take_payload(_mav, _crc_extra, payload, force_mavlink1=False):
     return payload
 
 
+class Wire:
+    """One of our messages without its pymavlink object: the pymavlink class
+    and the values of its constructor's arguments, packed by that class's own
+    struct in its wire order (:func:`wire_payload`) when first framed. What the
+    periodic estimate messages are built as (``wire=True``): they are framed
+    and sent, never read. :meth:`message` is the pymavlink message (signed
+    streams pack that)."""
+
+    __slots__ = ("cls", "values", "_type", "_wire_payload")
+
+    def __init__(self, cls, values: tuple):
+        self.cls = cls
+        self.values = values
+        self._type = cls.msgname
+        self._wire_payload: Optional[bytes] = None
+
+    def message(self):
+        return self.cls(*self.values)
+
+    def get_type(self) -> str:
+        return self._type
+
+
+def _layout(cls) -> tuple:
+    lay = _LAYOUT.get(cls)
+    if lay is None:
+        pos = {name: i for i, name in enumerate(cls.fieldnames)}
+        order = []
+        for name, n, ftype in zip(cls.ordered_fieldnames, cls.array_lengths, [dict(zip(cls.fieldnames, cls.fieldtypes))[f] for f in cls.ordered_fieldnames]):
+            order.append((pos[name], n) if n and ftype != "char" else pos[name])
+        flat = all(isinstance(o, int) for o in order)
+        lay = _LAYOUT[cls] = (cls.unpacker.pack, tuple(order), flat)
+    return lay
+
+
+def _trim(p: bytes) -> bytes:
+    return p.rstrip(b"\x00") or p[:1]  # MAVLink 2 drops a payload's trailing zeros (one byte kept)
+
+
 def wire_payload(msg) -> bytes:
-    """``msg``'s MAVLink 2 payload as pymavlink packs it: the class's own
-    ``pack`` puts the fields in wire order and hands them to ``_pack``, which
-    it looks up on the message, so a ``_pack`` set on the message for the
-    moment returns them; then MAVLink 2's trailing zeros are trimmed (one byte
-    kept). Kept on the message (``_wire_payload``): a message sent on several
-    links is packed once; our messages are never changed after they are built."""
+    """``msg``'s MAVLink 2 payload as pymavlink packs it, trailing zeros
+    trimmed; packed once per message (a message sent on several links), as
+    our messages are never changed after they are built.
+
+    A :class:`Wire`: its class's struct over the values in the class's wire
+    order (arrays spread). A pymavlink message: the class's own ``pack`` puts
+    the fields in wire order and hands them to ``_pack``, which it looks up on
+    the message, so a ``_pack`` set on the message for the moment returns them."""
+    if type(msg) is Wire:
+        p = msg._wire_payload
+        if p is None:
+            pack, order, flat = _layout(msg.cls)
+            v = msg.values
+            if flat:
+                p = pack(*[v[i] for i in order])
+            else:
+                args: list = []
+                for o in order:
+                    if type(o) is int:
+                        args.append(v[o])
+                    else:
+                        args.extend(v[o[0]][:o[1]])
+                p = pack(*args)
+            p = msg._wire_payload = _trim(p)
+        return p
     p = msg.__dict__.get("_wire_payload")
     if p is None:
         msg._pack = _take_payload
@@ -199,8 +260,7 @@ def wire_payload(msg) -> bytes:
             p = msg.pack(None)
         finally:
             del msg._pack
-        p = p.rstrip(b"\x00") or p[:1]
-        msg._wire_payload = p
+        p = msg._wire_payload = _trim(p)
     return p
 
 
@@ -210,11 +270,12 @@ def frame(msg, seq: int, sysid: int, compid: int) -> bytes:
     bytes, ``tests/daemon/test_output_encoding.py``: header, payload trimmed,
     X.25 CRC over header and payload with the type's CRC_EXTRA), without
     pymavlink's header object, byte-array copies and Python-level CRC wrapper,
-    and with the payload packed once per message (:func:`wire_payload`)."""
-    cls = type(msg)
+    and with the payload packed once per message (:func:`wire_payload`).
+    ``msg``: a pymavlink message or a :class:`Wire`."""
+    cls = msg.cls if type(msg) is Wire else type(msg)
     info = _TYPE_INFO.get(cls)
     if info is None:
-        info = _TYPE_INFO[cls] = (bytes((cls.crc_extra,)), msg._header.msgId)
+        info = _TYPE_INFO[cls] = (bytes((cls.crc_extra,)), cls.id)
     extra, msg_id = info
     payload = wire_payload(msg)
     head = _HEADER.pack(0xFD, len(payload), 0, 0, seq, sysid, compid, msg_id & 0xFFFF, msg_id >> 16)
@@ -259,7 +320,7 @@ class MavlinkStream:
     def pack(self, msg) -> bytes:
         mav = self.mav
         if mav.signing.sign_outgoing or _crc16 is None:
-            data = msg.pack(mav)
+            data = (msg.message() if type(msg) is Wire else msg).pack(mav)
         else:
             data = frame(msg, mav.seq, mav.srcSystem, mav.srcComponent)
         mav.seq = (mav.seq + 1) & 0xFF  # pymavlink's pack() does not advance it (only its send() does)
@@ -276,7 +337,9 @@ class MavlinkEncoder:
     """Builds our messages, and the streams that pack them.
 
     Each ``*_msg`` method returns a pymavlink message or ``None`` (skipped: not
-    finite). :meth:`stream` makes a :class:`MavlinkStream` for one link (our ids,
+    finite); the estimate messages' ``wire=True`` returns a :class:`Wire`
+    instead (the same bytes on the wire, without the pymavlink object: what
+    the live output sends). :meth:`stream` makes a :class:`MavlinkStream` for one link (our ids,
     that link's sequence number, optional signature); :meth:`pack` packs on the
     encoder's own default stream (for a single output, e.g. a file).
     """
@@ -344,31 +407,31 @@ class MavlinkEncoder:
 
     # ------------------------------------------------------------ estimates
 
-    def attitude_msg(self, est, time_s: float):
+    def attitude_msg(self, est, time_s: float, wire: bool = False):
         r, p, y = est.roll_rad, est.pitch_rad, est.yaw_rad
         if not _finite(r, p, y, est.p_rps, est.q_rps, est.r_rps, time_s):
             return self._skip("ATTITUDE")
-        return mavlink.MAVLink_attitude_message(_ms(time_s), r, p, y, est.p_rps, est.q_rps, est.r_rps)
+        return _make(mavlink.MAVLink_attitude_message, (_ms(time_s), r, p, y, est.p_rps, est.q_rps, est.r_rps), wire)
 
-    def attitude_quaternion_msg(self, est, time_s: float):
+    def attitude_quaternion_msg(self, est, time_s: float, wire: bool = False):
         r, p, y = est.roll_rad, est.pitch_rad, est.yaw_rad
         if not _finite(r, p, y, est.p_rps, est.q_rps, est.r_rps, time_s):
             return self._skip("ATTITUDE_QUATERNION")
         w, x, yq, z = euler_to_quaternion(r, p, y)
-        return mavlink.MAVLink_attitude_quaternion_message(_ms(time_s), w, x, yq, z, est.p_rps, est.q_rps, est.r_rps, [0.0, 0.0, 0.0, 0.0])
+        return _make(mavlink.MAVLink_attitude_quaternion_message, (_ms(time_s), w, x, yq, z, est.p_rps, est.q_rps, est.r_rps, [0.0, 0.0, 0.0, 0.0]), wire)
 
-    def wind_msg(self, est):
+    def wind_msg(self, est, wire: bool = False):
         wn, we = est.wind_north_mps, est.wind_east_mps
         if not _finite(wn, we):
             return self._skip("WIND")
         direction, speed = wind_from(wn, we)
-        return mavlink.MAVLink_wind_message(direction, speed, 0.0)
+        return _make(mavlink.MAVLink_wind_message, (direction, speed, 0.0), wire)
 
     def observe_wind(self, est, time_s: float) -> None:
         """Feed the wind estimate to :attr:`wind_variability` (at the wind output rate)."""
         self.wind_variability.update(time_s, est.wind_north_mps, est.wind_east_mps)
 
-    def wind_cov_msg(self, est, time_s: float):
+    def wind_cov_msg(self, est, time_s: float, wire: bool = False):
         wn, we, sn, se = est.wind_north_mps, est.wind_east_mps, est.wind_north_sd, est.wind_east_sd
         alt = est.alt_m
         if not _finite(alt):
@@ -377,9 +440,9 @@ class MavlinkEncoder:
             return self._skip("WIND_COV")
         sd = math.sqrt(sn * sn + se * se)  # horizontal 1σ: of the vector, as var_horiz is
         nan = math.nan
-        return mavlink.MAVLink_wind_cov_message(_us(time_s), wn, we, nan, self.wind_variability.sd_mps, nan, alt, sd, 0.0)
+        return _make(mavlink.MAVLink_wind_cov_message, (_us(time_s), wn, we, nan, self.wind_variability.sd_mps, nan, alt, sd, 0.0), wire)
 
-    def global_position_msg(self, est, time_s: float):
+    def global_position_msg(self, est, time_s: float, wire: bool = False):
         lat, lon, alt = est.lat_deg, est.lon_deg, est.alt_m
         vg, chi, climb = est.groundspeed_mps, est.course_rad, est.climb_rate_mps
         if not _finite(lat, lon, alt, vg, chi, time_s) or not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
@@ -390,7 +453,7 @@ class MavlinkEncoder:
             self._home_alt = alt
         yaw = est.yaw_rad
         hdg = int(round(math.degrees(yaw) * 100.0)) % 36000 if _finite(yaw) else 65535
-        return mavlink.MAVLink_global_position_int_message(
+        return _make(mavlink.MAVLink_global_position_int_message, (
             _ms(time_s),
             int(round(lat * 1e7)),
             int(round(lon * 1e7)),
@@ -400,9 +463,9 @@ class MavlinkEncoder:
             _clamp_i16(vg * math.sin(chi) * 100.0),
             _clamp_i16(-climb * 100.0),
             hdg,
-        )
+        ), wire)
 
-    def estimator_status_msg(self, est, time_s: float):
+    def estimator_status_msg(self, est, time_s: float, wire: bool = False):
         h = est.health
         flags = 0
         if h.attitude_ok:
@@ -421,10 +484,10 @@ class MavlinkEncoder:
         vacc = est.alt_sd
         if not _finite(time_s):
             return self._skip("ESTIMATOR_STATUS")
-        return mavlink.MAVLink_estimator_status_message(
+        return _make(mavlink.MAVLink_estimator_status_message, (
             _us(time_s), flags, ratios[0], ratios[0], 0.0, ratios[1], 0.0, ratios[2],
             hacc if _finite(hacc) else 0.0, vacc if _finite(vacc) else 0.0,
-        )
+        ), wire)
 
     # ------------------------------------------------------------ others
 
@@ -456,6 +519,11 @@ class MavlinkEncoder:
         sd = math.sqrt(0.5 * (est.wind_north_sd ** 2 + est.wind_east_sd ** 2))
         dir_sd = min(180.0, math.degrees(sd / max(speed, 0.1)))
         return mavlink.MAVLink_command_long_message(target_system, target_component, MAV_CMD_EXTERNAL_WIND_ESTIMATE, 0, speed, sd, direction, dir_sd, 0.0, 0.0, 0.0)
+
+
+def _make(cls, values: tuple, wire: bool):
+    """The message ``cls(*values)``, or its :class:`Wire` (not built, only framed) when ``wire``."""
+    return Wire(cls, values) if wire else cls(*values)
 
 
 def _signing_now() -> int:

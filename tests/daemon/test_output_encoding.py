@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mavekf.link.connections import setup_dialect
-from mavekf.publish.si_to_mavlink import MavlinkEncoder, frame
+from mavekf.publish.si_to_mavlink import MavlinkEncoder, Wire, frame
 
 mavlink = setup_dialect("ardupilotmega")
 
@@ -50,11 +50,15 @@ _CLASSES = sorted(mavlink.mavlink_map.values(), key=lambda c: c.msgname)
 
 
 @st.composite
-def _messages(draw):
+def _values(draw):
+    """A dialect class and its constructor's arguments."""
     cls = draw(st.sampled_from(_CLASSES))
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))  # array_lengths are in wire order
-    values = [draw(_field(t, lengths[name])) for name, t in zip(cls.fieldnames, cls.fieldtypes)]
-    return cls(*values)
+    return cls, tuple(draw(_field(t, lengths[name])) for name, t in zip(cls.fieldnames, cls.fieldtypes))
+
+
+def _messages():
+    return _values().map(lambda cv: cv[0](*cv[1]))
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +116,16 @@ def test_every_message_type_frames_as_pymavlink_packs_it(msg, seq, sysid, compid
     assert parsed.get_type() == msg.get_type() and parsed.get_seq() == seq
 
 
+@settings(max_examples=800, deadline=None)
+@given(_values(), st.integers(0, 255), st.integers(1, 255), st.integers(0, 255))
+def test_a_wire_message_frames_as_its_pymavlink_message(cv, seq, sysid, compid):
+    cls, values = cv
+    w = Wire(cls, values)
+    assert frame(w, seq, sysid, compid) == _pymavlink_bytes(cls(*values), seq, sysid, compid)
+    assert frame(w, (seq + 7) & 0xFF, sysid, compid) == _pymavlink_bytes(cls(*values), (seq + 7) & 0xFF, sysid, compid)
+    assert w.message().get_type() == cls.msgname == w.get_type()
+
+
 def test_pymavlink_reads_back_what_it_was_given():
     # the check above compares bytes; this one that bytes carry the values (a NaN-free, exactly representable message)
     msg = mavlink.MAVLink_attitude_quaternion_message(123456, 0.5, -0.25, 0.125, 1.0, 0.0, -2.0, 4.0, [0.0, 1.5, 0.0, 0.0])
@@ -140,6 +154,28 @@ def test_streams_of_real_estimates_are_pymavlink_bytes(sim_estimates):
                 assert s.pack(m) == _pymavlink_bytes(m, seq, 7, 191)
                 n += 1
     assert n > 1000
+    # what the live output sends: the same builders with wire=True (no pymavlink object), the same bytes
+    w_enc = MavlinkEncoder(sysid=7, compid=191)
+    c = w_enc.stream()
+    c.mav.seq = 100
+    sent: dict = {}
+    for est, t in sim_estimates:
+        w_enc.observe_wind(est, t)
+        ref = [w_enc.attitude_msg(est, t), w_enc.attitude_quaternion_msg(est, t), w_enc.wind_msg(est), w_enc.wind_cov_msg(est, t),
+               w_enc.global_position_msg(est, t), w_enc.estimator_status_msg(est, t)]  # (the first call sets the home altitude)
+        wires = [w_enc.attitude_msg(est, t, True), w_enc.attitude_quaternion_msg(est, t, True), w_enc.wind_msg(est, True),
+                 w_enc.wind_cov_msg(est, t, True), w_enc.global_position_msg(est, t, True),
+                 w_enc.estimator_status_msg(est, t, True)]
+        for r, w in zip(ref, wires):
+            assert (r is None) == (w is None)
+            if r is None:
+                continue
+            sent[r.get_type()] = sent.get(r.get_type(), 0) + 1
+            assert isinstance(w, Wire) and not isinstance(r, Wire)
+            seq = c.seq
+            assert c.pack(w) == _pymavlink_bytes(r, seq, 7, 191)
+    assert set(sent) == {"ATTITUDE", "ATTITUDE_QUATERNION", "WIND", "WIND_COV", "GLOBAL_POSITION_INT", "ESTIMATOR_STATUS"}
+    assert min(sent.values()) > 100
     for m in enc.statustext_msgs("x" * 120, 6) + [enc.command_ack_msg(512, 0, 255, 190)]:
         seq = a.seq
         assert a.pack(m) == _pymavlink_bytes(m, seq, 7, 191)
@@ -150,3 +186,10 @@ def test_signed_streams_keep_pymavlink_packing():
     s = enc.stream()
     data = s.pack(enc.heartbeat_msg(True))
     assert data[2] & 0x01 and len(data) == 12 + data[1] + 13  # the signed flag, and the 13-byte signature
+    w = Wire(mavlink.MAVLink_wind_message, (270.0, 5.0, 0.0))
+    data = s.pack(w)
+    assert data[2] & 0x01 and len(data) == 12 + data[1] + 13
+    reader = mavlink.MAVLink(None)
+    reader.signing.secret_key = bytes(range(32))
+    m = reader.decode(bytearray(data))
+    assert m.get_type() == "WIND" and m._signed and m.direction == 270.0
