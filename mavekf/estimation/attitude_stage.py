@@ -124,7 +124,11 @@ def R(u, cfg: AttitudeConfig, dt: float, extra_psd: float = 0.0, u_theta: float 
     turn2 = va * va * (q * q + (r * ct - p * st) ** 2)  # |ω × v_b|², v_b = Va [cosθ, 0, sinθ]
     k = cfg.turn_model_error
     s2 = cfg.accel_noise_mps2**2 + (cfg.model_error_psd_m2ps3 + 2.0 * cfg.model_error_time_s * k * k * turn2 + extra_psd) / dt
-    return np.diag([s2 + cfg.pitch_rate_penalty * abs(q), s2, s2])
+    # the air velocity's direction in body axes (α, β) known to ±δ: ω × δv_b, δv_b = Va [0, δβ, δα]
+    kd = 2.0 * cfg.model_error_time_s * cfg.velocity_direction_sd_rad**2 / dt
+    dx = kd * va * va * (q * q + r * r)
+    dyz = kd * va * va * p * p
+    return np.diag([s2 + dx + cfg.pitch_rate_penalty * abs(q), s2 + dyz, s2 + dyz])
 
 
 def accel_tilt(ax: float, ay: float, az: float) -> tuple[float, float]:
@@ -138,7 +142,7 @@ class AttitudeStage:
 
     __slots__ = (
         "phi", "theta", "p11", "p12", "p22", "qpsd", "r0", "tau", "gate", "rpsd",
-        "test_ratio", "rejected", "consecutive", "initialised", "dphi", "dtheta", "turn_psd", "manoeuvre_var",
+        "test_ratio", "rejected", "consecutive", "initialised", "dphi", "dtheta", "turn_psd", "dir_psd", "manoeuvre_var",
     )
 
     def __init__(self, cfg: AttitudeConfig):
@@ -147,6 +151,7 @@ class AttitudeStage:
         self.rpsd = cfg.model_error_psd_m2ps3
         self.tau = cfg.pitch_rate_penalty
         self.turn_psd = 2.0 * cfg.model_error_time_s * cfg.turn_model_error**2
+        self.dir_psd = 2.0 * cfg.model_error_time_s * cfg.velocity_direction_sd_rad**2
         self.manoeuvre_var = 0.0  # the manoeuvre's share of the last R, (m/s²)² per sample
         self.gate = cfg.gate_chi2
         self.initialised = False
@@ -235,7 +240,12 @@ class AttitudeStage:
         pva, qva, rva = p * va, q * va, r * va
         a2 = rva * ct - pva * st
         mv = (self.turn_psd * (qva * qva + a2 * a2) + extra_psd) / dt
-        self.manoeuvre_var = mv
+        # the air velocity's direction in body axes known to ±δ (α, β): ω × Va[0, δβ, δα]
+        # is Va[q δα − r δβ, −p δα, p δβ] (docs/estimator.md §14.2)
+        kd = self.dir_psd / dt
+        mx = kd * (qva * qva + rva * rva)
+        myz = kd * pva * pva
+        self.manoeuvre_var = mv + (mx if mx > myz else myz)
         r0 = self.r0 + self.rpsd / dt + mv
         # residual in body axes (hz = 0): r1 = cθ hx, r2 = cφ hy + sφ w, r3 = −sφ hy + cφ w, w = sθ hx
         w = st * hx
@@ -252,7 +262,7 @@ class AttitudeStage:
         if use_x:
             c1 = 0.0
             c2 = (qva + G) * ct - w
-            rr = r0 + self.tau * abs(q)
+            rr = r0 + mx + self.tau * abs(q)
             y = (ax - (qva + G) * st - r1) - c1 * dphi - c2 * dtheta
             pc1 = p11 * c1 + p12 * c2
             pc2 = p12 * c1 + p22 * c2
@@ -283,7 +293,7 @@ class AttitudeStage:
         if use_y:
             c1 = -gct * cf + r3
             c2 = -rva * st - pva * ct + G * sf * st + sf * r1
-            rr = r0
+            rr = r0 + myz
             y = (ay - (a2 - gct * sf) - r2) - c1 * dphi - c2 * dtheta
             pc1 = p11 * c1 + p12 * c2
             pc2 = p12 * c1 + p22 * c2
@@ -314,7 +324,7 @@ class AttitudeStage:
         if use_z:
             c1 = gct * sf - r2
             c2 = (qva + G * cf) * st + cf * r1
-            rr = r0
+            rr = r0 + myz
             y = (az + qva * ct + gct * cf - r3) - c1 * dphi - c2 * dtheta
             pc1 = p11 * c1 + p12 * c2
             pc2 = p12 * c1 + p22 * c2

@@ -252,7 +252,7 @@ class CascadedEKF(EstimatorBookkeeping):
         if mb is not None:
             self.headc.mag_update(mb, t, pf, qf, rf)
         if self._man_on:
-            man.step(t, dt, phi, theta, pf, qf, rf, va)
+            man.step(t, dt, phi, theta, pf, qf, rf, va, hdg.psi)
         self.navc.advance(t, dt, pd)
 
     def _align_step(self, u: ImuInput) -> None:
@@ -326,7 +326,7 @@ class CascadedEKF(EstimatorBookkeeping):
             return
         self._est_valid = False
         if self._man_on:
-            self.man.fix(g.fix.time_s, g.vn_mps, g.ve_mps, g.speed_sd_mps, self._manoeuvre_heading)
+            self.man.fix(g.fix.time_s, g.vn_mps, g.ve_mps, g.speed_sd_mps, self._manoeuvre_heading, g.fix.delay_s)
         self.navc.gps(g, (self._pf, self._qf, self._rf))
         self.altc.gps(g)
 

@@ -20,16 +20,20 @@ does not explain, so that the fast part (turn entry: the gyro times Va) stays
 instantaneous and the slow part (take-off acceleration, α in a sustained
 bank, the airspeed scale) comes from the GPS:
 
-* at every navigation step the model's inertial acceleration
-  ``a_model = R_b^n (ω × v_b)`` is integrated (north, east) together with the
+* at every navigation step the model's inertial acceleration in heading axes
+  ``a_H = R_y(θ)ᵀ R_x(φ)ᵀ (ω × v_b)`` is integrated, together with stage 2's
   heading's cosine and sine (for the interval's mean heading);
 * a fix at ``t_k`` (its ``time_s`` minus the receiver delay ``gps_delay_s``:
   the instant the velocity describes) and the previous one give
   ``Δv_gps − ∫ a_model dt`` over the same interval ``[t_{k−1}, t_k]``, read
   from the integrals at those instants: the residual inertial acceleration,
   mean over the interval, north and east;
-* it is rotated into *heading axes* (x forward-horizontal, y right-horizontal)
-  with the interval's mean heading: in a steady turn the residual is fixed to
+* the GPS acceleration is rotated into *heading axes* (x forward-horizontal,
+  y right-horizontal) with the interval's mean rotation ``[c̄, s̄]`` (the mean of
+  cos ψ, sin ψ over the interval; ``(c̄ an + s̄ ae)/(c̄² + s̄²)``... is exact for an
+  acceleration fixed in heading axes), not with the heading at the time the fix
+  arrives: in a 0.95 rad/s turn the interval's middle is ~0.2 s (11°) older, and
+  11° of a 27 m/s² turn is 5 m/s² along x. In a steady turn the residual is fixed to
   the airframe, so in heading axes it does not rotate with the turn and stays
   valid until the next fix although it is ~0.2-0.4 s old when used;
 * it is low-passed (``residual_time_constant_s``: differentiated GPS velocity
@@ -61,7 +65,7 @@ class ManoeuvreReference:
     uncertainty as a PSD, (m/s²)²·s."""
 
     __slots__ = ("delay", "tau", "timeout", "max_interval", "corr_time", "period", "pending", "hist", "sn", "se",
-                 "t_last", "prev", "fx", "fy", "hx", "hy", "psd", "t_fix", "n_fixes")
+                 "sc", "ss", "t_last", "prev", "fx", "fy", "hx", "hy", "psd", "t_fix", "n_fixes")
 
     def __init__(self, gps_delay_s: float, residual_time_constant_s: float, timeout_s: float = 1.5,
                  max_interval_s: float = 1.1, history_s: float = 3.0, period_s: float = 0.02):
@@ -78,6 +82,7 @@ class ManoeuvreReference:
     def restart(self) -> None:
         self.hist.clear()
         self.sn = self.se = 0.0
+        self.sc = self.ss = 0.0  # ∫cos ψ dt, ∫sin ψ dt
         self.t_last: Optional[float] = None
         self.prev: Optional[tuple] = None  # (t, vn, ve, sums at t)
         self.fx = self.fy = 0.0  # low-passed residual
@@ -86,18 +91,20 @@ class ManoeuvreReference:
         self.t_fix = -math.inf
         self.n_fixes = 0
 
-    def step(self, t: float, dt: float, phi: float, theta: float, p: float, q: float, r: float, va: float) -> None:
-        """One IMU sample: integrate once every ``period_s`` (the model's
-        acceleration is smooth on that scale; every sample would cost more)."""
+    def step(self, t: float, dt: float, phi: float, theta: float, p: float, q: float, r: float, va: float,
+             psi: float) -> None:
+        """One IMU sample (``psi`` stage 2's heading): integrate once every
+        ``period_s`` (the model's acceleration is smooth on that scale; every
+        sample would cost more)."""
         self.pending += dt
         if self.pending >= self.period:
-            self.accumulate(t, self.pending, phi, theta, p, q, r, va)
+            self.accumulate(t, self.pending, phi, theta, p, q, r, va, psi)
             self.pending = 0.0
 
     def accumulate(self, t: float, dt: float, phi: float, theta: float,
-                   p: float, q: float, r: float, va: float) -> None:
+                   p: float, q: float, r: float, va: float, psi: float) -> None:
         """Integrate the model's inertial acceleration ``ω × Va[cosθ, 0, sinθ]`` in
-        heading axes over the step ``dt`` ending at ``t``."""
+        heading axes, and the heading's cosine and sine, over the step ``dt`` ending at ``t``."""
         if self.t_last is not None and t - self.t_last > self.max_interval:
             self.restart()  # a gap: the integrals no longer join up
         sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
@@ -106,8 +113,10 @@ class ManoeuvreReference:
         a3 = -q * va * ct
         self.sn += (ct * a1 + st * (sf * a2 + cf * a3)) * dt  # heading axes: R_y(θ)ᵀ R_x(φ)ᵀ a_b
         self.se += (cf * a2 - sf * a3) * dt
+        self.sc += math.cos(psi) * dt
+        self.ss += math.sin(psi) * dt
         self.t_last = t
-        self.hist.append((t, self.sn, self.se))
+        self.hist.append((t, self.sn, self.se, self.sc, self.ss))
 
     def _sums_at(self, t: float):
         """The integrals at ``t`` (linear between the two steps around it); None outside the history."""
@@ -121,13 +130,15 @@ class ManoeuvreReference:
             return h[0][1:]
         a, b = h[i - 1], h[i]
         w = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 1.0
-        return (a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]))
+        return tuple(a[k] + w * (b[k] - a[k]) for k in range(1, 5))
 
-    def fix(self, t_fix: float, vn: float, ve: float, sd_v: float, heading) -> bool:
+    def fix(self, t_fix: float, vn: float, ve: float, sd_v: float, heading, delay_s: Optional[float] = None) -> bool:
         """A new GPS velocity (north, east, m/s, σ per axis ``sd_v``) stamped ``t_fix``;
-        ``heading()`` gives the heading (rad) and its σ, or None.
+        ``heading()`` gives stage 2's heading (rad) and its σ, or None (the
+        heading itself is taken from the integrals, at the interval's instants).
+        ``delay_s``: the fix's own receiver lag (else ``gps_delay_s``).
         Returns whether the residual was updated."""
-        t = t_fix - self.delay
+        t = t_fix - (self.delay if delay_s is None else delay_s)
         s = self._sums_at(t)
         prev = self.prev
         self.prev = (t, vn, ve, s) if s is not None else None
@@ -139,13 +150,17 @@ class ManoeuvreReference:
         hd = heading()
         if hd is None:
             return False
-        psi, sd_psi = hd
-        c, sn_ = math.cos(psi), math.sin(psi)
+        sd_psi = hd[1]
+        s0 = prev[3]
+        c, sn_ = (s[2] - s0[2]) / dt, (s[3] - s0[3]) / dt  # the interval's mean rotation
+        n2 = c * c + sn_ * sn_
+        if not n2 > 0.25:  # turned by more than ~120° within the interval (or no heading): no mean
+            return False
+        c, sn_ = c / n2, sn_ / n2
         an, ae = (vn - prev[1]) / dt, (ve - prev[2]) / dt
         # a heading error σ_ψ turns the GPS acceleration by σ_ψ: in a 70° bank
         # (27 m/s²) 2° of heading is ~1 m/s² of residual
         var_psi = (an * an + ae * ae) * sd_psi * sd_psi
-        s0 = prev[3]
         hx = c * an + sn_ * ae - (s[0] - s0[0]) / dt
         hy = -sn_ * an + c * ae - (s[1] - s0[1]) / dt
         stale = t_fix - self.t_fix > self.timeout

@@ -83,6 +83,14 @@ class AttitudeConfig:
     fixed R. Off by default: with the GPS residual (below) it measured no
     better on the ArduPlane SITL flight nor on the simulated mission
     (docs/RESULTS.md, "Stage 1 in manoeuvres")."""
+    velocity_direction_sd_rad: float = 0.12
+    """Extension (docs/estimator.md §14.2): the steady model takes the air
+    velocity along ``[cosθ, 0, sinθ]``; its true direction in body axes (α,
+    β) is uncertain by about this much (α − θ of 5-9° in a steep bank,
+    sideslip at roll entry). ``ω × δv`` with ``δv = Va [0, δβ, δα]`` is
+    ``Va [q δα − r δβ, −p δα, p δβ]``: a model error that appears the instant
+    the rates do, before the GPS residual (~0.5 s behind) can follow. Enters
+    R per axis as a PSD over ``model_error_time_s``. 0 = off."""
     model_error_time_s: float = 0.4
     """Correlation time of the manoeuvre part of the model error, s (the
     ~0.4 s of ``model_error_psd_m2ps3``)."""

@@ -113,7 +113,7 @@ def test_measurement_noise_grows_with_the_modelled_centripetal_acceleration():
     """R's manoeuvre part: (k |ω × v_b|)² as a PSD over the model-error time, not the roll rate
     about the velocity (which accelerates nothing), plus the GPS residual's PSD."""
     cfg = AttitudeConfig(accel_noise_mps2=0.0, model_error_psd_m2ps3=0.0, pitch_rate_penalty=0.0,
-                         turn_model_error=0.1, model_error_time_s=0.5)
+                         turn_model_error=0.1, model_error_time_s=0.5, velocity_direction_sd_rad=0.0)
     va, q, dt = 20.0, 0.5, 0.02
     r = s1.R([0.0, q, 0.0, va], cfg, dt)
     assert r[1, 1] == pytest.approx(2 * 0.5 * (0.1 * q * va) ** 2 / dt)
@@ -121,8 +121,29 @@ def test_measurement_noise_grows_with_the_modelled_centripetal_acceleration():
     assert s1.R([0.0, 0.0, 0.0, va], cfg, dt, extra_psd=0.3)[2, 2] == pytest.approx(0.3 / dt)
 
 
+def test_measurement_noise_of_the_unknown_air_velocity_direction():
+    """The air velocity's direction in body axes (α, β) known to ±δ: ω × Va[0, δβ, δα] =
+    Va[q δα − r δβ, −p δα, p δβ], each axis's variance as a PSD over the model-error time.
+    A roll rate (turn entry, reversal) reaches y and z at once, before any GPS residual can."""
+    d, tau, va, dt = 0.12, 0.4, 25.0, 0.02
+    cfg = AttitudeConfig(accel_noise_mps2=0.0, model_error_psd_m2ps3=0.0, pitch_rate_penalty=0.0,
+                         turn_model_error=0.0, model_error_time_s=tau, velocity_direction_sd_rad=d)
+    k = 2.0 * tau * d * d / dt
+    r = s1.R([1.0, 0.0, 0.0, va], cfg, dt)
+    assert r[0, 0] == pytest.approx(0.0)
+    assert r[1, 1] == pytest.approx(k * va * va) and r[2, 2] == pytest.approx(k * va * va)
+    r = s1.R([0.0, 0.6, 0.8, va], cfg, dt)
+    assert r[0, 0] == pytest.approx(k * va * va) and r[1, 1] == pytest.approx(0.0)
+    # the float stage uses the same R (its manoeuvre share: the larger of the x and the y/z part)
+    st = s1.AttitudeStage(cfg)
+    st.initialise(0.3, 0.05, 0.05)
+    st.correct(0.0, -3.0, -9.0, 1.0, 0.2, 0.1, va, dt)
+    assert st.manoeuvre_var == pytest.approx(k * va * va)
+
+
 def test_eq26_penalty_is_nonnegative_and_grows_with_abs_q():
-    cfg = AttitudeConfig(accel_noise_mps2=0.5, pitch_rate_penalty=5.0, model_error_psd_m2ps3=0.0, turn_model_error=0.0)
+    cfg = AttitudeConfig(accel_noise_mps2=0.5, pitch_rate_penalty=5.0, model_error_psd_m2ps3=0.0, turn_model_error=0.0,
+                         velocity_direction_sd_rad=0.0)
     r0 = s1.R([0, 0.0, 0, 15], cfg, 0.01)[0, 0]
     assert r0 == pytest.approx(0.25)
     for q in (-2.0, -0.3, 0.3, 2.0):

@@ -18,11 +18,6 @@ from mavekf.estimation.settings import EstimatorConfig
 from . import synthetic as S
 
 
-def psi_lag(hist, j):
-    """The heading at the middle of the last GPS interval (the test's heading source)."""
-    return hist[max(0, j - 5)][3]
-
-
 def _turn(ref, accel_x, omega, va=25.0, delay=0.1, sd_v=0.0, seconds=20.0, seed=0):
     """Feed a level turn at ``omega`` decelerating by ``accel_x`` (heading axes) with the
     steady model saying nothing (va = 0 in the model: all of it is residual)."""
@@ -32,13 +27,13 @@ def _turn(ref, accel_x, omega, va=25.0, delay=0.1, sd_v=0.0, seconds=20.0, seed=
     psi, v = 0.3, va
     for k in range(int(seconds / dt)):
         t = k * dt
-        ref.step(t, dt, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        ref.step(t, dt, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, psi)
         hist.append((t, v * math.cos(psi), v * math.sin(psi), psi))
         if k % gps_every == 0 and t > 1.0:
             j = max(0, len(hist) - 1 - int(round(delay / dt)))
             _, vn, ve, _ = hist[j]
             ref.fix(t, vn + rng.normal(0, sd_v) if sd_v else vn, ve + rng.normal(0, sd_v) if sd_v else ve,
-                    max(sd_v, 0.05), lambda: (psi_lag(hist, j), 0.0))
+                    max(sd_v, 0.05), lambda: (psi, 0.0))
         psi += omega * dt
         v += accel_x * dt
 
@@ -109,19 +104,21 @@ def test_takeoff_pitch(takeoff):
 @pytest.mark.slow
 def test_bank70(bank70):
     """A level 70° bank held 40 s (α 8.8° ≠ θ, 2.9 g), entry and exit at ~50°/s, 30-90 s.
-    Measured: roll 0.48° RMS (paper's stage 1 0.59°), pitch 0.35° (paper 0.13°: its eq 26
-    penalty all but switches the x axis off at q = 1 rad/s), max 1.0°."""
+    Measured: roll 0.12° RMS (without the GPS residual 0.15°; before the air-velocity
+    direction noise and the residual's mean-heading axes 0.48°), pitch 0.16° (without the
+    residual 0.12°), max 0.42°."""
     rms_paper, _ = _errors(bank70, False, 30.0, 90.0)
     rms, mx = _errors(bank70, True, 30.0, 90.0)
-    assert rms[0] < 0.75 and rms[1] < 0.55
-    assert max(mx) < 1.6
+    assert rms[0] < 0.2 and rms[1] < 0.25
+    assert max(mx) < 0.65
     assert rms[0] < rms_paper[0]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="pitch in the held 70° bank 0.35° RMS vs the paper's stage 1 0.13°: "
-                                       "the residual's heading-axes error (4° of yaw in the bank) reaches x")
+@pytest.mark.xfail(strict=True, reason="pitch in the held 70° bank 0.16° RMS vs 0.12° without the GPS residual "
+                                       "(was 0.35° vs 0.13°): the residual's heading-axes error reaches x")
 def test_bank70_pitch_no_worse_than_the_paper(bank70):
     rms_paper, _ = _errors(bank70, False, 30.0, 90.0)
     rms, _ = _errors(bank70, True, 30.0, 90.0)
     assert rms[1] <= rms_paper[1]
+
