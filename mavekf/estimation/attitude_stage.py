@@ -131,6 +131,24 @@ def R(u, cfg: AttitudeConfig, dt: float, extra_psd: float = 0.0, u_theta: float 
     return np.diag([s2 + dx + cfg.pitch_rate_penalty * abs(q), s2 + dyz, s2 + dyz])
 
 
+def force_heading_axes(x, f):
+    """The specific force ``f`` (body axes) in heading axes, ``R_y(θ)ᵀ R_x(φ)ᵀ f``
+    (x forward-horizontal, y right-horizontal, z down): the GPS tilt reference's h."""
+    phi, theta = x[0], x[1]
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    u = sf * f[1] + cf * f[2]
+    return np.array([ct * f[0] + st * u, cf * f[1] - sf * f[2], -st * f[0] + ct * u])
+
+
+def force_heading_axes_jacobian(x, f):
+    """∂/∂(φ, θ) of the horizontal rows of :func:`force_heading_axes` (the tilt reference's C)."""
+    phi, theta = x[0], x[1]
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    u = sf * f[1] + cf * f[2]
+    fy = cf * f[1] - sf * f[2]
+    return np.array([[st * fy, ct * u - st * f[0]], [-u, 0.0]])
+
+
 def accel_tilt(ax: float, ay: float, az: float) -> tuple[float, float]:
     """Roll and pitch of a body at rest from its specific force."""
     return math.atan2(-ay, -az), math.atan2(ax, math.sqrt(ay * ay + az * az))
@@ -369,6 +387,43 @@ class AttitudeStage:
         elif theta < -_THETA_LIMIT:
             theta = -_THETA_LIMIT
         self.phi, self.theta = phi, theta
+        return accepted
+
+    def correct_tilt(self, yx: float, yy: float, jxp: float, jxt: float, jyp: float, rx: float, ry: float) -> int:
+        """The GPS tilt reference (:meth:`ManoeuvreReference._tilt
+        <mavekf.estimation.manoeuvre.ManoeuvreReference._tilt>`): two scalar
+        updates, heading-axes x and y, of innovations ``yx, yy`` (m/s²) with
+        ``C = [[jxp, jxt], [jyp, 0]]`` and noise ``rx, ry`` ((m/s²)²), both
+        linearised at the prior like :meth:`correct`, each gated. Sets
+        :attr:`dphi`, :attr:`dtheta` to the correction; returns how many
+        were accepted (gated ones are counted in :attr:`rejected`)."""
+        p11, p12, p22 = self.p11, self.p12, self.p22
+        dphi = dtheta = 0.0
+        accepted = 0
+        for c1, c2, y0, rr in ((jxp, jxt, yx, rx), (jyp, 0.0, yy, ry)):
+            y = y0 - c1 * dphi - c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            if not s > 0.0 or y * y > s * self.gate:
+                self.rejected += 1
+                continue
+            k1, k2 = pc1 / s, pc2 / s
+            dphi += k1 * y
+            dtheta += k2 * y
+            m11, m12, m21, m22 = 1.0 - k1 * c1, -k1 * c2, -k2 * c1, 1.0 - k2 * c2
+            n11 = m11 * p11 + m12 * p12
+            n12 = m11 * p12 + m12 * p22
+            n21 = m21 * p11 + m22 * p12
+            n22 = m21 * p12 + m22 * p22
+            p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+            p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
+            p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+            accepted += 1
+        self.p11, self.p12, self.p22 = p11, p12, p22
+        self.dphi, self.dtheta = dphi, dtheta
+        self.phi = wrap_pi(self.phi + dphi)
+        self.theta = max(-_THETA_LIMIT, min(_THETA_LIMIT, self.theta + dtheta))
         return accepted
 
     def reopen(self, sd: float) -> None:

@@ -122,8 +122,11 @@ class CascadedEKF(EstimatorBookkeeping):
                                       self._count_reset, self.pitot, lambda: alt.v if alt.initialised else 0.0)
         self.altc = AltitudeControl(c, self.alt, self._event, self._count_reset)
         ac = c.attitude
-        self.man = ManoeuvreReference(ac.gps_delay_s, ac.residual_time_constant_s, period_s=c.navigation.predict_period_s)
+        self.man = ManoeuvreReference(ac.gps_delay_s, ac.residual_time_constant_s, period_s=c.navigation.predict_period_s,
+                                      heading_sd_rad=ac.manoeuvre_heading_sd_rad, tilt_reference=ac.gps_tilt_reference,
+                                      tilt_heading_sd_rad=ac.gps_tilt_heading_sd_rad, lag_sd_s=ac.gps_lag_sd_s)
         self._man_on = ac.manoeuvre_compensation
+        self._tilt_w2 = ac.gps_tilt_bias_max_rate_rps**2
         self._t_imu: Optional[float] = None
         self._pf = self._qf = self._rf = 0.0
         self._est: Optional[Estimate] = None
@@ -252,7 +255,7 @@ class CascadedEKF(EstimatorBookkeeping):
         if mb is not None:
             self.headc.mag_update(mb, t, pf, qf, rf)
         if self._man_on:
-            man.step(t, dt, phi, theta, pf, qf, rf, va, hdg.psi)
+            man.step(t, dt, phi, theta, pf, qf, rf, va, hdg.psi, ax, ay, az, att.dphi, att.dtheta)
         self.navc.advance(t, dt, pd)
 
     def _align_step(self, u: ImuInput) -> None:
@@ -298,6 +301,7 @@ class CascadedEKF(EstimatorBookkeeping):
             if tilt is not None:
                 phi, theta = tilt
         att.initialise(phi, theta, self.cfg.attitude.initial_sd_rad)
+        self.man.restart()  # its record of stage 1's corrections no longer joins the state
         self.bias.hold(u.time_s)
         b = self.bias.bias
         self._pf, self._qf, self._rf = u.p_rps - b.p, u.q_rps - b.q, u.r_rps - b.r
@@ -326,19 +330,41 @@ class CascadedEKF(EstimatorBookkeeping):
             return
         self._est_valid = False
         if self._man_on:
-            self.man.fix(g.fix.time_s, g.vn_mps, g.ve_mps, g.speed_sd_mps, self._manoeuvre_heading, g.fix.delay_s)
+            man = self.man
+            man.fix(g.fix.time_s, g.vn_mps, g.ve_mps, g.speed_sd_mps, self._manoeuvre_heading, g.fix.delay_s)
+            if man.tilt is not None:
+                self._gps_tilt(man)
         self.navc.gps(g, (self._pf, self._qf, self._rf))
         self.altc.gps(g)
 
     def _manoeuvre_heading(self) -> Optional[tuple]:
-        """Stage 2's heading and its σ (at least ``manoeuvre_heading_sd_rad``) for the manoeuvre reference:
-        the residual's heading axes must be the body's, which stage 1 turns into
-        body axes with roll and pitch alone (the air velocity's direction is not:
-        in a 70° bank at α 9° the nose points 8° into the turn)."""
+        """Stage 2's heading and its σ for the manoeuvre reference (which floors σ at
+        ``manoeuvre_heading_sd_rad`` for the residual, ``gps_tilt_heading_sd_rad`` for
+        the tilt reference): the residual's heading axes must be the body's, which
+        stage 1 turns into body axes with roll and pitch alone (the air velocity's
+        direction is not: in a 70° bank at α 9° the nose points 8° into the turn)."""
         hdg = self.hdg
         if not hdg.initialised:
             return None
-        return hdg.psi, max(math.sqrt(hdg.pp), self.cfg.attitude.manoeuvre_heading_sd_rad)
+        return hdg.psi, math.sqrt(hdg.pp) if hdg.pp > 0.0 else 0.0
+
+    def _gps_tilt(self, man: ManoeuvreReference) -> None:
+        """Stage 1 corrected by the fix's tilt reference (manoeuvre.py); the correction is
+        the manoeuvre reference's to account for and, like the accelerometer's, the
+        gyro-bias integral's to learn from. The GPS acceleration is no steady-flight
+        model, but in a turn it is only as good as stage 2's heading, whose error is slow:
+        learning from it only below ``gps_tilt_bias_max_rate_rps``."""
+        att, tilt = self.att, man.tilt
+        assert tilt is not None
+        att.correct_tilt(*tilt)
+        man.tilt = None
+        man.cphi += att.dphi
+        man.ctheta += att.dtheta
+        gb, t = self.bias, self._t_imu
+        pf, qf, rf = self._pf, self._qf, self._rf
+        if gb.k and t is not None and t >= gb.from_t and pf * pf + qf * qf + rf * rf < self._tilt_w2:
+            gb.from_attitude(att.dphi, att.dtheta, math.sin(att.phi), math.cos(att.phi))
+        att.dphi = att.dtheta = 0.0
 
     # ------------------------------------------------------------ estimate
     def _rejected_all(self) -> dict:

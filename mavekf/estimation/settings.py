@@ -110,6 +110,31 @@ class AttitudeConfig:
     (measured: 4° of yaw error in a synthetic 70° bank). The residual's
     error |a| σ_ψ then sends a 27 m/s² turn's residual to stage 1 shrunk and
     with its noise, not as a tilt."""
+    gps_tilt_reference: bool = True
+    """Extension (docs/estimator.md §14.2, ArduPilot's DCM does the same): at
+    each GPS fix the *measured* specific force, turned into heading axes with
+    the estimated roll and pitch and averaged over the fix interval, is
+    compared with the GPS velocity change over the same interval (the
+    horizontal specific force is the horizontal inertial acceleration). A
+    tilt error turns g into the horizontal, so this is a tilt measurement
+    whose error is GPS velocity noise, not the steady-flight model's: gusts,
+    turns and speed changes are in both sides. False = the accelerometer
+    against the steady-flight model (plus the residual) alone."""
+    gps_tilt_heading_sd_rad: float = 0.02
+    """Least heading σ in the tilt reference's noise: the GPS acceleration is
+    turned into heading axes with stage 2's heading, so a heading error σ_ψ
+    is an error |a_H| σ_ψ across the acceleration (0.4 m/s² in a 65° bank at
+    0.02 rad)."""
+    gps_tilt_bias_max_rate_rps: float = 0.2
+    """The gyro-bias integral learns from the tilt reference's corrections only
+    below this body rate: in a turn the reference is only as good as stage 2's
+    heading (|a| σ_ψ), an error that stays for the whole turn and would be
+    learnt as a bias (on the ArduPlane SITL flight, learning in its 65° loiters
+    too: roll 0.57° / yaw 1.71° RMS instead of 0.49° / 1.28°)."""
+    gps_lag_sd_s: float = 0.04
+    """1σ of the GPS lag, s (the INS's ``gps_delay_sd_s``): a velocity
+    misplaced in time by it makes a velocity difference wrong by the jerk
+    times it; in the tilt reference's noise."""
     residual_time_constant_s: float = 0.5
     """Low-pass of the GPS residual acceleration, s: a velocity difference
     over 0.2 s carries 2σ_v²/Δt² of noise (σ_v 0.15 m/s: 1 m/s² per axis)."""

@@ -55,6 +55,28 @@ def test_stage1_C_with_the_manoeuvre_residual():
     assert np.allclose(s1.residual_body(x, (0.0, 0.0, -s1.G)), s1.h(x, [0, 0, 0, 0]))
 
 
+def test_stage1_tilt_reference_C():
+    """The GPS tilt reference (manoeuvre.py): the specific force in heading axes and its
+    Jacobian, and the sums the reference integrates agree with the functions."""
+    for phi, theta in zip(_banks(), RNG.uniform(-1.2, 1.2, N)):
+        x = np.array([phi, theta])
+        f = RNG.uniform(-25, 25, 3)
+        _close(s1.force_heading_axes_jacobian(x, f), numerical_jacobian(lambda xx: s1.force_heading_axes(xx, f)[:2], x))
+    # level: the force is untouched; at rest, any attitude: gravity's reaction is vertical in heading axes
+    assert np.allclose(s1.force_heading_axes([0.0, 0.0], [1.0, 2.0, 3.0]), [1.0, 2.0, 3.0])
+    x = np.array([0.7, -0.3])
+    assert np.allclose(s1.force_heading_axes(x, s1.h(x, [0, 0, 0, 0])), [0.0, 0.0, -s1.G])
+    # one step of the reference's integrals is the same function and Jacobian
+    from mavekf.estimation.manoeuvre import ManoeuvreReference
+    ref = ManoeuvreReference(0.1, 0.5, tilt_reference=True)
+    f = np.array([1.5, -4.0, -20.0])
+    ref.step(1.0, 0.02, x[0], x[1], 0.0, 0.0, 0.0, 0.0, 0.0, *f)
+    hist = ref.hist[-1]
+    assert np.allclose(np.array(hist[5:7]) / 0.02, s1.force_heading_axes(x, f)[:2])
+    J = s1.force_heading_axes_jacobian(x, f)
+    assert np.allclose(np.array(hist[7:10]) / 0.02, [J[0, 0], J[0, 1], J[1, 0]])
+
+
 def test_stage1_model_signs_at_rest_and_in_a_turn():
     # level at rest: specific force reads -g on z (docs/estimator.md §1)
     assert np.allclose(s1.h([0.0, 0.0], [0, 0, 0, 0]), [0, 0, -9.80665])

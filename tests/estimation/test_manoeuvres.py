@@ -93,10 +93,11 @@ def bank70():
 def test_takeoff_pitch(takeoff):
     """Ground roll at ~3 m/s² then rotation and climb: the steady-flight model reads the
     acceleration as nose-up pitch (paper's stage 1: 5.7° RMS, 9.7° max over 3-40 s); the
-    GPS residual takes it out (measured 1.0° RMS, 1.8° max)."""
+    GPS residual takes it out (1.0° RMS, 1.8° max), with the GPS tilt reference
+    measured 0.55° RMS, 1.1° max."""
     rms_paper, max_paper = _errors(takeoff, False, 3.0, 40.0)
     rms, mx = _errors(takeoff, True, 3.0, 40.0)
-    assert rms[1] < 1.5 and mx[1] < 2.7
+    assert rms[1] < 0.8 and mx[1] < 1.6
     assert rms[1] < 0.3 * rms_paper[1]
     assert rms[0] < 0.1
 
@@ -104,21 +105,88 @@ def test_takeoff_pitch(takeoff):
 @pytest.mark.slow
 def test_bank70(bank70):
     """A level 70° bank held 40 s (α 8.8° ≠ θ, 2.9 g), entry and exit at ~50°/s, 30-90 s.
-    Measured: roll 0.12° RMS (without the GPS residual 0.15°; before the air-velocity
-    direction noise and the residual's mean-heading axes 0.48°), pitch 0.16° (without the
-    residual 0.12°), max 0.42°."""
+    Measured: roll 0.13° RMS (the paper's stage 1 0.15°; before the air-velocity
+    direction noise and the residual's mean-heading axes 0.48°), pitch 0.13° (paper's
+    0.12°; without the GPS tilt reference 0.16°), max 0.35°."""
     rms_paper, _ = _errors(bank70, False, 30.0, 90.0)
     rms, mx = _errors(bank70, True, 30.0, 90.0)
-    assert rms[0] < 0.2 and rms[1] < 0.25
-    assert max(mx) < 0.65
+    assert rms[0] < 0.2 and rms[1] < 0.2
+    assert max(mx) < 0.55
     assert rms[0] < rms_paper[0]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="pitch in the held 70° bank 0.16° RMS vs 0.12° without the GPS residual "
-                                       "(was 0.35° vs 0.13°): the residual's heading-axes error reaches x")
+@pytest.mark.xfail(strict=True, reason="pitch in the held 70° bank 0.131° RMS vs the paper's stage 1 0.123° "
+                                       "(was 0.35° vs 0.13°): the heading-axes error of the GPS terms reaches x")
 def test_bank70_pitch_no_worse_than_the_paper(bank70):
     rms_paper, _ = _errors(bank70, False, 30.0, 90.0)
     rms, _ = _errors(bank70, True, 30.0, 90.0)
     assert rms[1] <= rms_paper[1]
 
+
+def _tilt_flight(phi0, seconds=6.0, bookkeeping=True):
+    """Straight and level in truth; stage 1 starts ``phi0`` off and is corrected only by
+    the GPS tilt reference (GPS lagging 0.1 s). Returns the roll after each fix and, per
+    fix, the innovation over what the present state's error predicts (``C (x_true − x)``)."""
+    from mavekf.estimation.attitude_stage import AttitudeStage
+    from mavekf.estimation.settings import AttitudeConfig
+
+    st = AttitudeStage(AttitudeConfig())
+    st.initialise(phi0, 0.0, 0.1)
+    ref = ManoeuvreReference(gps_delay_s=0.1, residual_time_constant_s=0.5, tilt_reference=True)
+    dt, rolls, ratios = 0.02, [], []
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        st.predict(0.0, 0.0, 0.0, dt)
+        ref.step(t, dt, st.phi, st.theta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.80665)
+        if k % 10 == 0 and t > 0.5:
+            ref.fix(t, 20.0, 0.0, 0.1, lambda: (0.0, 0.01))
+            if ref.tilt is not None:
+                yy, jyp = ref.tilt[1], ref.tilt[4]
+                ratios.append(yy / (jyp * (0.0 - st.phi)))
+                st.correct_tilt(*ref.tilt)
+                ref.tilt = None
+                if bookkeeping:
+                    ref.cphi += st.dphi
+                    ref.ctheta += st.dtheta
+                rolls.append(st.phi)
+    return np.degrees(rolls), np.array(ratios)
+
+
+def test_tilt_reference_removes_a_roll_error_once():
+    """A 3° roll error in straight flight: the reference pulls it out without overshoot,
+    and each fix's innovation is what the present state's error predicts. The fix's
+    interval overlaps the time before the last correction: without carrying the
+    innovation to the present state (y − J Δc) a correction already made is counted
+    again (the innovation is up to several times the present error)."""
+    rolls, ratios = _tilt_flight(math.radians(3.0))
+    assert abs(rolls[-1]) < 0.2
+    assert np.all(rolls > 0.0) and np.all(np.diff(rolls) < 0.0)
+    assert np.allclose(ratios, 1.0, atol=0.02)
+    _, ratios = _tilt_flight(math.radians(3.0), bookkeeping=False)
+    assert ratios.max() > 2.0
+
+
+def test_tilt_reference_is_not_fooled_by_acceleration():
+    """Level in truth, accelerating at 3 m/s² (a take-off run): the accelerometer's x axis
+    reads 3 m/s², which the steady-flight model would take for 17° of pitch; the GPS sees the
+    same acceleration, so the tilt reference leaves the level attitude alone."""
+    from mavekf.estimation.attitude_stage import AttitudeStage
+    from mavekf.estimation.settings import AttitudeConfig
+
+    st = AttitudeStage(AttitudeConfig())
+    st.initialise(0.0, 0.0, 0.1)
+    ref = ManoeuvreReference(gps_delay_s=0.1, residual_time_constant_s=0.5, tilt_reference=True)
+    dt, v = 0.02, []
+    for k in range(300):
+        t = k * dt
+        st.predict(0.0, 0.0, 0.0, dt)
+        ref.step(t, dt, st.phi, st.theta, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0, 0.0, -9.80665)
+        v.append(10.0 + 3.0 * t)
+        if k % 10 == 0 and t > 0.5:
+            ref.fix(t, v[-6], 0.0, 0.1, lambda: (0.0, 0.01))
+            if ref.tilt is not None:
+                assert abs(ref.tilt[0]) < 0.05 and abs(ref.tilt[1]) < 1e-9
+                st.correct_tilt(*ref.tilt)
+                ref.tilt = None
+    assert abs(math.degrees(st.theta)) < 0.1

@@ -47,15 +47,17 @@ def arduplane(arduplane_replay):
 def test_arduplane_cascade(arduplane):
     """The shared ArduPlane SITL flight (banks to 71°, 119°/s), issue 10's yardstick:
     before the manoeuvre reference and the bias changes 1.82 / 1.78 / 4.20°, wind 2.18 m/s;
-    measured 1.41 / 1.42 / 3.16°, 1.56 m/s (docs/RESULTS.md)."""
+    with them 1.41 / 1.42 / 3.16°, 1.56 m/s; with the residual's mean heading axes and the
+    air-velocity direction noise 1.07 / 0.96 / 1.92°, 1.14 m/s; with the GPS tilt reference
+    measured 0.71 / 0.61 / 1.56°, 1.06 m/s."""
     ours = arduplane["rows"]["ours"]
-    assert ours["roll_deg"]["rms"] < 1.65 and ours["pitch_deg"]["rms"] < 1.65
-    assert ours["yaw_deg"]["rms"] < 3.6 and ours["wind_vec_mps"]["rms"] < 1.8
+    assert ours["roll_deg"]["rms"] < 0.85 and ours["pitch_deg"]["rms"] < 0.75
+    assert ours["yaw_deg"]["rms"] < 1.85 and ours["wind_vec_mps"]["rms"] < 1.25
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade 1.41 / 1.42 / 3.16°, wind 1.56 m/s "
-                                       "vs DCM 0.43 / 0.47 / 1.07° and wind 1.0 m/s")
+@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade 0.71 / 0.61 / 1.56°, wind 1.06 m/s "
+                                       "vs DCM 0.43 / 0.47 / 1.08° and wind 1.0 m/s")
 def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
     ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
     for q in ("roll_deg", "pitch_deg", "yaw_deg"):
