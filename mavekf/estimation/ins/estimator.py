@@ -859,8 +859,10 @@ class InsEstimator(EstimatorBookkeeping):
             return
         x, P = f.x, f.P
         wsd = math.sqrt(max(0.5 * (P[m.WIND, m.WIND] + P[m.WIND + 1, m.WIND + 1]), 0.0))
-        s = x.s if x.s > 0.5 else 1.0
-        verdict = pitot.update(t, fe.tas_mps / s, fe.tas_sd_mps / s, x.v[0], x.v[1], x.v[2], x.w[0], x.w[1], wsd)
+        # the probe as measured, not divided by the filter's own pitot scale:
+        # a scale learnt wrong (it has walked to 1.23 on a simulated mission)
+        # must not make a healthy probe look blocked (it did, twice, there)
+        verdict = pitot.update(t, fe.tas_mps, fe.tas_sd_mps, x.v[0], x.v[1], x.v[2], x.w[0], x.w[1], wsd)
         if verdict is None:
             return
         fe.set_airspeed_usable(pitot.usable, pitot.reason)
