@@ -31,3 +31,10 @@ def test_no_command_is_a_usage_error(argv, capsys):
 def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "mavekf.cli", "--version"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.startswith("mavekf ")
+
+
+def test_python_dash_m_mavekf_is_the_command():
+    out = subprocess.run([sys.executable, "-m", "mavekf", "bench", "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "latency" in out.stdout
+    out = subprocess.run([sys.executable, "-m", "mavekf", "no-such-command"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "invalid choice" in out.stderr
