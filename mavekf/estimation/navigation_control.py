@@ -73,6 +73,7 @@ class NavigationControl:
         nc = cfg.navigation
         self.nc = nc
         self.reset_gap = cfg.guards.reset_gap_s
+        self.dir_sd = cfg.attitude.velocity_direction_sd_rad
         self.period = nc.predict_period_s
         self.cov_period = nc.covariance_period_s
         self.default_va = cfg.air_data.default_airspeed_mps
@@ -316,7 +317,13 @@ class NavigationControl:
         rows = nav.gps_rows(n, e, gs, chi, g.pos_sd_m, g.speed_sd_mps)
         if fe.triangle_valid():
             sd_va = self.airspeed_sd() if fe.airspeed_measured else 0.0
-            rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp), fe.airspeed_measured, self.heading.known)
+            # the air velocity's direction is the nose's only to ±δ in α, and α grows with the
+            # load factor n = 1/cosφ of a level turn: banked, α − α_level ≈ α_level (n − 1)
+            # turns the air velocity horizontally; δ (n − 1) (stage 1's velocity_direction_sd_rad)
+            cf = math.cos(self.att.phi)
+            sd_dir = self.dir_sd * (1.0 / cf - 1.0) if cf > 0.2 else 4.0 * self.dir_sd
+            rows += nav.wind_rows(va, sd_va, psi, math.sqrt(self.hdg.pp + sd_dir * sd_dir), fe.airspeed_measured,
+                                  self.heading.known)
         if fe.fixed_wing:
             nav.predict_covariance(self.va_use, self.att.phi, self._psi(), self.pd)
         else:

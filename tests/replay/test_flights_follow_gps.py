@@ -49,15 +49,16 @@ def test_arduplane_cascade(arduplane):
     before the manoeuvre reference and the bias changes 1.82 / 1.78 / 4.20°, wind 2.18 m/s;
     with them 1.41 / 1.42 / 3.16°, 1.56 m/s; with the residual's mean heading axes and the
     air-velocity direction noise 1.07 / 0.96 / 1.92°, 1.14 m/s; with the GPS tilt reference
-    measured 0.71 / 0.61 / 1.56°, 1.06 m/s."""
+    0.71 / 0.61 / 1.56°, 1.06 m/s; with the air velocity's direction in the wind rows'
+    noise measured 0.71 / 0.61 / 1.56°, 0.88 m/s."""
     ours = arduplane["rows"]["ours"]
     assert ours["roll_deg"]["rms"] < 0.85 and ours["pitch_deg"]["rms"] < 0.75
-    assert ours["yaw_deg"]["rms"] < 1.85 and ours["wind_vec_mps"]["rms"] < 1.25
+    assert ours["yaw_deg"]["rms"] < 1.85 and ours["wind_vec_mps"]["rms"] < 1.0
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade 0.71 / 0.61 / 1.56°, wind 1.06 m/s "
-                                       "vs DCM 0.43 / 0.47 / 1.08° and wind 1.0 m/s")
+@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade 0.71 / 0.61 / 1.56° (wind 0.88 m/s "
+                                       "met) vs DCM 0.43 / 0.47 / 1.08° and wind 1.0 m/s")
 def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
     ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
     for q in ("roll_deg", "pitch_deg", "yaw_deg"):
