@@ -49,6 +49,7 @@ import numpy as np
 
 from ..constants import G0 as G
 from ..constants import wrap_pi
+from .ekf import scalar_update
 from .settings import AttitudeConfig
 
 _THETA_LIMIT = math.radians(85.0)  # tanθ and 1/cos²θ stay finite
@@ -397,30 +398,18 @@ class AttitudeStage:
         linearised at the prior like :meth:`correct`, each gated. Sets
         :attr:`dphi`, :attr:`dtheta` to the correction; returns how many
         were accepted (gated ones are counted in :attr:`rejected`)."""
-        p11, p12, p22 = self.p11, self.p12, self.p22
-        dphi = dtheta = 0.0
+        # a GPS fix's rate, not the IMU's: the machinery's scalar update, not an unrolled copy
+        d = np.zeros(2)
+        P = np.array([[self.p11, self.p12], [self.p12, self.p22]])
         accepted = 0
-        for c1, c2, y0, rr in ((jxp, jxt, yx, rx), (jyp, 0.0, yy, ry)):
-            y = y0 - c1 * dphi - c2 * dtheta
-            pc1 = p11 * c1 + p12 * c2
-            pc2 = p12 * c1 + p22 * c2
-            s = c1 * pc1 + c2 * pc2 + rr
-            if not s > 0.0 or y * y > s * self.gate:
+        for c, y0, rr in ((np.array([jxp, jxt]), yx, rx), (np.array([jyp, 0.0]), yy, ry)):
+            d, P, _, ok = scalar_update(d, P, y0 - float(c @ d), c, rr, self.gate)
+            if ok:
+                accepted += 1
+            else:
                 self.rejected += 1
-                continue
-            k1, k2 = pc1 / s, pc2 / s
-            dphi += k1 * y
-            dtheta += k2 * y
-            m11, m12, m21, m22 = 1.0 - k1 * c1, -k1 * c2, -k2 * c1, 1.0 - k2 * c2
-            n11 = m11 * p11 + m12 * p12
-            n12 = m11 * p12 + m12 * p22
-            n21 = m21 * p11 + m22 * p12
-            n22 = m21 * p12 + m22 * p22
-            p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
-            p12 = n11 * m21 + n12 * m22 + rr * k1 * k2
-            p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
-            accepted += 1
-        self.p11, self.p12, self.p22 = p11, p12, p22
+        self.p11, self.p12, self.p22 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+        dphi, dtheta = float(d[0]), float(d[1])
         self.dphi, self.dtheta = dphi, dtheta
         self.phi = wrap_pi(self.phi + dphi)
         self.theta = max(-_THETA_LIMIT, min(_THETA_LIMIT, self.theta + dtheta))
