@@ -122,6 +122,7 @@ class Daemon:
         self._poller = None
         self._fd_links: dict = {}
         self._decode_what_is_read()
+        self.pipeline.sinks_changed.append(self._decode_what_is_read)
 
     def _decode_what_is_read(self) -> None:
         """UDP links decode only what something here reads (the rest is framed
@@ -129,15 +130,16 @@ class Daemon:
         master the decoder's types and the requests, the other links the
         requests. A sink that sees every input (a tlog copy) wants all; the
         simulator's truth messages are decoded only for a sink that takes
-        references (the cross-check ignores truth)."""
+        references (the cross-check ignores truth). Re-derived when a sink is
+        added to the pipeline later."""
         from mavekf.decode.mavlink_to_si import TRUTH_TYPES
 
         pipeline = self.pipeline
         types = getattr(self.decoder, "message_types", None)
-        if types is None or pipeline._on_input:
+        if types is None or pipeline.reads_every_input:
             self.master.want(None)
         else:
-            if not pipeline._on_reference:
+            if not pipeline.reads_references:
                 types = types - TRUTH_TYPES
             self.master.want(types | _REQUEST_TYPES)
         for link in self.outs:

@@ -156,6 +156,9 @@ class Pipeline:
         self.decoder = decoder
         self.estimator = estimator
         self.sinks = list(sinks)
+        self.sinks_changed: list = []
+        """Called (no arguments) after :meth:`add_sink`: a link that decodes only
+        what the sinks read re-derives its set (the daemon's)."""
         self.output = output or OutputConfig()
         self.crosscheck = CrossCheck(crosscheck) if crosscheck is not None and crosscheck.enabled else None
         self._rebind()
@@ -192,6 +195,18 @@ class Pipeline:
     def add_sink(self, sink: Sink) -> None:
         self.sinks.append(sink)
         self._rebind()
+        for f in self.sinks_changed:
+            f()
+
+    @property
+    def reads_every_input(self) -> bool:
+        """A sink sees every message as it came (``on_input``: a tlog copy)."""
+        return bool(self._on_input)
+
+    @property
+    def reads_references(self) -> bool:
+        """A sink takes the simulator's truth (``on_reference``)."""
+        return bool(self._on_reference)
 
     # ------------------------------------------------------------------
 

@@ -169,3 +169,41 @@ def test_the_daemon_decodes_what_its_sinks_read(sink, truth_decoded, everything)
         assert out.wanted is not None and ids["COMMAND_LONG"] in out.wanted and ids["RAW_IMU"] not in out.wanted
     finally:
         d.close()
+
+
+def test_a_sink_added_later_sees_what_it_reads():
+    """The daemon re-derives what its master decodes when a sink joins the
+    pipeline after start-up: a SIMSTATE datagram over a real socket is skipped
+    before, decoded once a reference sink is added, and a SYSTEM_TIME (read by
+    nothing in the estimator) once a sink wants every input."""
+    from mavekf.daemon import Daemon
+
+    port = free_udp_port()
+    d = Daemon(load_config(), f"udpin:127.0.0.1:{port}", [])
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    src = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    simstate = src.simstate_encode(0.1, -0.2, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 473977418, 85455939).pack(src)
+    system_time = src.system_time_encode(1_700_000_000_000_000, 1234).pack(src)
+
+    def received(datagram) -> list:
+        tx.sendto(datagram, ("127.0.0.1", port))
+        skipped = d.master.skipped_frames
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            msgs = d.master.recv()
+            if msgs or d.master.skipped_frames > skipped:
+                return [m.get_type() for m in msgs]
+            time.sleep(0.005)
+        raise AssertionError("nothing arrived")
+
+    try:
+        assert received(simstate) == []
+        d.pipeline.add_sink(_RefSink())
+        assert received(simstate) == ["SIMSTATE"]
+        assert received(system_time) == []
+        d.pipeline.add_sink(_InputSink())
+        assert d.master.wanted is None
+        assert received(system_time) == ["SYSTEM_TIME"]
+    finally:
+        tx.close()
+        d.close()
