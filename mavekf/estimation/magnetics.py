@@ -63,8 +63,13 @@ def field_from_elements(declination_rad: float, inclination_rad: float, intensit
 
 
 def decimal_year(when: Optional[_dt.datetime] = None) -> float:
-    """A date as a decimal year (the WMM's time argument)."""
-    when = when or _dt.datetime.now(_dt.timezone.utc)
+    """A date as a decimal year (the WMM's time argument). Without one, the
+    start of today (UTC): the field moves ~0.1° a year, and a replay of a log
+    without a date then gives the same figures each time it runs that day,
+    not ones that move with the clock between two runs."""
+    if when is None:
+        now = _dt.datetime.now(_dt.timezone.utc)
+        when = _dt.datetime(now.year, now.month, now.day, tzinfo=_dt.timezone.utc)
     start = _dt.datetime(when.year, 1, 1, tzinfo=when.tzinfo)
     end = _dt.datetime(when.year + 1, 1, 1, tzinfo=when.tzinfo)
     return when.year + (when - start).total_seconds() / (end - start).total_seconds()

@@ -67,8 +67,8 @@ def test_compressed_tlog_replays_as_the_plain_one(sim_tlog, plain, tmp_path, kin
 
 
 def test_compressed_dataflash_and_ulog_replay_as_the_plain_ones(shared_data, tmp_path):
-    # both replays here, back to back: a log without a date gets the WMM at today's date,
-    # which moves on between a replay now and one a minute ago (1e-9 in the yaw RMS)
+    # both replays here, back to back: a log without a date gets the WMM at the start of
+    # today (UTC), the same for both unless midnight falls between them
     for name, kind in (("dronekit__dronekit-la-testdata__log171.bin", "gz"), (ULOG, "xz")):
         path = shared_data / name
         if not path.exists():
