@@ -248,6 +248,7 @@ class CascadedEKF(EstimatorBookkeeping):
         gb = self.bias
         if (gb.k and t >= gb.from_t and pf * pf + qf * qf + rf * rf < gb.w2
                 and att.manoeuvre_var * dt <= gb.man_psd):  # not where the tilt reference is not trusted
+            gb.step(t, dt)
             gb.from_attitude(att.dphi, att.dtheta, sf, cf)
         hdg = self.hdg
         if hdg.initialised:

@@ -24,7 +24,8 @@ from .settings import AttitudeConfig
 
 
 class GyroBiasLearner:
-    __slots__ = ("bias", "k", "kh", "lim", "w2", "man_psd", "hold_s", "from_t", "heading_from_t")
+    __slots__ = ("bias", "k", "kh", "lim", "w2", "man_psd", "hold_s", "from_t", "heading_from_t",
+                 "p", "t_p", "p_max")
 
     def __init__(self, cfg: AttitudeConfig, bias: GyroBias):
         self.bias = bias
@@ -37,12 +38,15 @@ class GyroBiasLearner:
         self.lim = cfg.gyro_bias_limit_rps
         self.w2 = cfg.gyro_bias_max_rate_rps**2
         self.hold_s = 2.0 * tb
+        self.p_max = cfg.gyro_bias_relearn_max_gain
         self.clear()
 
     def clear(self) -> None:
         self.bias.clear()
         self.from_t = math.inf  # set at alignment: no learning from the initial transient
         self.heading_from_t = math.inf
+        self.p = 1.0  # the bias variance in units of its steady state (see step)
+        self.t_p = -math.inf
 
     def hold(self, t: float, heading: bool = False) -> None:
         """No learning for 2τ from ``t``: a stage (re)initialised."""
@@ -50,14 +54,29 @@ class GyroBiasLearner:
             self.heading_from_t = t + self.hold_s
         else:
             self.from_t = t + self.hold_s
+            self.p, self.t_p = 1.0, self.from_t  # learning starts at the steady gain
 
     def learns(self, t: float, pf: float, qf: float, rf: float) -> bool:
         """Whether a stage 1 correction at ``t`` with these rates teaches the bias."""
         return bool(self.k) and t >= self.from_t and pf * pf + qf * qf + rf * rf < self.w2
 
+    def step(self, t: float, dt: float) -> None:
+        """The gain of one learning IMU step at ``t``. The integral is the steady
+        state of a scalar Kalman filter for a random-walk bias, gain 1/τ. Its
+        variance, in units of the steady state, grows by Δt/τ whether it learns or
+        not (the bias drifts meanwhile) and shrinks by p² dt/τ while it learns:
+        after a pause of T (a long turn) the gain is (1 + T/τ)/τ, back to 1/τ
+        within about τ, up to ``gyro_bias_relearn_max_gain``/τ."""
+        p = self.p
+        if t > self.t_p:
+            p += (t - self.t_p) * self.k
+            self.t_p = t
+        p = p / (1.0 + p * dt * self.k)
+        self.p = p if p < self.p_max else self.p_max
+
     def from_attitude(self, dphi: float, dtheta: float, sf: float, cf: float) -> None:
-        """The φ, θ part (call where :meth:`learns`); ``sf, cf`` = sin φ, cos φ."""
-        kb, lim, b = self.k, self.lim, self.bias
+        """The φ, θ part (call where :meth:`learns`, after :meth:`step`); ``sf, cf`` = sin φ, cos φ."""
+        kb, lim, b = self.k * self.p, self.lim, self.bias
         v = b.p - kb * dphi
         b.p = lim if v > lim else (-lim if v < -lim else v)
         v = b.q - kb * dtheta * cf

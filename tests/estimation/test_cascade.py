@@ -408,6 +408,50 @@ def test_gyro_bias_integral_removes_a_constant_gyro_bias():
     assert np.allclose(out[20.0][3], bias, atol=0.004), out
 
 
+def test_bias_gain_grows_while_learning_is_paused():
+    """The integral's gain is a scalar Kalman filter's: 1/τ when it learns at every
+    step, (1 + T/τ)/τ after a pause of T (the bias random-walked meanwhile), capped."""
+    from mavekf.estimation.frontend import GyroBias
+    from mavekf.estimation.gyro_bias import GyroBiasLearner
+
+    c = EstimatorConfig().attitude
+    tau, dt = c.gyro_bias_time_constant_s, 0.01
+    gb = GyroBiasLearner(c, GyroBias())
+    gb.hold(0.0)
+    t = gb.from_t
+    for _ in range(20000):  # 200 s of learning at 100 Hz
+        t += dt
+        gb.step(t, dt)
+    assert gb.p == pytest.approx(1.0, abs=0.01)
+    gb.step(t + 30.0, dt)  # a 30 s turn without learning
+    assert gb.p == pytest.approx(1.0 + 30.0 / tau, rel=0.02)
+    for k in range(1, int(2 * tau / dt)):  # back towards 1/τ within ~2τ
+        gb.step(t + 30.0 + k * dt, dt)
+    assert 1.0 < gb.p < 1.1
+    gb.step(t + 1000.0, dt)
+    assert gb.p == c.gyro_bias_relearn_max_gain
+
+
+def test_bias_drift_during_a_long_turn_is_relearnt_faster_after_it():
+    """A gyro that drifts by 0.34 °/s during a 2-minute 35° turn, where the bias
+    integral does not learn (|ω| 0.43 rad/s): after the turn the grown gain takes the
+    roll error out faster than the fixed gain 1/τ."""
+    fl = make_flight(seed=9, duration_s=330.0, bank_deg=35.0, turn=(100.0, 220.0))
+
+    def drift(t):
+        return min(1.0, max(0.0, t - 110.0) / 100.0) * 0.006
+
+    fl.imu = [s._replace(p_rps=s.p_rps + drift(s.time_s), q_rps=s.q_rps + drift(s.time_s),
+                         r_rps=s.r_rps + drift(s.time_s)) for s in fl.imu]
+    rms = {}
+    for gain in (1.0, 4.0):
+        c = _cfg()
+        c.attitude.gyro_bias_relearn_max_gain = gain
+        err = _errors(run(CascadedEKF(c), fl), 230.0)
+        rms[gain] = np.sqrt(np.mean(err[:, :2] ** 2, axis=0))
+    assert rms[4.0][0] < 0.85 * rms[1.0][0] and rms[4.0][1] < 0.9 * rms[1.0][1], rms
+
+
 def test_altitude_published_at_the_estimate_time_after_an_input_gap():
     """A busy link drops seconds of data; the IMU resumes before the next
     pressure sample. The estimate (time = the IMU's) must carry the altitude
