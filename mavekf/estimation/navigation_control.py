@@ -73,6 +73,7 @@ class NavigationControl:
         nc = cfg.navigation
         self.nc = nc
         self.reset_gap = cfg.guards.reset_gap_s
+        self.gps_delay = cfg.attitude.gps_delay_s  # receiver lag of a fix that does not carry its own
         self.dir_sd = cfg.attitude.velocity_direction_sd_rad
         self.period = nc.predict_period_s
         self.cov_period = nc.covariance_period_s
@@ -239,7 +240,9 @@ class NavigationControl:
         assert self.frame is not None
         n, e = self.frame.to_ne(fix.lat_deg, fix.lon_deg)
         gs, chi = fix.groundspeed_mps, fix.course_rad
-        n, e, chi = self._carry_forward(t, n, e, gs, chi)
+        # the fix describes the vehicle its receiver lag before its time stamp
+        delay = fix.delay_s if fix.delay_s is not None else self.gps_delay
+        n, e, chi = self._carry_forward(t - delay, n, e, gs, chi)
         nav = self.nav
         gap = self.t_gps is not None and t - self.t_gps > self.reset_gap
         if not nav.initialised or gap:
@@ -294,6 +297,7 @@ class NavigationControl:
                            "navigation"))
 
     def _carry_forward(self, t: float, n: float, e: float, gs: float, chi: float) -> tuple:
+        """Position and course of a fix that describes the vehicle at ``t`` carried to the state's time."""
         nc = self.nc
         lag = self.t_imu - t if self.t_imu > -math.inf else 0.0
         if nc.compensate_gps_lag and 0.0 < lag <= nc.max_gps_lag_s:

@@ -236,6 +236,32 @@ def test_gps_latency_is_compensated():
     assert errs[True][1] < errs[False][1], errs
 
 
+def test_the_fix_own_receiver_lag_is_compensated():
+    """Fixes stamped 0.2 s after the instant they describe (a receiver's lag, which the
+    time stamp does not show): declared on the fix (GpsFix.delay_s) stage 3 carries
+    position and course over it; declared 0 it cannot, and lags by ~Vg · 0.2 s."""
+    lag = 0.2
+    errs = {}
+    for declared in (0.0, lag):
+        fl = make_flight(seed=4, duration_s=135.0)
+        keyed = [(s.time_s + (lag if k == "gps" else 0.0), i, k,
+                  s._replace(time_s=s.time_s + lag, delay_s=declared) if k == "gps" else s)
+                 for i, (k, s) in enumerate(fl.events())]
+        events = [(k, s) for _, _, k, s in sorted(keyed, key=lambda x: x[:2])]
+        ekf = CascadedEKF(_cfg())
+        ti, res = 0, []
+        for kind, smp in events:
+            getattr(ekf, "update_" + kind)(smp)
+            if kind == "imu":
+                ti += 1
+            elif ekf.estimate is not None:
+                res.append((fl.truth[ti - 1], ekf.estimate))
+        tr0 = next(tr for tr in fl.truth if tr[0] >= fl.gps[0].time_s - 1e-9)
+        pos = [math.hypot(e.north_m - (tr[4] - tr0[4]), e.east_m - (tr[5] - tr0[5])) for tr, e in res if 70 < tr[0] < 140]
+        errs[declared] = np.mean(pos)
+    assert errs[lag] < 0.7 * errs[0.0], errs
+
+
 def test_gated_measurements_are_counted_in_health(flight):
     ekf = CascadedEKF(_cfg())
     for kind, s in flight.events()[:3000]:
