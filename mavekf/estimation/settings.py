@@ -617,6 +617,9 @@ class InsConfig:
     the along-track wind."""
     mag_offset_psd: float = 1.0e-6
     """Magnetic-heading-offset random walk, rad²/s (0.45° per √min)."""
+    gyro_scale_psd: float = 1.0e-9
+    """Gyro-scale-error random walk, 1/s: a sensitivity that moves with
+    temperature by ~0.01 %/°C (σ 0.025 % per √min)."""
 
     gps_position_noise_m: float = 0.5
     """Floor of the GPS horizontal position σ, m (the receiver's h_acc is
@@ -634,9 +637,19 @@ class InsConfig:
     airspeed_noise_mps: float = 1.0
     """True-airspeed σ per sample, m/s (probe noise σ_Δp/(ρV) of ~0.1 m/s
     plus turbulence and probe position error)."""
-    sideslip_noise_rad: float = 0.1
-    """σ of the β ≈ 0 pseudo-measurement for a fixed wing, rad: coordinated
-    flight holds to a few degrees (rudderless wings slip more)."""
+    sideslip_noise_rad: float = 0.3
+    """σ of the β ≈ 0 pseudo-measurement for a fixed wing, rad (PX4 EKF2's
+    EKF2_BETA_NOISE; EKF3 assumes ~10°). A wing without a rudder, or with
+    no yaw damper, slips in every turn: the simulated flying wing holds
+    β ≈ 7° in a 35° banked turn and 13° at the roll-in (adverse yaw), for
+    the whole turn. With 0.1 rad fused at the pitot's 25 Hz the filter put
+    that slip into the wind (2.7 m/s across the track) and the pitot scale
+    (1.00 → 1.16 in one turn)."""
+    sideslip_max_rate_hz: float = 5.0
+    """β = 0 is fused at most this often: its error is the slip of the
+    manoeuvre, correlated over seconds, so more samples are not more
+    information (EKF3 fuses it at 5-10 Hz too), and the weight it gets no
+    longer depends on the pitot's or GPS's rate."""
     mag_heading_noise_rad: float = 0.1
     """σ of the magnetometer heading per sample, rad (calibration residuals
     and currents of tens of mgauss on a ~0.25 gauss horizontal field)."""
@@ -730,7 +743,13 @@ class InsConfig:
     initial_pitot_scale_sd: float = 0.05
     """σ of the pitot scale at start (a 10 % ratio error is 2σ)."""
     initial_mag_offset_sd_rad: float = 0.1
+    initial_gyro_scale_sd: float = 0.02
+    """σ of each gyro axis's scale error at start: MEMS sensitivity
+    tolerances are ±1-3 % (ICM-20602, MPU-6000) and ArduPilot calibrates
+    only the gyro's offsets."""
     max_gyro_bias_rps: float = 0.1
+    max_gyro_scale: float = 0.1
+    """Gyro scale errors are clamped to ±this (no sensor is 10 % off)."""
     max_accel_bias_mps2: float = 2.0
 
 

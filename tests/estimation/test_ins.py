@@ -333,3 +333,40 @@ def test_magnetometer_offset_survives_a_realignment():
     after = [abs(_wrap(e.yaw_rad - tr[3])) for tr, e in pairs if 163.0 <= tr[0] < 200.0]
     assert math.degrees(max(before)) < 2.0, math.degrees(max(before))
     assert math.degrees(max(after)) < 2.5, math.degrees(max(after))
+
+
+@pytest.mark.slow
+def test_gyro_scale_state_learns_a_scale_error_in_turns():
+    """Gyros 3 % fast (within MEMS sensitivity tolerance; no autopilot
+    calibrates it): straight flight teaches the bias, the 30° banked turn
+    the scale. With the scale states the yaw-axis scale is learnt and the
+    heading after the turn is better than with them pinned at 0."""
+    k = 0.03
+    res = {}
+    for name, sd in (("states", None), ("pinned", 1e-9)):
+        fl = make_flight(duration_s=300.0, turn=(60.0, 240.0), bank_deg=30.0)
+        fl.imu = [s._replace(p_rps=s.p_rps * (1 + k), q_rps=s.q_rps * (1 + k), r_rps=s.r_rps * (1 + k)) for s in fl.imu]
+        est = InsEstimator(_cfg(gps_delay_s=0.0) if sd is None else _cfg(gps_delay_s=0.0, initial_gyro_scale_sd=sd))
+        pairs = run(est, fl)
+        res[name] = (_errors(pairs, 150.0), est.f.x.kg[2])
+    # true rate = (1 − kg)(ω_m − bg): kg = k / (1 + k)
+    assert abs(res["states"][1] - k / (1 + k)) < 0.01, res
+    assert res["states"][0][2] < 0.7 * res["pinned"][0][2], res  # yaw
+    assert res["states"][0][0] < res["pinned"][0][0], res  # roll
+
+
+@pytest.mark.parametrize("pressure_every", [1, 5])
+def test_sideslip_fused_at_its_own_rate(pressure_every):
+    """β = 0 at ``sideslip_max_rate_hz`` whatever the pitot's rate (100 or
+    20 Hz here): its error is the manoeuvre's slip, correlated over
+    seconds, so the pitot's rate must not set its weight."""
+    fl = make_flight(duration_s=60.0, pressure_every=pressure_every, turn=(100.0, 110.0))
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    seen = set()
+
+    def on_step(e, tr):
+        if 30.0 <= tr[0] < 50.0 and e._t_beta is not None:
+            seen.add(e._t_beta)
+
+    run(est, fl, on_step=on_step)
+    assert abs(len(seen) - 20.0 * est.ic.sideslip_max_rate_hz) <= 2, len(seen)

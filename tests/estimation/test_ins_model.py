@@ -21,7 +21,7 @@ def _random_state() -> m.Nominal:
     return m.Nominal(q=q, v=RNG.uniform(-30, 30, 3), p=RNG.uniform(-500, 500, 3),
                      bg=RNG.uniform(-0.02, 0.02, 3), ba=RNG.uniform(-0.3, 0.3, 3),
                      w=RNG.uniform(-10, 10, 2), bb=RNG.uniform(-20, 20), s=RNG.uniform(0.8, 1.2),
-                     dm=RNG.uniform(-0.2, 0.2))
+                     dm=RNG.uniform(-0.2, 0.2), kg=RNG.uniform(-0.05, 0.05, 3))
 
 
 def _wing_state() -> m.Nominal:

@@ -102,7 +102,7 @@ class OutputPredictor:
     the buffered IMU, corrected whenever the horizon state is (module doc)."""
 
     def __init__(self, x: m.Nominal, capacity: int = 256):
-        self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba)
+        self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba, kg=x.kg)
         self.t: Optional[float] = None
         self._cap = capacity
         self._t = np.full(capacity, np.inf)
@@ -114,14 +114,14 @@ class OutputPredictor:
         self._times: deque = deque()  # the snapshots' times as floats (cheaper to test than numpy scalars)
 
     def reset(self, x: m.Nominal, t: float) -> None:
-        self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba)
+        self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba, kg=x.kg)
         self.t = t
         self._head = self._n = 0
         self._times.clear()
 
-    def step(self, dang, dvel, dt: float, bg, ba) -> None:
+    def step(self, dang, dvel, dt: float, bg, ba, kg=(0.0, 0.0, 0.0)) -> None:
         x = self.x
-        x.bg, x.ba = bg, ba
+        x.bg, x.ba, x.kg = bg, ba, kg
         m.predict_nominal(x, dang, dvel, dt)
 
     def snapshot(self, t: float) -> None:

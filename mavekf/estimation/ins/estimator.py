@@ -160,6 +160,8 @@ class InsEstimator(EstimatorBookkeeping):
         self._wind_active = False
         self._scale_active = False
         self._t_fake: Optional[float] = None
+        self._t_beta: Optional[float] = None  # the last β = 0 fused
+        self._beta_min_dt = 1.0 / ic.sideslip_max_rate_hz if ic.sideslip_max_rate_hz > 0 else 0.0
         self._t_hold: Optional[float] = None
         self._fake_pos: Optional[tuple] = None
         self._rates = (0.0, 0.0, 0.0)
@@ -172,7 +174,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._q13: tuple = (self._qd, self._qd)
         self._q_dt = -1.0
         self._max_var = np.array([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
-                                 + [1e4] * 2 + [1e6, 1.0, 10.0])
+                                 + [1e4] * 2 + [1e6, 1.0, 10.0] + [1.0] * 3)
         g = c.guards
         self._max_dt = g.max_imu_dt_s
         self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
@@ -365,7 +367,7 @@ class InsEstimator(EstimatorBookkeeping):
         da = (h * (p + last[0]), h * (q + last[1]), h * (r + last[2]))
         dv = (h * (ax + last[3]), h * (ay + last[4]), h * (az + last[5]))
         f = self.f
-        self._outp.step(da, dv, dt, f.x.bg, f.x.ba)
+        self._outp.step(da, dv, dt, f.x.bg, f.x.ba, f.x.kg)
         acc = self._acc
         acc[0] += da[0]
         acc[1] += da[1]
@@ -444,7 +446,7 @@ class InsEstimator(EstimatorBookkeeping):
         sd = [tilt_sd, tilt_sd, math.pi, *([ic.initial_velocity_sd_mps] * 3), *([1e3] * 3),
               *([ic.initial_gyro_bias_sd_rps] * 3), *([ic.initial_accel_bias_sd_mps2] * 3),
               ic.initial_wind_sd_mps, ic.initial_wind_sd_mps, ic.initial_baro_offset_sd_m,
-              ic.initial_pitot_scale_sd, ic.initial_mag_offset_sd_rad]
+              ic.initial_pitot_scale_sd, ic.initial_mag_offset_sd_rad, *([ic.initial_gyro_scale_sd] * 3)]
         if math.isfinite(self._baro_alt):
             self._alt_ref = self._baro_alt
             sd[8] = self.ic.baro_noise_m
@@ -534,7 +536,7 @@ class InsEstimator(EstimatorBookkeeping):
                 self._q_key = key
                 q1 = m.process_noise(1.0, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
                                      ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
-                                     ic.mag_offset_psd, self._wind_active, self._scale_active)
+                                     ic.mag_offset_psd, self._wind_active, self._scale_active, ic.gyro_scale_psd)
                 q3 = np.zeros(m.N_STATES)
                 q3[m.POS:m.POS + 3] = q1[m.POS:m.POS + 3]
                 q1[m.POS:m.POS + 3] = 0.0
@@ -572,6 +574,8 @@ class InsEstimator(EstimatorBookkeeping):
         x.bg = [min(lim, max(-lim, b)) for b in x.bg]
         lim = self.ic.max_accel_bias_mps2
         x.ba = [min(lim, max(-lim, b)) for b in x.ba]
+        lim = self.ic.max_gyro_scale
+        x.kg = [min(lim, max(-lim, k)) for k in x.kg]
         if not f.healthy(self._max_var):
             self._count_reset("navigation", "covariance diverged: filter re-initialised from the next samples")
             frame, alt_ref = self._frame, self._alt_ref
@@ -671,10 +675,14 @@ class InsEstimator(EstimatorBookkeeping):
             ratio = rt
             if not ok:
                 self._reject("airspeed_gated")
-        val, h = m.h_sideslip(x)
-        ok, rt = f.scalar(-val, h, ic.sideslip_noise_rad ** 2, ic.gate_chi2)
-        if not ok:
-            self._reject("sideslip_gated")
+        rt = 0.0
+        # (1 ms short: a 20 Hz pitot's 4th sample is 0.2 s on, to a rounding error)
+        if self._t_beta is None or not 0.0 <= t - self._t_beta < self._beta_min_dt - 1e-3:
+            self._t_beta = t
+            val, h = m.h_sideslip(x)
+            ok, rt = f.scalar(-val, h, ic.sideslip_noise_rad ** 2, ic.gate_chi2)
+            if not ok:
+                self._reject("sideslip_gated")
         self._ratios[0] = max(ratio, rt)
         if va is None and not self.pitot.usable:
             self._hold_wind(t)
@@ -1056,7 +1064,7 @@ class InsEstimator(EstimatorBookkeeping):
             va = va_sd = NAN
         vd_sd = sqrt(pvd) if pvd > 0.0 else 0.0
         p_, q_, r_ = self._rates
-        bg = x.bg
+        bg, kg = x.bg, x.kg
         if self._n_counted != self._counts_key:
             self._counts_key = self._n_counted
             self._counts = (dict(self.rejected), dict(self.resets))
@@ -1069,7 +1077,7 @@ class InsEstimator(EstimatorBookkeeping):
             t, roll, pitch, yaw if self._heading is not None else NAN, sd_roll, sd_pitch, sd_yaw,
             north, east, alt, n_sd, e_sd, alt_sd, lat, lon,
             gs, chi, gs_sd, chi_sd, wn, we, wn_sd, we_sd,
-            va, va_sd, -vd, vd_sd, p_ - bg[0], q_ - bg[1], r_ - bg[2], health,
+            va, va_sd, -vd, vd_sd, (p_ - bg[0]) * (1.0 - kg[0]), (q_ - bg[1]) * (1.0 - kg[1]), (r_ - bg[2]) * (1.0 - kg[2]), health,
         )
         self._est = est
         self._est_valid = True

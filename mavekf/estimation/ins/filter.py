@@ -6,8 +6,8 @@ Prediction
 ==========
 
 ``P ← F P Fᵀ + diag(Q)`` per filter step, with ``F`` from
-:func:`.model.transition`. ``F`` differs from the identity in five 3×3
-blocks only; the product is done as two dense 20×20 products anyway (numpy:
+:func:`.model.transition`. ``F`` differs from the identity in ten 3×3
+blocks only; the product is done as two dense 23×23 products anyway (numpy:
 ~2 µs each, cheaper than the bookkeeping of a block-sparse form in Python).
 ``P`` is re-symmetrised every 8th prediction (the product is symmetric to
 a rounding error per step).
@@ -63,12 +63,12 @@ class InsFilter:
         F = self._F  # the identity but at TRANSITION_INDEX (none on the diagonal), overwritten each step
         F.put(m.TRANSITION_INDEX, m.transition_entries(self.x, dang, dvel, dt))
         m.predict_nominal(self.x, dang, dvel, dt)
-        P = F.dot(self.P).dot(F.T)  # .dot: less call overhead than @ at 20×20
+        P = F.dot(self.P).dot(F.T)  # .dot: less call overhead than @ at 23×23
         P.flat[:: m.N_STATES + 1] += qdiag
         self._n_predict += 1
         if not self._n_predict & 7:
             # (F P) Fᵀ is symmetric to a rounding error per step: restore it
-            # every 8th step rather than pay two 20×20 operations each time
+            # every 8th step rather than pay two 23×23 operations each time
             P += P.T
             P *= 0.5
         self.P = P

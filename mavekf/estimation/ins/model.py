@@ -28,10 +28,13 @@ Nominal state (:class:`Nominal`)
 ``dm``    magnetic heading offset: magnetometer heading =
           heading + ``dm`` (local field anomaly, declination error,
           calibration residual)                                    rad
+``kg``    gyro scale error (body): true rate =
+          ``(1 − kg) ⊙ (ω_m − bg)``                                 –
 ========  =======================================================  =====
 
-Error state (20 elements, indices below): ``δθ`` (3), ``δv`` (3), ``δp``
-(3), ``δbg`` (3), ``δba`` (3), ``δw`` (2), ``δbb``, ``δs``, ``δdm``. The
+Error state (23 elements, indices below): ``δθ`` (3), ``δv`` (3), ``δp``
+(3), ``δbg`` (3), ``δba`` (3), ``δw`` (2), ``δbb``, ``δs``, ``δdm``,
+``δkg`` (3). The
 attitude error is a small rotation in **NED** axes: ``R = (I + [δθ]×) R̂``
 (:func:`inject`); tilt errors are then ``δθ_N, δθ_E`` and the heading error
 mostly ``δθ_D``, whatever the vehicle's attitude — no Euler singularity, a
@@ -51,6 +54,14 @@ Why these states (and not more)
 * Pitot scale: a wrong pressure-to-airspeed ratio (ArduPilot's ARSPD_RATIO,
   probe position error) makes the wind wrong by the same relative amount;
   in turns GPS ground speed separates the two.
+* Gyro scale: ArduPilot calibrates the gyro's offsets, never its scale,
+  and a MEMS gyro's sensitivity is off by 1-3 % (MPU-6000 ±3 %, ICM-20602
+  ±1 % datasheet tolerance). 1 % of a 25 °/s turn is 0.25 °/s: a 180°
+  reversal leaves 1.8° of heading error, and a loiter's steady turn rate
+  looks like a gyro bias that is wrong again when the turn ends (measured
+  on the simulated mission, whose gyros have 1 % scale errors: the bias
+  states wandered 0.1-0.15 °/s). Turns of both signs and straight flight
+  separate scale from bias. (EKF3 models neither; PX4 EKF2 neither.)
 * Magnetic heading offset instead of 3-D field states: the local field
   differs from the model (WMM) by degrees, and a 3-D magnetometer fusion with
   a wrong inclination would tilt the attitude; fusing only the
@@ -63,8 +74,8 @@ Discrete prediction (:func:`predict_nominal`)
 =============================================
 
 Inputs are the IMU's delta angle ``Δθ_m`` and delta velocity ``Δv_m`` over
-``dt`` (accumulated from one or several samples). With ``Δθ = Δθ_m − bg dt``
-and ``Δv = Δv_m − ba dt``::
+``dt`` (accumulated from one or several samples). With
+``Δθ = (1 − kg) ⊙ (Δθ_m − bg dt)`` and ``Δv = Δv_m − ba dt``::
 
     q⁺ = q ⊗ Exp(Δθ)
     Δv_n = R(q) (Δv + ½ Δθ × Δv)           (velocity rotation in the interval)
@@ -78,10 +89,11 @@ Error-state transition (:func:`transition`), first order in ``δx`` and in
 the rotation of one step (``R_m = R(q)(I + ½[Δθ]×)`` the rotation at the
 middle of the interval)::
 
-    δθ⁺ = δθ − R_m δbg dt
-    δv⁺ = δv − [Δv_n]× δθ − R_m δba dt + ½ R(q)[Δv]× δbg dt
+    δΔθ = −(1 − kg) ⊙ δbg dt − u ⊙ δkg,    u = Δθ_m − bg dt
+    δθ⁺ = δθ + R_m δΔθ
+    δv⁺ = δv − [Δv_n]× δθ − R_m δba dt − ½ R(q)[Δv]× δΔθ
     δp⁺ = δp + δv dt + ½ dt (δv⁺ − δv)
-    (biases, wind, offsets: random walks)
+    (biases, scales, wind, offsets: random walks)
 
 Process noise (:func:`process_noise`) is diagonal: the gyro and
 accelerometer white noises are isotropic, so ``R Q Rᵀ = Q`` and no rotation
@@ -106,7 +118,7 @@ import numpy as np
 
 from ..settings import G0
 
-N_STATES = 20
+N_STATES = 23
 """Size of the error state."""
 
 # error-state indices
@@ -119,9 +131,10 @@ WIND = 15  # wind N, E, 2
 BARO = 17  # baro offset
 SCALE = 18  # pitot scale
 MAGOFF = 19  # magnetic heading offset
+GS = 20  # gyro scale error, 3
 
 STATE_NAMES = ("att_n", "att_e", "att_d", "vn", "ve", "vd", "pn", "pe", "pd",
-               "bgx", "bgy", "bgz", "bax", "bay", "baz", "wn", "we", "baro", "scale", "mag_offset")
+               "bgx", "bgy", "bgz", "bax", "bay", "baz", "wn", "we", "baro", "scale", "mag_offset", "kgx", "kgy", "kgz")
 
 
 # ---------------------------------------------------------------- rotations
@@ -255,10 +268,10 @@ class Nominal:
     """The nominal state as plain floats (the runtime reads and writes them
     one by one; numpy scalars would cost more than the arithmetic)."""
 
-    __slots__ = ("q", "v", "p", "bg", "ba", "w", "bb", "s", "dm")
+    __slots__ = ("q", "v", "p", "bg", "ba", "w", "bb", "s", "dm", "kg")
 
     def __init__(self, q=(1.0, 0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), p=(0.0, 0.0, 0.0), bg=(0.0, 0.0, 0.0),
-                 ba=(0.0, 0.0, 0.0), w=(0.0, 0.0), bb=0.0, s=1.0, dm=0.0):
+                 ba=(0.0, 0.0, 0.0), w=(0.0, 0.0), bb=0.0, s=1.0, dm=0.0, kg=(0.0, 0.0, 0.0)):
         self.q = tuple(float(x) for x in q)
         self.v = [float(x) for x in v]
         self.p = [float(x) for x in p]
@@ -268,9 +281,10 @@ class Nominal:
         self.bb = float(bb)
         self.s = float(s)
         self.dm = float(dm)
+        self.kg = [float(x) for x in kg]
 
     def copy(self) -> "Nominal":
-        return Nominal(self.q, self.v, self.p, self.bg, self.ba, self.w, self.bb, self.s, self.dm)
+        return Nominal(self.q, self.v, self.p, self.bg, self.ba, self.w, self.bb, self.s, self.dm, self.kg)
 
 
 def inject(x: Nominal, dx) -> None:
@@ -278,12 +292,13 @@ def inject(x: Nominal, dx) -> None:
     (``q ← Exp(δθ) ⊗ q``), everything else adds."""
     d = dx.tolist() if isinstance(dx, np.ndarray) else [float(v) for v in dx]  # one conversion, not 20 numpy scalars
     x.q = quat_normalise(quat_mult(quat_exp(d[0], d[1], d[2]), x.q))
-    v, p, bg, ba = x.v, x.p, x.bg, x.ba
+    v, p, bg, ba, kg = x.v, x.p, x.bg, x.ba, x.kg
     for i in range(3):
         v[i] += d[VEL + i]
         p[i] += d[POS + i]
         bg[i] += d[BG + i]
         ba[i] += d[BA + i]
+        kg[i] += d[GS + i]
     x.w[0] += d[WIND]
     x.w[1] += d[WIND + 1]
     x.bb += d[BARO]
@@ -303,6 +318,7 @@ def difference(a: Nominal, b: Nominal) -> np.ndarray:
     d[BARO] = a.bb - b.bb
     d[SCALE] = a.s - b.s
     d[MAGOFF] = math.atan2(math.sin(a.dm - b.dm), math.cos(a.dm - b.dm))
+    d[GS:GS + 3] = np.subtract(a.kg, b.kg)
     return d
 
 
@@ -311,8 +327,10 @@ def difference(a: Nominal, b: Nominal) -> np.ndarray:
 def predict_nominal(x: Nominal, dang, dvel, dt: float) -> None:
     """Strapdown step (module doc) in place; ``dang``, ``dvel`` are the raw
     delta angle (rad) and delta velocity (m/s) in body axes over ``dt``."""
-    bg, ba = x.bg, x.ba
-    ax_, ay_, az_ = dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt
+    bg, ba, kg = x.bg, x.ba, x.kg
+    ax_ = (dang[0] - bg[0] * dt) * (1.0 - kg[0])
+    ay_ = (dang[1] - bg[1] * dt) * (1.0 - kg[1])
+    az_ = (dang[2] - bg[2] * dt) * (1.0 - kg[2])
     ux, uy, uz = dvel[0] - ba[0] * dt, dvel[1] - ba[1] * dt, dvel[2] - ba[2] * dt
     # ½ Δθ × Δv: the velocity increment turns with the body during the step
     wx = ux + 0.5 * (ay_ * uz - az_ * uy)
@@ -346,6 +364,9 @@ def _transition_index() -> np.ndarray:
     block(POS, ATT)    # δp ← δθ
     block(POS, BG)     # δp ← δbg
     block(POS, BA)     # δp ← δba
+    block(ATT, GS)     # δθ ← δkg
+    block(VEL, GS)     # δv ← δkg
+    block(POS, GS)     # δp ← δkg
     idx.extend((POS + i) * N_STATES + VEL + i for i in range(3))  # δp ← δv
     return np.array(idx)
 
@@ -358,8 +379,10 @@ def transition_entries(x: Nominal, dang, dvel, dt: float) -> list:
     :data:`TRANSITION_INDEX`, in plain floats: building them with numpy 3×3
     operations costs several times more than the arithmetic. The algebra is
     the module doc's, written out."""
-    bg, ba = x.bg, x.ba
-    tx, ty, tz = dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt
+    bg, ba, kg = x.bg, x.ba, x.kg
+    gx, gy, gz = dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt  # u of the module doc
+    sx, sy, sz = 1.0 - kg[0], 1.0 - kg[1], 1.0 - kg[2]
+    tx, ty, tz = gx * sx, gy * sy, gz * sz
     ux, uy, uz = dvel[0] - ba[0] * dt, dvel[1] - ba[1] * dt, dvel[2] - ba[2] * dt
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation(x.q)
     ht = 0.5
@@ -391,12 +414,19 @@ def transition_entries(x: Nominal, dang, dvel, dt: float) -> list:
     c20 = k * (r21 * uz - r22 * uy)
     c21 = k * (-r20 * uz + r22 * ux)
     c22 = k * (r20 * uy - r21 * ux)
+    # ∂Δθ/∂bg = −dt (1 − kg), ∂Δθ/∂kg = −u: the columns of R_m and of
+    # ½ R [Δv]× scaled by them (c above carries the dt already)
     a = -dt
     rm = [a * m00, a * m01, a * m02, a * m10, a * m11, a * m12, a * m20, a * m21, a * m22]
+    rb = [rm[0] * sx, rm[1] * sy, rm[2] * sz, rm[3] * sx, rm[4] * sy, rm[5] * sz, rm[6] * sx, rm[7] * sy, rm[8] * sz]
     b = [0.0, ad, -ae, -ad, 0.0, an, ae, -an, 0.0]  # −[Δv_n]×
-    c = [c00, c01, c02, c10, c11, c12, c20, c21, c22]
+    cb = [c00 * sx, c01 * sy, c02 * sz, c10 * sx, c11 * sy, c12 * sz, c20 * sx, c21 * sy, c22 * sz]
+    rk = [-m00 * gx, -m01 * gy, -m02 * gz, -m10 * gx, -m11 * gy, -m12 * gz, -m20 * gx, -m21 * gy, -m22 * gz]
+    kx, ky, kz = gx / dt, gy / dt, gz / dt
+    ck = [c00 * kx, c01 * ky, c02 * kz, c10 * kx, c11 * ky, c12 * kz, c20 * kx, c21 * ky, c22 * kz]
     h = 0.5 * dt
-    return (rm + b + c + rm + [h * v for v in b] + [h * v for v in c] + [h * v for v in rm] + [dt, dt, dt])
+    return (rb + b + cb + rm + [h * v for v in b] + [h * v for v in cb] + [h * v for v in rm]
+            + rk + ck + [h * v for v in ck] + [dt, dt, dt])
 
 
 def transition(x: Nominal, dang, dvel, dt: float) -> np.ndarray:
@@ -409,7 +439,7 @@ def transition(x: Nominal, dang, dvel, dt: float) -> np.ndarray:
 
 def process_noise(dt: float, gyro_noise: float, accel_noise: float, gyro_bias_psd: float, accel_bias_psd: float,
                   wind_psd: float, baro_psd: float, scale_psd: float, mag_offset_psd: float,
-                  wind_active: bool = True, scale_active: bool = True) -> np.ndarray:
+                  wind_active: bool = True, scale_active: bool = True, gyro_scale_psd: float = 0.0) -> np.ndarray:
     """Diagonal of ``Q dt`` for one step of ``dt`` (module doc): white-noise
     densities ``gyro_noise`` (rad/s/√Hz) and ``accel_noise`` (m/s²/√Hz),
     random-walk PSDs for the rest (unit²/s). Inactive wind / scale states
@@ -424,6 +454,7 @@ def process_noise(dt: float, gyro_noise: float, accel_noise: float, gyro_bias_ps
     q[BARO] = baro_psd * dt
     q[SCALE] = scale_psd * dt if scale_active else 0.0
     q[MAGOFF] = mag_offset_psd * dt
+    q[GS:GS + 3] = gyro_scale_psd * dt
     return q
 
 
