@@ -195,6 +195,14 @@ class AttitudeConfig:
     in steady flight)."""
     max_sd_rad: float = 0.6
     """A roll or pitch σ above this (rad) means divergence: reset the stage."""
+    beyond_reach_time_s: float = 1.0
+    """Where the accelerometer is a tilt sensor (body rates below
+    ``gyro_bias_max_rate_rps``, |f| within ``align_tolerance_g`` of g) and shows a
+    tilt more than 20° from the state's, beyond what the linearised update bridges,
+    at every check for this long, stage 1 is re-aligned from it (counted,
+    reported; ``supervision.AttitudeSupervisor.beyond_reach_for``). 0 = off. The
+    gate alone misses it: log171's copter lay inverted for 13 s under a state at
+    the pitch limit whose accelerometer innovations passed it."""
     divergence_time_s: float = 5.0
     """An accelerometer axis gated at every update for this long re-opens
     the covariance (a soft reset, counted and reported: the state may be

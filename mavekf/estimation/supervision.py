@@ -101,7 +101,8 @@ REFUSED: tuple = ()
 class AttitudeSupervisor:
     """Decides stage 1's resets (see the module docstring)."""
 
-    __slots__ = ("timer", "reopened", "idle", "max_var", "initial_sd", "gap_rate", "tolerance_g", "cos_linear")
+    __slots__ = ("timer", "reopened", "idle", "max_var", "initial_sd", "gap_rate", "tolerance_g", "cos_linear",
+                 "reach_time", "reach_w2", "t_reach", "beyond_since")
 
     def __init__(self, cfg: EstimatorConfig):
         a = cfg.attitude
@@ -117,6 +118,35 @@ class AttitudeSupervisor:
         # beyond ~20° of tilt error stage 1's linearised update cannot pull
         # the state back (the same bound caps its discretisation noise)
         self.cos_linear = math.cos(min(math.radians(20.0), a.max_sd_rad))
+        self.reach_time = a.beyond_reach_time_s
+        self.reach_w2 = a.gyro_bias_max_rate_rps**2
+        self.t_reach = -math.inf  # next reach check, s
+        self.beyond_since: Optional[float] = None
+
+    REACH_PERIOD_S = 0.1
+
+    def beyond_reach_for(self, t: float, att: AttitudeStage, ax: float, ay: float, az: float, p: float, q: float,
+                         r: float, va: float, usable: bool = True) -> bool:
+        """Every ``REACH_PERIOD_S`` (the caller checks :attr:`t_reach`): True when the
+        accelerometer, a tilt sensor now (rates below ``gyro_bias_max_rate_rps``, |f|
+        within ``align_tolerance_g`` of g), has shown a tilt beyond the linearised
+        update's reach of the state at every check for ``beyond_reach_time_s``. Its
+        gate cannot say so: the noise R (model error, a manoeuvre's) passes a 10 m/s²
+        innovation, and a state at the pitch limit or upright over an inverted vehicle
+        (log171's crash) takes it without moving. ``usable``: no saturated axis."""
+        self.t_reach = t + self.REACH_PERIOD_S
+        if self.reach_time <= 0.0:
+            return False
+        if usable and p * p + q * q + r * r < self.reach_w2 and self._beyond_reach(att, ax, ay, az, q, r, va):
+            since = self.beyond_since
+            if since is None:
+                self.beyond_since = t
+            elif t - since >= self.reach_time:
+                self.beyond_since = None
+                return True
+        else:
+            self.beyond_since = None
+        return False
 
     def check(self, t: float, att: AttitudeStage, ax: float, ay: float, az: float, q: float, r: float,
               va: float) -> int:

@@ -478,6 +478,32 @@ def test_bias_drift_during_a_long_turn_is_relearnt_faster_after_it():
     assert rms[4.0][0] < 0.85 * rms[1.0][0] and rms[4.0][1] < 0.9 * rms[1.0][1], rms
 
 
+def test_a_state_beyond_the_accelerometer_reach_is_realigned_without_waiting_for_the_gate():
+    """Level flight, stage 1's pitch thrown to its 85° limit (where a tumble can leave it):
+    the accelerometer's innovations (≤ 10 m/s² per axis) pass the gate, whose noise allows
+    a model error, and at the pitch limit the update barely moves the state (36 s to come
+    back with the check off). Beyond the linearised update's reach (20°) of a tilt sensor
+    (|f| ≈ g, low rates) for ``beyond_reach_time_s``, it is re-aligned (counted)."""
+    fl = make_flight(seed=3, duration_s=90.0, turn=(200.0, 210.0))
+    back, resets = {}, {}
+    for reach_s in (0.0, 1.0):
+        c = _cfg()
+        c.attitude.beyond_reach_time_s = reach_s
+        ekf = CascadedEKF(c)
+        thrown = False
+        for kind, s in fl.events():
+            getattr(ekf, "update_" + kind)(s)
+            if kind == "imu":
+                if not thrown and s.time_s >= 50.0:
+                    ekf.att.theta = math.radians(85.0)
+                    thrown = True
+                if thrown and reach_s not in back and abs(ekf.att.theta) < math.radians(5.0):
+                    back[reach_s] = s.time_s - 50.0
+        resets[reach_s] = ekf.resets.get("attitude", 0)
+    assert back[1.0] < 1.5 and resets[1.0] == 1, (back, resets)
+    assert back.get(0.0, math.inf) > 10.0 and resets[0.0] == 0, (back, resets)
+
+
 def test_altitude_published_at_the_estimate_time_after_an_input_gap():
     """A busy link drops seconds of data; the IMU resumes before the next
     pressure sample. The estimate (time = the IMU's) must carry the altitude

@@ -87,10 +87,14 @@ def test_dataflash_copter_49hz_and_its_crash(public_replay):
     now the attitude is re-aligned from it and ends upside down, like ATT:
     at the first expiry of the 5 s gate timer, since re-opening cannot pull
     a 180° error in (5.1 s after ATT settles inverted; 10.2 s when it
-    re-opened first). Since stage 1's GPS tilt reference (bb3a316) the state
-    re-initialised in the tumble comes back near upright and the gate timer
-    starts 2 s later: 7.1 s, still the first expiry (a regression of 2 s in
-    crash detection, not yet understood; the test guards it there)."""
+    re-opened first). With stage 1's GPS tilt reference (bb3a316) it was 7.1 s:
+    the tumble left the state near upright, the impact's GPS residual inflated
+    the accelerometer's noise so that its innovations passed the gate for 2 s,
+    and the tilt reference (two horizontal rows: zero for an upright and an
+    inverted attitude alike) held the state upright meanwhile. The
+    supervisor's reach check (beyond_reach_time_s) re-aligns a state the
+    accelerometer, a tilt sensor at rest, shows more than 20° off for 1 s,
+    gated or not: 1.3 s."""
     import math
 
     import numpy as np
@@ -108,4 +112,4 @@ def test_dataflash_copter_49hz_and_its_crash(public_replay):
     assert abs(math.degrees(E[-1, EST_INDEX["roll"]])) > 150.0
     upright_ours = t_est[np.abs(np.degrees(E[:, EST_INDEX["roll"]])) <= 150.0][-1]
     upright_ap = R[np.abs(np.degrees(R[:, 2])) <= 150.0][-1, 1]
-    assert upright_ours - upright_ap < 7.6  # the first expiry of the 5 s gate timer, not the second
+    assert upright_ours - upright_ap < 2.5  # the 1 s reach check, not the 5 s gate timer
