@@ -19,10 +19,16 @@ M_PER_DEG = 6378137.0 * math.pi / 180.0
 
 
 def _estimate(t, roll, pitch, yaw, lat, lon, wn, we):
-    h = EstimatorHealth(True, True, True, True, True, True, 0.0, 0.0, 0.0, {}, {})
+    h = EstimatorHealth(attitude_ok=True, heading_ok=True, navigation_ok=True, gps_ok=True, mag_used=True,
+                        airspeed_measured=True, attitude_test_ratio=0.0, heading_test_ratio=0.0,
+                        navigation_test_ratio=0.0, rejected={}, resets={})
     nan = math.nan
-    return Estimate(t, roll, pitch, yaw, nan, nan, nan, 0.0, 0.0, 100.0, nan, nan, nan, lat, lon,
-                    20.0, 0.0, nan, nan, wn, we, nan, nan, 20.0, nan, 0.0, nan, 0.0, 0.0, 0.0, h)
+    return Estimate(time_s=t, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, roll_sd=nan, pitch_sd=nan, yaw_sd=nan,
+                    north_m=0.0, east_m=0.0, alt_m=100.0, north_sd=nan, east_sd=nan, alt_sd=nan, lat_deg=lat, lon_deg=lon,
+                    groundspeed_mps=20.0, course_rad=0.0, groundspeed_sd=nan, course_sd=nan,
+                    wind_north_mps=wn, wind_east_mps=we, wind_north_sd=nan, wind_east_sd=nan,
+                    airspeed_mps=20.0, airspeed_sd=nan, climb_rate_mps=0.0, climb_rate_sd=nan,
+                    p_rps=0.0, q_rps=0.0, r_rps=0.0, health=h)
 
 
 def _flight(n=1000, dt=0.02):
