@@ -25,6 +25,11 @@ Method (everything real, on UDP loopback):
 5. Steady CPU (``cpu_us_per_imu_sample_steady``, :func:`measure_steady`): the
    same flight through the same daemon code in this process, one datagram
    per step without the waits of real time: the code's own cost.
+6. Wake-ups: the daemon's wake-ups per IMU sample (its voluntary context
+   switches in the window), and the floor of one wake-up on this machine now
+   (``wake_floor_us``, :func:`measure_wake_floor`): the CPU a Python process
+   that does nothing but ``poll`` a UDP socket and read a datagram takes per
+   datagram at the same rate. Live ≈ steady + wake-ups × (floor + cold caches).
 
 CPU time is not immune to a loaded machine: a process woken ~280 times a
 second onto a core another process keeps busy finds its caches cold, and its
@@ -128,6 +133,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
             sent = {}
             latencies = []
             cpu0 = cpu1 = None
+            wakes0 = wakes1 = 0
             imu_in_window = 0
             start = time.perf_counter()
             i = 0
@@ -140,6 +146,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
                     if t_us is not None:
                         if cpu0 is None and t_rel >= warmup_s:
                             cpu0 = (_cpu_seconds(proc), time.perf_counter())
+                            wakes0 = _wakes(daemon.pid)
                         if cpu0 is not None:
                             imu_in_window += 1
                         sent[int(t_us / 1000.0 + 0.5)] = time.perf_counter()
@@ -150,6 +157,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
                 if r:
                     _receive(lsock, parser, sent, latencies, cpu0 is not None)
             cpu1 = (_cpu_seconds(proc), time.perf_counter())
+            wakes1 = _wakes(daemon.pid)
             end = time.perf_counter() + 0.3
             while time.perf_counter() < end:
                 r, _, _ = select.select([lsock], [], [], 0.05)
@@ -181,6 +189,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
         "latency_max_ms": round(lat[-1] * 1e3, 3),
         "cpu_percent_of_one_core": round(100.0 * cpu_s / wall, 2),
         "cpu_us_per_imu_sample": round(1e6 * cpu_s / max(imu_in_window, 1), 1),
+        "wakes_per_imu_sample": round((wakes1 - wakes0) / max(imu_in_window, 1), 2),
     }
 
 
@@ -267,6 +276,74 @@ def _cpu_seconds(proc) -> float:
         return c.user + c.system
 
 
+def _wakes(pid: int) -> int:
+    """Voluntary context switches of all of ``pid``'s threads (each a sleep and a wake-up); 0 off Linux."""
+    base = f"/proc/{pid}/task"
+    total = 0
+    try:
+        for tid in os.listdir(base):
+            with open(f"{base}/{tid}/status") as f:
+                for line in f:
+                    if line.startswith("voluntary_ctxt_switches:"):
+                        total += int(line.split()[1])
+    except (OSError, ValueError):
+        return 0
+    return total
+
+
+# The floor of a wake-up: poll one UDP socket, read what came, nothing else; CPU by the scheduler's account
+_IDLE_READER = """
+import os, select, socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", 0))
+s.setblocking(False)
+print(s.getsockname()[1], flush=True)
+p = select.poll()
+p.register(s.fileno(), select.POLLIN)
+n, want, t0 = 0, int(sys.argv[1]), None
+def ns():
+    with open("/proc/self/schedstat") as f:
+        return int(f.read().split()[0])
+while n < want:
+    p.poll(2000)
+    try:
+        while True:
+            s.recv(2048)
+            n += 1
+            if n == 50:
+                t0 = ns()
+    except BlockingIOError:
+        pass
+print((ns() - t0) / 1e3 / max(n - 50, 1), flush=True)
+"""
+
+
+def measure_wake_floor(rate_hz: float, window_s: float = 5.0) -> float:
+    """CPU µs per datagram of a Python process that only waits for and reads a
+    40-byte datagram sent ``rate_hz`` times a second (one wake-up each): what
+    any Python daemon on this machine pays per wake-up, now. NaN off Linux."""
+    if not os.path.exists("/proc/self/schedstat"):
+        return float("nan")
+    n = int(rate_hz * window_s) + 50
+    child = subprocess.Popen([sys.executable, "-c", _IDLE_READER, str(n)], stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(child.stdout.readline())
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        t = time.perf_counter()
+        for _ in range(n + 5):
+            t += 1.0 / rate_hz
+            while (left := t - time.perf_counter()) > 0:
+                time.sleep(left)
+            sock.sendto(b"\0" * 40, ("127.0.0.1", port))
+        sock.close()
+        out, _ = child.communicate(timeout=10)
+        return round(float(out.strip()), 1)
+    except (ValueError, subprocess.TimeoutExpired):
+        child.kill()
+        child.communicate()
+        return float("nan")
+
+
 def _receive(lsock, parser, sent, latencies, record: bool) -> None:
     while True:
         try:
@@ -291,16 +368,19 @@ def main(args) -> int:
         packets = flight_packets(r, args.warmup + window, not args.no_truth)
         res = measure(r, window, args.warmup, not args.no_truth, args.estimator, packets)
         res.update(measure_steady(packets, args.warmup, args.estimator))
+        res["wake_floor_us"] = measure_wake_floor(r)
         results.append(res)
     if args.json:
         print(json.dumps({"results": results, "cpu_count": os.cpu_count(), "load_average": os.getloadavg()}, indent=2))
         return 0
     print(f"input: the simulator's stream {'without' if args.no_truth else 'with'} its truth messages; estimator {estimator_kind(args.estimator)}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11} {'steady µs/IMU':>14}")
+    print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11} {'steady µs/IMU':>14} {'wakes/IMU':>10} {'wake floor µs':>14}")
     for x in results:
         print(f"{x['imu_rate_hz']:7g} {x['messages_per_s']:7.0f} {x['latency_median_ms']:10.3f} {x['latency_p99_ms']:8.3f} {x['latency_max_ms']:8.3f} "
-              f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f} {x['cpu_us_per_imu_sample_steady']:14.1f}")
+              f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f} {x['cpu_us_per_imu_sample_steady']:14.1f} "
+              f"{x['wakes_per_imu_sample']:10.2f} {x['wake_floor_us']:14.1f}")
     print("steady: the same daemon stepped datagram by datagram, no real time (warm caches): the code's own cost")
+    print("wake floor: CPU per wake-up of a Python process that only polls a UDP socket and reads, at the same rate, now")
     print("targets: median < 1 ms; CPU < 5 % of one core and <= 150 µs per IMU sample at 100 Hz")
     return 0

@@ -4,6 +4,8 @@ simulator flight stepped datagram by datagram (the live measurement is a
 
 from __future__ import annotations
 
+import time
+
 from mavekf.bench.latency import flight_packets, measure_steady
 
 
@@ -17,3 +19,28 @@ def test_steady_cpu_is_measured_over_a_daemon_that_publishes():
     assert 1.0 < r["cpu_us_per_imu_sample_steady"] < 20_000.0
     r_ins = measure_steady(packets, 2.0, estimator="ins")
     assert r_ins["steady_datagrams_out"] >= 0.9 * 50 * 5.0
+
+
+def test_wake_ups_are_counted_and_their_floor_measured():
+    """A process that sleeps 30 times is woken at least 30 times; the floor of
+    a wake-up (an idle Python reader of 100 datagrams/s) is a real CPU time,
+    below the 10 ms between datagrams."""
+    import math
+    import subprocess
+    import sys
+
+    from mavekf.bench.latency import _wakes, measure_wake_floor
+
+    child = subprocess.Popen([sys.executable, "-c", "import time, sys\nsys.stdin.readline()\n"
+                              "for _ in range(30): time.sleep(0.01)\nsys.stdin.readline()"],
+                             stdin=subprocess.PIPE, text=True)
+    try:
+        before = _wakes(child.pid)
+        child.stdin.write("\n")
+        child.stdin.flush()
+        time.sleep(1.0)
+        assert _wakes(child.pid) - before >= 30
+    finally:
+        child.communicate("\n", timeout=10)
+    floor = measure_wake_floor(100.0, 2.0)
+    assert math.isfinite(floor) and 1.0 < floor < 10_000.0
