@@ -639,6 +639,14 @@ class InsConfig:
     gps_height_noise_m: float = 2.0
     """Floor of the GPS altitude σ, m (GPS height errors are slow; the baro
     carries the altitude, GPS teaches its offset)."""
+    gps_height_correlation_s: float = 300.0
+    """Correlation time of GPS height errors, s: they follow the satellite
+    geometry and the atmosphere, which change over minutes to tens of
+    minutes (the simulator's receiver: 1100 s). With a baro, a fix's
+    height variance is inflated by this over the fix interval, one fix's
+    information per correlation time: fused as independent at 5 Hz the GPS
+    pulled the baro offset along a height error that drifted 7 m in 10 min
+    (mission seed 2: loiter altitude 9.3 m RMS; 4.6 m with it)."""
     baro_noise_m: float = 1.0
     """Barometric altitude σ per sample, m (MS5611 ~0.1 m plus static-port
     pressure error in manoeuvres)."""

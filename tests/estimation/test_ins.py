@@ -370,3 +370,20 @@ def test_sideslip_fused_at_its_own_rate(pressure_every):
 
     run(est, fl, on_step=on_step)
     assert abs(len(seen) - 20.0 * est.ic.sideslip_max_rate_hz) <= 2, len(seen)
+
+
+@pytest.mark.slow
+def test_gps_height_drift_does_not_drag_the_baro_altitude():
+    """A GPS height that drifts 8 m over 4 minutes (its errors follow the
+    satellite geometry) while the baro holds: the altitude stays with the
+    baro, as GPS heights closer than their correlation time are one fix's
+    information, not hundreds."""
+    res = {}
+    for name, tau in (("correlated", None), ("independent", 0.0)):
+        fl = make_flight(duration_s=300.0)
+        fl.gps = [g._replace(alt_m=g.alt_m + 8.0 * min(1.0, max(0.0, (g.time_s - 60.0) / 240.0))) for g in fl.gps]
+        est = InsEstimator(_cfg(gps_delay_s=0.0) if tau is None else _cfg(gps_delay_s=0.0, gps_height_correlation_s=tau))
+        pairs = run(est, fl)
+        res[name] = max(abs(e.alt_m - tr[6]) for tr, e in pairs if tr[0] > 250.0)
+    assert res["correlated"] < 3.0, res
+    assert res["independent"] > 2.0 * res["correlated"], res

@@ -142,7 +142,8 @@ class InsEstimator(EstimatorBookkeeping):
         self._frame: Optional[LocalFrame] = None
         self._alt_ref: Optional[float] = None  # altitude (MSL, or baro) of p_D = 0
         self._baro_alt = NAN
-        self._t_baro: Optional[float] = None
+        self._t_baro: Optional[float] = None  # horizon time of the last baro fused
+        self._t_gps_h: Optional[float] = None  # horizon time of the last GPS height
         self._va = NAN
         self._t_va: Optional[float] = None
         self._va_event = False
@@ -616,6 +617,7 @@ class InsEstimator(EstimatorBookkeeping):
     # ------------------------------------------------------------ fusion
     def _fuse(self, t: float, kind: str, data) -> None:
         if kind == "baro":
+            self._t_baro = t
             self._fuse_baro(data)
         elif kind == "tas":
             self._fuse_air(t, data)
@@ -804,7 +806,17 @@ class InsEstimator(EstimatorBookkeeping):
             okv &= ok
             rp = max(rp, rt)
         val, h = m.h_height(x)
-        okh, _ = f.scalar((alt - self._alt_ref) - val, h, sd_h * sd_h, gate)
+        r_h = sd_h * sd_h
+        tb, tg = self._t_baro, self._t_gps_h
+        self._t_gps_h = t
+        if tb is not None and t - tb < 1.0 and tg is not None and 0.0 < t - tg < ic.gps_height_correlation_s:
+            # GPS height errors persist for minutes (satellite geometry,
+            # atmosphere): fixes closer than that are not independent, and
+            # fused as if they were they pulled the baro offset along a GPS
+            # drifting 7 m in 10 min. One fix's worth of information per
+            # correlation time; the baro carries the altitude in between.
+            r_h *= ic.gps_height_correlation_s / (t - tg)
+        okh, _ = f.scalar((alt - self._alt_ref) - val, h, r_h, gate)
         f.commit()
         self._ratios[2] = rp
         if not okp:
