@@ -200,10 +200,12 @@ class AttitudeStage:
         v = self.p22 + var
         self.p22 = v if v < cap else (self.p22 if self.p22 > cap else cap)
 
-    def predict(self, p: float, q: float, r: float, dt: float, extra_var: float = 0.0, cap: float = 0.0) -> None:
+    def predict(self, p: float, q: float, r: float, dt: float, extra_var: float = 0.0, cap: float = 0.0,
+                q_scale: float = 1.0) -> None:
         """One step on the rates ``p q r`` over ``dt``; ``extra_var`` (rad²,
         e.g. the input-discretisation error) is added to roll and pitch
-        first, as :meth:`inflate` with ``cap`` (one call on the hot path)."""
+        first, as :meth:`inflate` with ``cap`` (one call on the hot path);
+        the process noise is ``q_scale`` × the configured PSD."""
         self.dphi = self.dtheta = 0.0
         phi, theta = self.phi, self.theta
         sf, cf = math.sin(phi), math.cos(phi)
@@ -219,7 +221,7 @@ class AttitudeStage:
             p11 = v if v < cap else (p11 if p11 > cap else cap)
             v = p22 + extra_var
             p22 = v if v < cap else (p22 if p22 > cap else cap)
-        qd = self.qpsd * dt
+        qd = self.qpsd * dt * q_scale
         # P = Φ P Φᵀ + Q dt with Φ = I + A dt: the first-order form
         # P + (AP + PAᵀ) dt drops A P Aᵀ dt², and without it a long dt (1 Hz
         # tlog IMU) at high rates leaves P indefinite (then σ² < 0 downstream)

@@ -221,8 +221,12 @@ class CascadedEKF(EstimatorBookkeeping):
         vd = dt * dt * (dp * dp + dq * dq + dr * dr) * kb * (1.0 / 12.0)
         pm, qm, rm = pf - 0.5 * dp, qf - 0.5 * dq, rf - 0.5 * dr
         # predict on the interval's mean rates; the accelerometer model's
-        # centripetal terms use the rates at the sample's own instant
-        att.predict(pm, qm, rm, dt, vd, self._vd_cap)
+        # centripetal terms use the rates at the sample's own instant. The
+        # process noise is mostly the residual gyro bias: it grows with the bias
+        # integral's variance while that does not learn (gyro_bias.py)
+        gb = self.bias
+        qs = gb.variance_ratio(t)
+        att.predict(pm, qm, rm, dt, vd, self._vd_cap, qs)
         va = self.navc.va_use if self._wing else 0.0
         man = self.man
         if self._man_on and t - man.t_fix <= man.timeout:  # the GPS manoeuvre reference (manoeuvre.py)
@@ -240,14 +244,13 @@ class CascadedEKF(EstimatorBookkeeping):
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
         pd = (qm * sf + rm * cf) / math.cos(theta)  # ψ' from the corrected roll and pitch
-        gb = self.bias
         if (gb.k and t >= gb.from_t and pf * pf + qf * qf + rf * rf < gb.w2
                 and att.manoeuvre_var * dt <= gb.man_psd):  # not where the tilt reference is not trusted
             gb.step(t, dt)
             gb.from_attitude(att.dphi, att.dtheta, sf, cf)
         hdg = self.hdg
         if hdg.initialised:
-            hdg.predict(pd, dt, vd)
+            hdg.predict(pd, dt, vd, qs)
         if mb is not None:
             self.headc.mag_update(mb, t, pf, qf, rf)
         if self._man_on:

@@ -74,6 +74,15 @@ class GyroBiasLearner:
         p = p / (1.0 + p * dt * self.k)
         self.p = p if p < self.p_max else self.p_max
 
+    def variance_ratio(self, t: float) -> float:
+        """The bias variance at ``t`` in units of its steady state, grown since it
+        last learnt (:meth:`step`): the factor on stages 1 and 2's process noise,
+        which is mostly the residual bias (1 before learning starts)."""
+        if not self.k or t < self.from_t:
+            return 1.0
+        p = self.p + (t - self.t_p) * self.k if t > self.t_p else self.p
+        return p if p < self.p_max else self.p_max
+
     def from_attitude(self, dphi: float, dtheta: float, sf: float, cf: float) -> None:
         """The φ, θ part (call where :meth:`learns`, after :meth:`step`); ``sf, cf`` = sin φ, cos φ."""
         kb, lim, b = self.k * self.p, self.lim, self.bias

@@ -136,14 +136,14 @@ class HeadingStage:
         self.held = False
         self.initialised = True
 
-    def predict(self, psidot: float, dt: float, extra_var: float = 0.0) -> None:
-        """ψ += ψ' dt, P += Q dt (+ ``extra_var``, rad²: the input
+    def predict(self, psidot: float, dt: float, extra_var: float = 0.0, q_scale: float = 1.0) -> None:
+        """ψ += ψ' dt, P += q_scale Q dt (+ ``extra_var``, rad²: the input
         discretisation error the caller estimated)."""
         psi = self.psi + psidot * dt
         if psi > math.pi or psi <= -math.pi:
             psi = wrap_pi(psi)  # any size of step
         self.psi = psi
-        self.pp += self.qpsd * dt + extra_var
+        self.pp += self.qpsd * dt * q_scale + extra_var
 
     def rotate(self, dpsi: float) -> None:
         """Move the heading by ``dpsi`` (a change of reference, e.g. declination)."""

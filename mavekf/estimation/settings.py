@@ -172,8 +172,9 @@ class AttitudeConfig:
     """Extension: the bias integral is a scalar Kalman filter's steady state; its
     gain grows while it does not learn (the bias drifts through a long turn:
     ArduPilot SITL's gyro by up to 0.1 °/s in a minute) to (1 + T/τ)/τ after a pause of
-    T, at most this multiple of 1/τ (``gyro_bias.GyroBiasLearner.step``). 1 = the
-    fixed gain 1/τ."""
+    T, at most this multiple of 1/τ (``gyro_bias.GyroBiasLearner.step``); stages 1
+    and 2's process PSDs, mostly that residual bias, are scaled by the same variance
+    ratio. 1 = the fixed gain 1/τ and the fixed PSDs."""
     gyro_bias_heading_time_constant_s: float = 100.0
     """Time constant of the part of the bias integral that stage 2's
     corrections drive (the magnetometer, course): its errors (field anomaly,

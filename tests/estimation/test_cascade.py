@@ -460,8 +460,11 @@ def test_bias_gain_grows_while_learning_is_paused():
 
 def test_bias_drift_during_a_long_turn_is_relearnt_faster_after_it():
     """A gyro that drifts by 0.34 °/s during a 2-minute 35° turn, where the bias
-    integral does not learn (|ω| 0.43 rad/s): after the turn the grown gain takes the
-    roll error out faster than the fixed gain 1/τ."""
+    integral does not learn (|ω| 0.43 rad/s): the bias's variance grows meanwhile, and
+    with it stages 1 and 2's process noise (the residual bias is most of it) and,
+    after the turn, the integral's gain. In the turn the heading follows the
+    magnetometer closer and says it is less sure; after it the grown gain takes the
+    roll and pitch errors out faster than the fixed gain 1/τ."""
     fl = make_flight(seed=9, duration_s=330.0, bank_deg=35.0, turn=(100.0, 220.0))
 
     def drift(t):
@@ -469,13 +472,18 @@ def test_bias_drift_during_a_long_turn_is_relearnt_faster_after_it():
 
     fl.imu = [s._replace(p_rps=s.p_rps + drift(s.time_s), q_rps=s.q_rps + drift(s.time_s),
                          r_rps=s.r_rps + drift(s.time_s)) for s in fl.imu]
-    rms = {}
+    after, turn = {}, {}
     for gain in (1.0, 4.0):
         c = _cfg()
         c.attitude.gyro_bias_relearn_max_gain = gain
-        err = _errors(run(CascadedEKF(c), fl), 230.0)
-        rms[gain] = np.sqrt(np.mean(err[:, :2] ** 2, axis=0))
-    assert rms[4.0][0] < 0.85 * rms[1.0][0] and rms[4.0][1] < 0.9 * rms[1.0][1], rms
+        res = run(CascadedEKF(c), fl)
+        after[gain] = np.sqrt(np.mean(_errors(res, 230.0)[:, :3] ** 2, axis=0))
+        yaw = [(abs(math.degrees(wrap_pi(e.yaw_rad - tr[3]))), math.degrees(e.yaw_sd)) for tr, e in res
+               if 180.0 < tr[0] < 218.0]
+        turn[gain] = np.mean(yaw, axis=0)
+    assert after[4.0][0] < 0.7 * after[1.0][0] and after[4.0][1] < 0.8 * after[1.0][1], after
+    assert after[4.0][2] < after[1.0][2], after
+    assert turn[4.0][0] < 0.8 * turn[1.0][0] and turn[4.0][1] > 1.2 * turn[1.0][1], turn
 
 
 def test_a_state_beyond_the_accelerometer_reach_is_realigned_without_waiting_for_the_gate():

@@ -57,8 +57,8 @@ def test_arduplane_cascade(arduplane):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade roll / yaw 0.59 / 1.54° vs DCM "
-                                       "0.43 / 1.08° (pitch 0.46 vs 0.47° and wind 0.91 vs 1.0 m/s met)")
+@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade roll / yaw 0.53 / 1.35° vs DCM "
+                                       "0.43 / 1.08° (pitch 0.41 vs 0.47° and wind 0.88 vs 1.0 m/s met)")
 def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
     ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
     for q in ("roll_deg", "pitch_deg", "yaw_deg"):
