@@ -94,7 +94,7 @@ def test_dataflash_copter_49hz_and_its_crash(public_replay):
     inverted attitude alike) held the state upright meanwhile. The
     supervisor's reach check (beyond_reach_time_s) re-aligns a state the
     accelerometer, a tilt sensor at rest, shows more than 20° off for 1 s,
-    gated or not: 1.3 s."""
+    gated or not: 1.1 s (pre-crash roll/pitch 1.89/1.20° RMS)."""
     import math
 
     import numpy as np
