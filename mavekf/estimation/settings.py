@@ -624,6 +624,15 @@ class InsConfig:
     """The pitot scale is learnt only while the horizontal acceleration
     exceeds this (a turn of ~17° bank): only then does GPS separate it from
     the along-track wind."""
+    scale_learning_weight: float = 0.1
+    """While turning, the pitot scale takes this fraction of its Kalman gain
+    (a partial-update Schmidt-Kalman state). The airspeed residuals a turn
+    teaches it from are gusts correlated over L/Va ≈ 10-15 s, i.e. over the
+    whole turn, but are fused as 25 independent samples a second: at the
+    full gain every 35° waypoint turn of the simulated mission moved the
+    scale by 5 % (1.00 → 1.11 in two turns; the wind followed, 1.15 m/s RMS
+    in the loiter). A wrong ratio persists for the flight and is still
+    learnt over minutes of turning (10 % in 340 s to 1 %)."""
     mag_offset_psd: float = 1.0e-6
     """Magnetic-heading-offset random walk, rad²/s (0.45° per √min)."""
     gyro_scale_psd: float = 1.0e-9

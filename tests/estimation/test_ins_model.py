@@ -199,11 +199,13 @@ def test_euler_sd_is_the_jacobian_form():
         assert np.allclose(m.euler_sd(x.q, P3.tolist()), np.sqrt(np.diag(J @ P3 @ J.T)), rtol=1e-9)
 
 
-@pytest.mark.parametrize("frozen", [(), (m.SCALE,), (m.SCALE, m.MAGOFF)])
-def test_scalar_update_is_the_joseph_form_with_frozen_gains(frozen):
+@pytest.mark.parametrize("frozen, weight", [((), 0.0), ((m.SCALE,), 0.0), ((m.SCALE, m.MAGOFF), 0.0),
+                                            ((m.SCALE,), 0.1), ((m.SCALE, m.MAGOFF), 0.5)])
+def test_scalar_update_is_the_joseph_form_with_frozen_gains(frozen, weight):
     """InsFilter.scalar against the textbook: K = PHᵀ/S with the frozen
-    ("consider") rows zeroed, P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ, and the
-    correction K y; the frozen states keep their value and variance."""
+    ("consider") rows times the weight (0: zeroed), P ← (I − KH) P (I − KH)ᵀ
+    + K R Kᵀ, and the correction K y; frozen states with no weight keep
+    their value and variance."""
     from mavekf.estimation.ins.filter import InsFilter
 
     rng = np.random.default_rng(3)
@@ -215,13 +217,16 @@ def test_scalar_update_is_the_joseph_form_with_frozen_gains(frozen):
         f = InsFilter(m.Nominal(), [1.0] * m.N_STATES)
         f.P = P0.copy()
         y = 0.3 * math.sqrt(h @ P0 @ h + r)
-        ok, _ = f.scalar(y, h, r, 25.0, frozen)
+        ok, _ = f.scalar(y, h, r, 25.0, frozen, weight)
         assert ok
         k = P0 @ h / (h @ P0 @ h + r)
-        k[list(frozen)] = 0.0
+        k[list(frozen)] *= weight
         IKH = np.eye(m.N_STATES) - np.outer(k, h)
         P1 = IKH @ P0 @ IKH.T + r * np.outer(k, k)
         assert np.allclose(f.P, P1, rtol=1e-10, atol=1e-10)
         assert np.allclose(f._dx, k * y, rtol=1e-12, atol=1e-14)
         for i in frozen:
-            assert math.isclose(f.P[i, i], P0[i, i], rel_tol=1e-14) and f._dx[i] == 0.0
+            if weight == 0.0:
+                assert math.isclose(f.P[i, i], P0[i, i], rel_tol=1e-14) and f._dx[i] == 0.0
+            else:
+                assert P0[i, i] > f.P[i, i] and f._dx[i] != 0.0

@@ -673,7 +673,7 @@ class InsEstimator(EstimatorBookkeeping):
             # the turbulence bias of E|v − w| (gusts make the mean airspeed
             # exceed the airspeed of the mean wind) would walk it away.
             turning = self._acc_h[0] ** 2 + self._acc_h[1] ** 2 > ic.scale_learning_accel_mps2 ** 2
-            ok, rt = f.scalar(va - val, h, ic.airspeed_noise_mps ** 2, ic.gate_chi2, () if turning else None)
+            ok, rt = f.scalar(va - val, h, ic.airspeed_noise_mps ** 2, ic.gate_chi2, None, ic.scale_learning_weight if turning else 0.0)
             ratio = rt
             if not ok:
                 self._reject("airspeed_gated")

@@ -80,13 +80,15 @@ class InsFilter:
             self._dx[:] = 0.0
         self._open = True
 
-    def scalar(self, y0: float, h: np.ndarray, r: float, gate: float, frozen=None) -> tuple:
+    def scalar(self, y0: float, h: np.ndarray, r: float, gate: float, frozen=None, weight: float = 0.0) -> tuple:
         """Fuse one scalar with innovation ``y0 = z − h(x̂)`` (before this
         group's corrections), Jacobian row ``h`` and variance ``r``.
         ``frozen``: state indices this measurement must not move ("consider"
         states, Schmidt-Kalman: their uncertainty still widens S, their gain
         is zero, and the covariance takes the Joseph form that holds for a
-        non-optimal gain). Returns ``(accepted, test_ratio)``."""
+        non-optimal gain). ``weight`` > 0: the frozen states take that
+        fraction of their gain instead of none (a partial-update
+        Schmidt-Kalman filter, Brink 2017). Returns ``(accepted, test_ratio)``."""
         if not self._open:
             self.begin()
         P = self.P
@@ -104,13 +106,15 @@ class InsFilter:
             frozen = self.frozen
         if frozen:
             # the Joseph form P − K HP − PHᵀKᵀ + K S Kᵀ for this K (K = PHᵀ/S
-            # with the frozen rows zeroed) is the optimal update with the
-            # frozen block's own reduction added back: their (co)variances
-            # stay, their cross-covariances with the rest update as usual
+            # with the frozen rows times γ = weight) is the optimal update
+            # with (1 − γ)² of the frozen block's own reduction added back
+            # (γ = 0: their (co)variances stay); their cross-covariances with
+            # the rest update as usual
+            c = (1.0 - weight) ** 2 / s
             for i in frozen:
                 for j in frozen:
-                    P[i, j] += pht[i] * pht[j] / s
-            k[list(frozen)] = 0.0
+                    P[i, j] += pht[i] * pht[j] * c
+            k[list(frozen)] *= weight
         self._dx += k * y
         self.n_updates += 1
         return True, ratio
