@@ -206,6 +206,19 @@ def test_reset_all_forgets_state_but_keeps_counts(flight):
     assert "estimator reset: test" in [e.text for e in ekf.pop_events()]
 
 
+def _estimates_after_fixes(ekf, events, truth) -> list:
+    """(truth at the last IMU sample, estimate) after each non-IMU sample of
+    ``events`` (the order they arrive in, lagged fixes included)."""
+    ti, res = 0, []
+    for kind, smp in events:
+        getattr(ekf, "update_" + kind)(smp)
+        if kind == "imu":
+            ti += 1
+        elif ekf.estimate is not None:
+            res.append((truth[ti - 1], ekf.estimate))
+    return res
+
+
 def test_gps_latency_is_compensated():
     """Fixes that are 0.2 s old when they arrive: with compensation the
     course error in the turn is much smaller than without."""
@@ -219,13 +232,7 @@ def test_gps_latency_is_compensated():
         c = _cfg()
         c.navigation.compensate_gps_lag = comp
         ekf = CascadedEKF(c)
-        ti, res = 0, []
-        for kind, smp in events:
-            getattr(ekf, "update_" + kind)(smp)
-            if kind == "imu":
-                ti += 1
-            elif ekf.estimate is not None:
-                res.append((fl.truth[ti - 1], ekf.estimate))
+        res = _estimates_after_fixes(ekf, events, fl.truth)
         crs = [abs(wrap_pi(e.course_rad - math.atan2(tr[9] * math.sin(tr[3]) + tr[8], tr[9] * math.cos(tr[3]) + tr[7])))
                for tr, e in res if 70 < tr[0] < 140]
         tr0 = next(tr for tr in fl.truth if tr[0] >= fl.gps[0].time_s - 1e-9)  # the origin fix's truth
@@ -249,13 +256,7 @@ def test_the_fix_own_receiver_lag_is_compensated():
                  for i, (k, s) in enumerate(fl.events())]
         events = [(k, s) for _, _, k, s in sorted(keyed, key=lambda x: x[:2])]
         ekf = CascadedEKF(_cfg())
-        ti, res = 0, []
-        for kind, smp in events:
-            getattr(ekf, "update_" + kind)(smp)
-            if kind == "imu":
-                ti += 1
-            elif ekf.estimate is not None:
-                res.append((fl.truth[ti - 1], ekf.estimate))
+        res = _estimates_after_fixes(ekf, events, fl.truth)
         tr0 = next(tr for tr in fl.truth if tr[0] >= fl.gps[0].time_s - 1e-9)
         pos = [math.hypot(e.north_m - (tr[4] - tr0[4]), e.east_m - (tr[5] - tr0[5])) for tr, e in res if 70 < tr[0] < 140]
         errs[declared] = np.mean(pos)
