@@ -595,11 +595,15 @@ class InsConfig:
     not fits to one flight; see ``docs/estimator.md`` and
     ``mavekf/estimation/ins/model.py`` for the model they enter."""
 
-    gyro_noise_rps_rthz: float = 1.5e-3
+    gyro_noise_rps_rthz: float = 7.0e-4
     """Gyro white noise density in flight, rad/s/√Hz (angle random walk):
-    the MEMS sensor's own ~1.5e-4 (0.01 °/s/√Hz, ICM-20602 / MPU-6000) ×10
-    for vibration and sampling; PX4 EKF2's 0.015 rad/s per 100 Hz step is the
-    same figure."""
+    the MEMS sensor's own ~1.5e-4 (0.01 °/s/√Hz, ICM-20602 / MPU-6000) ×5
+    for vibration and sampling. PX4 EKF2's and EKF3's 0.015 rad/s per
+    100 Hz step (1.5e-3) also covers the gyro scale errors they do not model;
+    with the scale states here that part is in the model (1.5e-3 → 7e-4:
+    ArduPlane SITL flight roll/pitch/yaw 0.203/0.212/0.659 →
+    0.197/0.192/0.597°, mission yaw 0.87/1.03 → 0.82/0.98° cruise/loiter,
+    cruise roll 0.159 → 0.167°)."""
     accel_noise_mps2_rthz: float = 0.035
     """Accelerometer white noise density in flight, m/s²/√Hz (velocity
     random walk): ~10× the datasheet's 100-400 µg/√Hz for vibration (PX4
