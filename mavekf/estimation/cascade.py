@@ -239,8 +239,9 @@ class CascadedEKF(EstimatorBookkeeping):
             att.correct(ax, ay, az, pf, qf, rf, va, dt, axes & 1 != 0, axes & 2 != 0, axes & 4 != 0, mhx, mhy, mpsd)
         sup = self.sup
         # the supervisor only when it has something to decide (a call per sample costs)
-        if att.consecutive or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var) or t >= sup.t_reach:
-            self._supervise(u, va, axes == 7)
+        busy = att.consecutive != 0 or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var)
+        if busy or t >= sup.t_reach:
+            self._supervise(u, va, axes == 7, busy)
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
         pd = (qm * sf + rm * cf) / math.cos(theta)  # ψ' from the corrected roll and pitch
@@ -257,12 +258,13 @@ class CascadedEKF(EstimatorBookkeeping):
             man.step(t, dt, phi, theta, pf, qf, rf, va, hdg.psi, ax, ay, az, att.dphi, att.dtheta)
         self.navc.advance(t, dt, pd)
 
-    def _supervise(self, u: ImuInput, va: float, all_axes: bool) -> None:
-        """Stage 1's gate timer and covariance (supervision.py), and every
+    def _supervise(self, u: ImuInput, va: float, all_axes: bool, busy: bool) -> None:
+        """Stage 1's gate timer and covariance (supervision.py) where ``busy``
+        (gated, a timer running or a variance beyond its bound), and every
         ``REACH_PERIOD_S`` whether the accelerometer shows it beyond reach."""
         att, sup, t = self.att, self.sup, u.time_s
         ax, ay, az, pf, qf, rf = u.ax_mps2, u.ay_mps2, u.az_mps2, u.pf_rps, u.qf_rps, u.rf_rps
-        if att.consecutive or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var):
+        if busy:
             act = sup.check(t, att, ax, ay, az, qf, rf, va)
             if act == REOPEN:
                 self._count_reset("attitude", "accelerometer persistently gated: covariance re-opened")
