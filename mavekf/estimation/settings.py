@@ -32,6 +32,7 @@ stage's ``max_sd``) resets the stage and reports it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -815,5 +816,14 @@ class EstimatorConfig:
             raise ValueError(f"ins.mag_fusion: expected 'heading' or 'field', got {self.ins.mag_fusion!r}")
         if self.mode not in ("three_stage", "two_stage"):
             raise ValueError(f"mode: expected 'three_stage' or 'two_stage', got {self.mode!r}")
+        # the issue-9/10 extensions' settings, where a value outside its range would
+        # not fail but quietly give negative variances or gains (1 / 0 turn them off)
+        for where, v, lo, hi in (
+                ("attitude.gyro_bias_relearn_max_gain", self.attitude.gyro_bias_relearn_max_gain, 1.0, math.inf),
+                ("ins.scale_learning_weight", self.ins.scale_learning_weight, 0.0, 1.0),
+                ("ins.gps_height_correlation_s", self.ins.gps_height_correlation_s, 0.0, math.inf),
+                ("ins.max_gyro_scale", self.ins.max_gyro_scale, 0.0, 1.0)):
+            if not lo <= v <= hi:
+                raise ValueError(f"{where}: expected {lo:g} to {hi:g}, got {v!r}")
         if self.air_data.density_temperature not in ("isa", "sample"):
             raise ValueError(f"air_data.density_temperature: expected 'isa' or 'sample', got {self.air_data.density_temperature!r}")
