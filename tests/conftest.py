@@ -3,7 +3,11 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
+import tempfile
+import uuid
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -59,3 +63,107 @@ def arduplane_replay(public_replay):
     from its .xz): ``(summary, recorder)``, replayed once (~25 s of CPU) for every slow
     test that looks at it."""
     return public_replay(ARDUPLANE)
+
+
+# --- Running the suite on several cores (pytest-xdist, `-n auto` in pyproject.toml) ---
+#
+# Each test file goes to one worker whole (its module fixtures are built once), and files
+# that read the same expensive session fixture go together. Tests whose assertions depend
+# on wall-clock behaviour (live links at a rate, latency, a real-time simulator feeding a
+# daemon, MAVProxy and MAVSDK as clients) must not share the CPU with another worker's
+# number crunching: they take an exclusive lock that every other test takes shared, so
+# they run alone, as they would in a serial run.
+
+# files whose tests run alone; a single test elsewhere can be marked @pytest.mark.realtime
+REALTIME_FILES = ("tests/daemon/", "tests/sitl/test_links.py", "tests/bench/test_bench_latency.py")
+NOT_REALTIME_FILES = ("tests/daemon/test_output_encoding.py", "tests/daemon/test_pipeline.py")  # no live link
+
+# files that share an expensive session fixture (one replay of the ArduPlane flight, ~25 s)
+SHARED_FIXTURE_GROUPS = {
+    "public_logs": ("tests/replay/test_replay_formats.py", "tests/replay/test_replay_public_logs.py",
+                    "tests/replay/test_flights_follow_gps.py", "tests/replay/test_real_logs_accuracy.py",
+                    "tests/bench/test_bench_reallog.py"),
+}
+
+# the longest files start first, so that no worker is left with one at the end
+LONGEST_FIRST = ("tests/estimation/test_ins.py", "tests/faults/test_pitot_blockage.py", "tests/faults/test_scenarios.py",
+                 "tests/bench/test_bench_reallog.py", "tests/faults/test_soak.py", "tests/estimation/test_cascade.py",
+                 "tests/replay/test_replay_public_logs_ins.py", "tests/replay/test_replay_cli.py")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "realtime: asserts wall-clock behaviour; runs alone under pytest-xdist")
+    # the controller names the run, so that it can remove the workers' lock files after it
+    if not hasattr(config, "workerinput") and getattr(config.option, "testrunuid", "") is None:
+        config.option.testrunuid = uuid.uuid4().hex
+
+
+def pytest_unconfigure(config):
+    run = getattr(config.option, "testrunuid", None)
+    if run and not hasattr(config, "workerinput"):
+        for p in _lock_paths(run):
+            p.unlink(missing_ok=True)
+
+
+def _rel(item) -> str:
+    return Path(item.fspath).resolve().relative_to(REPO).as_posix()
+
+
+def pytest_collection_modifyitems(config, items):
+    has_module_fixture: dict = {}
+    for item in items:
+        rel = _rel(item)
+        if rel.startswith(REALTIME_FILES) and rel not in NOT_REALTIME_FILES:
+            item.add_marker(pytest.mark.realtime)
+        group = next((g for g, files in SHARED_FIXTURE_GROUPS.items() if rel in files), None)
+        if group is None:
+            if rel not in has_module_fixture:
+                text = Path(item.fspath).read_text()
+                has_module_fixture[rel] = 'scope="module"' in text or 'scope="session"' in text
+            # a file with a module fixture stays whole on one worker (the fixture is built once);
+            # the tests of any other file are spread one by one
+            group = rel if has_module_fixture[rel] else None
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+    rank = {f: i for i, f in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda it: rank.get(_rel(it), len(rank)))  # stable: each file stays in one piece, in order
+
+
+def _lock_paths(run: str) -> tuple[Path, Path]:
+    base = Path(tempfile.gettempdir()) / f"mavekf-pytest-{run}"
+    return base.with_suffix(".gate"), base.with_suffix(".cpu")
+
+
+@contextmanager
+def _flock(path: Path, mode: int):
+    with open(path, "a") as f:
+        fcntl.flock(f, mode)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_protocol(item, nextitem):
+    run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    if not run or not os.environ.get("PYTEST_XDIST_WORKER"):
+        yield  # one process: nothing runs beside this test
+        return
+    gate, cpu = _lock_paths(run)
+    # readers-writer lock with writer priority: a real-time test holds the gate while it
+    # waits for the CPU lock, so no new test starts meanwhile
+    if item.get_closest_marker("realtime"):
+        with _flock(gate, fcntl.LOCK_EX):
+            f = open(cpu, "a")
+            fcntl.flock(f, fcntl.LOCK_EX)
+    else:
+        with _flock(gate, fcntl.LOCK_EX):
+            pass
+        f = open(cpu, "a")
+        fcntl.flock(f, fcntl.LOCK_SH)
+    try:
+        yield
+    finally:
+        fcntl.flock(f, fcntl.LOCK_UN)
+        f.close()
