@@ -727,6 +727,16 @@ class InsConfig:
     delta velocities of at least this duration (at 50-100 Hz every sample;
     a 400 Hz IMU is integrated 4 samples at a time; the output predictor
     runs at the full rate)."""
+    covariance_period_s: float = 0.05
+    """The covariance is predicted over accumulated filter steps, at most
+    this long (and before every fusion, so at 20 Hz air data it is most
+    often the fusions that set the interval); the nominal state is still
+    integrated at every step. Its cost, the two 23×23 products, was half
+    the filter's. ArduPilot's first EKF accumulated up to 70 ms or 0.05 rad
+    (covTimeStepMax, covDelAngMax); 0 predicts it at every step."""
+    covariance_max_angle_rad: float = 0.05
+    """... or until the accumulated delta angle exceeds this (the transition
+    is first order in the rotation over the interval)."""
 
     gate_chi2: float = 25.0
     """Innovation gate of every scalar update (chi-square, 1 dof: 5σ)."""

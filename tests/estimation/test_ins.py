@@ -387,3 +387,53 @@ def test_gps_height_drift_does_not_drag_the_baro_altitude():
         res[name] = max(abs(e.alt_m - tr[6]) for tr, e in pairs if tr[0] > 250.0)
     assert res["correlated"] < 3.0, res
     assert res["independent"] > 2.0 * res["correlated"], res
+
+
+def test_output_predictor_lazy_corrections_equal_rewriting_every_snapshot():
+    """Several corrections in a row at successive horizons (the running
+    totals of OutputPredictor) give the output that rewriting every newer
+    snapshot at each correction gives, on a clock far from zero."""
+    rng = np.random.default_rng(5)
+    t0 = 1.7e6
+    x0 = m.Nominal(q=m.quat_from_euler(0.5, -0.2, 2.0), v=(25.0, -4.0, 1.0))
+    steps = [(tuple(rng.normal(0, 0.5, 3) * 0.01), tuple(rng.normal(0, 2, 3) * 0.01 + np.array([0, 0, -G0 * 0.01])), 0.01)
+             for _ in range(60)]
+    out = OutputPredictor(x0)
+    out.reset(x0, t0)
+    eager = []  # (t, q, v, p) rewritten at every correction
+    xo = x0.copy()
+    for i, (da, dv, dt) in enumerate(steps[:30]):
+        out.step(da, dv, dt, x0.bg, x0.ba)
+        m.predict_nominal(xo, da, dv, dt)
+        t = t0 + (i + 1) * 0.01
+        out.snapshot(t)
+        eager.append([t, xo.q, list(xo.v), list(xo.p)])
+    xh = x0.copy()
+    k = 0
+    for j, n in enumerate((4, 7, 5)):  # three fusions, each a few steps on
+        for da, dv, dt in steps[k:k + n]:
+            m.predict_nominal(xh, da, dv, dt)
+        k += n
+        th = t0 + k * 0.01
+        dx = np.zeros(m.N_STATES)
+        dx[0:9] = rng.normal(0, 1, 9) * [0.01, 0.01, 0.02, 0.3, 0.3, 0.2, 1.0, 1.0, 0.5]
+        m.inject(xh, dx)
+        out.correct(th, xh, True)
+        # the eager reference: the snapshot at th, its difference, applied to everything newer
+        while eager and eager[0][0] < th - 1e-9:
+            eager.pop(0)
+        _, qs, vs, ps = eager.pop(0)
+        dq = m.quat_normalise(m.quat_mult(xh.q, m.quat_conj(qs)))
+        dvv = np.subtract(xh.v, vs)
+        dpp = np.subtract(xh.p, ps)
+        for e in eager:
+            e[1] = m.quat_normalise(m.quat_mult(dq, e[1]))
+            e[2] = list(np.add(e[2], dvv))
+            e[3] = list(np.add(e[3], dpp) + dvv * (e[0] - th))
+        lag = eager[-1][0] - th
+        xo.q = m.quat_normalise(m.quat_mult(dq, xo.q))
+        xo.v = list(np.add(xo.v, dvv))
+        xo.p = list(np.add(xo.p, dpp) + dvv * lag)
+        d = m.difference(out.x, xo)
+        assert np.max(np.abs(d[0:9])) < 1e-9, (j, d[0:9])
+    assert out.depth == len(eager)

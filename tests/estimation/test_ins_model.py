@@ -230,3 +230,19 @@ def test_scalar_update_is_the_joseph_form_with_frozen_gains(frozen, weight):
                 assert math.isclose(f.P[i, i], P0[i, i], rel_tol=1e-14) and f._dx[i] == 0.0
             else:
                 assert P0[i, i] > f.P[i, i] and f._dx[i] != 0.0
+
+
+def test_attitude_and_sd_agree_with_euler_everywhere():
+    """The estimate's one-pass Euler angles and σ against ``euler`` and the
+    Jacobian form, over any attitude (inverted, near ±90° pitch)."""
+    for k in range(N):
+        q = m.quat_normalise(tuple(RNG.normal(size=4))) if k % 3 else m.quat_from_euler(
+            RNG.uniform(-3, 3), math.copysign(math.pi / 2 - 10.0 ** -RNG.uniform(1, 4), RNG.normal()), RNG.uniform(-3, 3))
+        A = RNG.normal(size=(3, 3)) * 0.05
+        P3 = A @ A.T
+        out = m.attitude_and_sd(q, P3.tolist())
+        e = m.euler(q)
+        assert np.allclose(out[:2], e[:2], atol=1e-9)
+        assert abs(math.remainder(out[2] - e[2], 2 * math.pi)) < 1e-9
+        J = m.euler_jacobian(q)
+        assert np.allclose(out[3:], np.sqrt(np.diag(J @ P3 @ J.T)), rtol=1e-6)

@@ -34,8 +34,6 @@ import itertools
 from collections import deque
 from typing import Optional
 
-import numpy as np
-
 from . import model as m
 
 
@@ -99,25 +97,34 @@ class MeasurementQueue:
 
 class OutputPredictor:
     """The current-time state: the horizon state carried to the present with
-    the buffered IMU, corrected whenever the horizon state is (module doc)."""
+    the buffered IMU, corrected whenever the horizon state is (module doc).
+
+    The snapshots are not rewritten at each correction: a correction moves
+    every newer snapshot rigidly (``q ← δq ⊗ q``, ``v ← v + δv``,
+    ``p ← p + δp + δv (t − t_h)``), so the corrections made so far are kept
+    as running totals (``Q = δq_n ⊗ … ⊗ δq_1``, ``V = Σ δv_k``,
+    ``D = Σ (δp_k − δv_k t_h,k)``, times from the last reset), each snapshot stores the totals of its
+    time, and a snapshot read later takes what was added since:
+    ``Q Q_jᵀ ⊗ q_j``, ``v_j + V − V_j``, ``p_j + D − D_j + (V − V_j) t_j``.
+    One correction costs the same however deep the buffer."""
 
     def __init__(self, x: m.Nominal, capacity: int = 256):
         self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba, kg=x.kg)
         self.t: Optional[float] = None
         self._cap = capacity
-        self._t = np.full(capacity, np.inf)
-        self._q = np.zeros((capacity, 4))
-        self._v = np.zeros((capacity, 3))
-        self._p = np.zeros((capacity, 3))
-        self._head = 0  # oldest snapshot
-        self._n = 0
-        self._times: deque = deque()  # the snapshots' times as floats (cheaper to test than numpy scalars)
+        self._snaps: deque = deque()  # (t, q, v, p, Q, V, D)
+        self._Q: tuple = (1.0, 0.0, 0.0, 0.0)
+        self._V: tuple = (0.0, 0.0, 0.0)
+        self._D: tuple = (0.0, 0.0, 0.0)
+        self._t0 = 0.0  # times in D are from here (small numbers, whatever the clock)
 
     def reset(self, x: m.Nominal, t: float) -> None:
         self.x = m.Nominal(x.q, x.v, x.p, x.bg, x.ba, kg=x.kg)
         self.t = t
-        self._head = self._n = 0
-        self._times.clear()
+        self._snaps.clear()
+        self._Q = (1.0, 0.0, 0.0, 0.0)
+        self._V = self._D = (0.0, 0.0, 0.0)
+        self._t0 = t
 
     def step(self, dang, dvel, dt: float, bg, ba, kg=(0.0, 0.0, 0.0)) -> None:
         x = self.x
@@ -126,64 +133,52 @@ class OutputPredictor:
 
     def snapshot(self, t: float) -> None:
         """Remember the output state at a filter step's end time ``t``."""
-        if self._n >= self._cap:  # horizon stalled: drop the oldest
-            self._head = (self._head + 1) % self._cap
-            self._n -= 1
-            self._times.popleft()
-        i = (self._head + self._n) % self._cap
+        snaps = self._snaps
+        if len(snaps) >= self._cap:  # horizon stalled: drop the oldest
+            snaps.popleft()
         x = self.x
-        self._t[i] = t
-        self._times.append(t)
-        self._q[i] = x.q
-        self._v[i] = x.v
-        self._p[i] = x.p
-        self._n += 1
+        snaps.append((t, x.q, tuple(x.v), tuple(x.p), self._Q, self._V, self._D))
         self.t = t
+
+    @property
+    def depth(self) -> int:
+        return len(self._snaps)
 
     def correct(self, t_h: float, xh: m.Nominal, changed: bool = True) -> None:
         """The horizon (filter) state ``xh`` at ``t_h``: drop older
         snapshots, and (``changed``: a fusion or reset moved the horizon
         state) move the output and newer snapshots by the difference to the
         snapshot at ``t_h``."""
-        cap = self._cap
-        times = self._times
-        while times and times[0] < t_h - 1e-9:
-            times.popleft()
-            self._head = (self._head + 1) % cap
-            self._n -= 1
-        if not times or abs(times[0] - t_h) > 1e-6:
+        snaps = self._snaps
+        while snaps and snaps[0][0] < t_h - 1e-9:
+            snaps.popleft()
+        if not snaps or abs(snaps[0][0] - t_h) > 1e-6:
             return
-        i = self._head
-        times.popleft()
+        tj, qj, vj, pj, Qj, Vj, Dj = snaps.popleft()
         if not changed:
-            self._head = (i + 1) % cap
-            self._n -= 1
             return
-        qs = self._q[i]
-        dq = m.quat_normalise(m.quat_mult(xh.q, m.quat_conj((qs[0], qs[1], qs[2], qs[3]))))
-        dv = np.subtract(xh.v, self._v[i])
-        dp = np.subtract(xh.p, self._p[i])
-        self._head = (i + 1) % cap
-        self._n -= 1
+        tj -= self._t0
+        Q, V, D = self._Q, self._V, self._D
+        # the snapshot with the corrections made since it was taken
+        qj = m.quat_mult(m.quat_mult(Q, m.quat_conj(Qj)), qj)
+        e0, e1, e2 = V[0] - Vj[0], V[1] - Vj[1], V[2] - Vj[2]
+        vs = (vj[0] + e0, vj[1] + e1, vj[2] + e2)
+        ps = (pj[0] + D[0] - Dj[0] + e0 * tj, pj[1] + D[1] - Dj[1] + e1 * tj, pj[2] + D[2] - Dj[2] + e2 * tj)
+        dq = m.quat_normalise(m.quat_mult(xh.q, m.quat_conj(qj)))
+        xv, xp = xh.v, xh.p
+        dv0, dv1, dv2 = xv[0] - vs[0], xv[1] - vs[1], xv[2] - vs[2]
+        dp0, dp1, dp2 = xp[0] - ps[0], xp[1] - ps[1], xp[2] - ps[2]
         x = self.x
         x.q = m.quat_normalise(m.quat_mult(dq, x.q))
         lag = (self.t - t_h) if self.t is not None else 0.0
-        x.v = [x.v[0] + dv[0], x.v[1] + dv[1], x.v[2] + dv[2]]
-        x.p = [x.p[0] + dp[0] + dv[0] * lag, x.p[1] + dp[1] + dv[1] * lag, x.p[2] + dp[2] + dv[2] * lag]
-        n = self._n
-        if n:
-            w, a, b, c = dq
-            # left multiplication by dq as a 4×4 matrix on [w, x, y, z], transposed
-            LT = np.array([[w, a, b, c], [-a, w, c, -b], [-b, -c, w, a], [-c, b, -a, w]])
-            h0 = self._head
-            h1 = h0 + n
-            # the ring as one or two slices (views: no fancy-index copies)
-            for s0, s1 in (((h0, h1),) if h1 <= cap else ((h0, cap), (0, h1 - cap))):
-                q = self._q[s0:s1]
-                q[:] = q.dot(LT)
-                self._v[s0:s1] += dv
-                self._p[s0:s1] += dp + (self._t[s0:s1] - t_h)[:, None] * dv
-
-    @property
-    def depth(self) -> int:
-        return self._n
+        v, p = x.v, x.p
+        x.v = [v[0] + dv0, v[1] + dv1, v[2] + dv2]
+        x.p = [p[0] + dp0 + dv0 * lag, p[1] + dp1 + dv1 * lag, p[2] + dp2 + dv2 * lag]
+        if snaps:
+            self._Q = m.quat_normalise(m.quat_mult(dq, Q))
+            self._V = (V[0] + dv0, V[1] + dv1, V[2] + dv2)
+            th = t_h - self._t0
+            self._D = (D[0] + dp0 - dv0 * th, D[1] + dp1 - dv1 * th, D[2] + dp2 - dv2 * th)
+        else:  # nothing newer to correct: start the totals again (no growth over a flight)
+            self._Q = (1.0, 0.0, 0.0, 0.0)
+            self._V = self._D = (0.0, 0.0, 0.0)

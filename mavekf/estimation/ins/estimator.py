@@ -134,8 +134,11 @@ class InsEstimator(EstimatorBookkeeping):
         self._measq = MeasurementQueue()
         self._t_imu: Optional[float] = None
         self._last: Optional[tuple] = None  # (p, q, r, ax, ay, az) of the previous sample (trapezoid)
-        self._acc = [0.0] * 6
+        self._acc: Optional[tuple] = None  # (Δθ, Δv) of the filter step so far, when it spans several samples
         self._acc_dt = 0.0
+        self._step_dt = ic.filter_period_s - 1e-9
+        self._horizon_lag = ic.max_gps_delay_s
+        self._gps_timeout = c.navigation.gps_timeout_s
         self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
         self._align_rot = 0.0
         self._t_h: float = -math.inf  # horizon time
@@ -171,11 +174,10 @@ class InsEstimator(EstimatorBookkeeping):
         self._est_valid = False
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
         self._q_key: Optional[tuple] = None
-        self._qd: np.ndarray = np.zeros(m.N_STATES)
-        self._q13: tuple = (self._qd, self._qd)
-        self._q_dt = -1.0
-        self._max_var = np.array([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
-                                 + [1e4] * 2 + [1e6, 1.0, 10.0] + [1.0] * 3)
+        self._cov_dt = ic.covariance_period_s - 1e-9
+        self._cov_a2 = ic.covariance_max_angle_rad ** 2
+        self._max_var = ([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
+                         + [1e4] * 2 + [1e6, 1.0, 10.0] + [1.0] * 3)
         g = c.guards
         self._max_dt = g.max_imu_dt_s
         self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
@@ -367,23 +369,27 @@ class InsEstimator(EstimatorBookkeeping):
         h = 0.5 * dt
         da = (h * (p + last[0]), h * (q + last[1]), h * (r + last[2]))
         dv = (h * (ax + last[3]), h * (ay + last[4]), h * (az + last[5]))
-        f = self.f
-        self._outp.step(da, dv, dt, f.x.bg, f.x.ba, f.x.kg)
+        x = self.f.x
+        out = self.out
+        assert out is not None
+        out.step(da, dv, dt, x.bg, x.ba, x.kg)
+        if mg is not None:
+            self._mag_sample(mg, t)
         acc = self._acc
-        acc[0] += da[0]
-        acc[1] += da[1]
-        acc[2] += da[2]
-        acc[3] += dv[0]
-        acc[4] += dv[1]
-        acc[5] += dv[2]
-        self._acc_dt += dt
-        self._mag_sample(mg, t)
-        if self._acc_dt >= self.ic.filter_period_s - 1e-9:
-            self._imuq.push(t, tuple(acc[:3]), tuple(acc[3:]), self._acc_dt)
-            self._outp.snapshot(t)
-            self._acc = [0.0] * 6
-            self._acc_dt = 0.0
-        self._advance(t - self.ic.max_gps_delay_s)
+        if acc is None:  # the usual case, a filter step per sample
+            acc_dt = dt
+        else:
+            da = (acc[0] + da[0], acc[1] + da[1], acc[2] + da[2])
+            dv = (acc[3] + dv[0], acc[4] + dv[1], acc[5] + dv[2])
+            acc_dt = self._acc_dt + dt
+        if acc_dt >= self._step_dt:
+            self._imuq.push(t, da, dv, acc_dt)
+            out.snapshot(t)
+            self._acc = None
+        else:
+            self._acc = da + dv
+            self._acc_dt = acc_dt
+        self._advance(t - self._horizon_lag)
 
     def _count_reset(self, stage: str, reason: str) -> None:
         self.resets[stage] = self.resets.get(stage, 0) + 1
@@ -452,6 +458,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._alt_ref = self._baro_alt
             sd[8] = self.ic.baro_noise_m
         self.f = InsFilter(x, sd)
+        self._q_key = None  # its process noise is set at the first step
         self.f.frozen = _SCALE_ONLY  # the pitot scale moves only with the airspeed in turns (_fuse_air)
         self._t_h = t
         self._heading = None
@@ -534,6 +541,8 @@ class InsEstimator(EstimatorBookkeeping):
             ts, da, dv, dt = step
             key = (self._wind_active, self._scale_active)
             if key != self._q_key:  # Q = Q1·dt + Q3·dt³ (only the position term is cubic)
+                # (the key changes in a fusion, which predicted the covariance
+                # first: the interval before it keeps the old noise)
                 self._q_key = key
                 q1 = m.process_noise(1.0, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
                                      ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
@@ -541,15 +550,12 @@ class InsEstimator(EstimatorBookkeeping):
                 q3 = np.zeros(m.N_STATES)
                 q3[m.POS:m.POS + 3] = q1[m.POS:m.POS + 3]
                 q1[m.POS:m.POS + 3] = 0.0
-                self._q13 = (q1, q3)
-                self._q_dt = -1.0
-            if dt != self._q_dt:  # the same dt repeats: Q is cached
-                self._q_dt = dt
-                q1, q3 = self._q13
-                self._qd = q1 * dt + q3 * (dt * dt * dt)
-            qd = self._qd
+                f.q1, f.q3 = q1, q3
             vn0, ve0 = f.x.v[0], f.x.v[1]
-            f.predict(da, dv, dt, qd)
+            f.predict(da, dv, dt)
+            cdt, a2 = f.pending()
+            if cdt >= self._cov_dt or a2 > self._cov_a2:
+                f.predict_covariance()
             self._acc_h = ((f.x.v[0] - vn0) / dt, (f.x.v[1] - ve0) / dt)
             self._t_h = ts
             fused = False
@@ -559,7 +565,10 @@ class InsEstimator(EstimatorBookkeeping):
                     break
                 self._fuse(*item)
                 fused = True
-            if self._nonaiding(ts):
+            tg = self._t_gps_fused
+            if tg is not None and ts - tg < self._gps_timeout:
+                self._fake_pos = None  # GPS fresh: no constant-position pseudo-measurement (_nonaiding)
+            elif self._nonaiding(ts):
                 fused = True
             if fused:
                 self._supervise(ts)
@@ -571,12 +580,13 @@ class InsEstimator(EstimatorBookkeeping):
     def _supervise(self, t: float) -> None:
         f = self._filt
         x = f.x
-        lim = self.ic.max_gyro_bias_rps
-        x.bg = [min(lim, max(-lim, b)) for b in x.bg]
-        lim = self.ic.max_accel_bias_mps2
-        x.ba = [min(lim, max(-lim, b)) for b in x.ba]
-        lim = self.ic.max_gyro_scale
-        x.kg = [min(lim, max(-lim, k)) for k in x.kg]
+        ic = self.ic
+        # (in place: the output predictor shares these lists)
+        for v, lim in ((x.bg, ic.max_gyro_bias_rps), (x.ba, ic.max_accel_bias_mps2), (x.kg, ic.max_gyro_scale)):
+            for i in range(3):
+                b = v[i]
+                if not -lim <= b <= lim:
+                    v[i] = lim if b > lim else -lim  # (a NaN too, as min(max()) did)
         if not f.healthy(self._max_var):
             self._count_reset("navigation", "covariance diverged: filter re-initialised from the next samples")
             frame, alt_ref = self._frame, self._alt_ref
@@ -1021,8 +1031,7 @@ class InsEstimator(EstimatorBookkeeping):
         # arithmetic, was its cost)
         pv = f.P.take(_EST_IDX).tolist()
         t = self._t_imu if self._t_imu is not None else self._t_h
-        roll, pitch, yaw = m.euler(o.q)
-        sd_roll, sd_pitch, sd_yaw = m.euler_sd(o.q, (pv[0:3], pv[3:6], pv[6:9]))
+        roll, pitch, yaw, sd_roll, sd_pitch, sd_yaw = m.attitude_and_sd(o.q, (pv[0:3], pv[3:6], pv[6:9]))
         heading_ok = self._heading is not None and sd_yaw < 0.35
         gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self.cfg.navigation.gps_timeout_s + self.ic.max_gps_delay_s
         if self._gps_ok and not gps_ok:

@@ -57,16 +57,57 @@ class InsFilter:
         """Consider states: no update moves them unless it says otherwise."""
         self._open = False
         self.n_updates = 0
+        self.n_cov = 0
+        """Covariance predictions made (one per accumulated interval)."""
+        # the IMU deltas since the last covariance prediction, and the
+        # attitude at the interval's start (module doc, Prediction)
+        self._cq = x.q
+        self._cacc = [0.0] * 6
+        self._cdt = 0.0
+        self.q1 = np.zeros(m.N_STATES)
+        self.q3 = np.zeros(m.N_STATES)
+        """Process noise: ``diag(Q) = q1·dt + q3·dt³`` over a prediction of ``dt``."""
 
     # ------------------------------------------------------------ predict
-    def predict(self, dang, dvel, dt: float, qdiag: np.ndarray) -> None:
-        F = self._F  # the identity but at TRANSITION_INDEX (none on the diagonal), overwritten each step
-        F.put(m.TRANSITION_INDEX, m.transition_entries(self.x, dang, dvel, dt))
-        m.predict_nominal(self.x, dang, dvel, dt)
+    def predict(self, dang, dvel, dt: float) -> None:
+        """Strapdown step of the nominal state; the step's IMU deltas are
+        added to the covariance's interval (:meth:`predict_covariance`)."""
+        x = self.x
+        if not self._cdt:
+            self._cq = x.q
+        c = self._cacc
+        c[0] += dang[0]
+        c[1] += dang[1]
+        c[2] += dang[2]
+        c[3] += dvel[0]
+        c[4] += dvel[1]
+        c[5] += dvel[2]
+        self._cdt += dt
+        m.predict_nominal(x, dang, dvel, dt)
+
+    def pending(self) -> tuple:
+        """``(dt, |Δθ|²)`` of the interval not yet in the covariance."""
+        c = self._cacc
+        return self._cdt, c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+
+    def predict_covariance(self) -> None:
+        """``P ← F P Fᵀ + diag(Q)`` over the accumulated interval (nothing to
+        do when it is empty): ``F`` of one step of the summed delta angle and
+        velocity from the attitude at the interval's start (the biases and
+        scales do not move within it: only a fusion moves them, and a fusion
+        predicts the covariance first)."""
+        dt = self._cdt
+        if not dt:
+            return
+        c = self._cacc
+        F = self._F  # the identity but at TRANSITION_INDEX (none on the diagonal), overwritten each time
+        F.put(m.TRANSITION_INDEX, m.transition_entries(self.x, (c[0], c[1], c[2]), (c[3], c[4], c[5]), dt, self._cq))
+        self._cacc = [0.0] * 6
+        self._cdt = 0.0
         P = F.dot(self.P).dot(F.T)  # .dot: less call overhead than @ at 23×23
-        P.flat[:: m.N_STATES + 1] += qdiag
-        self._n_predict += 1
-        if not self._n_predict & 7:
+        P.flat[:: m.N_STATES + 1] += self.q1 * dt + self.q3 * (dt * dt * dt)
+        self.n_cov += 1
+        if not self.n_cov & 7:
             # (F P) Fᵀ is symmetric to a rounding error per step: restore it
             # every 8th step rather than pay two 23×23 operations each time
             P += P.T
@@ -75,7 +116,10 @@ class InsFilter:
 
     # ------------------------------------------------------------ update
     def begin(self) -> None:
-        """Start a group of scalar updates at one linearisation point."""
+        """Start a group of scalar updates at one linearisation point (the
+        covariance predicted to it first)."""
+        if self._cdt:
+            self.predict_covariance()
         if self._open:
             self._dx[:] = 0.0
         self._open = True
@@ -92,15 +136,15 @@ class InsFilter:
         if not self._open:
             self.begin()
         P = self.P
-        y = y0 - float(h.dot(self._dx))
         pht = P.dot(h)
         s = float(h.dot(pht)) + r
         if not s > 0.0:
             return False, math.inf
+        y = y0 - float(h.dot(self._dx))
         ratio = y * y / (gate * s)
         if not ratio <= 1.0:  # NaN fails too
             return False, ratio
-        k = pht / s
+        k = pht * (1.0 / s)
         P -= k[:, None] * pht
         if frozen is None:
             frozen = self.frozen
@@ -111,11 +155,18 @@ class InsFilter:
             # (γ = 0: their (co)variances stay); their cross-covariances with
             # the rest update as usual
             c = (1.0 - weight) ** 2 / s
-            for i in frozen:
-                for j in frozen:
-                    P[i, j] += pht[i] * pht[j] * c
-            k[list(frozen)] *= weight
-        self._dx += k * y
+            if len(frozen) == 1:  # the usual case (the pitot scale): no index lists
+                i = frozen[0]
+                pi = float(pht[i])
+                P[i, i] += pi * pi * c
+                k[i] *= weight
+            else:
+                for i in frozen:
+                    for j in frozen:
+                        P[i, j] += pht[i] * pht[j] * c
+                k[list(frozen)] *= weight
+        k *= y
+        self._dx += k
         self.n_updates += 1
         return True, ratio
 
@@ -132,10 +183,14 @@ class InsFilter:
         return dx
 
     # ------------------------------------------------------------ health
-    def healthy(self, max_var: np.ndarray) -> bool:
-        d = self.P.diagonal()
+    def healthy(self, max_var) -> bool:
+        """Every variance positive and below ``max_var`` (a sequence), and
+        no NaN or infinity anywhere in ``P``."""
+        for v, mx in zip(self.P.diagonal().tolist(), max_var):
+            if not 0.0 < v < mx:  # NaN fails too
+                return False
         # a NaN or an infinity anywhere makes the sum non-finite
-        return bool(d.min() > 0.0 and (d < max_var).all() and math.isfinite(self.P.sum()))
+        return math.isfinite(self.P.sum())
 
     def sd(self, i: int) -> float:
         v = self.P[i, i]

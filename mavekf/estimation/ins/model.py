@@ -236,22 +236,35 @@ def euler_jacobian(q) -> np.ndarray:
 def euler_sd(q, P3) -> tuple:
     """Roll, pitch, yaw standard deviations from the 3×3 attitude-error
     covariance ``P3`` (nested lists): the diagonal of ``J P3 Jᵀ`` with
-    ``J`` = :func:`euler_jacobian`, in plain floats (called for every
-    estimate)."""
-    roll, pitch, _ = euler(q)
-    sf, cf = math.sin(roll), math.cos(roll)
-    ct = math.cos(pitch)
-    ct = ct if abs(ct) > 1e-6 else math.copysign(1e-6, ct)
-    tt = math.sin(pitch) / ct
+    ``J`` = :func:`euler_jacobian`."""
+    return attitude_and_sd(q, P3)[3:]
+
+
+def attitude_and_sd(q, P3) -> tuple:
+    """``euler(q)`` and ``euler_sd(q, P3)`` together, in plain floats from
+    one rotation matrix (called for every estimate): the sines and cosines
+    of roll and pitch are ``R``'s last row, ``−sθ, sφ cθ, cφ cθ``."""
     r = rotation(q)
+    r20, r21, r22 = r[6], r[7], r[8]
+    st = -(1.0 if r20 > 1.0 else (-1.0 if r20 < -1.0 else r20))
+    roll = math.atan2(r21, r22)
+    pitch = math.asin(st)
+    yaw = math.atan2(r[3], r[0])
+    ct = math.sqrt(r21 * r21 + r22 * r22)
+    if ct > 1e-6:
+        sf, cf = r21 / ct, r22 / ct
+    else:
+        sf, cf = math.sin(roll), math.cos(roll)
+        ct = 1e-6
+    tt = st / ct
     winv = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct))
-    out = []
+    a, b, c = P3
+    out = [roll, pitch, yaw]
     for w0, w1, w2 in winv:
         # row of W⁻¹ Rᵀ: j_k = Σ_i w_i R[k][i]
         j0 = w0 * r[0] + w1 * r[1] + w2 * r[2]
         j1 = w0 * r[3] + w1 * r[4] + w2 * r[5]
         j2 = w0 * r[6] + w1 * r[7] + w2 * r[8]
-        a, b, c = P3
         v = (j0 * (a[0] * j0 + a[1] * j1 + a[2] * j2) + j1 * (b[0] * j0 + b[1] * j1 + b[2] * j2)
              + j2 * (c[0] * j0 + c[1] * j1 + c[2] * j2))
         out.append(math.sqrt(v) if v > 0.0 else 0.0)
@@ -336,17 +349,34 @@ def predict_nominal(x: Nominal, dang, dvel, dt: float) -> None:
     wx = ux + 0.5 * (ay_ * uz - az_ * uy)
     wy = uy + 0.5 * (az_ * ux - ax_ * uz)
     wz = uz + 0.5 * (ax_ * uy - ay_ * ux)
-    r = rotation(x.q)
+    # R(q) and q ⊗ Exp(Δθ) written out (this runs twice per IMU sample:
+    # the function calls cost as much as the arithmetic)
+    qw, qx, qy, qz = x.q
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx_, wy_, wz_ = qw * qx, qw * qy, qw * qz
     v = x.v
-    vn = v[0] + r[0] * wx + r[1] * wy + r[2] * wz
-    ve = v[1] + r[3] * wx + r[4] * wy + r[5] * wz
-    vd = v[2] + r[6] * wx + r[7] * wy + r[8] * wz + G0 * dt
+    vn = v[0] + (1.0 - 2.0 * (yy + zz)) * wx + 2.0 * (xy - wz_) * wy + 2.0 * (xz + wy_) * wz
+    ve = v[1] + 2.0 * (xy + wz_) * wx + (1.0 - 2.0 * (xx + zz)) * wy + 2.0 * (yz - wx_) * wz
+    vd = v[2] + 2.0 * (xz - wy_) * wx + 2.0 * (yz + wx_) * wy + (1.0 - 2.0 * (xx + yy)) * wz + G0 * dt
     p = x.p
     p[0] += 0.5 * (v[0] + vn) * dt
     p[1] += 0.5 * (v[1] + ve) * dt
     p[2] += 0.5 * (v[2] + vd) * dt
     x.v = [vn, ve, vd]
-    x.q = quat_normalise(quat_mult(x.q, quat_exp(ax_, ay_, az_)))
+    a2 = ax_ * ax_ + ay_ * ay_ + az_ * az_
+    if a2 < 1e-12:  # quat_exp's series
+        bw, k = 1.0 - a2 / 8.0, 0.5
+    else:
+        a = math.sqrt(a2)
+        bw, k = math.cos(0.5 * a), math.sin(0.5 * a) / a
+    bx, by, bz = k * ax_, k * ay_, k * az_
+    w = qw * bw - qx * bx - qy * by - qz * bz
+    i = qw * bx + qx * bw + qy * bz - qz * by
+    j = qw * by - qx * bz + qy * bw + qz * bx
+    c = qw * bz + qx * by - qy * bx + qz * bw
+    n = 1.0 / math.sqrt(w * w + i * i + j * j + c * c)
+    x.q = (w * n, i * n, j * n, c * n)
 
 
 def _transition_index() -> np.ndarray:
@@ -374,17 +404,18 @@ def _transition_index() -> np.ndarray:
 TRANSITION_INDEX = _transition_index()
 
 
-def transition_entries(x: Nominal, dang, dvel, dt: float) -> list:
+def transition_entries(x: Nominal, dang, dvel, dt: float, q=None) -> list:
     """The entries of ``F − I`` (there are no others) at
     :data:`TRANSITION_INDEX`, in plain floats: building them with numpy 3×3
     operations costs several times more than the arithmetic. The algebra is
-    the module doc's, written out."""
+    the module doc's, written out. ``q``: the attitude to take instead of
+    ``x.q`` (the start of an accumulated interval)."""
     bg, ba, kg = x.bg, x.ba, x.kg
     gx, gy, gz = dang[0] - bg[0] * dt, dang[1] - bg[1] * dt, dang[2] - bg[2] * dt  # u of the module doc
     sx, sy, sz = 1.0 - kg[0], 1.0 - kg[1], 1.0 - kg[2]
     tx, ty, tz = gx * sx, gy * sy, gz * sz
     ux, uy, uz = dvel[0] - ba[0] * dt, dvel[1] - ba[1] * dt, dvel[2] - ba[2] * dt
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation(x.q)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation(x.q if q is None else q)
     ht = 0.5
     # Rm = R (I + ½[Δθ]×), [Δθ]× = [[0,-tz,ty],[tz,0,-tx],[-ty,tx,0]]
     m00 = r00 + ht * (r01 * tz - r02 * ty)
@@ -462,45 +493,54 @@ def process_noise(dt: float, gyro_noise: float, accel_noise: float, gyro_bias_ps
 # Each returns (predicted value, Jacobian) with the Jacobian a length-N_STATES
 # numpy row (or rows) with respect to the error state.
 
+def _row(*entries) -> np.ndarray:
+    """A constant Jacobian row: ``(index, value)`` pairs, read-only (the
+    linear measurements' rows are shared, not built at every fusion)."""
+    h = np.zeros(N_STATES)
+    for i, v in entries:
+        h[i] = v
+    h.flags.writeable = False
+    return h
+
+
+_H_POS = tuple(_row((POS + i, 1.0)) for i in range(2))
+_H_VEL = tuple(_row((VEL + i, 1.0)) for i in range(3))
+_H_WIND = tuple(_row((WIND + i, 1.0)) for i in range(2))
+_H_HEIGHT = _row((POS + 2, -1.0))
+_H_BARO = _row((POS + 2, -1.0), (BARO, 1.0))
+
+
 def h_gps_position(x: Nominal, axis: int):
     """GPS north (``axis`` 0) or east (1) position in the local frame, m."""
-    h = np.zeros(N_STATES)
-    h[POS + axis] = 1.0
-    return x.p[axis], h
+    return x.p[axis], _H_POS[axis]
 
 
 def h_gps_velocity(x: Nominal, axis: int):
     """GPS north (0), east (1) or down (2) velocity, m/s."""
-    h = np.zeros(N_STATES)
-    h[VEL + axis] = 1.0
-    return x.v[axis], h
+    return x.v[axis], _H_VEL[axis]
 
 
 def h_wind(x: Nominal, axis: int):
     """Wind north (0) or east (1), m/s (a held wind as a pseudo-measurement)."""
-    h = np.zeros(N_STATES)
-    h[WIND + axis] = 1.0
-    return x.w[axis], h
+    return x.w[axis], _H_WIND[axis]
 
 
 def h_height(x: Nominal):
     """Height above the origin altitude (GPS altitude − origin), m: ``−p_D``."""
-    h = np.zeros(N_STATES)
-    h[POS + 2] = -1.0
-    return -x.p[2], h
+    return -x.p[2], _H_HEIGHT
 
 
 def h_baro(x: Nominal):
     """Barometric height above the origin altitude: ``−p_D + bb``, m."""
-    h = np.zeros(N_STATES)
-    h[POS + 2] = -1.0
-    h[BARO] = 1.0
-    return -x.p[2] + x.bb, h
+    return -x.p[2] + x.bb, _H_BARO
 
 
 def air_velocity(x: Nominal) -> tuple:
     """Air-relative velocity ``v − w`` in NED (wind has no vertical part)."""
     return (x.v[0] - x.w[0], x.v[1] - x.w[1], x.v[2])
+
+
+_ZEROS = (0.0,) * N_STATES
 
 
 def h_airspeed(x: Nominal):
@@ -509,16 +549,15 @@ def h_airspeed(x: Nominal):
     ``∂/∂v = s aᵀ/|a|``, ``∂/∂w = −s a_NE/|a|``, ``∂/∂s = |a|`` with
     ``a = v − w``; nothing depends on the attitude (a pitot measures the
     magnitude; its direction is the sideslip's business)."""
-    a = air_velocity(x)
-    va = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    h = np.zeros(N_STATES)
+    a0, a1, a2 = air_velocity(x)
+    va = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    h = list(_ZEROS)
     if va > 1e-6:
         k = x.s / va
-        h[VEL:VEL + 3] = (k * a[0], k * a[1], k * a[2])
-        h[WIND] = -k * a[0]
-        h[WIND + 1] = -k * a[1]
+        h[VEL], h[VEL + 1], h[VEL + 2] = k * a0, k * a1, k * a2
+        h[WIND], h[WIND + 1] = -k * a0, -k * a1
     h[SCALE] = va
-    return x.s * va, h
+    return x.s * va, np.array(h)
 
 
 def h_sideslip(x: Nominal):
@@ -527,18 +566,33 @@ def h_sideslip(x: Nominal):
 
     With ``R = (I + [δθ]×) R̂``: ``v_b = R̂ᵀ (a + a × δθ)``, so
     ``∂v_b/∂δθ = R̂ᵀ [a]×``, ``∂v_b/∂v = R̂ᵀ``, ``∂v_b/∂w = −R̂ᵀ[:, 0:2]``;
-    then ``∂β = (∂v_by − β ∂v_bx) / v_bx``."""
-    a = np.array(air_velocity(x))
-    Rt = rotation_matrix(x.q).T
-    vb = Rt @ a
-    vx = vb[0] if abs(vb[0]) > 1e-3 else math.copysign(1e-3, vb[0])
-    beta = vb[1] / vx
-    d_att = Rt @ skew(a)
-    h = np.zeros(N_STATES)
-    h[0:3] = (d_att[1] - beta * d_att[0]) / vx
-    h[VEL:VEL + 3] = (Rt[1] - beta * Rt[0]) / vx
-    h[WIND:WIND + 2] = -h[VEL:VEL + 2]
-    return beta, h
+    then ``∂β = (∂v_by − β ∂v_bx) / v_bx``. (Plain floats: as numpy 3×3
+    products it cost ten times the arithmetic.)"""
+    a0, a1, a2 = air_velocity(x)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation(x.q)
+    # v_b = Rᵀ a: row i of Rᵀ is column i of R
+    vb0 = r00 * a0 + r10 * a1 + r20 * a2
+    vb1 = r01 * a0 + r11 * a1 + r21 * a2
+    vx = vb0 if abs(vb0) > 1e-3 else math.copysign(1e-3, vb0)
+    beta = vb1 / vx
+    iv = 1.0 / vx
+    # rows 0 and 1 of Rᵀ [a]×: (Rᵀ[a]×)_ij = (c_i × a)_j ... written out with
+    # [a]× = [[0, -a2, a1], [a2, 0, -a0], [-a1, a0, 0]] and Rᵀ_ik = R_ki
+    d00 = r10 * a2 - r20 * a1
+    d01 = -r00 * a2 + r20 * a0
+    d02 = r00 * a1 - r10 * a0
+    d10 = r11 * a2 - r21 * a1
+    d11 = -r01 * a2 + r21 * a0
+    d12 = r01 * a1 - r11 * a0
+    h = list(_ZEROS)
+    h[0] = (d10 - beta * d00) * iv
+    h[1] = (d11 - beta * d01) * iv
+    h[2] = (d12 - beta * d02) * iv
+    hv0 = (r01 - beta * r00) * iv
+    hv1 = (r11 - beta * r10) * iv
+    h[VEL], h[VEL + 1], h[VEL + 2] = hv0, hv1, (r21 - beta * r20) * iv
+    h[WIND], h[WIND + 1] = -hv0, -hv1
+    return beta, np.array(h)
 
 
 def h_mag_heading(x: Nominal):
