@@ -233,10 +233,13 @@ class CascadedEKF(EstimatorBookkeeping):
             mhx, mhy, mpsd = man.hx, man.hy, man.psd
         else:
             mhx = mhy = mpsd = 0.0
+        p22 = att.p22
         if axes == 7:
             att.correct(ax, ay, az, pf, qf, rf, va, dt, True, True, True, mhx, mhy, mpsd)
         elif axes:  # saturated axes are not fused, the others are
             att.correct(ax, ay, az, pf, qf, rf, va, dt, axes & 1 != 0, axes & 2 != 0, axes & 4 != 0, mhx, mhy, mpsd)
+        if gb.attribute and p22 > 0.0:
+            gb.decay_attitude(att.p22 / p22)
         sup = self.sup
         # the supervisor only when it has something to decide (a call per sample costs)
         busy = att.consecutive != 0 or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var)
@@ -244,7 +247,10 @@ class CascadedEKF(EstimatorBookkeeping):
             self._supervise(u, va, axes == 7, busy)
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
-        pd = (qm * sf + rm * cf) / math.cos(theta)  # ψ' from the corrected roll and pitch
+        ct = math.cos(theta)
+        pd = (qm * sf + rm * cf) / ct  # ψ' from the corrected roll and pitch
+        if gb.attribute:
+            gb.accumulate(dt, sf, cf, math.sin(theta), ct)
         if (gb.k and t >= gb.from_t and pf * pf + qf * qf + rf * rf < gb.w2
                 and att.manoeuvre_var * dt <= gb.man_psd):  # not where the tilt reference is not trusted
             gb.step(t, dt)
@@ -371,13 +377,16 @@ class CascadedEKF(EstimatorBookkeeping):
         gyro-bias integral's to learn from. The GPS acceleration is no steady-flight
         model, but in a turn it is only as good as stage 2's heading, whose error is slow:
         learning from it only below ``gps_tilt_bias_max_rate_rps``."""
-        att, tilt = self.att, man.tilt
+        att, tilt, gb = self.att, man.tilt, self.bias
         assert tilt is not None
+        p22 = att.p22
         att.correct_tilt(*tilt)
+        if gb.attribute and p22 > 0.0:
+            gb.decay_attitude(att.p22 / p22)
         man.tilt = None
         man.cphi += att.dphi
         man.ctheta += att.dtheta
-        gb, t = self.bias, self._t_imu
+        t = self._t_imu
         pf, qf, rf = self._pf, self._qf, self._rf
         if gb.k and t is not None and t >= gb.from_t and pf * pf + qf * qf + rf * rf < self._tilt_w2:
             gb.from_attitude(att.dphi, att.dtheta, math.sin(att.phi), math.cos(att.phi))

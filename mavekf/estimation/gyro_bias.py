@@ -25,7 +25,7 @@ from .settings import AttitudeConfig
 
 class GyroBiasLearner:
     __slots__ = ("bias", "k", "kh", "lim", "w2", "man_psd", "hold_s", "from_t", "heading_from_t",
-                 "p", "t_p", "p_max")
+                 "p", "t_p", "p_max", "attribute", "tq", "tr", "tm", "hp", "hq", "hr", "hm")
 
     def __init__(self, cfg: AttitudeConfig, bias: GyroBias):
         self.bias = bias
@@ -39,6 +39,7 @@ class GyroBiasLearner:
         self.w2 = cfg.gyro_bias_max_rate_rps**2
         self.hold_s = 2.0 * tb
         self.p_max = cfg.gyro_bias_relearn_max_gain
+        self.attribute = cfg.gyro_bias_attribution
         self.clear()
 
     def clear(self) -> None:
@@ -47,12 +48,56 @@ class GyroBiasLearner:
         self.heading_from_t = math.inf
         self.p = 1.0  # the bias variance in units of its steady state (see step)
         self.t_p = -math.inf
+        self.forget_attitude()
+        self.forget_heading()
+
+    # ---------------------------------------------------------- attribution
+    # Which body rates made the error a correction removes (gyro_bias_attribution). The
+    # pitch error grows by −(b_q cφ − b_r sφ) dt, the heading error by the body bias
+    # along (−sθ, sφ cθ, cφ cθ) (the inverse Euler mapping the correction uses), and a
+    # correction removes the fraction 1 − P⁺/P⁻ of the error accumulated so far, of
+    # every past instant's share alike. So each trace is Σ g dt decayed by P⁺/P⁻ at each
+    # correction, and its mean (over the same weights, ``tm``/``hm``) is the mapping
+    # to use: the instant's where the geometry has not changed, the bank's for the
+    # part of a correction after the roll-out that the bank made.
+    def forget_attitude(self) -> None:
+        self.tq, self.tr, self.tm = 0.0, 0.0, 0.0
+
+    def forget_heading(self) -> None:
+        self.hp, self.hq, self.hr, self.hm = 0.0, 0.0, 0.0, 0.0
+
+    def accumulate(self, dt: float, sf: float, cf: float, st: float, ct: float) -> None:
+        """One IMU step of the traces at roll ``sf, cf`` and pitch ``st, ct`` (sin, cos)."""
+        self.tq += cf * dt
+        self.tr -= sf * dt
+        self.tm += dt
+        self.hp -= st * dt
+        self.hq += sf * ct * dt
+        self.hr += cf * ct * dt
+        self.hm += dt
+
+    def decay_attitude(self, ratio: float) -> None:
+        """Stage 1's pitch variance went from P⁻ to P⁺ = ``ratio`` P⁻ in a correction."""
+        if 0.0 <= ratio < 1.0:
+            self.tq *= ratio
+            self.tr *= ratio
+            self.tm *= ratio
+
+    def decay_heading(self, ratio: float) -> None:
+        """Stage 2's variance went from P⁻ to P⁺ = ``ratio`` P⁻ in a correction."""
+        if 0.0 <= ratio < 1.0:
+            self.hp *= ratio
+            self.hq *= ratio
+            self.hr *= ratio
+            self.hm *= ratio
 
     def hold(self, t: float, heading: bool = False) -> None:
         """No learning for 2τ from ``t``: a stage (re)initialised."""
         if heading:
             self.heading_from_t = t + self.hold_s
+            self.forget_heading()
         else:
+            self.forget_attitude()
             self.from_t = t + self.hold_s
             self.p, self.t_p = 1.0, self.from_t  # learning starts at the steady gain
 
@@ -88,9 +133,12 @@ class GyroBiasLearner:
         kb, lim, b = self.k * self.p, self.lim, self.bias
         v = b.p - kb * dphi
         b.p = lim if v > lim else (-lim if v < -lim else v)
-        v = b.q - kb * dtheta * cf
+        gq, gr = cf, -sf
+        if self.attribute and self.tm > 0.0:
+            gq, gr = self.tq / self.tm, self.tr / self.tm
+        v = b.q - kb * dtheta * gq
         b.q = lim if v > lim else (-lim if v < -lim else v)
-        v = b.r + kb * dtheta * sf
+        v = b.r - kb * dtheta * gr
         b.r = lim if v > lim else (-lim if v < -lim else v)
 
     def from_heading(self, t: float, dpsi: float, phi: float, theta: float, pf: float, qf: float, rf: float) -> None:
@@ -98,7 +146,12 @@ class GyroBiasLearner:
         if not (self.learns(t, pf, qf, rf) and t >= self.heading_from_t):
             return
         kb, lim, b = self.kh * dpsi, self.lim, self.bias
-        st, ct = math.sin(theta), math.cos(theta)
-        b.p = max(-lim, min(lim, b.p + kb * st))
-        b.q = max(-lim, min(lim, b.q - kb * math.sin(phi) * ct))
-        b.r = max(-lim, min(lim, b.r - kb * math.cos(phi) * ct))
+        if self.attribute and self.hm > 0.0:
+            m = self.hm
+            gp, gq, gr = self.hp / m, self.hq / m, self.hr / m
+        else:
+            st, ct = math.sin(theta), math.cos(theta)
+            gp, gq, gr = -st, math.sin(phi) * ct, math.cos(phi) * ct
+        b.p = max(-lim, min(lim, b.p - kb * gp))
+        b.q = max(-lim, min(lim, b.q - kb * gq))
+        b.r = max(-lim, min(lim, b.r - kb * gr))

@@ -113,7 +113,9 @@ class HeadingControl:
             self._event(notice("aligned", f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg", "heading"))
             return
         self.source = "mag"
+        pp = hdg.pp
         if hdg.correct_mag(mb, b0, att.phi, att.theta, att.p11, att.p12, att.p22, dtm):
+            self.bias.decay_heading(hdg.pp / pp)
             self.bias.from_heading(t, hdg.dpsi, att.phi, att.theta, pf, qf, rf)
         if self.timer.expired(t, hdg.consecutive != 0):
             # gated for so long that the state, not the field, is the suspect
@@ -153,7 +155,9 @@ class HeadingControl:
                 self._event(notice("source", f"heading from GPS course and wind triangle: {math.degrees(psi):.1f} deg", "heading"))
             self.source = "course"
             return
+        pp = hdg.pp
         if hdg.correct_heading(psi, var):
+            self.bias.decay_heading(hdg.pp / pp)
             self.bias.from_heading(t, hdg.dpsi, self.att.phi, self.att.theta, pf, qf, rf)
         if hdg.consecutive > 5:
             self._align(psi, hc.course_initial_sd_rad, t_imu)

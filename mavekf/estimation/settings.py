@@ -176,6 +176,17 @@ class AttitudeConfig:
     T, at most this multiple of 1/τ (``gyro_bias.GyroBiasLearner.step``); stages 1
     and 2's process PSDs, mostly that residual bias, are scaled by the same variance
     ratio. 1 = the fixed gain 1/τ and the fixed PSDs."""
+    gyro_bias_attribution: bool = True
+    """Extension (docs/estimator.md §3, gyro bias): a correction is mapped to body rates with the
+    geometry at which the error it removes built up, not the geometry at the
+    correction. In a 65° bank a body-q bias turns the heading (ψ' = (q sφ + r cφ)/cθ)
+    and a body-r bias the pitch (θ' = q cφ − r sφ); stages 1 and 2 remove those errors
+    over ~10 s, much of it after the roll-out, where the instant's mapping sends the
+    whole heading correction to r and the pitch correction to q. Each stage keeps the
+    mean of its mapping over the past, each instant weighted by how much of the error it
+    made is still uncorrected (the cross-covariance a Kalman filter with bias states
+    would carry: decayed at each correction by the stage's variance ratio).
+    ``GyroBiasLearner.accumulate``. False = the instant's mapping."""
     gyro_bias_heading_time_constant_s: float = 100.0
     """Time constant of the part of the bias integral that stage 2's
     corrections drive (the magnetometer, course): its errors (field anomaly,

@@ -549,3 +549,94 @@ def test_altitude_published_at_the_estimate_time_after_an_input_gap():
     assert len(after) > 20
     assert max(after) < 1.0, max(after)
     assert max(x for _, x in errs) < 1.0
+
+
+def test_bias_correction_is_mapped_with_the_geometry_that_made_the_error():
+    """The learner alone: 20 s in a 65° bank with no correction (the error builds with
+    the bank's mapping), then 1 s level: a heading correction then goes mostly to body q
+    (sin 65° of it), a pitch correction mostly to body r; with the traces decayed by
+    corrections since (the bank's share corrected away) the instant's level mapping
+    returns; off, it is the instant's from the start (all to r, all to q)."""
+    from mavekf.estimation.frontend import GyroBias
+    from mavekf.estimation.gyro_bias import GyroBiasLearner
+
+    def learner(attribute):
+        c = EstimatorConfig().attitude
+        c.gyro_bias_attribution = attribute
+        gb = GyroBiasLearner(c, GyroBias())
+        gb.hold(0.0)
+        gb.heading_from_t = 0.0
+        dt, bank = 0.01, math.radians(65.0)
+        for _ in range(2000):
+            gb.accumulate(dt, math.sin(bank), math.cos(bank), 0.0, 1.0)
+        for _ in range(100):
+            gb.accumulate(dt, 0.0, 1.0, 0.0, 1.0)
+        return gb
+
+    t = 1e3  # past the hold
+    for attribute in (True, False):
+        gb = learner(attribute)
+        gb.from_heading(t, 1e-3, 0.0, 0.0, 0.0, 0.0, 0.0)
+        b = gb.bias
+        if attribute:
+            bank = math.radians(65.0)
+            assert b.q / b.r == pytest.approx(20.0 * math.sin(bank) / (20.0 * math.cos(bank) + 1.0), rel=0.02)
+            assert b.q < 0.0 and b.r < 0.0
+        else:
+            assert b.q == 0.0 and b.r < 0.0
+        gb = learner(attribute)
+        gb.from_attitude(0.0, 1e-3, 0.0, 1.0)
+        b = gb.bias
+        if attribute:
+            assert b.r > 0.0 and b.r > 1.5 * abs(b.q)
+        else:
+            assert b.r == 0.0 and b.q < 0.0
+    gb = learner(True)
+    for _ in range(20):  # corrections since: the bank's error is corrected away
+        gb.decay_heading(0.5)
+        gb.decay_attitude(0.5)
+    for _ in range(100):
+        gb.accumulate(0.01, 0.0, 1.0, 0.0, 1.0)
+    gb.from_heading(t, 1e-3, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert abs(gb.bias.q) < 1e-3 * abs(gb.bias.r)
+
+
+def test_a_bias_that_drifts_in_s_turns_is_learnt_on_the_axes_that_made_the_errors():
+    """S-turns (±50° banks, 12 s each, rolled through level in 3 s) for 150 s while the
+    gyro drifts by 0.25 °/s on every axis (a temperature drift; ArduPilot SITL's drifts
+    alike): the integral learns only in the low-rate moments between banks, and there
+    the errors it is shown were made in the banks (a body-r bias pitches the nose in a
+    bank, r sφ). Mapped with the geometry that made them, the r bias after the turns is
+    nearer the truth and the heading after them better. (With a bias on body q alone
+    the same mapping sends part of the banks' pitch corrections to r: the heading's
+    slower gain does not cancel it; docs/estimator.md §3.)"""
+    from .synthetic import _smooth, make_manoeuvre_flight
+
+    bank = math.radians(50.0)
+
+    def profile(t):
+        mu = 0.0
+        if 30.0 < t < 180.0:
+            k, u = int((t - 30.0) // 15.0), (t - 30.0) % 15.0
+            mu = (1.0 if k % 2 == 0 else -1.0) * bank * (_smooth(u, 0.0, 1.5) - _smooth(u, 13.5, 15.0))
+        return 25.0, 0.0, mu, math.radians(3.0) / math.cos(mu)
+
+    b = math.radians(0.25)
+    fl = make_manoeuvre_flight(profile, duration_s=260.0, seed=5)
+    fl.imu = [s._replace(**{a: getattr(s, a) + min(1.0, max(0.0, s.time_s - 60.0) / 120.0) * b
+                            for a in ("p_rps", "q_rps", "r_rps")}) for s in fl.imu]
+    out = {}
+    for attribute in (False, True):
+        c = _cfg()
+        c.attitude.gyro_bias_attribution = attribute
+        seen: dict = {}
+
+        def on_step(est, tr, seen=seen):
+            if tr[0] <= 210.0:
+                seen["bias"] = est.gyro_bias
+
+        res = run(CascadedEKF(c), fl, on_step)
+        yaw = [math.degrees(wrap_pi(e.yaw_rad - tr[3])) for tr, e in res if 190.0 <= tr[0] <= 250.0]
+        out[attribute] = (seen["bias"][2] - b, math.sqrt(np.mean(np.square(yaw))))
+    assert abs(out[True][0]) < 0.9 * abs(out[False][0]), out
+    assert out[True][1] < 0.9 * out[False][1], out
