@@ -50,15 +50,17 @@ def test_arduplane_cascade(arduplane):
     with them 1.41 / 1.42 / 3.16°, 1.56 m/s; with the residual's mean heading axes and the
     air-velocity direction noise 1.07 / 0.96 / 1.92°, 1.14 m/s; with the GPS tilt reference
     0.71 / 0.61 / 1.56°, 1.06 m/s; with the air velocity's direction in the wind rows'
-    noise measured 0.71 / 0.61 / 1.56°, 0.88 m/s."""
+    noise measured 0.71 / 0.61 / 1.56°, 0.88 m/s; with the bias gain grown after pauses and
+    the stages' PSDs with it 0.53 / 0.41 / 1.35°; with each correction mapped to body rates
+    with the geometry that made its error 0.50 / 0.40 / 1.21°, 0.87 m/s."""
     ours = arduplane["rows"]["ours"]
     assert ours["roll_deg"]["rms"] < 0.85 and ours["pitch_deg"]["rms"] < 0.75
     assert ours["yaw_deg"]["rms"] < 1.85 and ours["wind_vec_mps"]["rms"] < 1.0
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade roll / yaw 0.53 / 1.35° vs DCM "
-                                       "0.43 / 1.08° (pitch 0.41 vs 0.47° and wind 0.88 vs 1.0 m/s met)")
+@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade roll / yaw 0.50 / 1.21° vs DCM "
+                                       "0.43 / 1.08° (pitch 0.40 vs 0.47° and wind 0.87 vs 1.0 m/s met)")
 def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
     ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
     for q in ("roll_deg", "pitch_deg", "yaw_deg"):
