@@ -173,6 +173,11 @@ def test_mag_field_rows_and_heading_consistency():
         decl = math.atan2(b0[1], b0[0])
         psi_m = m.tilt_compensated_heading(x.q, mb, decl)
         assert abs(math.remainder(psi_m - m.h_mag_heading(x)[0], 2 * math.pi)) < 1e-9
+        # the yaw-only form the estimator fuses: same value, tilt columns zeroed
+        val, h = m.h_mag_yaw(x)
+        val0, h0 = m.h_mag_heading(x)
+        h0[0] = h0[1] = 0.0
+        assert abs(math.remainder(val - val0, 2 * math.pi)) < 1e-12 and np.array_equal(h, h0)
 
 
 def test_euler_jacobian():

@@ -56,6 +56,14 @@ class ImuQueue:
             return q.popleft()
         return None
 
+    def first_t(self) -> float:
+        """End time of the oldest step (the queue is not empty)."""
+        return self._q[0][0]
+
+    def pop(self):
+        """The oldest step."""
+        return self._q.popleft()
+
     def __len__(self) -> int:
         return len(self._q)
 

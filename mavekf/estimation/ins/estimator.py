@@ -139,6 +139,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._step_dt = ic.filter_period_s - 1e-9
         self._horizon_lag = ic.max_gps_delay_s
         self._gps_timeout = c.navigation.gps_timeout_s
+        self._t_health = -math.inf
         self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
         self._align_rot = 0.0
         self._t_h: float = -math.inf  # horizon time
@@ -532,13 +533,11 @@ class InsEstimator(EstimatorBookkeeping):
         """Move the filter to ``horizon_t``: predict over the due IMU steps,
         fuse the measurements valid by then, correct the output."""
         f = self._filt
+        out = self._outp
         ic = self.ic
         imuq, measq = self._imuq, self._measq
-        while True:
-            step = imuq.due(horizon_t)
-            if step is None:
-                break
-            ts, da, dv, dt = step
+        while imuq and imuq.first_t() <= horizon_t:
+            ts, da, dv, dt = imuq.pop()
             key = (self._wind_active, self._scale_active)
             if key != self._q_key:  # Q = Q1·dt + Q3·dt³ (only the position term is cubic)
                 # (the key changes in a fusion, which predicted the covariance
@@ -550,11 +549,9 @@ class InsEstimator(EstimatorBookkeeping):
                 q3 = np.zeros(m.N_STATES)
                 q3[m.POS:m.POS + 3] = q1[m.POS:m.POS + 3]
                 q1[m.POS:m.POS + 3] = 0.0
-                f.q1, f.q3 = q1, q3
+                f.set_noise(q1, q3)
             vn0, ve0 = f.x.v[0], f.x.v[1]
-            f.predict(da, dv, dt)
-            cdt, a2 = f.pending()
-            if cdt >= self._cov_dt or a2 > self._cov_a2:
+            if f.predict(da, dv, dt) >= self._cov_dt or f.pending_angle2() > self._cov_a2:
                 f.predict_covariance()
             self._acc_h = ((f.x.v[0] - vn0) / dt, (f.x.v[1] - ve0) / dt)
             self._t_h = ts
@@ -575,7 +572,8 @@ class InsEstimator(EstimatorBookkeeping):
                 if self.f is None:  # diverged: re-aligning from the next samples
                     return
                 f = self.f
-            self._outp.correct(ts, f.x, fused)
+                out = self._outp
+            out.correct(ts, f.x, fused)
 
     def _supervise(self, t: float) -> None:
         f = self._filt
@@ -587,6 +585,9 @@ class InsEstimator(EstimatorBookkeeping):
                 b = v[i]
                 if not -lim <= b <= lim:
                     v[i] = lim if b > lim else -lim  # (a NaN too, as min(max()) did)
+        if t - self._t_health < 0.1:
+            return  # the covariance is checked at most every 0.1 s (a NaN spreads through it in one prediction)
+        self._t_health = t
         if not f.healthy(self._max_var):
             self._count_reset("navigation", "covariance diverged: filter re-initialised from the next samples")
             frame, alt_ref = self._frame, self._alt_ref
@@ -757,11 +758,10 @@ class InsEstimator(EstimatorBookkeeping):
             return
         f.begin()
         if ic.mag_fusion == "heading":
-            val, h = m.h_mag_heading(x)
             # ψ_m was levelled with the state's own roll and pitch, so its
             # tilt sensitivity is not the model's: fuse it as a rotation about
             # the vertical only, and keep the magnetometer out of roll/pitch
-            h[0] = h[1] = 0.0
+            val, h = m.h_mag_yaw(x)
             ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.mag_gate_chi2)
         else:
             scale = nb / nm if nm > 0 else 1.0  # compare directions, not intensities

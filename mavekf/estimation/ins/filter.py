@@ -5,12 +5,17 @@ measured) is in :mod:`.model`; this module holds no physics.
 Prediction
 ==========
 
-``P ← F P Fᵀ + diag(Q)`` per filter step, with ``F`` from
-:func:`.model.transition`. ``F`` differs from the identity in ten 3×3
-blocks only; the product is done as two dense 23×23 products anyway (numpy:
-~2 µs each, cheaper than the bookkeeping of a block-sparse form in Python).
-``P`` is re-symmetrised every 8th prediction (the product is symmetric to
-a rounding error per step).
+The nominal state is integrated at every filter step (:meth:`InsFilter.predict`);
+the covariance ``P ← F P Fᵀ + diag(Q)`` over accumulated steps
+(:meth:`InsFilter.predict_covariance`: ``F`` of the summed delta angle and
+velocity, from :func:`.model.transition` at the attitude of the interval's
+start), at most ``ins.covariance_period_s`` or ``ins.covariance_max_angle_rad``
+of rotation, and always before a fusion (:meth:`InsFilter.begin`). ``F``
+differs from the identity in ten 3×3 blocks only; the product is done as two
+dense 23×23 products in place anyway (numpy: ~2 µs each; the same product in
+plain floats over ``F``'s blocks only measured 390 µs against numpy's 22 µs
+for the whole prediction). ``P`` is re-symmetrised every 8th prediction (the
+product is symmetric to a rounding error per step).
 
 Sequential scalar updates
 =========================
@@ -51,7 +56,10 @@ class InsFilter:
         self.x = x
         self.P = np.diag(np.square(np.asarray(sd0, dtype=float)))
         self._dx = np.zeros(m.N_STATES)
+        self._dx_zero = True  # nothing accumulated in _dx (its products are then 0: skipped)
         self._F = np.eye(m.N_STATES)
+        self._FT = self._F.T  # a view: follows F
+        self._FP = np.empty((m.N_STATES, m.N_STATES))
         self._n_predict = 0
         self.frozen: tuple = ()
         """Consider states: no update moves them unless it says otherwise."""
@@ -66,12 +74,19 @@ class InsFilter:
         self._cdt = 0.0
         self.q1 = np.zeros(m.N_STATES)
         self.q3 = np.zeros(m.N_STATES)
-        """Process noise: ``diag(Q) = q1·dt + q3·dt³`` over a prediction of ``dt``."""
+        """Process noise: ``diag(Q) = q1·dt + q3·dt³`` over a prediction of ``dt``
+        (:meth:`set_noise`)."""
+        self._qd: dict = {}  # diag(Q) by dt (the intervals are multiples of the step: a few values)
+
+    def set_noise(self, q1: np.ndarray, q3: np.ndarray) -> None:
+        self.q1, self.q3 = q1, q3
+        self._qd = {}
 
     # ------------------------------------------------------------ predict
-    def predict(self, dang, dvel, dt: float) -> None:
+    def predict(self, dang, dvel, dt: float) -> float:
         """Strapdown step of the nominal state; the step's IMU deltas are
-        added to the covariance's interval (:meth:`predict_covariance`)."""
+        added to the covariance's interval (:meth:`predict_covariance`),
+        whose duration is returned."""
         x = self.x
         if not self._cdt:
             self._cq = x.q
@@ -84,11 +99,12 @@ class InsFilter:
         c[5] += dvel[2]
         self._cdt += dt
         m.predict_nominal(x, dang, dvel, dt)
+        return self._cdt
 
-    def pending(self) -> tuple:
-        """``(dt, |Δθ|²)`` of the interval not yet in the covariance."""
+    def pending_angle2(self) -> float:
+        """``|Δθ|²`` of the interval not yet in the covariance."""
         c = self._cacc
-        return self._cdt, c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        return c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
 
     def predict_covariance(self) -> None:
         """``P ← F P Fᵀ + diag(Q)`` over the accumulated interval (nothing to
@@ -104,15 +120,24 @@ class InsFilter:
         F.put(m.TRANSITION_INDEX, m.transition_entries(self.x, (c[0], c[1], c[2]), (c[3], c[4], c[5]), dt, self._cq))
         self._cacc = [0.0] * 6
         self._cdt = 0.0
-        P = F.dot(self.P).dot(F.T)  # .dot: less call overhead than @ at 23×23
-        P.flat[:: m.N_STATES + 1] += self.q1 * dt + self.q3 * (dt * dt * dt)
+        P = self.P
+        if not P.flags.c_contiguous:  # (set from outside as a view)
+            P = self.P = np.ascontiguousarray(P)
+        # in place (no new 23×23 arrays); np.dot: less call overhead than @
+        np.dot(F, P, out=self._FP)
+        np.dot(self._FP, self._FT, out=P)
+        qd = self._qd.get(dt)
+        if qd is None:
+            if len(self._qd) > 64:
+                self._qd = {}
+            qd = self._qd[dt] = self.q1 * dt + self.q3 * (dt * dt * dt)
+        P.flat[:: m.N_STATES + 1] += qd
         self.n_cov += 1
         if not self.n_cov & 7:
             # (F P) Fᵀ is symmetric to a rounding error per step: restore it
             # every 8th step rather than pay two 23×23 operations each time
             P += P.T
             P *= 0.5
-        self.P = P
 
     # ------------------------------------------------------------ update
     def begin(self) -> None:
@@ -120,8 +145,9 @@ class InsFilter:
         covariance predicted to it first)."""
         if self._cdt:
             self.predict_covariance()
-        if self._open:
-            self._dx[:] = 0.0
+        if self._open and not self._dx_zero:
+            self._dx = np.zeros(m.N_STATES)
+            self._dx_zero = True
         self._open = True
 
     def scalar(self, y0: float, h: np.ndarray, r: float, gate: float, frozen=None, weight: float = 0.0) -> tuple:
@@ -140,7 +166,7 @@ class InsFilter:
         s = float(h.dot(pht)) + r
         if not s > 0.0:
             return False, math.inf
-        y = y0 - float(h.dot(self._dx))
+        y = y0 if self._dx_zero else y0 - float(h.dot(self._dx))
         ratio = y * y / (gate * s)
         if not ratio <= 1.0:  # NaN fails too
             return False, ratio
@@ -166,7 +192,11 @@ class InsFilter:
                         P[i, j] += pht[i] * pht[j] * c
                 k[list(frozen)] *= weight
         k *= y
-        self._dx += k
+        if self._dx_zero:
+            self._dx = k
+            self._dx_zero = False
+        else:
+            self._dx += k
         self.n_updates += 1
         return True, ratio
 
@@ -175,12 +205,12 @@ class InsFilter:
         dx = self._dx
         if self._open:
             self._open = False
-            if dx.any():
+            if not self._dx_zero:
                 m.inject(self.x, dx)
-                out = dx.copy()
-                dx[:] = 0.0
-                return out
-        return dx
+                self._dx = np.zeros(m.N_STATES)
+                self._dx_zero = True
+                return dx
+        return np.zeros(m.N_STATES)
 
     # ------------------------------------------------------------ health
     def healthy(self, max_var) -> bool:

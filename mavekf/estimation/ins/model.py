@@ -613,6 +613,19 @@ def h_mag_heading(x: Nominal):
     return math.atan2(math.sin(psi), math.cos(psi)), h
 
 
+_H_MAG_YAW = _row((ATT + 2, 1.0), (MAGOFF, 1.0))
+
+
+def h_mag_yaw(x: Nominal):
+    """:func:`h_mag_heading` fused as a rotation about the vertical only
+    (its tilt columns zeroed: a heading levelled with the state's own roll
+    and pitch carries no tilt information, and a wrong field must not tilt
+    the attitude). The row is then constant."""
+    r = rotation(x.q)
+    psi = math.atan2(r[3], r[0]) + x.dm
+    return math.atan2(math.sin(psi), math.cos(psi)), _H_MAG_YAW
+
+
 def h_mag_field(x: Nominal, b0):
     """3-D magnetometer in body axes: ``Rᵀ Rz(−dm) B0`` (``B0`` the NED
     model field; a field turned by ``−dm`` about Down makes the magnetometer
