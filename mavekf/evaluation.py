@@ -70,6 +70,7 @@ loiter, descent); every sample also counts in ``all``.
 from __future__ import annotations
 
 import math
+import struct
 from array import array
 from dataclasses import dataclass
 from typing import NamedTuple, Optional
@@ -111,6 +112,11 @@ _REF_WIDTH = 3 + len(REF_FIELDS)
 # The Estimate / EstimatorHealth fields of a recorded row, in EST_FIELDS order after boot
 _EST_ROW = Estimate._fields[1:27]
 _HEALTH_ROW = EstimatorHealth._fields[6:9] + EstimatorHealth._fields[:6]
+# A row is packed into native doubles and appended as bytes: array('d').extend
+# converts a tuple item by item through the generic float parser (~4× slower at
+# a reference's 15 values and an estimate's 38; the values are the same doubles).
+_pack_est = struct.Struct(f"{len(EST_FIELDS)}d").pack
+_pack_ref = struct.Struct(f"{_REF_WIDTH}d").pack
 
 
 class Recorder(Sink):
@@ -141,16 +147,17 @@ class Recorder(Sink):
         head = (log_time_s if log_time_s is not None else math.nan, boot_time_s,
                 self._boot_of() if self._boot_of is not None else 0)
         if type(est) is Estimate and type(h) is EstimatorHealth:
-            self._est.extend(head + est[1:27] + h[6:9] + h[:6])
+            self._est.frombytes(_pack_est(*head, *est[1:27], *h[6:9], *h[:6]))
         else:  # anything with the same attributes (a foreign estimator, a test)
-            self._est.extend(head + tuple(getattr(est, n) for n in _EST_ROW) + tuple(getattr(h, n) for n in _HEALTH_ROW))
+            self._est.frombytes(_pack_est(*head, *[getattr(est, n) for n in _EST_ROW], *[getattr(h, n) for n in _HEALTH_ROW]))
         self.n_estimates += 1
         if log_time_s is not None and log_time_s >= self._next_snapshot:
             self._next_snapshot = log_time_s + 1.0
             self.health_snapshots.append((log_time_s, dict(h.rejected), dict(h.resets)))
 
     def on_reference(self, ref, log_time_s):
-        lt = math.nan if log_time_s is None else log_time_s
+        # called for half of a simulator log's messages
+        lt = _NAN if log_time_s is None else log_time_s
         if ref.phase is not None:
             self.phases.append((ref.boot, ref.time_s, ref.phase, lt))
         buf = self._refs.get(ref.source)
@@ -162,7 +169,7 @@ class Recorder(Sink):
             # AHRS2 before the EKF origin is set): not a reference for position or altitude
             vals = vals[:3] + (None, None, None) + vals[6:]
         # a reference fills only the fields its message carries: nan for the others
-        buf.extend((ref.boot, ref.time_s, *[_NAN if v is None else v for v in vals], lt))
+        buf.frombytes(_pack_ref(ref.boot, ref.time_s, *[_NAN if v is None else v for v in vals], lt))
 
     def on_event(self, text, severity, log_time_s):
         if len(self.events) < self.MAX_EVENTS:

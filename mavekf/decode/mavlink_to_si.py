@@ -72,6 +72,12 @@ DEG7 = 1e-7
 CDEG_RAD = math.pi / 18000.0
 DEG_RAD = math.pi / 180.0
 _EMPTY = ()
+# The references of the messages a simulator sends at 50-100 Hz (ATTITUDE,
+# SIMSTATE, SIM_STATE, its NAMED_VALUE_FLOAT truth: half of a replay's messages)
+# are built positionally, all 16 fields in Reference's order: by keyword,
+# NamedTuple's __new__ costs ~0.5 µs more (tests/decode/test_units.py checks the order).
+_new_ref = tuple.__new__
+assert len(Reference._fields) == 16 and Reference._fields[-1] == "boot"
 
 # MAV_TYPE values of aircraft that fly on a wing (and may carry a pitot tube).
 FIXED_WING_TYPES = frozenset({1, 16, 19, 20, 21, 22, 23, 24, 25})
@@ -220,14 +226,18 @@ class MavlinkDecoder(DecoderBookkeeping):
 
     def feed(self, msg):
         """Decode one pymavlink message; returns a (possibly empty) sequence of samples."""
-        handler = self._dispatch.get(msg._type)
+        t = msg._type
+        handler = self._dispatch.get(t)
         if handler is None:
             return _EMPTY
         hdr = msg._header
         if hdr.srcComponent != self._comp or hdr.srcSystem != self._sys:
             return self._other_sender(msg, hdr, handler)
-        t = msg._type
-        self.received[t] = self.received.get(t, 0) + 1
+        received = self.received
+        try:
+            received[t] += 1
+        except KeyError:
+            received[t] = 1
         return handler(msg)
 
     # --------------------------------------------------------- sender choice
@@ -534,7 +544,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         code = self.tb.stamp("ATTITUDE", t)
         if code:
             return self._reject_time(code, "ATTITUDE")
-        return self._ref(Reference(t, "autopilot", r, p, y, boot=self.tb.boot))
+        return self._ref(_new_ref(Reference, (t, "autopilot", r, p, y, None, None, None, None, None, None, None, None, None, None, self.tb.boot)))
 
     def _ahrs2(self, m):
         t = self.tb.now
@@ -585,7 +595,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         r, p, y = m.roll, m.pitch, m.yaw
         if t is None or not (-7.0 < r < 7.0 and -7.0 < p < 7.0 and -7.0 < y < 7.0):
             return self._bad_values("SIMSTATE", (r, p, y)) if t is not None else _EMPTY
-        return self._ref(Reference(t, "truth", r, p, y, m.lat * DEG7, m.lng * DEG7, boot=self.tb.boot))
+        return self._ref(_new_ref(Reference, (t, "truth", r, p, y, m.lat * DEG7, m.lng * DEG7, None, None, None, None, None, None, None, None, self.tb.boot)))
 
     def _sim_state(self, m):
         t = self.tb.now
@@ -599,7 +609,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         vn, ve, vd = m.vn, m.ve, m.vd
         if not (-300.0 < vn < 300.0 and -300.0 < ve < 300.0 and -300.0 < vd < 300.0):
             vn = ve = vd = None
-        return self._ref(Reference(t, "truth", r, p, y, lat, lon, m.alt, vn, ve, vd, boot=self.tb.boot))
+        return self._ref(_new_ref(Reference, (t, "truth", r, p, y, lat, lon, m.alt, vn, ve, vd, None, None, None, None, self.tb.boot)))
 
     def _hil_state_q(self, m):
         t = self.tb.aux(m.time_usec * 1e-6)
@@ -625,10 +635,10 @@ class MavlinkDecoder(DecoderBookkeeping):
         if not (-300.0 < v < 300.0):
             return self._bad_values("NAMED_VALUE_FLOAT", (v,))
         if name == "TRUE_WN":
-            return self._ref(Reference(t, "truth", wind_north_mps=v, boot=self.tb.boot))
+            return self._ref(_new_ref(Reference, (t, "truth", None, None, None, None, None, None, None, None, None, v, None, None, None, self.tb.boot)))
         if name == "TRUE_WE":
-            return self._ref(Reference(t, "truth", wind_east_mps=v, boot=self.tb.boot))
-        return self._ref(Reference(t, "truth", airspeed_mps=v, boot=self.tb.boot))
+            return self._ref(_new_ref(Reference, (t, "truth", None, None, None, None, None, None, None, None, None, None, v, None, None, self.tb.boot)))
+        return self._ref(_new_ref(Reference, (t, "truth", None, None, None, None, None, None, None, None, None, None, None, v, None, self.tb.boot)))
 
     def _named_int(self, m):
         if m.name != "PHASE":

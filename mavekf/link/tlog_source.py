@@ -227,6 +227,8 @@ class TlogSource:
                 limit = min(limit, pos + _BATCH_BYTES)
                 out: list = []
                 append = out.append
+                # per-record counts kept in locals, written to ``stats`` once a batch
+                n_packets = n_verified = 0
                 while pos < limit:
                     if n - pos < _MIN_RECORD:
                         # eof here (else limit stops us earlier): a cut-off record.
@@ -282,11 +284,14 @@ class TlogSource:
                                         stats.unknown_packets += 1
                                 else:
                                     verified = True
-                                    stats.verified_packets += 1
+                                    n_verified += 1
                         if ok:
                             resyncing = False
-                            counts[msgid] = counts.get(msgid, 0) + 1
-                            stats.packets += 1
+                            try:
+                                counts[msgid] += 1
+                            except KeyError:
+                                counts[msgid] = 1
+                            n_packets += 1
                             if last_ts is None:
                                 stats.first_time_s = ts * 1e-6
                                 last_ts = ts
@@ -311,6 +316,8 @@ class TlogSource:
                         nxt = n
                     stats.bytes_skipped += nxt - pos
                     pos = nxt
+                stats.packets += n_packets
+                stats.verified_packets += n_verified
                 if out:
                     yield out
                 if pos >= n and eof:

@@ -119,3 +119,51 @@ def test_every_sample_and_reboot_resets_the_schedule():
     assert any("rebooted" in t and sev == 4 for t, sev in rec.events)
     after = [t for t, due, _ in rec.estimates if t < 10.0]
     assert len(after) >= 280 and after == sorted(after)
+
+
+def test_evaluation_recorder_rows_hold_exactly_what_it_was_given():
+    """The replay recorder packs its rows as bytes (speed): each row must be
+    the estimate's and the reference's fields as doubles, column by column,
+    None as nan, lat = lon = 0 as no position."""
+    import math
+
+    import numpy as np
+
+    from mavekf.evaluation import EST_FIELDS, REF_FIELDS, Recorder
+    from mavekf.samples import Reference
+
+    class Both(Sink):
+        def __init__(self):
+            self.rec = Recorder(boot_of=lambda: 0)
+            self.seen = []
+
+        def on_estimate(self, est, due, log_time_s, boot_time_s):
+            self.seen.append((est, log_time_s, boot_time_s))
+            self.rec.on_estimate(est, due, log_time_s, boot_time_s)
+
+    both = Both()
+    p = make(sinks=[both])
+    for i, m in enumerate(messages(ScriptedAutopilot(imu_hz=100), 600)):
+        p.process(m, log_time_s=None if i % 7 == 0 else 1000.0 + 0.01 * i)
+    E = both.rec.estimates()
+    assert E.shape == (len(both.seen), len(EST_FIELDS)) and len(both.seen) > 200
+    health = ("attitude_test_ratio", "heading_test_ratio", "navigation_test_ratio", "attitude_ok", "heading_ok",
+              "navigation_ok", "gps_ok", "mag_used", "airspeed_measured")
+    for row, (est, lt, t) in zip(E, both.seen):
+        want = [math.nan if lt is None else lt, t, 0.0, *[float(v) for v in est[1:27]],
+                *[float(getattr(est.health, n)) for n in health]]
+        assert np.array_equal(row, np.array(want), equal_nan=True)
+    rec = Recorder()
+    refs = [Reference(1.5, "truth", 0.1, -0.2, 3.0, 47.1, 8.2, 500.5, 1.0, 2.0, -0.5, boot=2),
+            Reference(1.6, "truth", wind_east_mps=-4.25, phase="loiter", boot=2),
+            Reference(1.7, "autopilot", 0.3, 0.2, 0.1, 0.0, 0.0, 12.0, vn_mps=3.0)]
+    for r, lt in zip(refs, (10.0, None, 12.0)):
+        rec.on_reference(r, lt)
+    R = rec.references("truth")
+    nan = math.nan
+    assert np.array_equal(R, [[2, 1.5, 0.1, -0.2, 3.0, 47.1, 8.2, 500.5, 1.0, 2.0, -0.5, nan, nan, nan, 10.0],
+                              [2, 1.6, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, -4.25, nan, nan]], equal_nan=True)
+    assert R.shape[1] == 3 + len(REF_FIELDS)
+    assert np.array_equal(rec.references("autopilot"), [[0, 1.7, 0.3, 0.2, 0.1, nan, nan, nan, 3.0, nan, nan, nan, nan, nan, 12.0]],
+                          equal_nan=True)
+    assert len(rec.phases) == 1 and rec.phases[0][:3] == (2, 1.6, "loiter") and math.isnan(rec.phases[0][3])

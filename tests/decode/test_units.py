@@ -173,6 +173,36 @@ def test_references_autopilot_and_truth(wire):
     assert phase.phase == "loiter" and phase.source == "truth"
 
 
+def test_fast_built_references_equal_keyword_built_ones(wire):
+    """ATTITUDE, SIMSTATE, SIM_STATE and the truth NAMED_VALUE_FLOATs are built
+    positionally (speed): each must be the Reference its keywords describe,
+    every one of the 16 fields, so a reordered or added field fails here."""
+    dec = plane()
+    msgs = [
+        heartbeat(1),
+        raw_imu(3_000_000),
+        mavlink.MAVLink_attitude_message(3000, 0.1, -0.05, 2.0, 0, 0, 0),
+        mavlink.MAVLink_simstate_message(0.12, -0.06, 1.99, 0, 0, -9.8, 0, 0, 0, 473977421, 85455941),
+        mavlink.MAVLink_sim_state_message(1, 0, 0, 0, 0.13, -0.07, 1.98, 0, 0, -9.8, 0, 0, 0, 47.3977, 8.5456, 512.0, 0, 0,
+                                          12.0, -3.0, 0.5, 473977422, 85455942),
+        mavlink.MAVLink_named_value_float_message(3020, b"TRUE_WN", -1.5),
+        mavlink.MAVLink_named_value_float_message(3020, b"TRUE_WE", 2.5),
+        mavlink.MAVLink_named_value_float_message(3020, b"TRUE_VA", 16.0),
+    ]
+    att, sim, sim2, wn, we, va = [s for s in feed_all(dec, wire, msgs) if isinstance(s, Reference)]
+    w = wire.msg(msgs[4])  # SIM_STATE's fields are float32: compare with what went over the wire
+    assert att == Reference(3.0, "autopilot", roll_rad=att.roll_rad, pitch_rad=att.pitch_rad, yaw_rad=att.yaw_rad, boot=0)
+    assert att.roll_rad == pytest.approx(0.1) and att.yaw_rad == pytest.approx(2.0)
+    assert sim == Reference(3.0, "truth", roll_rad=sim.roll_rad, pitch_rad=sim.pitch_rad, yaw_rad=sim.yaw_rad,
+                            lat_deg=473977421 * 1e-7, lon_deg=85455941 * 1e-7, boot=0)
+    assert sim2 == Reference(3.0, "truth", roll_rad=w.roll, pitch_rad=w.pitch, yaw_rad=w.yaw, lat_deg=473977422 * 1e-7,
+                             lon_deg=85455942 * 1e-7, alt_m=w.alt, vn_mps=w.vn, ve_mps=w.ve, vd_mps=w.vd, boot=0)
+    assert wn == Reference(3.02, "truth", wind_north_mps=-1.5, boot=0)  # their own time_boot_ms
+    assert we == Reference(3.02, "truth", wind_east_mps=2.5, boot=0)
+    assert va == Reference(3.02, "truth", airspeed_mps=16.0, boot=0)
+    assert all(type(r) is Reference and len(r) == len(Reference._fields) for r in (att, sim, sim2, wn, we, va))
+
+
 def test_hil_state_quaternion_truth(wire):
     dec = plane()
     roll, pitch, yaw = 0.3, -0.2, -2.5
