@@ -23,6 +23,12 @@ Figures (one run, same machine, same file):
     ``mavekf replay`` (the real code path: reader → decoder → pipeline →
     estimator → recorder for the error statistics) on a 20-minute simulated
     tlog, messages of the file per second of the replay loop.
+``replay_no_estimator_msgs_per_s``
+    The same replay with an estimator that does nothing (reader, decoder,
+    pipeline, recorder): the best a replay with estimation could reach; with
+    ``us_per_msg`` (µs of CPU per message of the file: the mavutil loop, the
+    replay, the replay without estimator, their difference = the estimator's
+    share, and the budget 1.5× the mavutil loop leaves).
 ``parse_floor_msgs_per_s``
     The same reader, configured as replay configures it (the decoder's message
     types decoded, the others framed and counted), doing nothing else.
@@ -181,6 +187,41 @@ def parse_floor(tlog: Path, decode_types) -> tuple:
     return src.stats.packets / dt, src.stats.packets
 
 
+class NullEstimator:
+    """The estimator interface doing nothing: what replay costs without estimation."""
+
+    estimate = None
+    initialised = False
+
+    def update_imu(self, s) -> None:
+        pass
+
+    update_pressure = update_gps = update_imu
+
+    def reset_all(self, reason) -> None:
+        pass
+
+    def pop_events(self) -> list:
+        return []
+
+
+def replay_without_estimator(tlog: Path) -> tuple:
+    """Replay's code path with a :class:`NullEstimator`: the tlog reader, the
+    decoder, the pipeline and the recorder of the error statistics, msg/s of
+    CPU time. What a replay with an estimator could reach at best: an
+    estimator's cost per message comes on top."""
+    from mavekf.evaluation import Recorder
+    from mavekf.wiring import build_pipeline, open_log, run_log
+
+    log_in = open_log(tlog)
+    recorder = Recorder(boot_of=lambda: log_in.decoder.boot)
+    pipe = build_pipeline(log_in.decoder, log_in.config, NullEstimator(), [recorder])
+    t0 = clock()
+    run_log(pipe, log_in.source)
+    dt = clock() - t0
+    return log_in.source.stats.packets / dt, log_in.source.stats.packets
+
+
 def mavutil_loop(tlog: Path) -> tuple:
     from pymavlink import mavutil
 
@@ -266,23 +307,8 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
     t_dec = min(decode_all(False)[0], decode_all(False)[0])
     samples = decode_all(True)[1]
 
-    class _Null:
-        estimate = None
-        initialised = False
-
-        def update_imu(self, s):
-            pass
-
-        update_pressure = update_gps = update_imu
-
-        def reset_all(self, reason):
-            pass
-
-        def pop_events(self):
-            return []
-
     def pipe_all() -> float:
-        pipe = build_pipeline(MavlinkDecoder(cfg.input), cfg, _Null(), [Recorder()])
+        pipe = build_pipeline(MavlinkDecoder(cfg.input), cfg, NullEstimator(), [Recorder()])
         t0 = perf()
         for lt, m in msgs:
             pipe.process(m, lt)
@@ -369,7 +395,7 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int 
         wanted = MavlinkDecoder().message_types
         # interleaved, best of N each: the machine is shared, and a slow run
         # of one side must not decide a ratio
-        floor = floor_all = mav_rate = rep = 0.0
+        floor = floor_all = mav_rate = rep = rep_null = 0.0
         for _ in range(repeat):
             floor = max(floor, parse_floor(tlog, wanted)[0])
             floor_all = max(floor_all, parse_floor(tlog, None)[0])
@@ -377,6 +403,7 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int 
             mav_rate = max(mav_rate, r_m)
             s = replay_file(tlog, estimator=kind)
             rep = max(rep, s["messages"] / s["replay_loop_cpu_s"])
+            rep_null = max(rep_null, replay_without_estimator(tlog)[0])
         per_kind[kind]["replay_msgs_per_s"] = round(rep)
         for k in kinds[1:]:
             best = 0.0
@@ -399,7 +426,15 @@ def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int 
             "mavutil_loop_msgs_per_s": round(mav_rate),
             "mavutil_messages": n_mav,
             "replay_to_mavutil_ratio": round(rep / mav_rate, 3),
+            "replay_no_estimator_msgs_per_s": round(rep_null),
+            "replay_no_estimator_to_mavutil_ratio": round(rep_null / mav_rate, 3),
         })
+        # µs per message of the file: the estimator's share is what replay
+        # costs beyond the same replay with the null estimator
+        us_rep, us_null, us_mav = 1e6 / rep, 1e6 / rep_null, 1e6 / mav_rate
+        res["us_per_msg"] = {"mavutil_loop": round(us_mav, 2), "replay": round(us_rep, 2),
+                             "replay_no_estimator": round(us_null, 2), "estimator": round(us_rep - us_null, 2),
+                             "budget_at_1_5x_mavutil": round(us_mav / 1.5, 2)}
         res["breakdown"] = b = breakdown(tlog, kind)
         b["estimate_calls_per_msg"] = round(s["estimates"] / max(1, s["messages"]), 3)
         rss, wall, child, rc = child_rss(tlog, kind)
@@ -432,6 +467,12 @@ def format_result(r: dict) -> str:
          f"  parse floor all  {r['parse_floor_all_msgs_per_s']:8.0f} msg/s (same reader, every message decoded)   ratio {r['replay_to_floor_all_ratio']:.2f}",
          f"  mavutil loop     {r['mavutil_loop_msgs_per_s']:8.0f} msg/s (recv_match)   ratio {r['replay_to_mavutil_ratio']:.2f}   target ≥ {t['replay_to_mavutil_ratio']}: {mark(r['replay_to_mavutil_ratio'] >= t['replay_to_mavutil_ratio'])}",
          f"  peak RSS         {r['peak_rss_mb']:8.1f} MB (mavekf replay FILE --json, fresh process, VmHWM)"]
+    if "replay_no_estimator_msgs_per_s" in r:
+        u = r["us_per_msg"]
+        L.append(f"  no estimator     {r['replay_no_estimator_msgs_per_s']:8.0f} msg/s (replay's reader, decoder, pipeline, recorder)   "
+                 f"ratio to the mavutil loop {r['replay_no_estimator_to_mavutil_ratio']:.2f}")
+        L.append(f"  µs per message   mavutil loop {u['mavutil_loop']:.2f} | replay {u['replay']:.2f} = {u['replay_no_estimator']:.2f} without "
+                 f"the estimator + {u['estimator']:.2f} of {r['estimator']} | 1.5× the mavutil loop leaves {u['budget_at_1_5x_mavutil']:.2f} for all of it")
     for k, v in r.get("kinds", {}).items():
         L.append(f"  {k:8s} {v['us_per_imu_sample']:7.2f} µs per IMU sample ({v['us_per_imu_updates_only']:.2f} updates only)   "
                  f"replay {v['replay_msgs_per_s']:7.0f} msg/s = {v['replay_to_mavutil_ratio']:.2f}× the mavutil loop")
@@ -468,6 +509,12 @@ def format_markdown(r: dict) -> str:
          f"| `mavutil.mavlink_connection(file).recv_match()` loop, msg/s | {r['mavutil_loop_msgs_per_s']:.0f} | |",
          f"| replay / mavutil loop | {r['replay_to_mavutil_ratio']:.2f} | ≥ {t['replay_to_mavutil_ratio']}: {v(r['replay_to_mavutil_ratio'] >= t['replay_to_mavutil_ratio'])} |",
          f"| peak RSS of `mavekf replay FILE --json` (VmHWM), MB | {r['peak_rss_mb']:.1f} | |",
+         *([f"| replay without an estimator (reader → decoder → pipeline → recorder), msg/s | {r['replay_no_estimator_msgs_per_s']:.0f} | |",
+            f"| replay without an estimator / mavutil loop | {r['replay_no_estimator_to_mavutil_ratio']:.2f} | |",
+            f"| µs per message: mavutil loop / replay / replay without estimator / {r['estimator']}'s share (1.5× leaves) | "
+            f"{r['us_per_msg']['mavutil_loop']:.2f} / {r['us_per_msg']['replay']:.2f} / {r['us_per_msg']['replay_no_estimator']:.2f} / "
+            f"{r['us_per_msg']['estimator']:.2f} ({r['us_per_msg']['budget_at_1_5x_mavutil']:.2f}) | |"]
+           if "replay_no_estimator_msgs_per_s" in r else []),
          "",
          f"File: {r['file_mb']} MB, {r['messages']} messages, {r['autopilot_time_s']:.0f} s of flight, {r['imu_samples']} IMU samples."
          + (f" Load average {r['load_average']['before']} before, {r['load_average'].get('after')} after." if r.get("load_average") else ""),

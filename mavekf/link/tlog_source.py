@@ -180,7 +180,7 @@ class TlogSource:
         time (what replay's loop wants: no generator step per record)."""
         return self._records()
 
-    # The hot loop: every local lookup hoisted, one struct call per record;
+    # The hot loop: every local lookup hoisted, one struct call per record header;
     # records are collected into a list per buffer refill and the list yielded.
     def _records(self) -> Iterator[list[tuple[float, object]]]:
         stats = self.stats
@@ -192,6 +192,10 @@ class TlogSource:
         MAVError = self.dialect.MAVError
         unknown_cls = self.dialect.MAVLink_unknown
         ts_unpack = struct.Struct(">Q").unpack_from
+        # 8-byte stamp, then the v2 header's magic, length, incompat flags, 4 bytes
+        # not read here (compat flags, seq, sysid, compid) and the 3-byte message id
+        head_unpack = struct.Struct(">QBBB4xBBB").unpack_from
+        back_us, fwd_us = _RESYNC_MAX_BACK_US, _RESYNC_MAX_FWD_US
         # longest payload of each known type: a longer one is damage (checked
         # for the records we frame without decoding, whose CRC nobody checks)
         max_len = {mid: cls.unpacker.size for mid, cls in mavlink_map.items()}
@@ -235,16 +239,19 @@ class TlogSource:
                         stats.truncated_tail_bytes += n - pos
                         pos = n
                         break
-                    magic = buf[pos + 8]
+                    if pos + 18 <= n:
+                        # stamp, magic, length, incompat flags (v2) and the v2 message id in one call
+                        ts, magic, mlen, iflags, id0, id1, id2 = head_unpack(buf, pos)
+                    else:  # the file's last few bytes: a v1 record of 16-17 bytes, or a cut-off one
+                        ts, magic, mlen, iflags = ts_unpack(buf, pos)[0], buf[pos + 8], buf[pos + 9], buf[pos + 10]
+                        id0 = id1 = id2 = 0  # (a v2 record is 20 bytes at least: cut off below)
                     ok = False
                     if magic == _V2:
-                        iflags = buf[pos + 10]
-                        flen = buf[pos + 9] + 12 + (13 if iflags & 1 else 0)
+                        flen = mlen + (25 if iflags & 1 else 12)
                         ok = not (iflags & 0xFE)
-                        if ok and pos + 18 <= n:
-                            msgid = buf[pos + 15] | (buf[pos + 16] << 8) | (buf[pos + 17] << 16)
+                        msgid = id0 | (id1 << 8) | (id2 << 16)
                     elif magic == _V1:
-                        flen = buf[pos + 9] + 8
+                        flen = mlen + 8
                         msgid = buf[pos + 13]
                         ok = True
                     if ok:
@@ -254,17 +261,15 @@ class TlogSource:
                             stats.truncated_tail_bytes += n - pos
                             pos = n
                             break
-                        ts = ts_unpack(buf, pos)[0]
                         msg = None
                         verified = False
-                        if resyncing and last_ts is not None and not (
-                                last_ts - _RESYNC_MAX_BACK_US <= ts <= last_ts + _RESYNC_MAX_FWD_US):
+                        if resyncing and last_ts is not None and not (-back_us <= ts - last_ts <= fwd_us):
                             ok = False
                         elif decode_ids is not None and msgid not in decode_ids:
                             # Unverifiable (no CRC check): only trust it if the
                             # next record is framed where it should be (always:
                             # garbage claiming a long length would swallow good records).
-                            ok = buf[pos + 9] <= max_len.get(msgid, 255) and _next_record_plausible(buf, end, n, last_ts)
+                            ok = mlen <= max_len.get(msgid, 255) and _next_record_plausible(buf, end, n, last_ts)
                             if ok and yield_raw:
                                 cls = mavlink_map.get(msgid)
                                 msg = RawPacket(msgid, bytes(buf[pos + 8:end]),
@@ -295,7 +300,7 @@ class TlogSource:
                             if last_ts is None:
                                 stats.first_time_s = ts * 1e-6
                                 last_ts = ts
-                            elif verified and last_ts - _RESYNC_MAX_BACK_US <= ts <= last_ts + _RESYNC_MAX_FWD_US:
+                            elif verified and -back_us <= ts - last_ts <= fwd_us:
                                 # only a CRC-checked packet with a plausible stamp moves the
                                 # clock: one wild stamp would make every later record fail
                                 # the resynchronisation window and the rest of the file be skipped

@@ -70,6 +70,11 @@ def test_bench_speed_keys(bench_tlog):
     assert r["mavutil_messages"] == r["messages"]  # all three read the same file completely
     assert r["replay_to_floor_ratio"] == pytest.approx(r["replay_msgs_per_s"] / r["parse_floor_msgs_per_s"], rel=1e-2)
     assert 20.0 < r["peak_rss_mb"] < 2000.0
+    # without an estimator replay is faster than with one, and the µs per message add up
+    assert r["replay_no_estimator_msgs_per_s"] > r["replay_msgs_per_s"]
+    u = r["us_per_msg"]
+    assert u["replay"] == pytest.approx(u["replay_no_estimator"] + u["estimator"], abs=0.02) and u["estimator"] > 0
+    assert u["budget_at_1_5x_mavutil"] == pytest.approx(u["mavutil_loop"] / 1.5, abs=0.01)
     # the outputs' Estimate is counted: at least the updates alone (2 % for timing noise)
     assert r["us_per_imu_sample"] >= 0.98 * r["us_per_imu_updates_only"]
     assert set(r["kinds"]) == {"cascade", "vgo"}
@@ -80,4 +85,7 @@ def test_bench_speed_keys(bench_tlog):
     assert j["exit_code_jobs1"] == j["exit_code_jobs2"] == 0 and j["speedup"] > 0
     assert r["load_average"]["before"] >= 0.0
     text = format_result(r)
-    assert "µs per IMU sample" in text and "--jobs 2" in text and "vgo" in text
+    assert "µs per IMU sample" in text and "--jobs 2" in text and "vgo" in text and "no estimator" in text
+    from mavekf.bench.speed import format_markdown
+
+    assert "replay without an estimator" in format_markdown(r)
