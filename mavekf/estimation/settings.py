@@ -651,6 +651,10 @@ class InsConfig:
     learnt over minutes of turning (10 % in 340 s to 1 %)."""
     mag_offset_psd: float = 1.0e-6
     """Magnetic-heading-offset random walk, rad²/s (0.45° per √min)."""
+    mag_deviation_psd: float = 1.0e-8
+    """Random walk of the magnetometer deviation coefficients, rad²/s (a
+    residual hard iron moves with payload currents and temperature: 0.05°
+    per √min)."""
     gyro_scale_psd: float = 1.0e-9
     """Gyro-scale-error random walk, 1/s: a sensitivity that moves with
     temperature by ~0.01 %/°C (σ 0.025 % per √min)."""
@@ -795,6 +799,12 @@ class InsConfig:
     initial_pitot_scale_sd: float = 0.05
     """σ of the pitot scale at start (a 10 % ratio error is 2σ)."""
     initial_mag_offset_sd_rad: float = 0.1
+    initial_mag_deviation_sd_rad: float = 0.03
+    """σ of each coefficient of the heading deviation ``B sin ψ + C cos ψ``
+    at start: a compass calibration leaves a few mgauss of hard iron
+    (ArduPilot's fit residual; the simulator's 5 mgauss per axis) on a
+    0.2-0.25 gauss horizontal field, 1-2° of heading error that goes round
+    once per turn."""
     initial_gyro_scale_sd: float = 0.02
     """σ of each gyro axis's scale error at start: MEMS sensitivity
     tolerances are ±1-3 % (ICM-20602, MPU-6000) and ArduPilot calibrates

@@ -437,3 +437,26 @@ def test_output_predictor_lazy_corrections_equal_rewriting_every_snapshot():
         d = m.difference(out.x, xo)
         assert np.max(np.abs(d[0:9])) < 1e-9, (j, d[0:9])
     assert out.depth == len(eager)
+
+
+@pytest.mark.slow
+def test_magnetometer_deviation_of_a_residual_hard_iron_is_learnt():
+    """A residual hard iron (a body-fixed field error left by the compass
+    calibration) makes a heading error that goes round once per turn: the
+    deviation states B sin ψ + C cos ψ learn it from GPS in the turns, and
+    the heading after the turns is right; with them held at zero the single
+    offset state follows the error round and the heading is off by degrees."""
+    fl = make_flight(duration_s=300.0, turn=(60.0, 200.0), seed=3)
+    hard = np.array([0.012, -0.008, 0.004])  # gauss, body axes: ~4° of deviation on a 0.2 G horizontal field
+    fl.imu = [s._replace(mag_gauss=tuple(float(v) for v in np.add(s.mag_gauss, hard))) if s.mag_gauss else s
+              for s in fl.imu]
+    res = {}
+    for name, kw in (("learnt", {}), ("held", {"initial_mag_deviation_sd_rad": 1e-9, "mag_deviation_psd": 0.0})):
+        est = InsEstimator(_cfg(gps_delay_s=0.0, **kw))
+        pairs = run(est, fl)
+        res[name] = _errors(pairs, 150.0)[2]  # yaw, deg: the second half of the turns and the straight after
+        if name == "learnt":
+            b, c = est.f.x.md
+            assert math.hypot(b, c) > math.radians(2.0), (b, c)
+    assert res["learnt"] < 1.0, res
+    assert res["held"] > 2.0 * res["learnt"], res

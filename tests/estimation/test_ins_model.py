@@ -21,7 +21,7 @@ def _random_state() -> m.Nominal:
     return m.Nominal(q=q, v=RNG.uniform(-30, 30, 3), p=RNG.uniform(-500, 500, 3),
                      bg=RNG.uniform(-0.02, 0.02, 3), ba=RNG.uniform(-0.3, 0.3, 3),
                      w=RNG.uniform(-10, 10, 2), bb=RNG.uniform(-20, 20), s=RNG.uniform(0.8, 1.2),
-                     dm=RNG.uniform(-0.2, 0.2), kg=RNG.uniform(-0.05, 0.05, 3))
+                     dm=RNG.uniform(-0.2, 0.2), kg=RNG.uniform(-0.05, 0.05, 3), md=RNG.uniform(-0.05, 0.05, 2))
 
 
 def _wing_state() -> m.Nominal:
@@ -174,6 +174,7 @@ def test_mag_field_rows_and_heading_consistency():
         psi_m = m.tilt_compensated_heading(x.q, mb, decl)
         assert abs(math.remainder(psi_m - m.h_mag_heading(x)[0], 2 * math.pi)) < 1e-9
         # the yaw-only form the estimator fuses: same value, tilt columns zeroed
+        x.md = list(RNG.uniform(-0.05, 0.05, 2))
         val, h = m.h_mag_yaw(x)
         val0, h0 = m.h_mag_heading(x)
         h0[0] = h0[1] = 0.0

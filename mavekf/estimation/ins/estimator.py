@@ -1,7 +1,7 @@
 """The full-state navigation filter behind the ``CascadedEKF`` interface.
 
 :class:`InsEstimator` integrates every IMU sample (strapdown), and corrects
-the 20-element error state of :mod:`.model` with GPS position, velocity and
+the 25-element error state of :mod:`.model` with GPS position, velocity and
 height, barometric height, true airspeed, the sideslip constraint of a fixed
 wing and the magnetometer heading, each at its time of validity
 (:mod:`.delay_buffer`). Structure and sensor handling follow the published
@@ -178,7 +178,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._cov_dt = ic.covariance_period_s - 1e-9
         self._cov_a2 = ic.covariance_max_angle_rad ** 2
         self._max_var = ([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
-                         + [1e4] * 2 + [1e6, 1.0, 10.0] + [1.0] * 3)
+                         + [1e4] * 2 + [1e6, 1.0, 10.0] + [1.0] * 3 + [1.0] * 2)
         g = c.guards
         self._max_dt = g.max_imu_dt_s
         self._sat = g.max_accel_mps2 * g.accel_saturation_fraction
@@ -454,7 +454,8 @@ class InsEstimator(EstimatorBookkeeping):
         sd = [tilt_sd, tilt_sd, math.pi, *([ic.initial_velocity_sd_mps] * 3), *([1e3] * 3),
               *([ic.initial_gyro_bias_sd_rps] * 3), *([ic.initial_accel_bias_sd_mps2] * 3),
               ic.initial_wind_sd_mps, ic.initial_wind_sd_mps, ic.initial_baro_offset_sd_m,
-              ic.initial_pitot_scale_sd, ic.initial_mag_offset_sd_rad, *([ic.initial_gyro_scale_sd] * 3)]
+              ic.initial_pitot_scale_sd, ic.initial_mag_offset_sd_rad, *([ic.initial_gyro_scale_sd] * 3),
+              ic.initial_mag_deviation_sd_rad, ic.initial_mag_deviation_sd_rad]
         if math.isfinite(self._baro_alt):
             self._alt_ref = self._baro_alt
             sd[8] = self.ic.baro_noise_m
@@ -545,7 +546,8 @@ class InsEstimator(EstimatorBookkeeping):
                 self._q_key = key
                 q1 = m.process_noise(1.0, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
                                      ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
-                                     ic.mag_offset_psd, self._wind_active, self._scale_active, ic.gyro_scale_psd)
+                                     ic.mag_offset_psd, self._wind_active, self._scale_active, ic.gyro_scale_psd,
+                                     ic.mag_deviation_psd if ic.mag_fusion == "heading" else 0.0)
                 q3 = np.zeros(m.N_STATES)
                 q3[m.POS:m.POS + 3] = q1[m.POS:m.POS + 3]
                 q1[m.POS:m.POS + 3] = 0.0
@@ -781,7 +783,8 @@ class InsEstimator(EstimatorBookkeeping):
         elif t - self._mag_gated_since > ic.mag_reset_time_s:
             self._mag_gated_since = None
             if self._nav and self._gps_ok:
-                x.dm = _wrap(psi_m - m.euler(x.q)[2])
+                yaw = m.euler(x.q)[2]
+                x.dm = _wrap(psi_m - yaw - m.mag_deviation(x, yaw)[0])
                 f.set_state_variance((m.MAGOFF,), ic.initial_yaw_sd_rad)
                 self._count_reset("heading", "magnetometer persistently gated: its heading offset re-learnt")
             else:

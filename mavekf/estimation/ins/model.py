@@ -30,11 +30,13 @@ Nominal state (:class:`Nominal`)
           calibration residual)                                    rad
 ``kg``    gyro scale error (body): true rate =
           ``(1 − kg) ⊙ (ω_m − bg)``                                 –
+``md``    magnetometer deviation ``B, C``: the heading error of a
+          residual hard iron, ``B sin ψ + C cos ψ``                 rad
 ========  =======================================================  =====
 
-Error state (23 elements, indices below): ``δθ`` (3), ``δv`` (3), ``δp``
+Error state (25 elements, indices below): ``δθ`` (3), ``δv`` (3), ``δp``
 (3), ``δbg`` (3), ``δba`` (3), ``δw`` (2), ``δbb``, ``δs``, ``δdm``,
-``δkg`` (3). The
+``δkg`` (3), ``δmd`` (2). The
 attitude error is a small rotation in **NED** axes: ``R = (I + [δθ]×) R̂``
 (:func:`inject`); tilt errors are then ``δθ_N, δθ_E`` and the heading error
 mostly ``δθ_D``, whatever the vehicle's attitude — no Euler singularity, a
@@ -69,6 +71,15 @@ Why these states (and not more)
   "magnetometer yaw" mode, PX4's heading fusion), and one offset state,
   observable from GPS in turns and from the wind triangle, absorbs the
   declination error. :func:`h_mag_field` (3-D) is here for the comparison.
+* Magnetometer deviation: a compass calibration leaves a few mgauss of hard
+  iron (a field error fixed in the body), 1-2° of heading error on a
+  0.2 gauss horizontal field that turns with the aircraft: its heading
+  error goes once round per turn, ``B sin ψ + C cos ψ`` (the first harmonic
+  of the deviation curve of a compass swing). One offset follows it round
+  and is wrong on every other heading (measured on the simulated mission:
+  a ±1.7° sinusoid of the yaw error with heading). The two coefficients are
+  linear in the heading measurement and observed in turns; the offset
+  ``dm`` is the curve's constant term.
 
 Discrete prediction (:func:`predict_nominal`)
 =============================================
@@ -118,7 +129,7 @@ import numpy as np
 
 from ..settings import G0
 
-N_STATES = 23
+N_STATES = 25
 """Size of the error state."""
 
 # error-state indices
@@ -132,9 +143,10 @@ BARO = 17  # baro offset
 SCALE = 18  # pitot scale
 MAGOFF = 19  # magnetic heading offset
 GS = 20  # gyro scale error, 3
+MAGDEV = 23  # magnetometer deviation coefficients B, C (heading error B sin ψ + C cos ψ), 2
 
 STATE_NAMES = ("att_n", "att_e", "att_d", "vn", "ve", "vd", "pn", "pe", "pd",
-               "bgx", "bgy", "bgz", "bax", "bay", "baz", "wn", "we", "baro", "scale", "mag_offset", "kgx", "kgy", "kgz")
+               "bgx", "bgy", "bgz", "bax", "bay", "baz", "wn", "we", "baro", "scale", "mag_offset", "kgx", "kgy", "kgz", "mag_dev_b", "mag_dev_c")
 
 
 # ---------------------------------------------------------------- rotations
@@ -281,10 +293,10 @@ class Nominal:
     """The nominal state as plain floats (the runtime reads and writes them
     one by one; numpy scalars would cost more than the arithmetic)."""
 
-    __slots__ = ("q", "v", "p", "bg", "ba", "w", "bb", "s", "dm", "kg")
+    __slots__ = ("q", "v", "p", "bg", "ba", "w", "bb", "s", "dm", "kg", "md")
 
     def __init__(self, q=(1.0, 0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), p=(0.0, 0.0, 0.0), bg=(0.0, 0.0, 0.0),
-                 ba=(0.0, 0.0, 0.0), w=(0.0, 0.0), bb=0.0, s=1.0, dm=0.0, kg=(0.0, 0.0, 0.0)):
+                 ba=(0.0, 0.0, 0.0), w=(0.0, 0.0), bb=0.0, s=1.0, dm=0.0, kg=(0.0, 0.0, 0.0), md=(0.0, 0.0)):
         self.q = tuple(float(x) for x in q)
         self.v = [float(x) for x in v]
         self.p = [float(x) for x in p]
@@ -295,9 +307,10 @@ class Nominal:
         self.s = float(s)
         self.dm = float(dm)
         self.kg = [float(x) for x in kg]
+        self.md = [float(x) for x in md]
 
     def copy(self) -> "Nominal":
-        return Nominal(self.q, self.v, self.p, self.bg, self.ba, self.w, self.bb, self.s, self.dm, self.kg)
+        return Nominal(self.q, self.v, self.p, self.bg, self.ba, self.w, self.bb, self.s, self.dm, self.kg, self.md)
 
 
 def inject(x: Nominal, dx) -> None:
@@ -317,6 +330,8 @@ def inject(x: Nominal, dx) -> None:
     x.bb += d[BARO]
     x.s += d[SCALE]
     x.dm += d[MAGOFF]
+    x.md[0] += d[MAGDEV]
+    x.md[1] += d[MAGDEV + 1]
 
 
 def difference(a: Nominal, b: Nominal) -> np.ndarray:
@@ -332,6 +347,7 @@ def difference(a: Nominal, b: Nominal) -> np.ndarray:
     d[SCALE] = a.s - b.s
     d[MAGOFF] = math.atan2(math.sin(a.dm - b.dm), math.cos(a.dm - b.dm))
     d[GS:GS + 3] = np.subtract(a.kg, b.kg)
+    d[MAGDEV:MAGDEV + 2] = np.subtract(a.md, b.md)
     return d
 
 
@@ -470,7 +486,8 @@ def transition(x: Nominal, dang, dvel, dt: float) -> np.ndarray:
 
 def process_noise(dt: float, gyro_noise: float, accel_noise: float, gyro_bias_psd: float, accel_bias_psd: float,
                   wind_psd: float, baro_psd: float, scale_psd: float, mag_offset_psd: float,
-                  wind_active: bool = True, scale_active: bool = True, gyro_scale_psd: float = 0.0) -> np.ndarray:
+                  wind_active: bool = True, scale_active: bool = True, gyro_scale_psd: float = 0.0,
+                  mag_deviation_psd: float = 0.0) -> np.ndarray:
     """Diagonal of ``Q dt`` for one step of ``dt`` (module doc): white-noise
     densities ``gyro_noise`` (rad/s/√Hz) and ``accel_noise`` (m/s²/√Hz),
     random-walk PSDs for the rest (unit²/s). Inactive wind / scale states
@@ -486,6 +503,7 @@ def process_noise(dt: float, gyro_noise: float, accel_noise: float, gyro_bias_ps
     q[SCALE] = scale_psd * dt if scale_active else 0.0
     q[MAGOFF] = mag_offset_psd * dt
     q[GS:GS + 3] = gyro_scale_psd * dt
+    q[MAGDEV:MAGDEV + 2] = mag_deviation_psd * dt
     return q
 
 
@@ -595,35 +613,57 @@ def h_sideslip(x: Nominal):
     return beta, np.array(h)
 
 
+def mag_deviation(x: Nominal, psi: float) -> tuple:
+    """The heading error of a residual hard iron at heading ``psi``,
+    ``B sin ψ + C cos ψ`` (the first harmonic of a compass deviation curve),
+    and its derivative with respect to ``ψ``."""
+    sp, cp = math.sin(psi), math.cos(psi)
+    b, c = x.md
+    return b * sp + c * cp, b * cp - c * sp, sp, cp
+
+
 def h_mag_heading(x: Nominal):
     """Magnetometer heading (tilt-compensated, declination applied) =
-    ``ψ + dm``. ``ψ = atan2(R₁₀, R₀₀)``; with ``δR = [δθ]× R`` the first
-    column ``c`` moves by ``δθ × c``, so
-    ``∂ψ/∂δθ = [−c₂c₀, −c₂c₁, c₀² + c₁²] / (c₀² + c₁²)``."""
+    ``ψ + dm + B sin ψ + C cos ψ``: an offset ``dm`` (local anomaly,
+    declination error) and the first harmonic of the deviation a residual
+    hard iron makes (a body-fixed field error turns with the aircraft: its
+    heading error goes round once per turn; :func:`mag_deviation`).
+    ``ψ = atan2(R₁₀, R₀₀)``; with ``δR = [δθ]× R`` the first column ``c``
+    moves by ``δθ × c``, so
+    ``∂ψ/∂δθ = [−c₂c₀, −c₂c₁, c₀² + c₁²] / (c₀² + c₁²)``, times
+    ``1 + B cos ψ − C sin ψ``."""
     r = rotation(x.q)
     c0, c1, c2 = r[0], r[3], r[6]
     d = c0 * c0 + c1 * c1
     d = d if d > 1e-9 else 1e-9
+    psi = math.atan2(c1, c0)
+    dev, ddev, sp, cp = mag_deviation(x, psi)
+    g = 1.0 + ddev
     h = np.zeros(N_STATES)
-    h[0] = -c2 * c0 / d
-    h[1] = -c2 * c1 / d
-    h[2] = 1.0
+    h[0] = -c2 * c0 / d * g
+    h[1] = -c2 * c1 / d * g
+    h[2] = g
     h[MAGOFF] = 1.0
-    psi = math.atan2(c1, c0) + x.dm
+    h[MAGDEV] = sp
+    h[MAGDEV + 1] = cp
+    psi += x.dm + dev
     return math.atan2(math.sin(psi), math.cos(psi)), h
-
-
-_H_MAG_YAW = _row((ATT + 2, 1.0), (MAGOFF, 1.0))
 
 
 def h_mag_yaw(x: Nominal):
     """:func:`h_mag_heading` fused as a rotation about the vertical only
     (its tilt columns zeroed: a heading levelled with the state's own roll
     and pitch carries no tilt information, and a wrong field must not tilt
-    the attitude). The row is then constant."""
+    the attitude)."""
     r = rotation(x.q)
-    psi = math.atan2(r[3], r[0]) + x.dm
-    return math.atan2(math.sin(psi), math.cos(psi)), _H_MAG_YAW
+    psi = math.atan2(r[3], r[0])
+    dev, ddev, sp, cp = mag_deviation(x, psi)
+    h = list(_ZEROS)
+    h[ATT + 2] = 1.0 + ddev
+    h[MAGOFF] = 1.0
+    h[MAGDEV], h[MAGDEV + 1] = sp, cp
+    psi += x.dm + dev
+    return math.atan2(math.sin(psi), math.cos(psi)), np.array(h)
 
 
 def h_mag_field(x: Nominal, b0):
