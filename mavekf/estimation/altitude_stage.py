@@ -10,11 +10,20 @@ complementary/bias-estimating arrangement, e.g. Beard & McLain §8.7's "GPS
 smoothing" idea applied vertically).
 
 State ``x = [h, ḣ, b]`` (altitude above MSL m, climb rate m/s up, baro bias
-m); constant-velocity kinematics with random-walk climb rate and bias::
+m); kinematics driven by the accelerometer's vertical acceleration ``a``
+(the IMU stage accumulates ``∫a dt`` between two predictions, see
+:meth:`AltitudeStage.predict_to`), with random-walk climb rate and bias::
 
-    h' = ḣ,  ḣ' = w_v,  b' = w_b        A = [[0,1,0],[0,0,0],[0,0,0]]
+    h' = ḣ,  ḣ' = a + w_v,  b' = w_b        A = [[0,1,0],[0,0,0],[0,0,0]]
 
 A² = 0, so ``Ad = I + A dt`` is exact and ``P ← Ad P Adᵀ + Q dt``.
+Without the acceleration (``du`` never accumulated: a low-rate IMU, or the
+input switched off) this is the constant-velocity model, whose climb random
+walk (``climb_psd_m2ps3`` 0.5 (m/s)²/s: ±0.7 m/s in a second) cannot follow a
+fixed wing's pull-up: ArduPlane's FBWA doublet turns −6 m/s of descent into
++11 m/s of climb in 0.6 s (~3 g), the prediction falls metres behind
+barometer and GPS alike, both are gated, and nothing re-opens the gate until
+the GPS-rejection reset.
 Measurements: barometric altitude ``z_baro = h + b`` (C = [1, 0, 1]) at each
 pressure sample, GPS altitude ``z_gps = h`` (C = [1, 0, 0]) at each fix.
 Scalar Joseph-form updates in plain floats (``P`` as its six upper
@@ -39,7 +48,7 @@ class AltitudeStage:
     """P entries: a = P_hh, b = P_hv, c = P_hb, d = P_vv, e = P_vb, f = P_bb."""
 
     __slots__ = ("h", "v", "b", "P", "t", "qv", "qb", "gate", "initialised", "rejected",
-                 "consecutive", "test_ratio", "max_climb", "cfg")
+                 "consecutive", "test_ratio", "max_climb", "cfg", "du", "dtu", "acc_dt")
 
     def __init__(self, cfg: AltitudeConfig):
         self.cfg = cfg
@@ -54,6 +63,19 @@ class AltitudeStage:
         self.rejected = 0
         self.consecutive = 0
         self.test_ratio = 0.0
+        self.du = 0.0
+        """∫a dt, m/s: vertical acceleration (up) accumulated since the last prediction."""
+        self.dtu = 0.0
+        """The time ``du`` covers, s."""
+        self.acc_dt = cfg.accel_input_max_dt_s if cfg.accel_input else -1.0
+        """Longest IMU interval integrated, s (−1: none)."""
+
+    def accelerate(self, a_up: float, dt: float) -> None:
+        """One IMU interval's vertical acceleration (up, m/s², gravity removed);
+        an interval longer than ``accel_input_max_dt_s`` adds nothing."""
+        if dt <= self.acc_dt:
+            self.du += a_up * dt
+            self.dtu += dt
 
     def initialise(self, h: float, t: float, h_sd: float, bias_sd: float) -> None:
         self.h, self.v, self.b = h, 0.0, 0.0
@@ -61,6 +83,7 @@ class AltitudeStage:
         self.t = t
         self.initialised = True
         self.consecutive = 0
+        self.du = self.dtu = 0.0
 
     def reference(self, h: float, h_sd: float, baro: float, baro_sd: float, t: float) -> None:
         """Set the state from an absolute altitude ``h`` (GPS) and a baro
@@ -90,7 +113,15 @@ class AltitudeStage:
         if not dt > 0.0:
             return dt == 0.0
         self.t = t
-        self.h += self.v * dt
+        if self.dtu > 0.0:
+            # the mean acceleration over the IMU intervals since the last prediction
+            dv = self.du * (dt / self.dtu)
+            self.du = self.dtu = 0.0
+            self.h += (self.v + 0.5 * dv) * dt
+            v = self.v + dv
+            self.v = -self.max_climb if v < -self.max_climb else (self.max_climb if v > self.max_climb else v)
+        else:
+            self.h += self.v * dt
         a, b, c, d, e, f = self.P
         self.P = [
             a + 2.0 * dt * b + dt * dt * d,
@@ -113,7 +144,8 @@ class AltitudeStage:
         dt = t - self.t if self.t is not None else 0.0
         if not dt > 0.0:
             return self.h, a, self.v, d
-        return self.h + self.v * dt, a + 2.0 * dt * b + dt * dt * d, self.v, d + self.qv * dt
+        dv = self.du  # the climb the accelerometer added since the last prediction
+        return self.h + (self.v + 0.5 * dv) * dt, a + 2.0 * dt * b + dt * dt * d, self.v + dv, d + self.qv * dt
 
     def update(self, z: float, r: float, baro: bool) -> bool:
         """Scalar update with z = h + b (baro) or z = h (GPS), Joseph form."""

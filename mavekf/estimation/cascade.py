@@ -79,10 +79,11 @@ from .heading_stage import HeadingStage
 from .manoeuvre import ManoeuvreReference
 from .navigation_control import AltitudeControl, NavigationControl
 from .navigation_stage import NavigationStage
-from .settings import EstimatorConfig
+from .settings import G0, EstimatorConfig
 from .supervision import REALIGN, REFUSED, REOPEN, Aligner, AttitudeSupervisor, tilt_from_accelerometer
 
 NAN = math.nan
+INF = math.inf
 _estimate = Estimate._make
 _health = EstimatorHealth._make
 
@@ -247,10 +248,13 @@ class CascadedEKF(EstimatorBookkeeping):
             self._supervise(u, va, axes == 7, busy)
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
-        ct = math.cos(theta)
+        st, ct = math.sin(theta), math.cos(theta)
         pd = (qm * sf + rm * cf) / ct  # ψ' from the corrected roll and pitch
+        # vertical acceleration (up) = −(specific force, down) − g: the altitude stage's
+        # input, where no accelerometer axis is saturated
+        self.alt.accelerate(st * ax - ct * (sf * ay + cf * az) - G0, dt if axes == 7 else INF)
         if gb.attribute:
-            gb.accumulate(dt, sf, cf, math.sin(theta), ct)
+            gb.accumulate(dt, sf, cf, st, ct)
         if (gb.k and t >= gb.from_t and pf * pf + qf * qf + rf * rf < gb.w2
                 and att.manoeuvre_var * dt <= gb.man_psd):  # not where the tilt reference is not trusted
             gb.step(t, dt)

@@ -405,6 +405,17 @@ class AltitudeConfig:
     gate_chi2: float = 25.0
     max_climb_mps: float = 50.0
     """Absurd-value guard for the climb rate, m/s (state clamp)."""
+    accel_input: bool = True
+    """Drive the climb rate with the accelerometer's vertical acceleration
+    (specific force rotated by stage 1's roll and pitch, plus gravity), as
+    every autopilot's vertical channel does; False: the constant-velocity
+    model. The climb random walk then stands for that input's error
+    (accelerometer bias, tilt error times the horizontal acceleration)."""
+    accel_input_max_dt_s: float = 0.05
+    """Longest IMU interval whose sample is integrated as the vertical
+    acceleration, s (≥ 20 Hz). A tlog's 1-4 Hz RAW_IMU samples one instant
+    of a vibrating airframe per interval: its mean is not the interval's
+    acceleration, so those intervals add nothing."""
 
 
 @dataclass
