@@ -190,3 +190,42 @@ def test_tilt_reference_is_not_fooled_by_acceleration():
                 st.correct_tilt(*ref.tilt)
                 ref.tilt = None
     assert abs(math.degrees(st.theta)) < 0.1
+
+
+def _doublet_profile(t):
+    """(Va, γ, μ, α) of an FBWA-style pitch doublet at 25 m/s: level, a −14° dive
+    (−6 m/s) from 20 s, pulled up to +26° (+11 m/s) in 0.6 s at 30 s (γ' = 1.2 rad/s:
+    Va γ' ≈ 29 m/s², ~3 g, as ArduPlane's SITL flight does at 719 s), held 3 s, levelled."""
+    gamma = math.radians(-14.0 * S._smooth(t, 20.0, 22.0) + 40.0 * S._smooth(t, 30.0, 30.6)
+                         - 26.0 * S._smooth(t, 33.0, 35.0))
+    return 25.0, gamma, 0.0, math.radians(3.0)
+
+
+@pytest.fixture(scope="module")
+def doublet():
+    return S.make_manoeuvre_flight(_doublet_profile, duration_s=50.0, imu_hz=50.0)
+
+
+def _altitude_through(flight, accel_input):
+    cfg = EstimatorConfig()
+    cfg.altitude.accel_input = accel_input
+    est = CascadedEKF(cfg)
+    errs = []
+
+    def step(e, tr):
+        if e.alt.initialised and 25.0 <= tr[0] - 10.0 < 40.0:
+            errs.append(e.estimate.alt_m - tr[6])
+
+    S.run(est, flight, on_step=step)
+    return np.abs(np.array(errs)).max(), est.alt.rejected, est.resets.get("altitude", 0)
+
+
+def test_altitude_follows_a_3g_pull_up(doublet):
+    """The climb driven by the accelerometer's vertical acceleration follows the pull-up
+    within a metre, with neither sensor gated. A constant-velocity climb (random walk
+    0.5 (m/s)²/s: ±0.7 m/s per second) falls metres behind baro and GPS alike, gates
+    both, and the stage is reset from GPS."""
+    err, rejected, resets = _altitude_through(doublet, True)
+    assert err < 1.0 and rejected == 0 and resets == 0, (err, rejected, resets)
+    err_cv, rejected_cv, _ = _altitude_through(doublet, False)
+    assert rejected_cv > 5 and err_cv > 3.0, (err_cv, rejected_cv)
