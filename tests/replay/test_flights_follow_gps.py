@@ -11,9 +11,11 @@ is ~2 m. Bounds ~1.5x the measured values (`mavekf bench reallog LOG --skip 0`).
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from mavekf.bench.reallog import compare, parse_wind
+from mavekf.evaluation import error_series
 
 
 @pytest.mark.slow
@@ -52,10 +54,27 @@ def test_arduplane_cascade(arduplane):
     0.71 / 0.61 / 1.56°, 1.06 m/s; with the air velocity's direction in the wind rows'
     noise measured 0.71 / 0.61 / 1.56°, 0.88 m/s; with the bias gain grown after pauses and
     the stages' PSDs with it 0.53 / 0.41 / 1.35°; with each correction mapped to body rates
-    with the geometry that made its error 0.50 / 0.40 / 1.21°, 0.87 m/s."""
+    with the geometry that made its error 0.50 / 0.40 / 1.21°, 0.87 m/s. Bounds ~15 % above."""
     ours = arduplane["rows"]["ours"]
-    assert ours["roll_deg"]["rms"] < 0.85 and ours["pitch_deg"]["rms"] < 0.75
-    assert ours["yaw_deg"]["rms"] < 1.85 and ours["wind_vec_mps"]["rms"] < 1.0
+    assert ours["roll_deg"]["rms"] < 0.58 and ours["pitch_deg"]["rms"] < 0.47
+    assert ours["yaw_deg"]["rms"] < 1.40 and ours["wind_vec_mps"]["rms"] < 1.0
+
+
+@pytest.mark.slow
+def test_arduplane_altitude_through_the_doublets(arduplane_replay):
+    """The FBWA doublets at the end of the flight (−6 → +11 m/s of climb in 0.6 s at 719 s,
+    ~3 g): with a constant-velocity climb the altitude stage fell behind baro and GPS,
+    gated both and was reset at 720 s (0.39 m RMS, 12.8 m max against SIM_STATE); driven
+    by the accelerometer's vertical acceleration 0.13 m RMS, 1.1 m max, no reset (EKF3
+    0.23 m, the raw baro altitude 0.16 m)."""
+    summary, rec = arduplane_replay
+    assert summary["resets"].get("altitude", 0) == 0, summary["resets"]
+    es = error_series(rec, "truth")["alt_m"]
+    t, e = np.asarray(es.time_s), np.asarray(es.error)
+    keep = (t >= t[0] + 0.2 * (t[-1] - t[0])) & np.isfinite(e)  # bench reallog's first 20 % excluded
+    e = e[keep]
+    assert e.size > 10000
+    assert np.sqrt(np.mean(e**2)) < 0.16 and np.abs(e).max() < 1.5
 
 
 @pytest.mark.slow
