@@ -1036,7 +1036,7 @@ class InsEstimator(EstimatorBookkeeping):
         t = self._t_imu if self._t_imu is not None else self._t_h
         roll, pitch, yaw, sd_roll, sd_pitch, sd_yaw = m.attitude_and_sd(o.q, (pv[0:3], pv[3:6], pv[6:9]))
         heading_ok = self._heading is not None and sd_yaw < 0.35
-        gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self.cfg.navigation.gps_timeout_s + self.ic.max_gps_delay_s
+        gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self._gps_timeout + self._horizon_lag
         if self._gps_ok and not gps_ok:
             self._gps_ok = False
             self._event(warning("gps_lost", "GPS lost: navigation dead-reckoning", "navigation"))
@@ -1075,14 +1075,13 @@ class InsEstimator(EstimatorBookkeeping):
             va = sqrt(a0 * a0 + a1 * a1 + a2 * a2)
             if va_meas:
                 va = self._va / x.s if x.s > 0.1 else self._va
-            # σ of |v − w| from the velocity and wind covariance: g S gᵀ
+            # σ of |v − w| from the velocity and wind covariance: g S gᵀ with
+            # g = (c0, c1, c2, −c0, −c1) over (vn, ve, vd, wn, we), written out
             k = 1.0 / va if va > 0.1 else 0.0
-            g = (a0 * k, a1 * k, a2 * k, -a0 * k, -a1 * k)
+            c0, c1, c2 = a0 * k, a1 * k, a2 * k
             S = pv[18:43]
-            v2 = 0.0
-            for i in range(5):
-                r0 = 5 * i
-                v2 += g[i] * (S[r0] * g[0] + S[r0 + 1] * g[1] + S[r0 + 2] * g[2] + S[r0 + 3] * g[3] + S[r0 + 4] * g[4])
+            v2 = (c0 * c0 * (S[0] - 2.0 * S[3] + S[18]) + c1 * c1 * (S[6] - 2.0 * S[9] + S[24]) + c2 * c2 * S[12]
+                  + 2.0 * (c0 * c1 * (S[1] - S[4] - S[8] + S[19]) + c0 * c2 * (S[2] - S[17]) + c1 * c2 * (S[7] - S[14])))
             va_sd = sqrt(v2) if v2 > 0.0 else 0.0
         else:
             va = va_sd = NAN
