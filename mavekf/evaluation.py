@@ -48,7 +48,7 @@ Quantities:
                                    only where the reference wind exceeds 1 m/s
 ``wind_vec_mps``                   |ours − reference| of the horizontal wind vector (≥ 0)
 
-With ``pairing="nearest"`` the quantities are roll, pitch, yaw, ``hpos_m``
+With ``pairing="nearest"`` the quantities are roll, pitch, yaw, ``hpos_m``, ``alt_m``
 and ``wind_vec_mps``.
 
 Roll and pitch are compared where the estimator says ``attitude_ok``, yaw
@@ -486,6 +486,7 @@ def reference_span(rec: Recorder, source: str, boot, clock: str) -> Optional[tup
 
 _ATT = ("roll_rad", "pitch_rad", "yaw_rad")
 _POS = ("lat_deg", "lon_deg")
+_ALT = ("alt_m",)  # apart from the position: SIMSTATE has none, SIM_STATE has it
 _WIND = ("wind_north_mps", "wind_east_mps")
 
 
@@ -501,7 +502,7 @@ def _estimate_groups(rec: Recorder, of: str, boot, clock: str, only_valid: bool)
     """{"att" | "pos" | "wind": (clock time, autopilot time, log time, values...)} of estimator ``of`` in ``boot``."""
     if of != "ours":
         out = {}
-        for key, fields in (("att", _ATT), ("pos", _POS), ("wind", _WIND)):
+        for key, fields in (("att", _ATT), ("pos", _POS), ("alt", _ALT), ("wind", _WIND)):
             S = clock_series(rec, of, fields, boot, clock)
             if S.shape[0]:
                 out[key] = (S[:, 0], S[:, -2], S[:, -1], *S[:, 1:-2].T)
@@ -518,7 +519,7 @@ def _estimate_groups(rec: Recorder, of: str, boot, clock: str, only_valid: bool)
         ok_att, ok_hdg = Eb[:, C["attitude_ok"]] > 0.5, Eb[:, C["heading_ok"]] > 0.5
         roll, pitch, yaw = np.where(ok_att, roll, np.nan), np.where(ok_att, pitch, np.nan), np.where(ok_hdg, yaw, np.nan)
     return {"att": (*times, roll, pitch, yaw), "pos": (*times, Eb[:, C["lat_deg"]], Eb[:, C["lon_deg"]]),
-            "wind": (*times, Eb[:, C["wind_n"]], Eb[:, C["wind_e"]])}
+            "alt": (*times, Eb[:, C["alt_m"]]), "wind": (*times, Eb[:, C["wind_n"]], Eb[:, C["wind_e"]])}
 
 
 def _nearest_series(rec: Recorder, source: str, of: str, clock: str, max_dt: float,
@@ -541,6 +542,11 @@ def _nearest_series(rec: Recorder, source: str, of: str, clock: str, max_dt: flo
             t, tb, tl, lat, lon = groups["pos"]
             j, ok = nearest(pos[:, 0], t, max_dt)
             _add_part(parts, rec, "hpos_m", hpos_error_m(lat, lon, pos[j, 1], pos[j, 2]), boot, tb, t, tl, ok)
+        alt = clock_series(rec, source, _ALT, boot, clock)
+        if "alt" in groups and alt.shape[0]:
+            t, tb, tl, h = groups["alt"]
+            j, ok = nearest(alt[:, 0], t, max_dt)
+            _add_part(parts, rec, "alt_m", h - alt[j, 1], boot, tb, t, tl, ok)
         if "wind" in groups:
             t, tb, tl, en, ee = groups["wind"]
             wn = clock_series(rec, source, _WIND[:1], boot, clock)

@@ -15,7 +15,7 @@ shared ArduPlane SITL flight:
 * **window**: the first ``--skip`` fraction (default 20 %) of each boot's
   reference span is excluded (alignment, take-off roll).
 * **quantities**: roll, pitch, yaw (ours − reference, wrapped to ±180°),
-  horizontal position (the distance), and the **wind vector error**
+  horizontal position (the distance), altitude (ours − reference, MSL), and the **wind vector error**
   |w_est − w_ref| (both horizontal components). The reference wind is the
   log's own truth wind when it has one (our simulator's TRUE_WN / TRUE_WE),
   else ``--truth-wind SPEED@FROM_DEG`` (a constant wind: ArduPilot's SITL
@@ -45,7 +45,7 @@ from mavekf.wiring import ESTIMATOR_KINDS
 
 ROWS = (("ours", None), ("autopilot", "autopilot (ATTITUDE, GLOBAL_POSITION_INT, WIND; EKF3 on ArduPilot)"),
         ("autopilot2", "autopilot2 (AHRS2; DCM on ArduPilot)"))
-QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "wind_vec_mps")
+QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "wind_vec_mps")
 
 
 def add_arguments(parser) -> None:

@@ -18,13 +18,13 @@ LAT0, LON0 = -35.0, 149.0
 M_PER_DEG = 6378137.0 * math.pi / 180.0
 
 
-def _estimate(t, roll, pitch, yaw, lat, lon, wn, we):
+def _estimate(t, roll, pitch, yaw, lat, lon, wn, we, alt=100.0):
     h = EstimatorHealth(attitude_ok=True, heading_ok=True, navigation_ok=True, gps_ok=True, mag_used=True,
                         airspeed_measured=True, attitude_test_ratio=0.0, heading_test_ratio=0.0,
                         navigation_test_ratio=0.0, rejected={}, resets={})
     nan = math.nan
     return Estimate(time_s=t, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, roll_sd=nan, pitch_sd=nan, yaw_sd=nan,
-                    north_m=0.0, east_m=0.0, alt_m=100.0, north_sd=nan, east_sd=nan, alt_sd=nan, lat_deg=lat, lon_deg=lon,
+                    north_m=0.0, east_m=0.0, alt_m=alt, north_sd=nan, east_sd=nan, alt_sd=nan, lat_deg=lat, lon_deg=lon,
                     groundspeed_mps=20.0, course_rad=0.0, groundspeed_sd=nan, course_sd=nan,
                     wind_north_mps=wn, wind_east_mps=we, wind_north_sd=nan, wind_east_sd=nan,
                     airspeed_mps=20.0, airspeed_sd=nan, climb_rate_mps=0.0, climb_rate_sd=nan,
@@ -49,7 +49,7 @@ def _flight(n=1000, dt=0.02):
             rec.on_reference(Reference(t + dt, "autopilot2", roll, pitch - 0.3 * D2R, yaw + 2.0 * D2R), t)
         early = 30.0 * D2R if k < 0.15 * n else 0.0
         rec.on_estimate(_estimate(t, roll + 1.0 * D2R + early, pitch, yaw - 2.0 * D2R,
-                                  lat + 3.0 / M_PER_DEG, lon, 1.0 + 3.0, 2.0), 0, t, t)
+                                  lat + 3.0 / M_PER_DEG, lon, 1.0 + 3.0, 2.0, alt=101.5), 0, t, t)
     return rec
 
 
@@ -62,10 +62,11 @@ def test_pairs_nearest_in_log_time_and_skips_the_first_fifth():
     assert ours["pitch_deg"]["rms"] == pytest.approx(0.0, abs=1e-6)
     assert ours["yaw_deg"]["bias"] == pytest.approx(-2.0, abs=1e-6)
     assert ours["hpos_m"]["rms"] == pytest.approx(3.0, rel=1e-3)
+    assert ours["alt_m"]["bias"] == pytest.approx(1.5, abs=1e-9) and ours["alt_m"]["n"] == ours["hpos_m"]["n"]
     assert ours["wind_vec_mps"]["rms"] == pytest.approx(1.0, abs=1e-9)
     assert ap["roll_deg"]["rms"] == pytest.approx(0.5, abs=1e-6)
     assert ap2["pitch_deg"]["rms"] == pytest.approx(0.3, abs=1e-6) and ap2["yaw_deg"]["rms"] == pytest.approx(2.0, abs=1e-6)
-    assert "wind_vec_mps" not in ap and "hpos_m" not in ap
+    assert "wind_vec_mps" not in ap and "hpos_m" not in ap and "alt_m" not in ap
 
 
 def test_autopilot_clock_shows_the_one_loop_mispairing():
@@ -115,7 +116,7 @@ def test_cli_json_and_table(bench_tlog, capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["reference"] == "truth" and res["clock"] == "log" and res["truth_wind"] is None
     ours = res["rows"]["ours"]
-    assert set(ours) == {"roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "wind_vec_mps"}
+    assert set(ours) == {"roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "wind_vec_mps"}
     assert all(ours[q]["n"] > 100 and math.isfinite(ours[q]["rms"]) for q in ours)
     assert main(["bench", "reallog", str(bench_tlog)]) == 0
     table = capsys.readouterr().out
