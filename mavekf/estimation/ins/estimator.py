@@ -97,6 +97,9 @@ def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
+_MAG_CAL = (m.MAGOFF, m.MAGDEV, m.MAGDEV + 1)
+
+
 class InsEstimator(EstimatorBookkeeping):
     """Full-state error-state EKF (module doc); same API as ``CascadedEKF``."""
 
@@ -161,6 +164,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._t_mag: Optional[float] = None
         self._t_mag_q: Optional[float] = None
         self._mag_gated_since: Optional[float] = None
+        self._mag_gated_last = -math.inf
         self._heading: Optional[str] = None  # None, "mag", "course"
         self._wind_active = False
         self._scale_active = False
@@ -764,7 +768,11 @@ class InsEstimator(EstimatorBookkeeping):
             # tilt sensitivity is not the model's: fuse it as a rotation about
             # the vertical only, and keep the magnetometer out of roll/pitch
             val, h = m.h_mag_yaw(x)
-            ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.mag_gate_chi2)
+            # within mag_reset_time_s of a gated sample the field may still be
+            # disturbed: it may correct the heading (within the gate) but not
+            # teach the calibration states, which would keep the disturbance after it
+            frozen = _MAG_CAL if t - self._mag_gated_last < ic.mag_reset_time_s else None
+            ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.mag_gate_chi2, frozen)
         else:
             scale = nb / nm if nm > 0 else 1.0  # compare directions, not intensities
             vals, H = m.h_mag_field(x, b0)
@@ -778,6 +786,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._mag_gated_since = None
             return
         self._reject("mag_gated")
+        self._mag_gated_last = t
         if self._mag_gated_since is None:
             self._mag_gated_since = t
         elif t - self._mag_gated_since > ic.mag_reset_time_s:
