@@ -771,7 +771,7 @@ class InsEstimator(EstimatorBookkeeping):
             # within mag_reset_time_s of a gated sample the field may still be
             # disturbed: it may correct the heading (within the gate) but not
             # teach the calibration states, which would keep the disturbance after it
-            frozen = _MAG_CAL if t - self._mag_gated_last < ic.mag_reset_time_s else None
+            frozen = f.frozen + _MAG_CAL if t - self._mag_gated_last < ic.mag_reset_time_s else None
             ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.mag_gate_chi2, frozen)
         else:
             scale = nb / nm if nm > 0 else 1.0  # compare directions, not intensities
