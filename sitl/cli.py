@@ -188,6 +188,8 @@ def main(argv=None) -> int:
     bad_in = 0
     rc = 0
     try:
+        if tlog is not None:
+            em.log_parameters(tlog.write, sim.t_us)
         em.tick()
         n = 0
         while not sim.done and stop["sig"] is None:

@@ -135,7 +135,7 @@ class Emitter:
         self.reboots_done = set()
         self.commands_seen = 0
         ratio = sim.p.sensors.arspd_ratio
-        i8, r32 = mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_REAL32
+        i8, i16, r32 = mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_REAL32
         self.params = {  # name: (value, MAV_PARAM_TYPE), in the order PARAM_REQUEST_LIST sends them
             "SYSID_THISMAV": (float(SYSID), i8),
             "ARSPD_TYPE": (100.0, i8),  # 100 = SITL
@@ -145,6 +145,8 @@ class Emitter:
             "ARSPD_PRIMARY": (0.0, i8),
             "ARSPD2_TYPE": (0.0, i8),
             "ARSPD2_RATIO": (2.0, r32),
+            # ArduPilot SITL's name for the age of a fix (libraries/SITL/SIM_GPS.cpp)
+            "SIM_GPS1_LAG_MS": (float(round(sim.p.sensors.gps_lag_s * 1e3)), i16),
         }
         self.counts["PARAM_VALUE"] = 0
 
@@ -326,6 +328,17 @@ class Emitter:
             self._param_value(names[i], now)
         elif i < 0 and pid in self.params:
             self._param_value(pid, now)
+
+    def log_parameters(self, write, now: int) -> None:
+        """The parameter table, once, as a ground station's tlog holds it after fetching the
+        list at connect (MAVProxy does): a log made without a client still says the
+        airspeed calibration and the simulator's GPS lag. ``write(frame, t_us)`` is the tlog's
+        alone: the live outputs see what ArduPilot sends unasked, which is no parameter."""
+        names = list(self.params)
+        for i, (name, (value, ptype)) in enumerate(self.params.items()):
+            buf = self.mav.param_value_encode(name.encode(), value, ptype, len(names), i).pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+            write(buf, now)
 
     def _param_value(self, name: str, now: int) -> None:
         value, ptype = self.params[name]

@@ -44,8 +44,9 @@ SITL_DEFAULT_LAG_S = 0.100
 ARDUPILOT_DRIVER_LAG_S = {2: 0.12, 17: 0.12, 18: 0.12, 19: 0.11, 21: 0.11, 24: 0.14, 25: 0.14}
 """ArduPilot GPS_TYPE → the driver's get_lag() for the receivers it names (module doc)."""
 
-ARDUPILOT_PARAMS = ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE")
-"""What the daemon asks an ArduPilot for (a firmware lacking one does not answer)."""
+ARDUPILOT_PARAMS = ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE", "SIM_GPS1_LAG_MS")
+"""What the daemon asks an ArduPilot for (a firmware lacking one does not answer: only SITL
+has SIM_GPS1_LAG_MS)."""
 PX4_PARAMS = ("EKF2_GPS_DELAY",)
 
 _SIM = ("SIM_GPS1_LAG_MS", "SIM_GPS_LAG_MS")

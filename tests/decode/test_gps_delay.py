@@ -87,7 +87,8 @@ def test_px4_delay_and_nonsense_values():
 def test_daemon_asks_for_the_gps_lag_of_any_vehicle_and_the_airspeed_of_a_plane():
     dec = MavlinkDecoder()
     ap = dec.autopilot_params
-    assert ap.wanted_params(3, fixed_wing=False) == ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE")
+    assert ap.wanted_params(3, fixed_wing=False) == ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE",
+                                                      "SIM_GPS1_LAG_MS")
     assert "ARSPD_RATIO" in ap.wanted_params(3, fixed_wing=True)
 
 
@@ -123,3 +124,20 @@ def test_the_lag_read_from_real_logs(shared_data, name, delay, source):
     assert dec.autopilot_params.gps.source == source
     assert dec.autopilot_params.gps_delay_s == pytest.approx(delay)
     assert out  # (the fixes decoded before the parameters carry the default)
+
+
+def test_a_simulator_tlog_says_its_own_lag(tmp_path):
+    """mavekf-sitl's tlog opens with its parameter table, as a ground station's tlog of
+    ArduPilot SITL does: the replay takes the simulator's lag (here 80 ms), not SITL's
+    100 ms default for a log with truth and no parameters."""
+    import subprocess
+
+    from mavekf.sitl_process import sitl_command
+
+    path = tmp_path / "lag80.tlog"
+    subprocess.run(sitl_command("--tlog", str(path), "--duration", "5", "--seed", "1", "--gps-lag", "0.08", "-q"),
+                   check=True, capture_output=True, timeout=120)
+    dec, out = _decode_file(path)
+    assert dec.autopilot_params.gps.source == "simulator"
+    assert dec.autopilot_params.gps_delay_s == pytest.approx(0.08)
+    assert out and all(f.delay_s == pytest.approx(0.08) for f in out)
