@@ -31,3 +31,21 @@ class TlogMaker:
 
     def close(self) -> None:
         self.f.close()
+
+
+def tlog_records(data: bytes) -> list:
+    """(start, end, message id) of each record of an intact tlog (framing only, for
+    building damage or taking records out): an 8-byte stamp, then a MAVLink 2 frame
+    (id: 24 bits from its byte 7) or a MAVLink 1 frame (id: its byte 5)."""
+    out, i = [], 0
+    while i < len(data):
+        f = i + 8
+        magic, ln = data[f], data[f + 1]
+        if magic == 0xFD:
+            n = 8 + ln + 12 + (13 if data[f + 2] & 1 else 0)
+            msgid = data[f + 7] | data[f + 8] << 8 | data[f + 9] << 16
+        else:
+            n, msgid = 8 + ln + 8, data[f + 5]
+        out.append((i, i + n, msgid))
+        i += n
+    return out

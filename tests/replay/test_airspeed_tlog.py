@@ -12,20 +12,30 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.replay import replay_file
 
-from replay_helpers import make_sim_tlog
+from replay_helpers import make_sim_tlog, tlog_records
 
 
 @pytest.fixture(scope="module")
 def tlogs(tmp_path_factory):
     d = tmp_path_factory.mktemp("as")
-    bare = make_sim_tlog(d / "bare.tlog", duration=60.0, seed=2, extra=["--arspd-ratio", "2.4"])
-    data = bare.read_bytes()
+    made = make_sim_tlog(d / "made.tlog", duration=60.0, seed=2, extra=["--arspd-ratio", "2.4"])
+    data = _without_parameters(made.read_bytes())  # the simulator's tlog opens with its parameter table
+    bare = d / "bare.tlog"
+    bare.write_bytes(data)
     (t0,) = struct.unpack(">Q", data[:8])
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     pv = mavlink.MAVLink_param_value_message(b"ARSPD_RATIO", 2.4, mavlink.MAV_PARAM_TYPE_REAL32, 900, 17).pack(mav)
     with_param = d / "param.tlog"
     with_param.write_bytes(struct.pack(">Q", t0) + pv + data)
     return bare, with_param
+
+
+def _without_parameters(data: bytes) -> bytes:
+    """The tlog without its PARAM_VALUE records (a log recorded without fetching them)."""
+    recs = tlog_records(data)
+    kept = [data[a:b] for a, b, msgid in recs if msgid != 22]
+    assert len(kept) < len(recs)  # there were parameters to take out
+    return b"".join(kept)
 
 
 def _airspeed_bias(s):

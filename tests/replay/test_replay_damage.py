@@ -13,18 +13,7 @@ from mavekf.link.tlog_source import TlogSource
 from mavekf.replay import replay_file
 from mavekf.wiring import LogError
 
-from replay_helpers import TlogMaker
-
-
-def _records(data: bytes):
-    """Record boundaries of an intact tlog (framing only; for building damage)."""
-    out, i = [], 0
-    while i < len(data):
-        magic, ln = data[i + 8], data[i + 9]
-        n = 8 + (ln + 12 + (13 if data[i + 10] & 1 else 0) if magic == 0xFD else ln + 8)
-        out.append((i, i + n))
-        i += n
-    return out
+from replay_helpers import TlogMaker, tlog_records
 
 
 def test_same_messages_as_mavutil(sim_tlog):
@@ -50,12 +39,16 @@ def test_type_filter_yields_raw_packets_with_their_bytes(sim_tlog):
 
 def test_garbage_bad_crc_and_truncation_are_read_past(sim_tlog, tmp_path):
     data = sim_tlog.read_bytes()
-    recs = _records(data)
+    recs = [(a, b) for a, b, _ in tlog_records(data)]
+    ids = [m for _, _, m in tlog_records(data)]
     n = len(recs)
     rng = random.Random(7)
     garbage = bytes(rng.randrange(256) for _ in range(5000))
     a = recs[n // 3][0]            # garbage inserted between two records
-    bad_s, bad_e = recs[n // 2]    # one packet with a flipped payload byte (CRC fails)
+    # one packet with a flipped payload byte (CRC fails): a RAW_IMU, which the replay decodes
+    # (a packet of a type no sink reads is passed over undecoded, its CRC unchecked)
+    k = next(k for k in range(n // 2, n) if ids[k] == 27)
+    bad_s, bad_e = recs[k]
     cut_s, cut_e = recs[-1]        # the last record cut in half
     damaged = bytearray(data[:a] + garbage + data[a:bad_s])
     pkt = bytearray(data[bad_s:bad_e])
@@ -76,7 +69,7 @@ def test_garbage_bad_crc_and_truncation_are_read_past(sim_tlog, tmp_path):
     # the good packets are exactly the originals
     good = [bytes(m.get_msgbuf()) for _, m in TlogSource(sim_tlog)]
     del good[n - 1]
-    del good[n // 2]
+    del good[k]
     assert [bytes(m.get_msgbuf()) for _, m in got] == good
 
     s = replay_file(f)
