@@ -239,8 +239,7 @@ class CascadedEKF(EstimatorBookkeeping):
             att.correct(ax, ay, az, pf, qf, rf, va, dt, True, True, True, mhx, mhy, mpsd)
         elif axes:  # saturated axes are not fused, the others are
             att.correct(ax, ay, az, pf, qf, rf, va, dt, axes & 1 != 0, axes & 2 != 0, axes & 4 != 0, mhx, mhy, mpsd)
-        if gb.attribute and p22 > 0.0:
-            gb.decay_attitude(att.p22 / p22)
+        gb.decay_attitude(p22, att.p22)
         sup = self.sup
         # the supervisor only when it has something to decide (a call per sample costs)
         busy = att.consecutive != 0 or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var)
@@ -385,8 +384,7 @@ class CascadedEKF(EstimatorBookkeeping):
         assert tilt is not None
         p22 = att.p22
         att.correct_tilt(*tilt)
-        if gb.attribute and p22 > 0.0:
-            gb.decay_attitude(att.p22 / p22)
+        gb.decay_attitude(p22, att.p22)
         man.tilt = None
         man.cphi += att.dphi
         man.ctheta += att.dtheta

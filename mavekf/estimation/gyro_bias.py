@@ -76,16 +76,16 @@ class GyroBiasLearner:
         self.hr += cf * ct * dt
         self.hm += dt
 
-    def decay_attitude(self, ratio: float) -> None:
-        """Stage 1's pitch variance went from P⁻ to P⁺ = ``ratio`` P⁻ in a correction."""
-        if 0.0 <= ratio < 1.0:
+    def decay_attitude(self, p_before: float, p_after: float) -> None:
+        """Stage 1's pitch variance went from ``p_before`` (P⁻) to ``p_after`` (P⁺) in a correction."""
+        if self.attribute and p_before > 0.0 and 0.0 <= (ratio := p_after / p_before) < 1.0:
             self.tq *= ratio
             self.tr *= ratio
             self.tm *= ratio
 
-    def decay_heading(self, ratio: float) -> None:
-        """Stage 2's variance went from P⁻ to P⁺ = ``ratio`` P⁻ in a correction."""
-        if 0.0 <= ratio < 1.0:
+    def decay_heading(self, p_before: float, p_after: float) -> None:
+        """Stage 2's variance went from ``p_before`` (P⁻) to ``p_after`` (P⁺) in a correction."""
+        if self.attribute and p_before > 0.0 and 0.0 <= (ratio := p_after / p_before) < 1.0:
             self.hp *= ratio
             self.hq *= ratio
             self.hr *= ratio

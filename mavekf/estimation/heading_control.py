@@ -115,7 +115,7 @@ class HeadingControl:
         self.source = "mag"
         pp = hdg.pp
         if hdg.correct_mag(mb, b0, att.phi, att.theta, att.p11, att.p12, att.p22, dtm):
-            self.bias.decay_heading(hdg.pp / pp)
+            self.bias.decay_heading(pp, hdg.pp)
             self.bias.from_heading(t, hdg.dpsi, att.phi, att.theta, pf, qf, rf)
         if self.timer.expired(t, hdg.consecutive != 0):
             # gated for so long that the state, not the field, is the suspect
@@ -157,7 +157,7 @@ class HeadingControl:
             return
         pp = hdg.pp
         if hdg.correct_heading(psi, var):
-            self.bias.decay_heading(hdg.pp / pp)
+            self.bias.decay_heading(pp, hdg.pp)
             self.bias.from_heading(t, hdg.dpsi, self.att.phi, self.att.theta, pf, qf, rf)
         if hdg.consecutive > 5:
             self._align(psi, hc.course_initial_sd_rad, t_imu)

@@ -757,7 +757,7 @@ class InsConfig:
     """The covariance is predicted over accumulated filter steps, at most
     this long (and before every fusion, so at 20 Hz air data it is most
     often the fusions that set the interval); the nominal state is still
-    integrated at every step. Its cost, the two 23×23 products, was half
+    integrated at every step. Its cost, the two 25×25 products, was half
     the filter's. ArduPilot's first EKF accumulated up to 70 ms or 0.05 rad
     (covTimeStepMax, covDelAngMax); 0 predicts it at every step."""
     covariance_max_angle_rad: float = 0.05

@@ -593,8 +593,8 @@ def test_bias_correction_is_mapped_with_the_geometry_that_made_the_error():
             assert b.r == 0.0 and b.q < 0.0
     gb = learner(True)
     for _ in range(20):  # corrections since: the bank's error is corrected away
-        gb.decay_heading(0.5)
-        gb.decay_attitude(0.5)
+        gb.decay_heading(1.0, 0.5)
+        gb.decay_attitude(1.0, 0.5)
     for _ in range(100):
         gb.accumulate(0.01, 0.0, 1.0, 0.0, 1.0)
     gb.from_heading(t, 1e-3, 0.0, 0.0, 0.0, 0.0, 0.0)

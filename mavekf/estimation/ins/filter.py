@@ -12,7 +12,7 @@ velocity, from :func:`.model.transition` at the attitude of the interval's
 start), at most ``ins.covariance_period_s`` or ``ins.covariance_max_angle_rad``
 of rotation, and always before a fusion (:meth:`InsFilter.begin`). ``F``
 differs from the identity in ten 3×3 blocks only; the product is done as two
-dense 23×23 products in place anyway (numpy: ~2 µs each; the same product in
+dense 25×25 products in place anyway (numpy: ~2 µs each; the same product in
 plain floats over ``F``'s blocks only measured 390 µs against numpy's 22 µs
 for the whole prediction). ``P`` is re-symmetrised every 8th prediction (the
 product is symmetric to a rounding error per step).
@@ -60,7 +60,6 @@ class InsFilter:
         self._F = np.eye(m.N_STATES)
         self._FT = self._F.T  # a view: follows F
         self._FP = np.empty((m.N_STATES, m.N_STATES))
-        self._n_predict = 0
         self.frozen: tuple = ()
         """Consider states: no update moves them unless it says otherwise."""
         self._open = False
@@ -123,7 +122,7 @@ class InsFilter:
         P = self.P
         if not P.flags.c_contiguous:  # (set from outside as a view)
             P = self.P = np.ascontiguousarray(P)
-        # in place (no new 23×23 arrays); np.dot: less call overhead than @
+        # in place (no new 25×25 arrays); np.dot: less call overhead than @
         np.dot(F, P, out=self._FP)
         np.dot(self._FP, self._FT, out=P)
         qd = self._qd.get(dt)
@@ -135,7 +134,7 @@ class InsFilter:
         self.n_cov += 1
         if not self.n_cov & 7:
             # (F P) Fᵀ is symmetric to a rounding error per step: restore it
-            # every 8th step rather than pay two 23×23 operations each time
+            # every 8th step rather than pay two 25×25 operations each time
             P += P.T
             P *= 0.5
 
