@@ -151,10 +151,13 @@ class Emitter:
         self.counts["PARAM_VALUE"] = 0
 
     # ------------------------------------------------------------- helpers
-    def _send(self, msg, t_us):
+    def _pack(self, msg) -> bytes:
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
-        self.sink(buf, t_us)
+        return buf
+
+    def _send(self, msg, t_us):
+        self.sink(self._pack(msg), t_us)
 
     def boot_us(self, t_us: int) -> int:
         return max(0, t_us - self.boot_offset_us)
@@ -334,17 +337,17 @@ class Emitter:
         list at connect (MAVProxy does): a log made without a client still says the
         airspeed calibration and the simulator's GPS lag. ``write(frame, t_us)`` is the tlog's
         alone: the live outputs see what ArduPilot sends unasked, which is no parameter."""
-        names = list(self.params)
-        for i, (name, (value, ptype)) in enumerate(self.params.items()):
-            buf = self.mav.param_value_encode(name.encode(), value, ptype, len(names), i).pack(self.mav)
-            self.mav.seq = (self.mav.seq + 1) % 256
-            write(buf, now)
+        for name in self.params:
+            write(self._pack(self._param_message(name)), now)
 
-    def _param_value(self, name: str, now: int) -> None:
+    def _param_message(self, name: str):
         value, ptype = self.params[name]
         names = list(self.params)
+        return self.mav.param_value_encode(name.encode(), value, ptype, len(names), names.index(name))
+
+    def _param_value(self, name: str, now: int) -> None:
         self.counts["PARAM_VALUE"] += 1
-        self._send(self.mav.param_value_encode(name.encode(), value, ptype, len(names), names.index(name)), now)
+        self._send(self._param_message(name), now)
 
     def _command(self, msg, now) -> int:
         c = msg.command
