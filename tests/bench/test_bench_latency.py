@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from mavekf.bench.latency import flight_packets, measure_steady
 
 
@@ -44,3 +46,22 @@ def test_wake_ups_are_counted_and_their_floor_measured():
         child.communicate("\n", timeout=10)
     floor = measure_wake_floor(100.0, 2.0)
     assert math.isfinite(floor) and 1.0 < floor < 10_000.0
+
+
+@pytest.mark.realtime
+def test_the_live_measurement_reports_cpu_per_imu_sample_and_the_estimator():
+    """A short live run (the daemon as its own process, the flight sent in real
+    time): the CPU per IMU sample beside the percentage of a core, the two
+    consistent with the samples in the window, and the estimator that ran."""
+    from mavekf.bench.latency import measure
+
+    packets = flight_packets(100.0, 5.0, truth=False)
+    for kind in ("cascade", "vgo"):
+        r = measure(100.0, 3.0, 2.0, truth=False, estimator=kind, packets=packets)
+        assert r["estimator"] == kind and r["truth_messages"] is False
+        assert 250 <= r["imu_samples"] <= 350 and r["attitude_received"] > 100
+        per_sample = r["cpu_us_per_imu_sample"]
+        assert 1.0 < per_sample < 20_000.0
+        implied = 100.0 * per_sample * 1e-6 * r["imu_samples"] / r["window_s"]
+        assert abs(implied - r["cpu_percent_of_one_core"]) <= 0.02 * r["cpu_percent_of_one_core"] + 0.02
+        assert 0.0 < r["latency_median_ms"] < 1000.0
