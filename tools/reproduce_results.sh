@@ -7,8 +7,9 @@
 # step: the command, its exit status, wall time, CPU time of the step and its children, and the load
 # average before it, with the commit measured. Steps run one at a time under `nice -n 10` (the machine
 # is shared); the benchmarks with worker processes use their default of two. The minutes in the list
-# are rough wall times on the 2-core VM at a load average of ~3; all steps together are about 95 minutes.
-# Paste the figures into RESULTS.md from the .out files with the commit and load from SUMMARY.md.
+# are rough wall times on the 2-core VM at a load average of ~1; all steps together take about 45 minutes.
+# The timing steps (speed, profile_cascade, latency*) come last: re-run them alone (--only) on a quiet
+# machine. Paste the figures into RESULTS.md from the .out files with the commit and load from SUMMARY.md.
 #
 # The public logs are read where the tests read them: $MAVEKF_SHARED_DATA, else the `shared/data`
 # folder beside the checkout. The configurations the "before" rows need are written to OUT_DIR/configs.
@@ -38,35 +39,33 @@ CFG="$OUT/configs"
 
 # NAME | minutes | RESULTS.md section (the figure) | command (a bash word list; $MK, $PLANE, $DATA, $CFG expand)
 STEPS=$(cat <<'EOF'
-accuracy|10|Accuracy: paper Table 3 (5 seeds, four phase tables)|$MK bench accuracy --seeds 5 --markdown
-accuracy_still_air|4|Accuracy: what limits them, "no turbulence" row|$MK bench accuracy --seeds 2 --sitl-args=--turbulence=none --markdown
-accuracy_ideal_sensors|4|Accuracy: what limits them, "ideal sensors" row|$MK bench accuracy --seeds 2 --sitl-args=--ideal-sensors --markdown
-speed|6|Speed: cascade cost, replay throughput, memory|$MK bench speed --markdown
-public_logs|3|Replaying the public logs (table)|$MK replay $DATA/*.tlog $DATA/*.bin --jobs 2 --json
-latency|1|Latency: simulator stream rows|$MK bench latency
-latency_no_truth|1|Latency: without truth messages rows|$MK bench latency --no-truth
-faults|18|Faults: 10 scenarios x 3 seeds (both tables)|$MK bench faults --markdown
-reallog_cascade|1|Airspeed calibration "ArduPilot's calibration" row; Stage 1 "EKF3", "DCM", "cascade now" rows|$MK bench reallog $PLANE --truth-wind 9@250
-reallog_half_rho|1|Airspeed calibration "read as 1/2 rho V^2" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/old.toml
-pitot_blockage|3|A pitot that blocks slowly (3 seeds)|$MK bench faults --only pitot_blockage --markdown
-ins_reallog|1|Full-state filter, ArduPlane: default gps_delay_s row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250
-ins_reallog_d08|1|Full-state filter, ArduPlane: gps_delay_s = 0.08 row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d08.toml
-ins_accuracy|4|Full-state filter: simulated paper mission (2 seeds)|$MK bench accuracy --estimator ins --seeds 2 --markdown
-ins_speed|6|Full-state filter: cost|$MK bench speed --estimator ins
-ins_faults|7|Full-state filter: faults on seed 1|$MK bench faults --estimator ins --seeds 1 --markdown
-stage1_before|1|Stage 1: "none (today.toml)" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/today.toml
-stage1_residual|1|Stage 1: "GPS residual acceleration" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual.toml
-stage1_pause|1|Stage 1: "+ bias pause" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/pause.toml
-stage1_bias30|1|Stage 1: "faster bias integral alone" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/bias30.toml
-stage1_turn|1|Stage 1: "noise growing with omega x v alone" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/turn.toml
-stage1_residual_turn|1|Stage 1: "residual + turn_model_error" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual_turn.toml
-stage1_mission|4|Stage 1: the paper mission, "now" column|$MK bench accuracy --seeds 2 --json
-stage1_mission_before|4|Stage 1: the paper mission, "before" column|$MK bench accuracy --seeds 2 --json --config $CFG/today.toml
-nonwing_20211202|1|Stage 1: logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211202-132614.tlog --skip 0
-nonwing_20211208|1|Stage 1: logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211208-151717.tlog --skip 0
-nonwing_codelever|1|Stage 1: logs that are not fixed-wing fliers|$MK bench reallog $DATA/code-lever__mavlink-log__2013-10-13_16-58-51.tlog --skip 0
-nonwing_vtol|1|Stage 1: logs that are not fixed-wing fliers (vtol)|$MK bench reallog $DATA/ArduPilot__UAVLogViewer__vtol.tlog --skip 0
-profile_cascade|2|Stage 1: cost (µs per IMU sample)|$PY tools/profile_cascade.py
+arduplane_cascade|1|ArduPlane SITL flight: cascade, EKF3 and DCM rows|$MK bench reallog $PLANE --truth-wind 9@250
+arduplane_ins|1|ArduPlane SITL flight: INS row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250
+arduplane_half_rho|1|Airspeed calibration: "read as 1/2 rho V^2" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/old.toml
+arduplane_ins_d08|1|Full-state filter: "gps_delay_s = 0.08" row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d08.toml
+stage1_none|1|Stage 1, each change alone: "none" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/today.toml
+stage1_residual|1|Stage 1, each change alone: "GPS residual acceleration" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual.toml
+stage1_pause|1|Stage 1, each change alone: "+ bias pause" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/pause.toml
+stage1_bias30|1|Stage 1, each change alone: "faster bias integral" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/bias30.toml
+stage1_turn|1|Stage 1, each change alone: "noise growing with omega x v" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/turn.toml
+stage1_residual_turn|1|Stage 1, each change alone: "residual + turn_model_error" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual_turn.toml
+nonwing_20211202|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211202-132614.tlog --skip 0
+nonwing_20211208|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211208-151717.tlog --skip 0
+nonwing_codelever|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/code-lever__mavlink-log__2013-10-13_16-58-51.tlog --skip 0
+nonwing_vtol|1|Logs that are not fixed-wing fliers (vtol)|$MK bench reallog $DATA/ArduPilot__UAVLogViewer__vtol.tlog --skip 0
+public_logs|2|Replaying the public logs: cascade|$MK replay $DATA/*.tlog $DATA/*.bin --jobs 2 --json
+public_logs_ins|2|Replaying the public logs: --estimator ins|$MK replay $DATA/*.tlog $DATA/*.bin --jobs 2 --json --estimator ins
+accuracy|5|Simulated mission: the four phase tables (5 seeds)|$MK bench accuracy --seeds 5 --markdown
+accuracy_seeds12|2|Simulated mission, seeds 1-2: the baseline of the 2-seed rows|$MK bench accuracy --seeds 2 --markdown
+accuracy_still_air|2|Simulated mission, what limits it: "no turbulence" row|$MK bench accuracy --seeds 2 --sitl-args=--turbulence=none --markdown
+accuracy_ideal_sensors|2|Simulated mission, what limits it: "ideal sensors" row|$MK bench accuracy --seeds 2 --sitl-args=--ideal-sensors --markdown
+mission_stage1_none|2|Stage 1, each change alone: the mission with none of them|$MK bench accuracy --seeds 2 --markdown --config $CFG/today.toml
+faults|4|Faults: the cascade (11 scenarios x 3 seeds)|$MK bench faults --markdown
+faults_ins|4|Faults: the full-state filter (11 scenarios x 3 seeds)|$MK bench faults --estimator ins --markdown
+speed|5|Cost and replay throughput, each estimator; --jobs 2|$MK bench speed --kinds cascade,ins,vgo --markdown
+profile_cascade|2|Cost: where the cascade's time goes|$PY tools/profile_cascade.py
+latency|1|Latency and the daemon's CPU: with the simulator's truth|$MK bench latency
+latency_no_truth|1|Latency and the daemon's CPU: without truth messages|$MK bench latency --no-truth
 EOF
 )
 

@@ -41,6 +41,7 @@ from typing import Optional
 
 import numpy as np
 
+from mavekf.estimation import estimator_kind
 from mavekf.wiring import ESTIMATOR_KINDS
 
 ROWS = (("ours", None), ("autopilot", "autopilot (ATTITUDE, GLOBAL_POSITION_INT, WIND; EKF3 on ArduPilot)"),
@@ -50,8 +51,8 @@ QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "wind_vec_m
 
 def add_arguments(parser) -> None:
     parser.add_argument("log", metavar="LOG", help="a .tlog or DataFlash .bin log (with simulator truth, or at least the autopilot's estimate)")
-    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf",
-                        help="our estimator, as mavekf replay --estimator (default ekf, the cascade)")
+    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default=None,
+                        help="our estimator, as mavekf replay --estimator (default: the configuration's, cascade)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (the same file as mavekf run)")
     parser.add_argument("--truth-wind", metavar="SPEED@FROM_DEG", default=None,
                         help="constant truth wind for logs that do not carry it, e.g. 9@250 (m/s, the direction it comes from)")
@@ -119,7 +120,7 @@ def compare(rec, truth_wind: Optional[tuple] = None, skip: float = 0.2, max_dt: 
     return result
 
 
-def run(log, estimator: str = "ekf", config=None, truth_wind=None, skip: float = 0.2, max_dt: float = 0.1,
+def run(log, estimator: Optional[str] = None, config=None, truth_wind=None, skip: float = 0.2, max_dt: float = 0.1,
         clock: Optional[str] = None) -> dict:
     """Replay ``log`` (plain or compressed) and compare; the JSON-able result of ``mavekf bench reallog``."""
     from mavekf.replay import replay_file
@@ -128,6 +129,7 @@ def run(log, estimator: str = "ekf", config=None, truth_wind=None, skip: float =
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     wind = parse_wind(truth_wind) if isinstance(truth_wind, str) else truth_wind
+    estimator = estimator_kind(estimator, config.estimator if config is not None else None)
     summary = replay_file(path, config, estimator=estimator, keep_recorder=True)
     rec = summary.pop("recorder")
     res = compare(rec, wind, skip, max_dt, clock)
@@ -146,7 +148,7 @@ def format_table(res: dict) -> str:
     head = f"{'':62s} " + " ".join(f"{q:>13s}" for q in QUANTITIES)
     L.append(head)
     for row, st in res["rows"].items():
-        cells = [f"{st[q]['rms']:13.2f}" if q in st else f"{'-':>13s}" for q in QUANTITIES]
+        cells = [f"{st[q]['rms']:13.3f}" if q in st else f"{'-':>13s}" for q in QUANTITIES]
         L.append(f"{labels.get(row, row):62s} " + " ".join(cells))
     for n in res.get("notes", []):
         L.append(f"note: {n}")
