@@ -41,66 +41,46 @@ class ImuQueue:
     """Filter-step IMU deltas ``(t_end, dang, dvel, dt)`` waiting for the
     horizon."""
 
-    __slots__ = ("_q",)
+    __slots__ = ("items",)
 
     def __init__(self):
-        self._q: deque = deque()
+        self.items: deque = deque()
+        """The steps, oldest first (the filter pops them directly)."""
 
     def push(self, t: float, dang, dvel, dt: float) -> None:
-        self._q.append((t, dang, dvel, dt))
-
-    def due(self, horizon_t: float):
-        """Pop the oldest step if it ends at or before ``horizon_t``."""
-        q = self._q
-        if q and q[0][0] <= horizon_t:
-            return q.popleft()
-        return None
-
-    def first_t(self) -> float:
-        """End time of the oldest step (the queue is not empty)."""
-        return self._q[0][0]
-
-    def pop(self):
-        """The oldest step."""
-        return self._q.popleft()
+        self.items.append((t, dang, dvel, dt))
 
     def __len__(self) -> int:
-        return len(self._q)
+        return len(self.items)
 
     def clear(self) -> None:
-        self._q.clear()
+        self.items.clear()
 
 
 class MeasurementQueue:
     """Measurements ordered by their time of validity."""
 
-    __slots__ = ("_h", "_n", "max_len")
+    __slots__ = ("heap", "_n", "max_len")
 
     def __init__(self, max_len: int = 512):
-        self._h: list = []
+        self.heap: list = []
+        """``(t_valid, n, kind, data)`` as a heap (the filter pops the due ones directly)."""
         self._n = itertools.count()
         self.max_len = max_len
 
     def push(self, t_valid: float, kind: str, data) -> bool:
         """False (not queued) when the queue is full: the horizon is not
         advancing (no IMU), and old measurements would only go stale."""
-        if len(self._h) >= self.max_len:
+        if len(self.heap) >= self.max_len:
             return False
-        heapq.heappush(self._h, (t_valid, next(self._n), kind, data))
+        heapq.heappush(self.heap, (t_valid, next(self._n), kind, data))
         return True
 
-    def due(self, horizon_t: float):
-        h = self._h
-        if h and h[0][0] <= horizon_t:
-            t, _, kind, data = heapq.heappop(h)
-            return t, kind, data
-        return None
-
     def __len__(self) -> int:
-        return len(self._h)
+        return len(self.heap)
 
     def clear(self) -> None:
-        self._h.clear()
+        self.heap.clear()
 
 
 class OutputPredictor:

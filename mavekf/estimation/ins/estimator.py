@@ -62,6 +62,7 @@ the cascade has the same event.
 from __future__ import annotations
 
 import math
+from heapq import heappop
 from typing import Any, Optional
 
 import numpy as np
@@ -540,9 +541,10 @@ class InsEstimator(EstimatorBookkeeping):
         f = self._filt
         out = self._outp
         ic = self.ic
-        imuq, measq = self._imuq, self._measq
-        while imuq and imuq.first_t() <= horizon_t:
-            ts, da, dv, dt = imuq.pop()
+        # the queues' containers directly: this runs at every IMU sample
+        steps, meas = self._imuq.items, self._measq.heap
+        while steps and steps[0][0] <= horizon_t:
+            ts, da, dv, dt = steps.popleft()
             key = (self._wind_active, self._scale_active)
             if key != self._q_key:  # Q = Q1·dt + Q3·dt³ (only the position term is cubic)
                 # (the key changes in a fusion, which predicted the covariance
@@ -557,17 +559,18 @@ class InsEstimator(EstimatorBookkeeping):
                 q1[m.POS:m.POS + 3] = 0.0
                 f.set_noise(q1, q3)
             vn0, ve0 = f.x.v[0], f.x.v[1]
-            if f.predict(da, dv, dt) >= self._cov_dt or f.pending_angle2() > self._cov_a2:
+            if f.predict(da, dv, dt, self._cov_dt, self._cov_a2):
                 f.predict_covariance()
-            self._acc_h = ((f.x.v[0] - vn0) / dt, (f.x.v[1] - ve0) / dt)
+            v = f.x.v
+            self._acc_h = ((v[0] - vn0) / dt, (v[1] - ve0) / dt)
             self._t_h = ts
             fused = False
-            while True:
-                item = measq.due(ts)
-                if item is None:
-                    break
-                self._fuse(*item)
+            while meas and meas[0][0] <= ts:  # (t_valid, n, kind, data)
+                t, _, kind, data = heappop(meas)
+                self._fuse(t, kind, data)
                 fused = True
+            if f.is_open:  # a baro nothing joined (_fuse_baro)
+                f.commit()
             tg = self._t_gps_fused
             if tg is not None and ts - tg < self._gps_timeout:
                 self._fake_pos = None  # GPS fresh: no constant-position pseudo-measurement (_nonaiding)
@@ -633,11 +636,15 @@ class InsEstimator(EstimatorBookkeeping):
 
     # ------------------------------------------------------------ fusion
     def _fuse(self, t: float, kind: str, data) -> None:
+        if kind == "tas":
+            self._fuse_air(t, data)  # continues the baro's group, if open (_fuse_baro)
+            return
+        f = self._filt
+        if f.is_open:
+            f.commit()
         if kind == "baro":
             self._t_baro = t
             self._fuse_baro(data)
-        elif kind == "tas":
-            self._fuse_air(t, data)
         elif kind == "mag":
             self._fuse_mag(t, data)
         elif kind == "gps":
@@ -648,7 +655,9 @@ class InsEstimator(EstimatorBookkeeping):
         val, h = m.h_baro(f.x)
         f.begin()
         ok, _ = f.scalar(h_rel - val, h, self.ic.baro_noise_m ** 2, self.ic.gate_chi2)
-        f.commit()
+        # left open: the airspeed and sideslip of the same pressure sample,
+        # queued next, join this group (one linearisation point, one
+        # injection); _advance commits what nothing joined
         if not ok:
             self._reject("baro_gated")
 
@@ -680,7 +689,8 @@ class InsEstimator(EstimatorBookkeeping):
             self._event(notice("source", f"wind states active: {x.w[0]:.1f}/{x.w[1]:.1f} m/s", "navigation"))
         if va is not None and not self._scale_active:
             self._scale_active = True
-        f.begin()
+        if not f.is_open:  # (open: the baro of this pressure sample, _fuse_baro)
+            f.begin()
         ratio = 0.0
         if va is not None:
             val, h = m.h_airspeed(x)

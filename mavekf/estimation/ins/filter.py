@@ -48,6 +48,8 @@ import numpy as np
 
 from . import model as m
 
+_N_TRANSITION = len(m.TRANSITION_INDEX)
+
 
 class InsFilter:
     """Nominal state ``x`` (:class:`.model.Nominal`) and error covariance ``P``."""
@@ -59,6 +61,7 @@ class InsFilter:
         self._dx_zero = True  # nothing accumulated in _dx (its products are then 0: skipped)
         self._F = np.eye(m.N_STATES)
         self._FT = self._F.T  # a view: follows F
+        self._F_flat = self._F.reshape(-1)  # a view too
         self._FP = np.empty((m.N_STATES, m.N_STATES))
         self.frozen: tuple = ()
         """Consider states: no update moves them unless it says otherwise."""
@@ -76,16 +79,19 @@ class InsFilter:
         """Process noise: ``diag(Q) = q1·dt + q3·dt³`` over a prediction of ``dt``
         (:meth:`set_noise`)."""
         self._qd: dict = {}  # diag(Q) by dt (the intervals are multiples of the step: a few values)
+        self._P_of_diag: object = None  # the P whose diagonal _diag views
+        self._diag = np.empty(0)
 
     def set_noise(self, q1: np.ndarray, q3: np.ndarray) -> None:
         self.q1, self.q3 = q1, q3
         self._qd = {}
 
     # ------------------------------------------------------------ predict
-    def predict(self, dang, dvel, dt: float) -> float:
+    def predict(self, dang, dvel, dt: float, max_dt: float = 0.0, max_angle2: float = 0.0) -> bool:
         """Strapdown step of the nominal state; the step's IMU deltas are
-        added to the covariance's interval (:meth:`predict_covariance`),
-        whose duration is returned."""
+        added to the covariance's interval (:meth:`predict_covariance`).
+        True when that interval has reached ``max_dt`` or its rotation
+        ``|Δθ|²`` exceeds ``max_angle2``: time to predict the covariance."""
         x = self.x
         if not self._cdt:
             self._cq = x.q
@@ -96,14 +102,9 @@ class InsFilter:
         c[3] += dvel[0]
         c[4] += dvel[1]
         c[5] += dvel[2]
-        self._cdt += dt
+        cdt = self._cdt = self._cdt + dt
         m.predict_nominal(x, dang, dvel, dt)
-        return self._cdt
-
-    def pending_angle2(self) -> float:
-        """``|Δθ|²`` of the interval not yet in the covariance."""
-        c = self._cacc
-        return c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        return cdt >= max_dt or c[0] * c[0] + c[1] * c[1] + c[2] * c[2] > max_angle2
 
     def predict_covariance(self) -> None:
         """``P ← F P Fᵀ + diag(Q)`` over the accumulated interval (nothing to
@@ -116,12 +117,17 @@ class InsFilter:
             return
         c = self._cacc
         F = self._F  # the identity but at TRANSITION_INDEX (none on the diagonal), overwritten each time
-        F.put(m.TRANSITION_INDEX, m.transition_entries(self.x, (c[0], c[1], c[2]), (c[3], c[4], c[5]), dt, self._cq))
+        # (fromiter, then a flat assignment: half the cost of put() from a list)
+        self._F_flat[m.TRANSITION_INDEX] = np.fromiter(
+            m.transition_entries(self.x, (c[0], c[1], c[2]), (c[3], c[4], c[5]), dt, self._cq), float, _N_TRANSITION)
         self._cacc = [0.0] * 6
         self._cdt = 0.0
         P = self.P
-        if not P.flags.c_contiguous:  # (set from outside as a view)
-            P = self.P = np.ascontiguousarray(P)
+        if P is not self._P_of_diag:  # a new P (set from outside, or a view of one)
+            if not P.flags.c_contiguous:
+                P = self.P = np.ascontiguousarray(P)
+            self._P_of_diag = P
+            self._diag = P.reshape(-1)[:: m.N_STATES + 1]  # a view of P's diagonal
         # in place (no new 25×25 arrays); np.dot: less call overhead than @
         np.dot(F, P, out=self._FP)
         np.dot(self._FP, self._FT, out=P)
@@ -130,7 +136,7 @@ class InsFilter:
             if len(self._qd) > 64:
                 self._qd = {}
             qd = self._qd[dt] = self.q1 * dt + self.q3 * (dt * dt * dt)
-        P.flat[:: m.N_STATES + 1] += qd
+        self._diag += qd
         self.n_cov += 1
         if not self.n_cov & 7:
             # (F P) Fᵀ is symmetric to a rounding error per step: restore it
@@ -144,10 +150,13 @@ class InsFilter:
         covariance predicted to it first)."""
         if self._cdt:
             self.predict_covariance()
-        if self._open and not self._dx_zero:
-            self._dx = np.zeros(m.N_STATES)
-            self._dx_zero = True
+        self._dx_zero = True  # (an open group's correction is dropped)
         self._open = True
+
+    @property
+    def is_open(self) -> bool:
+        """A group of updates is open (:meth:`begin`, not yet :meth:`commit`)."""
+        return self._open
 
     def scalar(self, y0: float, h: np.ndarray, r: float, gate: float, frozen=None, weight: float = 0.0) -> tuple:
         """Fuse one scalar with innovation ``y0 = z − h(x̂)`` (before this
@@ -206,8 +215,7 @@ class InsFilter:
             self._open = False
             if not self._dx_zero:
                 m.inject(self.x, dx)
-                self._dx = np.zeros(m.N_STATES)
-                self._dx_zero = True
+                self._dx_zero = True  # (the next scalar replaces _dx: no new zeros needed)
                 return dx
         return np.zeros(m.N_STATES)
 

@@ -254,33 +254,33 @@ def euler_sd(q, P3) -> tuple:
 
 def attitude_and_sd(q, P3) -> tuple:
     """``euler(q)`` and ``euler_sd(q, P3)`` together, in plain floats from
-    one rotation matrix (called for every estimate): the sines and cosines
-    of roll and pitch are ``R``'s last row, ``−sθ, sφ cθ, cφ cθ``."""
-    r = rotation(q)
-    r20, r21, r22 = r[6], r[7], r[8]
+    five entries of the rotation matrix (called for every estimate).
+
+    ``J = W⁻¹ Rᵀ`` in closed form: a NED-frame rotation rate is
+    ``ω = φ̇ (cψ cθ, sψ cθ, −sθ) + θ̇ (−sψ, cψ, 0) + ψ̇ (0, 0, 1)``, whose
+    inverse has rows ``(cψ, sψ, 0)/cθ``, ``(−sψ, cψ, 0)`` and
+    ``(tθ cψ, tθ sψ, 1)``; with ``R₀₀ = cψ cθ``, ``R₁₀ = sψ cθ``,
+    ``R₂₀ = −sθ`` they need no trigonometry. ``P3`` is symmetric (its upper
+    triangle is read)."""
+    w, x, y, z = q
+    r00 = 1.0 - 2.0 * (y * y + z * z)
+    r10 = 2.0 * (x * y + w * z)
+    r20 = 2.0 * (x * z - w * y)
+    r21 = 2.0 * (y * z + w * x)
+    r22 = 1.0 - 2.0 * (x * x + y * y)
     st = -(1.0 if r20 > 1.0 else (-1.0 if r20 < -1.0 else r20))
-    roll = math.atan2(r21, r22)
-    pitch = math.asin(st)
-    yaw = math.atan2(r[3], r[0])
-    ct = math.sqrt(r21 * r21 + r22 * r22)
-    if ct > 1e-6:
-        sf, cf = r21 / ct, r22 / ct
-    else:
-        sf, cf = math.sin(roll), math.cos(roll)
-        ct = 1e-6
-    tt = st / ct
-    winv = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct))
+    c2 = r00 * r00 + r10 * r10  # cos² θ
+    if c2 < 1e-12:
+        c2 = 1e-12
     a, b, c = P3
-    out = [roll, pitch, yaw]
-    for w0, w1, w2 in winv:
-        # row of W⁻¹ Rᵀ: j_k = Σ_i w_i R[k][i]
-        j0 = w0 * r[0] + w1 * r[1] + w2 * r[2]
-        j1 = w0 * r[3] + w1 * r[4] + w2 * r[5]
-        j2 = w0 * r[6] + w1 * r[7] + w2 * r[8]
-        v = (j0 * (a[0] * j0 + a[1] * j1 + a[2] * j2) + j1 * (b[0] * j0 + b[1] * j1 + b[2] * j2)
-             + j2 * (c[0] * j0 + c[1] * j1 + c[2] * j2))
-        out.append(math.sqrt(v) if v > 0.0 else 0.0)
-    return tuple(out)
+    a00, a01, a02, a11, a12, a22 = a[0], a[1], a[2], b[1], b[2], c[2]
+    u = r00 * r00 * a00 + 2.0 * r00 * r10 * a01 + r10 * r10 * a11  # c2² × var(roll)
+    vr = u / (c2 * c2)
+    vp = (r10 * r10 * a00 - 2.0 * r00 * r10 * a01 + r00 * r00 * a11) / c2
+    vy = st * st * vr + 2.0 * st * (r00 * a02 + r10 * a12) / c2 + a22
+    sqrt = math.sqrt
+    return (math.atan2(r21, r22), math.asin(st), math.atan2(r10, r00),
+            sqrt(vr) if vr > 0.0 else 0.0, sqrt(vp) if vp > 0.0 else 0.0, sqrt(vy) if vy > 0.0 else 0.0)
 
 
 def skew(v) -> np.ndarray:
@@ -316,22 +316,35 @@ class Nominal:
 def inject(x: Nominal, dx) -> None:
     """``x ← x ⊕ δx``: the attitude error rotates in NED axes
     (``q ← Exp(δθ) ⊗ q``), everything else adds."""
-    d = dx.tolist() if isinstance(dx, np.ndarray) else [float(v) for v in dx]  # one conversion, not 20 numpy scalars
-    x.q = quat_normalise(quat_mult(quat_exp(d[0], d[1], d[2]), x.q))
-    v, p, bg, ba, kg = x.v, x.p, x.bg, x.ba, x.kg
-    for i in range(3):
-        v[i] += d[VEL + i]
-        p[i] += d[POS + i]
-        bg[i] += d[BG + i]
-        ba[i] += d[BA + i]
-        kg[i] += d[GS + i]
-    x.w[0] += d[WIND]
-    x.w[1] += d[WIND + 1]
-    x.bb += d[BARO]
-    x.s += d[SCALE]
-    x.dm += d[MAGOFF]
-    x.md[0] += d[MAGDEV]
-    x.md[1] += d[MAGDEV + 1]
+    # one conversion, not 25 numpy scalars; the lists are updated in place
+    # (the output predictor shares bg, ba, kg) and written out (it runs
+    # after every fusion)
+    (t0, t1, t2, v0, v1, v2, p0, p1, p2, g0, g1, g2, a0, a1, a2, w0, w1, bb, s, dm, k0, k1, k2, b, c) = (
+        dx.tolist() if isinstance(dx, np.ndarray) else [float(v) for v in dx])
+    x.q = quat_normalise(quat_mult(quat_exp(t0, t1, t2), x.q))
+    v, p, bg, ba, kg, w, md = x.v, x.p, x.bg, x.ba, x.kg, x.w, x.md
+    v[0] += v0
+    v[1] += v1
+    v[2] += v2
+    p[0] += p0
+    p[1] += p1
+    p[2] += p2
+    bg[0] += g0
+    bg[1] += g1
+    bg[2] += g2
+    ba[0] += a0
+    ba[1] += a1
+    ba[2] += a2
+    kg[0] += k0
+    kg[1] += k1
+    kg[2] += k2
+    w[0] += w0
+    w[1] += w1
+    x.bb += bb
+    x.s += s
+    x.dm += dm
+    md[0] += b
+    md[1] += c
 
 
 def difference(a: Nominal, b: Nominal) -> np.ndarray:
@@ -462,18 +475,38 @@ def transition_entries(x: Nominal, dang, dvel, dt: float, q=None) -> list:
     c21 = k * (-r20 * uz + r22 * ux)
     c22 = k * (r20 * uy - r21 * ux)
     # ∂Δθ/∂bg = −dt (1 − kg), ∂Δθ/∂kg = −u: the columns of R_m and of
-    # ½ R [Δv]× scaled by them (c above carries the dt already)
+    # ½ R [Δv]× scaled by them (c above carries the dt already); one list
+    # literal in TRANSITION_INDEX's order (no temporary lists: this runs at
+    # every covariance prediction)
     a = -dt
-    rm = [a * m00, a * m01, a * m02, a * m10, a * m11, a * m12, a * m20, a * m21, a * m22]
-    rb = [rm[0] * sx, rm[1] * sy, rm[2] * sz, rm[3] * sx, rm[4] * sy, rm[5] * sz, rm[6] * sx, rm[7] * sy, rm[8] * sz]
-    b = [0.0, ad, -ae, -ad, 0.0, an, ae, -an, 0.0]  # −[Δv_n]×
-    cb = [c00 * sx, c01 * sy, c02 * sz, c10 * sx, c11 * sy, c12 * sz, c20 * sx, c21 * sy, c22 * sz]
-    rk = [-m00 * gx, -m01 * gy, -m02 * gz, -m10 * gx, -m11 * gy, -m12 * gz, -m20 * gx, -m21 * gy, -m22 * gz]
-    kx, ky, kz = gx / dt, gy / dt, gz / dt
-    ck = [c00 * kx, c01 * ky, c02 * kz, c10 * kx, c11 * ky, c12 * kz, c20 * kx, c21 * ky, c22 * kz]
     h = 0.5 * dt
-    return (rb + b + cb + rm + [h * v for v in b] + [h * v for v in cb] + [h * v for v in rm]
-            + rk + ck + [h * v for v in ck] + [dt, dt, dt])
+    rm00, rm01, rm02, rm10, rm11, rm12, rm20, rm21, rm22 = (a * m00, a * m01, a * m02, a * m10, a * m11, a * m12,
+                                                            a * m20, a * m21, a * m22)
+    cb00, cb01, cb02, cb10, cb11, cb12, cb20, cb21, cb22 = (c00 * sx, c01 * sy, c02 * sz, c10 * sx, c11 * sy, c12 * sz,
+                                                            c20 * sx, c21 * sy, c22 * sz)
+    kx, ky, kz = gx / dt, gy / dt, gz / dt
+    ck00, ck01, ck02, ck10, ck11, ck12, ck20, ck21, ck22 = (c00 * kx, c01 * ky, c02 * kz, c10 * kx, c11 * ky, c12 * kz,
+                                                            c20 * kx, c21 * ky, c22 * kz)
+    han, hae, had = h * an, h * ae, h * ad
+    return [
+        # δθ ← δbg: R_m dt (1 − kg) (negated)
+        rm00 * sx, rm01 * sy, rm02 * sz, rm10 * sx, rm11 * sy, rm12 * sz, rm20 * sx, rm21 * sy, rm22 * sz,
+        # δv ← δθ: −[Δv_n]×
+        0.0, ad, -ae, -ad, 0.0, an, ae, -an, 0.0,
+        # δv ← δbg, δv ← δba
+        cb00, cb01, cb02, cb10, cb11, cb12, cb20, cb21, cb22,
+        rm00, rm01, rm02, rm10, rm11, rm12, rm20, rm21, rm22,
+        # δp ← δθ, δbg, δba: ½ dt of the velocity rows
+        0.0, had, -hae, -had, 0.0, han, hae, -han, 0.0,
+        h * cb00, h * cb01, h * cb02, h * cb10, h * cb11, h * cb12, h * cb20, h * cb21, h * cb22,
+        h * rm00, h * rm01, h * rm02, h * rm10, h * rm11, h * rm12, h * rm20, h * rm21, h * rm22,
+        # δθ ← δkg: −R_m u, δv ← δkg, δp ← δkg
+        -m00 * gx, -m01 * gy, -m02 * gz, -m10 * gx, -m11 * gy, -m12 * gz, -m20 * gx, -m21 * gy, -m22 * gz,
+        ck00, ck01, ck02, ck10, ck11, ck12, ck20, ck21, ck22,
+        h * ck00, h * ck01, h * ck02, h * ck10, h * ck11, h * ck12, h * ck20, h * ck21, h * ck22,
+        # δp ← δv
+        dt, dt, dt,
+    ]
 
 
 def transition(x: Nominal, dang, dvel, dt: float) -> np.ndarray:
