@@ -205,6 +205,60 @@ def test_euler_sd_is_the_jacobian_form():
         assert np.allclose(m.euler_sd(x.q, P3.tolist()), np.sqrt(np.diag(J @ P3 @ J.T)), rtol=1e-9)
 
 
+def test_gps_group_is_its_rows():
+    """h_gps, GPS_INDEX, GPS_SIGN and GPS_ROWS say the same as the scalar
+    rows (each checked against a numerical derivative above)."""
+    for _ in range(10):
+        x = _random_state()
+        vals = m.h_gps(x)
+        single = [m.h_gps_position(x, 0), m.h_gps_position(x, 1), m.h_gps_velocity(x, 0), m.h_gps_velocity(x, 1),
+                  m.h_height(x)]
+        for j, (val, h) in enumerate(single):
+            e = np.zeros(m.N_STATES)
+            e[m.GPS_INDEX[j]] = m.GPS_SIGN[j]
+            assert vals[j] == val and np.array_equal(h, e) and np.array_equal(m.GPS_ROWS[j], e)
+
+
+@pytest.mark.parametrize("frozen, open_first", [((), False), ((m.SCALE,), False), ((m.SCALE,), True),
+                                                ((m.SCALE, m.MAGOFF), True)])
+def test_linear_group_equals_the_sequential_scalars(frozen, open_first):
+    """InsFilter.linear_group (a GPS fix in one update) against the same
+    rows fused one by one with InsFilter.scalar: the same covariance,
+    correction and test ratios; and when one row fails its gate, None
+    and nothing changed (the caller then goes one by one)."""
+    from mavekf.estimation.ins.filter import InsFilter
+
+    rng = np.random.default_rng(11)
+    for trial in range(6):
+        A = rng.normal(size=(m.N_STATES, m.N_STATES))
+        P0 = A @ A.T + np.eye(m.N_STATES)
+        r = tuple(rng.uniform(0.5, 3.0, 5))
+        y = [0.4 * rng.normal() * math.sqrt(P0[i, i] + r[j]) for j, i in enumerate(m.GPS_INDEX)]
+        fa, fb = (InsFilter(m.Nominal(), [1.0] * m.N_STATES) for _ in range(2))
+        for f in (fa, fb):
+            f.P = P0.copy()
+            f.frozen = frozen
+            if open_first:  # a group already holding a correction (y is then before it)
+                h = rng.normal(size=m.N_STATES) if f is fa else h
+                assert f.scalar(0.1, h, 1.0, 1e9)[0]
+        ratios = fa.linear_group(y, m.GPS_INDEX, m.GPS_SIGN, r, 25.0)
+        seq = [fb.scalar(y[j], m.GPS_ROWS[j], r[j], 25.0) for j in range(5)]
+        assert ratios is not None and all(ok for ok, _ in seq)
+        assert np.allclose(ratios, [rt for _, rt in seq], rtol=1e-9)
+        assert np.allclose(fa.P, fb.P, rtol=1e-9, atol=1e-10)
+        assert np.allclose(fa._dx, fb._dx, rtol=1e-9, atol=1e-12)
+        for i in frozen:
+            assert fa._dx[i] == 0.0
+        # the same, with the height 10σ off: None, nothing changed
+        fc = InsFilter(m.Nominal(), [1.0] * m.N_STATES)
+        fc.P = P0.copy()
+        fc.frozen = frozen
+        bad = list(y)
+        bad[4] = 10.0 * math.sqrt(P0[m.POS + 2, m.POS + 2] + r[4])
+        assert fc.linear_group(bad, m.GPS_INDEX, m.GPS_SIGN, r, 25.0) is None
+        assert np.array_equal(fc.P, P0) and fc.commit().tolist() == [0.0] * m.N_STATES
+
+
 @pytest.mark.parametrize("frozen, weight", [((), 0.0), ((m.SCALE,), 0.0), ((m.SCALE, m.MAGOFF), 0.0),
                                             ((m.SCALE,), 0.1), ((m.SCALE, m.MAGOFF), 0.5)])
 def test_scalar_update_is_the_joseph_form_with_frozen_gains(frozen, weight):

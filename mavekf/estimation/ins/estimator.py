@@ -823,21 +823,6 @@ class InsEstimator(EstimatorBookkeeping):
             self._set_yaw(course, 0.5, "course")
             x = f.x
         r_p, r_v = self._gps_variances(sd_p, sd_v)
-        f.begin()
-        okp = True
-        rp = 0.0
-        for i, z in ((0, n), (1, e)):
-            val, h = m.h_gps_position(x, i)
-            ok, rt = f.scalar(z - val, h, r_p, gate)
-            okp &= ok
-            rp = max(rp, rt)
-        okv = True
-        for i, z in ((0, vn), (1, ve)):
-            val, h = m.h_gps_velocity(x, i)
-            ok, rt = f.scalar(z - val, h, r_v, gate)
-            okv &= ok
-            rp = max(rp, rt)
-        val, h = m.h_height(x)
         r_h = sd_h * sd_h
         tb, tg = self._t_baro, self._t_gps_h
         self._t_gps_h = t
@@ -848,7 +833,26 @@ class InsEstimator(EstimatorBookkeeping):
             # drifting 7 m in 10 min. One fix's worth of information per
             # correlation time; the baro carries the altitude in between.
             r_h *= ic.gps_height_correlation_s / (t - tg)
-        okh, _ = f.scalar((alt - self._alt_ref) - val, h, r_h, gate)
+        f.begin()
+        # north, east, velocity north, east, height: together when all pass
+        # their gates (the usual case: one update instead of five, the same
+        # result), else one by one, each gated on its own
+        z = (n, e, vn, ve, alt - self._alt_ref)
+        r = (r_p, r_p, r_v, r_v, r_h)
+        y = [zj - vj for zj, vj in zip(z, m.h_gps(x))]
+        ratios = f.linear_group(y, m.GPS_INDEX, m.GPS_SIGN, r, gate)
+        if ratios is not None:
+            okp = okv = okh = True
+            rp = max(ratios[0:4])
+        else:
+            oks = []
+            rp = 0.0
+            for j, h in enumerate(m.GPS_ROWS):
+                ok, rt = f.scalar(y[j], h, r[j], gate)
+                oks.append(ok)
+                if j < 4:
+                    rp = max(rp, rt)
+            okp, okv, okh = oks[0] and oks[1], oks[2] and oks[3], oks[4]
         f.commit()
         self._ratios[2] = rp
         if not okp:

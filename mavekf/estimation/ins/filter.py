@@ -208,6 +208,60 @@ class InsFilter:
         self.n_updates += 1
         return True, ratio
 
+    def linear_group(self, y0, idx, sign, r, gate: float):
+        """Fuse scalars ``z_j = sign_j · x[idx_j]`` (each one state, ±1: a GPS
+        fix's position, velocity and height) together, with innovations
+        ``y0`` (before this group's corrections), variances ``r`` and one
+        gate. The result is that of :meth:`scalar` on each in turn when every
+        one passes its gate, at the cost of one update: with
+        ``S = H P Hᵀ + R = C Cᵀ`` (Cholesky), the sequential innovations
+        over their σ are ``e = C⁻¹ y`` (test ratio ``e_j² / gate``), and the
+        gains and covariance reductions add up to the batch
+        ``P − V Vᵀ``, ``δx = V e`` with ``V = P Hᵀ C⁻ᵀ``. (The signs fold
+        into ``y``: ``diag(sign)`` is its own inverse.) Returns the test
+        ratios, or None with nothing changed when one fails its gate (the
+        caller then fuses them one by one, which conditions the later ones
+        on fewer). Consider states keep their value and (co)variances among
+        themselves, as :meth:`scalar` with no weight (the rows must not
+        touch them)."""
+        if not self._open:
+            self.begin()
+        n = len(idx)
+        P = self.P
+        if not self._dx_zero:
+            d = self._dx
+            y0 = [y0[j] - sign[j] * float(d[idx[j]]) for j in range(n)]
+        y = [sign[j] * y0[j] for j in range(n)]
+        ia, block = _group_index(idx)
+        ce = _cholesky_gated(P.take(block).tolist(), r, y, gate)
+        if ce is None:
+            return None
+        X, e = ce
+        U = P.take(ia, 1)  # P Hᵀ of the unsigned rows (a copy)
+        V = U.dot(np.array(X).T)
+        frozen = self.frozen
+        if len(frozen) == 1:  # the usual case (the pitot scale)
+            i = frozen[0]
+            keep = P[i, i]
+        elif frozen:
+            block = np.ix_(frozen, frozen)
+            keep = P[block]
+        P -= V.dot(V.T)
+        dx = V.dot(e)
+        if len(frozen) == 1:
+            P[i, i] = keep
+            dx[i] = 0.0
+        elif frozen:
+            P[block] = keep
+            dx[list(frozen)] = 0.0
+        if self._dx_zero:
+            self._dx = dx
+            self._dx_zero = False
+        else:
+            self._dx += dx
+        self.n_updates += n
+        return [v * v / gate for v in e]
+
     def commit(self) -> np.ndarray:
         """Inject the accumulated correction into the nominal state."""
         dx = self._dx
@@ -241,3 +295,67 @@ class InsFilter:
             P[i, :] = 0.0
             P[:, i] = 0.0
             P[i, i] = sd * sd
+
+
+
+_GROUP_INDEX: dict = {}
+
+
+def _group_index(idx) -> tuple:
+    """``idx`` as an index array, and the flat indices of ``P``'s block
+    ``idx × idx`` (n×n), made once per ``idx``."""
+    g = _GROUP_INDEX.get(idx)
+    if g is None:
+        ia = np.asarray(idx)
+        g = _GROUP_INDEX[tuple(idx)] = (ia, ia[:, None] * m.N_STATES + ia)
+    return g
+
+
+def _cholesky_gated(S, r, y, gate: float):
+    """``C Cᵀ = S + diag(r)`` (``S`` n×n nested lists), ``e = C⁻¹ y`` and
+    ``C⁻¹`` (rows padded to n), in plain floats, by rows (n ≤ 5: numpy's
+    linalg costs more per call than this arithmetic). None at the first
+    ``e_j²`` above ``gate`` (the sequential update would reject that
+    scalar) or a variance that is not positive."""
+    n = len(y)
+    C: list = []
+    e: list = []
+    for j in range(n):
+        Sj = S[j]
+        Cj: list = []
+        acc = Sj[j] + r[j]
+        yj = y[j]
+        for k in range(j):
+            Ck = C[k]
+            v = Sj[k]
+            for i in range(k):
+                v -= Cj[i] * Ck[i]
+            c = v / Ck[k]
+            Cj.append(c)
+            acc -= c * c
+            yj -= c * e[k]
+        if not acc > 0.0:
+            return None
+        d = math.sqrt(acc)
+        ej = yj / d
+        if not ej * ej <= gate:  # NaN fails too
+            return None
+        Cj.append(d)
+        C.append(Cj)
+        e.append(ej)
+    # X = C⁻¹ (lower triangular), row by row: X_ij = −Σ_{j≤k<i} C_ik X_kj / C_ii
+    X: list = []
+    for i in range(n):
+        Ci = C[i]
+        inv = 1.0 / Ci[i]
+        Xi = []
+        for j in range(i):
+            v = 0.0
+            for k in range(j, i):
+                v += Ci[k] * X[k][j]
+            Xi.append(-v * inv)
+        Xi.append(inv)
+        X.append(Xi)
+    for i in range(n - 1):
+        X[i] += [0.0] * (n - 1 - i)
+    return X, e

@@ -571,6 +571,22 @@ def h_gps_velocity(x: Nominal, axis: int):
     return x.v[axis], _H_VEL[axis]
 
 
+GPS_INDEX = (POS, POS + 1, VEL, VEL + 1, POS + 2)
+"""A GPS fix's measurements, north, east, velocity north, east and height
+(:func:`h_gps`), each one error state times ``GPS_SIGN``."""
+GPS_SIGN = (1.0, 1.0, 1.0, 1.0, -1.0)
+GPS_ROWS = (_H_POS[0], _H_POS[1], _H_VEL[0], _H_VEL[1], _H_HEIGHT)
+"""Their Jacobian rows (:func:`h_gps_position`, :func:`h_gps_velocity`, :func:`h_height`)."""
+
+
+def h_gps(x: Nominal) -> tuple:
+    """A GPS fix's north, east position, north, east velocity and height
+    (:data:`GPS_INDEX`), as :func:`h_gps_position`, :func:`h_gps_velocity`
+    and :func:`h_height`."""
+    p = x.p
+    return (p[0], p[1], x.v[0], x.v[1], -p[2])
+
+
 def h_wind(x: Nominal, axis: int):
     """Wind north (0) or east (1), m/s (a held wind as a pseudo-measurement)."""
     return x.w[axis], _H_WIND[axis]
