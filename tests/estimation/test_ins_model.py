@@ -229,17 +229,17 @@ def test_linear_group_equals_the_sequential_scalars(frozen, open_first):
     from mavekf.estimation.ins.filter import InsFilter
 
     rng = np.random.default_rng(11)
-    for trial in range(6):
+    for _ in range(6):
         A = rng.normal(size=(m.N_STATES, m.N_STATES))
         P0 = A @ A.T + np.eye(m.N_STATES)
         r = tuple(rng.uniform(0.5, 3.0, 5))
         y = [0.4 * rng.normal() * math.sqrt(P0[i, i] + r[j]) for j, i in enumerate(m.GPS_INDEX)]
+        h = rng.normal(size=m.N_STATES)
         fa, fb = (InsFilter(m.Nominal(), [1.0] * m.N_STATES) for _ in range(2))
         for f in (fa, fb):
             f.P = P0.copy()
             f.frozen = frozen
             if open_first:  # a group already holding a correction (y is then before it)
-                h = rng.normal(size=m.N_STATES) if f is fa else h
                 assert f.scalar(0.1, h, 1.0, 1e9)[0]
         ratios = fa.linear_group(y, m.GPS_INDEX, m.GPS_SIGN, r, 25.0)
         seq = [fb.scalar(y[j], m.GPS_ROWS[j], r[j], 25.0) for j in range(5)]
