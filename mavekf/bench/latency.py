@@ -26,7 +26,8 @@ Method (everything real, on UDP loopback):
    same flight through the same daemon code in this process, one datagram
    per step without the waits of real time: the code's own cost.
 6. Wake-ups: the daemon's wake-ups per IMU sample (its voluntary context
-   switches in the window), and the floor of one wake-up on this machine now
+   switches in the window; its preemptions beside them, the involuntary ones),
+   and the floor of one wake-up on this machine now
    (``wake_floor_us``, :func:`measure_wake_floor`): the CPU a Python process
    that does nothing but ``poll`` a UDP socket and read a datagram takes per
    datagram at the same rate. Live ≈ steady + wake-ups × (floor + cold caches).
@@ -134,6 +135,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
             latencies = []
             cpu0 = cpu1 = None
             wakes0 = wakes1 = 0
+            preempted0 = preempted1 = 0
             imu_in_window = 0
             start = time.perf_counter()
             i = 0
@@ -147,6 +149,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
                         if cpu0 is None and t_rel >= warmup_s:
                             cpu0 = (_cpu_seconds(proc), time.perf_counter())
                             wakes0 = _wakes(daemon.pid)
+                            preempted0 = _wakes(daemon.pid, "nonvoluntary")
                         if cpu0 is not None:
                             imu_in_window += 1
                         sent[int(t_us / 1000.0 + 0.5)] = time.perf_counter()
@@ -158,6 +161,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
                     _receive(lsock, parser, sent, latencies, cpu0 is not None)
             cpu1 = (_cpu_seconds(proc), time.perf_counter())
             wakes1 = _wakes(daemon.pid)
+            preempted1 = _wakes(daemon.pid, "nonvoluntary")
             end = time.perf_counter() + 0.3
             while time.perf_counter() < end:
                 r, _, _ = select.select([lsock], [], [], 0.05)
@@ -190,6 +194,7 @@ def measure(imu_rate: float, window_s: float, warmup_s: float, truth: bool = Tru
         "cpu_percent_of_one_core": round(100.0 * cpu_s / wall, 2),
         "cpu_us_per_imu_sample": round(1e6 * cpu_s / max(imu_in_window, 1), 1),
         "wakes_per_imu_sample": round((wakes1 - wakes0) / max(imu_in_window, 1), 2),
+        "preempted_per_imu_sample": round((preempted1 - preempted0) / max(imu_in_window, 1), 2),
     }
 
 
@@ -276,15 +281,18 @@ def _cpu_seconds(proc) -> float:
         return c.user + c.system
 
 
-def _wakes(pid: int) -> int:
-    """Voluntary context switches of all of ``pid``'s threads (each a sleep and a wake-up); 0 off Linux."""
+def _wakes(pid: int, kind: str = "voluntary") -> int:
+    """Voluntary context switches of all of ``pid``'s threads (each a sleep and a
+    wake-up); with ``kind="nonvoluntary"`` the times they were preempted (another
+    process, e.g. this one woken by our ATTITUDE, took the CPU in the middle of
+    the daemon's work, which then resumes on caches that process used). 0 off Linux."""
     base = f"/proc/{pid}/task"
     total = 0
     try:
         for tid in os.listdir(base):
             with open(f"{base}/{tid}/status") as f:
                 for line in f:
-                    if line.startswith("voluntary_ctxt_switches:"):
+                    if line.startswith(f"{kind}_ctxt_switches:"):
                         total += int(line.split()[1])
     except (OSError, ValueError):
         return 0
@@ -375,12 +383,13 @@ def main(args) -> int:
         return 0
     print(f"input: the simulator's stream {'without' if args.no_truth else 'with'} its truth messages; estimator {estimator_kind(args.estimator)}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11} {'steady µs/IMU':>14} {'wakes/IMU':>10} {'wake floor µs':>14}")
+    print(f"{'IMU Hz':>7} {'msg/s':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'ATT n':>7} {'CPU %':>7} {'CPU µs/IMU':>11} {'steady µs/IMU':>14} {'wakes/IMU':>10} {'preempted/IMU':>14} {'wake floor µs':>14}")
     for x in results:
         print(f"{x['imu_rate_hz']:7g} {x['messages_per_s']:7.0f} {x['latency_median_ms']:10.3f} {x['latency_p99_ms']:8.3f} {x['latency_max_ms']:8.3f} "
               f"{x['attitude_received']:7d} {x['cpu_percent_of_one_core']:7.2f} {x['cpu_us_per_imu_sample']:11.1f} {x['cpu_us_per_imu_sample_steady']:14.1f} "
-              f"{x['wakes_per_imu_sample']:10.2f} {x['wake_floor_us']:14.1f}")
+              f"{x['wakes_per_imu_sample']:10.2f} {x['preempted_per_imu_sample']:14.2f} {x['wake_floor_us']:14.1f}")
     print("steady: the same daemon stepped datagram by datagram, no real time (warm caches): the code's own cost")
+    print("preempted: the daemon's involuntary context switches (another process took the CPU in the middle of its work)")
     print("wake floor: CPU per wake-up of a Python process that only polls a UDP socket and reads, at the same rate, now")
     print("targets: median < 1 ms; CPU < 5 % of one core and <= 150 µs per IMU sample at 100 Hz")
     return 0

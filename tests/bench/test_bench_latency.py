@@ -65,3 +65,4 @@ def test_the_live_measurement_reports_cpu_per_imu_sample_and_the_estimator():
         implied = 100.0 * per_sample * 1e-6 * r["imu_samples"] / r["window_s"]
         assert abs(implied - r["cpu_percent_of_one_core"]) <= 0.02 * r["cpu_percent_of_one_core"] + 0.02
         assert 0.0 < r["latency_median_ms"] < 1000.0
+        assert r["wakes_per_imu_sample"] > 0.1 and r["preempted_per_imu_sample"] >= 0.0
