@@ -335,6 +335,26 @@ def test_magnetometer_offset_survives_a_realignment():
     assert math.degrees(max(after)) < 2.5, math.degrees(max(after))
 
 
+def test_realignment_forgets_the_old_filters_baro_and_gps_height_times():
+    """A re-alignment (a 6 s IMU gap) starts a filter that has fused no baro
+    and no GPS height: the GPS height's down-weighting, which counts from
+    the last of each, must not count from the old filter's (they were
+    kept across _realign, as only a full reset cleared them)."""
+    fl = make_flight(duration_s=120.0)
+    fl.imu = [s for s in fl.imu if not 80.0 <= s.time_s < 86.0]
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    seen = []
+    realign = est._realign
+
+    def spy():
+        realign()
+        seen.append((est._t_baro, est._t_gps_h))
+    est._realign = spy
+    run(est, fl)
+    assert est.resets.get("attitude", 0) == 1 and seen == [(None, None)]
+    assert est._t_baro is not None and est._t_baro > 86.0 and est._t_gps_h > 86.0
+
+
 @pytest.mark.slow
 def test_gyro_scale_state_learns_a_scale_error_in_turns():
     """Gyros 3 % fast (within MEMS sensitivity tolerance; no autopilot

@@ -490,6 +490,9 @@ class InsEstimator(EstimatorBookkeeping):
         self._nav = False
         self._heading = None
         self._wind_active = self._scale_active = False
+        # the new filter has fused no baro and no GPS height yet: the GPS
+        # height's weighting (_fuse_gps) must not count from the old one's
+        self._t_baro = self._t_gps_h = None
         self._frame, self._alt_ref = frame, alt_ref
 
     def _keep_mag_offset(self) -> None:
