@@ -488,127 +488,42 @@ def parse_datagram(mav, data: bytes, wanted: Optional[frozenset] = None) -> Opti
 
     A datagram that is exactly one MAVLink 2 frame (what autopilots, routers
     and the simulator send: its length byte, flags and size agree, as
-    pymavlink's parser reads them) is decoded on its own (:func:`decode_frame`:
-    the message pymavlink's ``decode`` makes of it, ~2.5× faster): pymavlink's
-    stream parser would only find the same frame boundaries, at ~2 µs more a
-    message. With ``wanted`` (message ids), such a frame of a known type not
-    wanted is not decoded at all: ``None`` is returned (the caller counts it;
-    its CRC is not checked, as nobody reads it). Anything else (several
-    frames, MAVLink 1, garbage, a CRC failure, an unknown id, a payload longer
-    than its type) goes through :func:`parse_datagram_robust` as a whole."""
+    pymavlink's parser reads them) goes straight to pymavlink's ``decode``
+    (CRC, signature, payload, message object): pymavlink's stream parser
+    would only find the same frame boundaries, at ~2 µs more a message. With
+    ``wanted`` (message ids), such a frame of a known type not wanted is not
+    decoded at all: ``None`` is returned (the caller counts it; its CRC is not
+    checked, as nobody reads it). Anything else (several frames, MAVLink 1,
+    garbage, a CRC failure, an unknown id, a payload longer than its type)
+    goes through :func:`parse_datagram_robust` as a whole."""
     n = len(data)
     if n >= 12 and data[0] == 0xFD and not mav.buf_index and not mav.buf:
         flags = data[2]
         if flags <= 1 and n == data[1] + (25 if flags else 12):
             msg_id = data[7] | data[8] << 8 | data[9] << 16
-            plans = _PLANS.get(type(mav)) or _plans(mav)
-            plan = plans.get(msg_id)
-            if plan is not None and data[1] <= plan[3]:
+            size = _max_payload(mav).get(msg_id)
+            if size is not None and data[1] <= size:
                 if wanted is not None and msg_id not in wanted:
                     return None
-                m = decode_frame(mav, data, msg_id, plan) if not flags else None
-                if m is None:
-                    try:
-                        m = mav.decode(bytearray(data))
-                    except Exception:
-                        m = None  # a CRC failure, a bad signature: counted by the robust path
+                try:
+                    m = mav.decode(bytearray(data))
+                except Exception:
+                    m = None  # a CRC failure, a bad signature: counted by the robust path
                 if m is not None:
                     return [m]
     return parse_datagram_robust(mav, data)
 
 
-_PLANS: dict = {}
-_NEW = object.__new__
+_MAX_PAYLOAD: dict = {}
 
 
-def _plans(mav) -> dict:
-    """``{message id: plan}`` of ``mav``'s dialect (its known ids), for :func:`decode_frame`:
-    ``[class, CRC_EXTRA byte, unpack, payload size, field names in wire order
-    (None: pymavlink decodes the type), indices of char fields, the attributes
-    pymavlink's message constructor sets, checked]``."""
+def _max_payload(mav) -> dict:
+    """``{message id: longest payload}`` of ``mav``'s dialect (its known ids)."""
     module = sys.modules[type(mav).__module__]
-    plans = {}
-    for i, cls in module.mavlink_map.items():
-        lengths = cls.lengths
-        flat = sum(lengths) == len(lengths)  # pymavlink's test: no arrays (char[] is one struct item)
-        names = tuple(cls.ordered_fieldnames)
-        types = dict(zip(cls.fieldnames, cls.fieldtypes))
-        chars = tuple(k for k, name in enumerate(names) if types.get(name) == "char")
-        base = {"_payload": None, "_msgbuf": None, "_crc": None, "_fieldnames": cls.fieldnames, "_type": cls.msgname,
-                "_signed": False, "_link_id": None, "_instances": None,
-                "_instance_field": cls.instance_field, "_instance_offset": cls.instance_offset}
-        plans[i] = [cls, bytes((cls.crc_extra,)), cls.unpacker.unpack, cls.unpacker.size, names if flat else None, chars, base, False]
-    _PLANS[type(mav)] = plans
-    return plans
-
-
-def _attributes(m) -> dict:
-    d = dict(m.__dict__)
-    d["_header"] = d["_header"].__dict__
-    return d
-
-
-def decode_frame(mav, data: bytes, msg_id: int, plan: list):
-    """The message pymavlink's ``mav.decode`` makes of ``data``, one unsigned
-    MAVLink 2 frame of a known type whose length byte matches (checked by
-    :func:`parse_datagram`), or ``None`` where pymavlink's decode is to be
-    asked instead (a signing key on ``mav``, a type with arrays or whose
-    constructor does more than set its fields) or would raise (a CRC failure).
-
-    The same object, attribute for attribute: the CRC over the frame with the
-    type's CRC_EXTRA (``fastcrc``, as pymavlink), the payload zero-padded to
-    its size, unpacked by the type's struct, the fields set by name in wire
-    order, char fields stripped of their NULs, the header, ``_msgbuf``,
-    ``_payload`` (pymavlink's slice, from byte 6) and ``_crc``; without
-    pymavlink's constructor call, its header object built twice and its
-    byte-array copies. The first frame of each type is decoded by pymavlink
-    too and compared attribute by attribute: a type whose constructor does
-    more (PARAM_VALUE's ``param_id`` becomes a str) is left to pymavlink from
-    then on (tests/daemon/test_udp_parsing.py: every type of the dialect)."""
-    cls, extra, unpack, size, names, chars, base, checked = plan
-    if names is None or _crc16 is None or mav.signing.secret_key is not None:
-        return None
-    module = sys.modules[cls.__module__]
-    n = len(data)
-    crc = data[n - 2] | data[n - 1] << 8
-    if crc != _crc16(extra, _crc16(data[1:n - 2], 0xFFFF)) and not module.MAVLINK_IGNORE_CRC:
-        return None
-    payload = data[10:n - 2]
-    if n - 12 < size:
-        payload += bytes(size - n + 12)
-    values = unpack(payload)
-    m = _NEW(cls)
-    d = m.__dict__
-    d.update(base)
-    d.update(zip(names, values))
-    for k in chars:
-        d[names[k]] = values[k].rstrip(b"\x00")
-    buf = bytearray(data)
-    d["_msgbuf"] = buf
-    d["_payload"] = buf[6:n - 2]
-    d["_crc"] = crc
-    h = _NEW(module.MAVLink_header)
-    h.__dict__.update(mlen=data[1], seq=data[4], srcSystem=data[5], srcComponent=data[6], msgId=msg_id,
-                      incompat_flags=data[2], compat_flags=data[3])
-    d["_header"] = h
-    if not checked:
-        try:
-            ref = mav.decode(bytearray(data))
-        except Exception:
-            return None
-        if type(ref) is not cls or _attributes(ref) != _attributes(m):
-            plan[4] = None
-            return None
-        plan[7] = True
-    return m
-
-
-try:  # pymavlink's own CRC when it has fastcrc; without it, pymavlink's decode throughout
-    import fastcrc
-
-    _crc16 = fastcrc.crc16.mcrf4xx
-except ImportError:  # pragma: no cover
-    _crc16 = None
+    sizes = _MAX_PAYLOAD.get(module)
+    if sizes is None:
+        sizes = _MAX_PAYLOAD[module] = {i: cls.unpacker.size for i, cls in module.mavlink_map.items()}
+    return sizes
 
 
 def parse_datagram_robust(mav, data: bytes) -> list:

@@ -20,7 +20,7 @@ import pytest
 
 from mavekf.config import load_config
 from mavekf.decode.mavlink_to_si import TRUTH_TYPES, MavlinkDecoder
-from mavekf.link.connections import Link, _plans, decode_frame, parse_datagram, parse_datagram_robust, setup_dialect
+from mavekf.link.connections import Link, parse_datagram, parse_datagram_robust, setup_dialect
 from mavekf.pipeline import Sink
 from mavekf.sitl_process import free_udp_port, sitl_command
 
@@ -96,78 +96,6 @@ def test_one_frame_path_equals_pymavlink_stream_parser(sim_datagrams):
         assert a is not None and _same(a, b), d.hex()
         n_fast += len(a) == 1 and a[0].get_type() != "BAD_DATA"
     assert n_fast == len(sim_datagrams)  # every clean datagram one message; no hostile one
-
-
-def _attributes(m) -> dict:
-    d = dict(vars(m))
-    d["_header"] = vars(d["_header"])
-    return d
-
-
-_INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767), "uint16_t": (0, 65535),
-               "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1), "uint64_t": (0, 2**64 - 1),
-               "uint8_t_mavlink_version": (0, 255)}
-
-
-def _random_message(rng: random.Random, cls):
-    """An instance of ``cls`` with random field values (zeros at the end of
-    the payload half the time, so that MAVLink 2's trimmed payloads occur)."""
-    values = []
-    zeros = rng.random() < 0.5
-    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))  # (array_lengths is in wire order)
-    for name, ftype in zip(cls.fieldnames, cls.fieldtypes):
-        n = lengths[name]
-
-        def one():
-            if zeros and rng.random() < 0.5:
-                return 0
-            if ftype in ("float", "double"):
-                return rng.uniform(-1e3, 1e3)
-            lo, hi = _INT_RANGES[ftype]
-            return rng.randint(lo, hi)
-        if ftype == "char":
-            k = max(n, 1)
-            text = bytes(rng.randrange(32, 127) for _ in range(rng.randint(0, k)))
-            values.append(text)
-        elif n:
-            values.append([one() for _ in range(n)])
-        else:
-            values.append(one())
-    return cls(*values)
-
-
-def test_decode_frame_is_pymavlink_decode(sim_datagrams):
-    """The one-frame decode gives pymavlink's message attribute for attribute
-    (header, buffers, CRC, every field), on a simulator flight and on a random
-    message of every type of the dialect (those with arrays it leaves to pymavlink)."""
-    rng = random.Random(14)
-    src = mavlink.MAVLink(None, srcSystem=7, srcComponent=42)
-    frames = list(sim_datagrams)
-    for cls in mavlink.mavlink_map.values():
-        for _ in range(3):
-            frames.append(bytes(_random_message(rng, cls).pack(src)))
-            src.seq = (src.seq + 1) & 0xFF
-    p = _parser()
-    plans = _plans(p)
-    decoded = 0
-    for d in frames:
-        msg_id = d[7] | d[8] << 8 | d[9] << 16
-        m = decode_frame(p, d, msg_id, plans[msg_id])
-        ref = p.decode(bytearray(d))
-        if m is None:
-            assert plans[msg_id][4] is None  # left to pymavlink: arrays, or a constructor that does more
-            continue
-        assert type(m) is type(ref) and _attributes(m) == _attributes(ref), ref.get_type()
-        assert m.to_dict() == ref.to_dict() and m.get_srcSystem() == ref.get_srcSystem() and bytes(m.get_msgbuf()) == d
-        decoded += 1
-    fast = {plan[0].msgname for plan in plans.values() if plan[4] is not None}
-    assert {"RAW_IMU", "SCALED_PRESSURE", "GPS_RAW_INT", "HEARTBEAT", "ATTITUDE", "SIMSTATE", "COMMAND_LONG"} <= fast
-    assert "PARAM_VALUE" not in fast  # its param_id is made a str by its constructor
-    assert decoded > 1000 and len(fast) > 100
-    # a damaged CRC is not decoded here (pymavlink's decode raises, the robust path counts it)
-    bad = bytearray(sim_datagrams[0])
-    bad[-1] ^= 1
-    assert decode_frame(p, bytes(bad), bad[7] | bad[8] << 8 | bad[9] << 16, plans[bad[7] | bad[8] << 8 | bad[9] << 16]) is None
 
 
 def test_a_link_decodes_only_the_wanted_types_and_counts_every_damaged_frame(sim_datagrams):
