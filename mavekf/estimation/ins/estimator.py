@@ -143,6 +143,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._step_dt = ic.filter_period_s - 1e-9
         self._horizon_lag = ic.max_gps_delay_s
         self._gps_timeout = c.navigation.gps_timeout_s
+        self._timeouts = (self._gps_timeout + self._horizon_lag, c.air_data.airspeed_timeout_s, c.heading.mag_timeout_s)
         self._t_health = -math.inf
         self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
         self._align_rot = 0.0
@@ -1055,6 +1056,7 @@ class InsEstimator(EstimatorBookkeeping):
             return None
         o = self._outp.x
         x = f.x
+        tmo = self._timeouts  # (GPS + horizon lag, airspeed, magnetometer)
         # every covariance entry the estimate needs, in one numpy call (the
         # estimate is built at the output rate: numpy per-call overhead, not
         # arithmetic, was its cost)
@@ -1062,7 +1064,7 @@ class InsEstimator(EstimatorBookkeeping):
         t = self._t_imu if self._t_imu is not None else self._t_h
         roll, pitch, yaw, sd_roll, sd_pitch, sd_yaw = m.attitude_and_sd(o.q, (pv[0:3], pv[3:6], pv[6:9]))
         heading_ok = self._heading is not None and sd_yaw < 0.35
-        gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= self._gps_timeout + self._horizon_lag
+        gps_ok = self._gps_ok and self._t_gps_fused is not None and (t - self._t_gps_fused) <= tmo[0]
         if self._gps_ok and not gps_ok:
             self._gps_ok = False
             self._event(warning("gps_lost", "GPS lost: navigation dead-reckoning", "navigation"))
@@ -1095,7 +1097,7 @@ class InsEstimator(EstimatorBookkeeping):
         wn, we = x.w
         wn_sd = sqrt(pwn) if pwn > 0.0 else 0.0
         we_sd = sqrt(pwe) if pwe > 0.0 else 0.0
-        va_meas = self._t_va is not None and t - self._t_va <= self.cfg.air_data.airspeed_timeout_s
+        va_meas = self._t_va is not None and t - self._t_va <= tmo[1]
         if self._wind_active or va_meas:
             a0, a1, a2 = vn - wn, ve - we, vd
             va = sqrt(a0 * a0 + a1 * a1 + a2 * a2)
@@ -1119,7 +1121,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._counts = (dict(self.rejected), dict(self.resets))
         health = EstimatorHealth(
             sd_roll < 0.6 and sd_pitch < 0.6, heading_ok, self._nav and gps_ok, gps_ok,
-            self._heading == "mag" and self._t_mag is not None and t - self._t_mag <= self.cfg.heading.mag_timeout_s,
+            self._heading == "mag" and self._t_mag is not None and t - self._t_mag <= tmo[2],
             va_meas, self._ratios[0], self._ratios[1], self._ratios[2], self._counts[0], self._counts[1],
         )
         est = Estimate(

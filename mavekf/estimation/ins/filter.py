@@ -38,6 +38,11 @@ rather than carried (tests check symmetry and positive definiteness over long
 runs).
 
 A measurement that fails its gate is not fused; the caller counts it by name.
+
+A GPS fix's five scalars, each one state times ±1, are fused by
+:meth:`InsFilter.linear_group` in one update with the same result (the
+sequential gates from the Cholesky factor of their 5×5 innovation
+covariance) when all pass, and one by one as above when one does not.
 """
 
 from __future__ import annotations

@@ -378,20 +378,22 @@ def predict_nominal(x: Nominal, dang, dvel, dt: float) -> None:
     wx = ux + 0.5 * (ay_ * uz - az_ * uy)
     wy = uy + 0.5 * (az_ * ux - ax_ * uz)
     wz = uz + 0.5 * (ax_ * uy - ay_ * ux)
-    # R(q) and q ⊗ Exp(Δθ) written out (this runs twice per IMU sample:
-    # the function calls cost as much as the arithmetic)
+    # R(q) w and q ⊗ Exp(Δθ) written out (this runs twice per IMU sample:
+    # the function calls cost as much as the arithmetic); R(q) w as
+    # w + q_w t + q_v × t with t = 2 q_v × w (15 products instead of R's 27)
     qw, qx, qy, qz = x.q
-    xx, yy, zz = qx * qx, qy * qy, qz * qz
-    xy, xz, yz = qx * qy, qx * qz, qy * qz
-    wx_, wy_, wz_ = qw * qx, qw * qy, qw * qz
-    v = x.v
-    vn = v[0] + (1.0 - 2.0 * (yy + zz)) * wx + 2.0 * (xy - wz_) * wy + 2.0 * (xz + wy_) * wz
-    ve = v[1] + 2.0 * (xy + wz_) * wx + (1.0 - 2.0 * (xx + zz)) * wy + 2.0 * (yz - wx_) * wz
-    vd = v[2] + 2.0 * (xz - wy_) * wx + 2.0 * (yz + wx_) * wy + (1.0 - 2.0 * (xx + yy)) * wz + G0 * dt
+    tx = 2.0 * (qy * wz - qz * wy)
+    ty = 2.0 * (qz * wx - qx * wz)
+    tz = 2.0 * (qx * wy - qy * wx)
+    v0, v1, v2 = x.v
+    vn = v0 + wx + qw * tx + (qy * tz - qz * ty)
+    ve = v1 + wy + qw * ty + (qz * tx - qx * tz)
+    vd = v2 + wz + qw * tz + (qx * ty - qy * tx) + G0 * dt
     p = x.p
-    p[0] += 0.5 * (v[0] + vn) * dt
-    p[1] += 0.5 * (v[1] + ve) * dt
-    p[2] += 0.5 * (v[2] + vd) * dt
+    h = 0.5 * dt
+    p[0] += (v0 + vn) * h
+    p[1] += (v1 + ve) * h
+    p[2] += (v2 + vd) * h
     x.v = [vn, ve, vd]
     a2 = ax_ * ax_ + ay_ * ay_ + az_ * az_
     if a2 < 1e-12:  # quat_exp's series
