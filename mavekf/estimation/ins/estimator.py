@@ -67,6 +67,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from mavekf.constants import wrap_pi
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
 from ..airspeed_health import AirspeedHealth
@@ -92,10 +93,6 @@ _EST_IDX = np.array([i * _N + j for i in range(3) for j in range(3)]
                     + [i * _N + i for i in (m.POS, m.POS + 1, m.POS + 2, m.WIND, m.WIND + 1, m.VEL + 2, m.VEL, m.VEL + 1)]
                     + [m.VEL * _N + m.VEL + 1]
                     + [i * _N + j for i in _VA for j in _VA])
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 _MAG_CAL = (m.MAGOFF, m.MAGDEV, m.MAGDEV + 1)
@@ -519,7 +516,7 @@ class InsEstimator(EstimatorBookkeeping):
             psi -= kept[0]
             sd = math.sqrt(self.ic.mag_heading_noise_rad ** 2 + kept[1] ** 2)
         _, _, yaw = m.euler(f.x.q)
-        d = _wrap(psi - yaw)
+        d = wrap_pi(psi - yaw)
         rz = m.quat_exp(0.0, 0.0, d)
         f.x.q = m.quat_normalise(m.quat_mult(rz, f.x.q))  # the output follows at this step's correction
         f.set_state_variance((m.ATT + 2,), sd)
@@ -772,7 +769,7 @@ class InsEstimator(EstimatorBookkeeping):
                 return
             # heading known from GPS course: the magnetometer brings its offset
             self._heading = "mag"
-            x.dm = _wrap(psi_m - yaw)
+            x.dm = wrap_pi(psi_m - yaw)
             f.set_state_variance((m.MAGOFF,), ic.initial_yaw_sd_rad)
             self._event(notice("source", f"magnetometer in use for heading (offset {math.degrees(x.dm):+.1f} deg)", "heading"))
             return
@@ -786,7 +783,7 @@ class InsEstimator(EstimatorBookkeeping):
             # disturbed: it may correct the heading (within the gate) but not
             # teach the calibration states, which would keep the disturbance after it
             frozen = f.frozen + _MAG_CAL if t - self._mag_gated_last < ic.mag_reset_time_s else None
-            ok, rt = f.scalar(_wrap(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.mag_gate_chi2, frozen)
+            ok, rt = f.scalar(wrap_pi(psi_m - val), h, ic.mag_heading_noise_rad ** 2, ic.mag_gate_chi2, frozen)
         else:
             scale = nb / nm if nm > 0 else 1.0  # compare directions, not intensities
             vals, H = m.h_mag_field(x, b0)
@@ -807,7 +804,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._mag_gated_since = None
             if self._nav and self._gps_ok:
                 yaw = m.euler(x.q)[2]
-                x.dm = _wrap(psi_m - yaw - m.mag_deviation(x, yaw)[0])
+                x.dm = wrap_pi(psi_m - yaw - m.mag_deviation(x, yaw)[0])
                 f.set_state_variance((m.MAGOFF,), ic.initial_yaw_sd_rad)
                 self._count_reset("heading", "magnetometer persistently gated: its heading offset re-learnt")
             else:

@@ -127,6 +127,7 @@ import math
 
 import numpy as np
 
+from ...constants import wrap_pi
 from ..settings import G0
 
 N_STATES = 25
@@ -358,7 +359,7 @@ def difference(a: Nominal, b: Nominal) -> np.ndarray:
     d[WIND:WIND + 2] = np.subtract(a.w, b.w)
     d[BARO] = a.bb - b.bb
     d[SCALE] = a.s - b.s
-    d[MAGOFF] = math.atan2(math.sin(a.dm - b.dm), math.cos(a.dm - b.dm))
+    d[MAGOFF] = wrap_pi(a.dm - b.dm)
     d[GS:GS + 3] = np.subtract(a.kg, b.kg)
     d[MAGDEV:MAGDEV + 2] = np.subtract(a.md, b.md)
     return d
@@ -698,7 +699,7 @@ def h_mag_heading(x: Nominal):
     h[MAGDEV] = sp
     h[MAGDEV + 1] = cp
     psi += x.dm + dev
-    return math.atan2(math.sin(psi), math.cos(psi)), h
+    return wrap_pi(psi), h
 
 
 def h_mag_yaw(x: Nominal):
@@ -714,7 +715,7 @@ def h_mag_yaw(x: Nominal):
     h[MAGOFF] = 1.0
     h[MAGDEV], h[MAGDEV + 1] = sp, cp
     psi += x.dm + dev
-    return math.atan2(math.sin(psi), math.cos(psi)), np.array(h)
+    return wrap_pi(psi), np.array(h)
 
 
 def h_mag_field(x: Nominal, b0):
@@ -745,4 +746,4 @@ def tilt_compensated_heading(q, mag_body, declination: float) -> float:
     mhx = ct * mx + st * u
     mhy = cf * my - sf * mz
     psi = declination - math.atan2(mhy, mhx)
-    return math.atan2(math.sin(psi), math.cos(psi))
+    return wrap_pi(psi)
