@@ -93,7 +93,7 @@ mkdir -p "$CFG"
 # "before" settings of docs/RESULTS.md: airspeed read as 1/2 rho V^2 (2/rho0), this log's measured GPS delay,
 # and stage 1 without the issue-10 changes (today.toml), then each change alone
 printf '[input]\nairspeed_ratio = 1.632653\n' > "$CFG/old.toml"
-printf '[estimator.ins]\ngps_delay_s = 0.08\n' > "$CFG/d08.toml"
+printf '[input]\ngps_delay_s = 0.08\n' > "$CFG/d08.toml"
 today() { printf '[estimator.attitude]\nmanoeuvre_compensation = %s\ngyro_bias_time_constant_s = %s\nbias_max_manoeuvre_ratio = %s\nturn_model_error = %s\n' "$@"; }
 today false 100 1e9 0.0 > "$CFG/today.toml"
 today true 100 1e9 0.0 > "$CFG/residual.toml"
