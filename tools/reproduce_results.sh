@@ -132,7 +132,9 @@ except Exception:
     print("-")
 PYEOF
 )
-    echo "| $name | $what | \`${words//|/\\|}\` | $rc | $wall | $cpu | $load |" >> "$OUT/SUMMARY.md"
+    # the command as RESULTS.md writes it: no paths of this machine
+    shown=${cmd//\$MK/mavekf}; shown=${shown//\$PY/python}
+    echo "| $name | $what | \`${shown//|/\\|}\` | $rc | $wall | $cpu | $load |" >> "$OUT/SUMMARY.md"
     echo "   exit $rc, ${wall} s wall, ${cpu} s CPU (load before: $load)"
 done <<< "$STEPS"
 echo "summary: $OUT/SUMMARY.md"

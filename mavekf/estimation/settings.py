@@ -83,7 +83,7 @@ class AttitudeConfig:
     measurement noise as a PSD over ``model_error_time_s``. 0 = the paper's
     fixed R. Off by default: with the GPS residual (below) it measured no
     better on the ArduPlane SITL flight nor on the simulated mission
-    (docs/RESULTS.md, "Stage 1 in manoeuvres")."""
+    (docs/RESULTS.md, "Stage 1 in manoeuvres: each setting alone")."""
     velocity_direction_sd_rad: float = 0.12
     """Extension (docs/estimator.md §14.2): the steady model takes the air
     velocity along ``[cosθ, 0, sinθ]``; its true direction in body axes (α,
@@ -743,7 +743,7 @@ class InsConfig:
     SITL flight measured at 80 ms against SITL's 100 ms). Without it a
     wrong lag is explained as attitude: on the shared flight, 0.12 s
     instead of 0.08 s cost roll/pitch/yaw 0.27/0.41/1.09° against
-    0.23/0.31/0.98° with it (docs/RESULTS.md)."""
+    0.23/0.31/0.98° with it (docs/results-history.md, "Full-state navigation filter")."""
     max_gps_delay_s: float = 0.25
     """Fusion horizon: the filter runs this far behind the newest IMU sample
     (an output predictor brings the estimate to the present); a

@@ -22,6 +22,6 @@ def test_daemon_runs_the_ins_on_the_simulator():
     err = s["errors"]["all"]
     assert err["roll_deg"]["n"] > 1000
     # plumbing bounds (a sign, frame or unit slip gives tens of degrees / metres); the
-    # accuracy itself is bench accuracy's (docs/RESULTS.md: roll/pitch ~0.2°, yaw ~1°)
+    # accuracy itself is bench accuracy's (docs/RESULTS.md: roll/pitch ~0.1-0.2°, yaw ~0.5°)
     assert err["roll_deg"]["rms"] < 1.5 and err["pitch_deg"]["rms"] < 1.5 and err["yaw_deg"]["rms"] < 5
     assert err["hpos_m"]["rms"] < 10 and abs(err["alt_m"]["bias"]) < 10
