@@ -53,8 +53,8 @@ nonwing_20211202|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/b
 nonwing_20211208|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211208-151717.tlog --skip 0
 nonwing_codelever|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/code-lever__mavlink-log__2013-10-13_16-58-51.tlog --skip 0
 nonwing_vtol|1|Logs that are not fixed-wing fliers (vtol)|$MK bench reallog $DATA/ArduPilot__UAVLogViewer__vtol.tlog --skip 0
-public_logs|2|Replaying the public logs: cascade|$MK replay $DATA/*.tlog $DATA/*.bin --jobs 2 --json
-public_logs_ins|2|Replaying the public logs: --estimator ins|$MK replay $DATA/*.tlog $DATA/*.bin --jobs 2 --json --estimator ins
+public_logs|2|Replaying the public logs: cascade|$MK replay $DATA/*.tlog $DATA/*.bin $DATA/*.ulg --jobs 2 --json
+public_logs_ins|2|Replaying the public logs: --estimator ins|$MK replay $DATA/*.tlog $DATA/*.bin $DATA/*.ulg --jobs 2 --json --estimator ins
 accuracy|5|Simulated mission: the four phase tables (5 seeds)|$MK bench accuracy --seeds 5 --markdown
 accuracy_seeds12|2|Simulated mission, seeds 1-2: the baseline of the 2-seed rows|$MK bench accuracy --seeds 2 --markdown
 accuracy_still_air|2|Simulated mission, what limits it: "no turbulence" row|$MK bench accuracy --seeds 2 --sitl-args=--turbulence=none --markdown
