@@ -302,17 +302,16 @@ class InsFilter:
             P[i, i] = sd * sd
 
 
-
 _GROUP_INDEX: dict = {}
 
 
-def _group_index(idx) -> tuple:
-    """``idx`` as an index array, and the flat indices of ``P``'s block
-    ``idx × idx`` (n×n), made once per ``idx``."""
+def _group_index(idx: tuple) -> tuple:
+    """``idx`` (a tuple: the cache's key) as an index array, and the flat
+    indices of ``P``'s block ``idx × idx`` (n×n), made once per ``idx``."""
     g = _GROUP_INDEX.get(idx)
     if g is None:
         ia = np.asarray(idx)
-        g = _GROUP_INDEX[tuple(idx)] = (ia, ia[:, None] * m.N_STATES + ia)
+        g = _GROUP_INDEX[idx] = (ia, ia[:, None] * m.N_STATES + ia)
     return g
 
 
