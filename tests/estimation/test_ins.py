@@ -480,3 +480,31 @@ def test_magnetometer_deviation_of_a_residual_hard_iron_is_learnt():
             assert math.hypot(b, c) > math.radians(2.0), (b, c)
     assert res["learnt"] < 1.0, res
     assert res["held"] > 2.0 * res["learnt"], res
+
+
+def test_pitot_scale_and_gyro_scales_survive_a_realignment():
+    """A pitot 10 % low and gyros 3 % fast, learnt in a turn; a 2 s IMU gap
+    re-aligns the filter in the straight flight after it. The scales belong
+    to the sensors: the new filter starts from them (re-learning needs
+    another turn, and meanwhile the wind was off by the pitot's error along
+    the track)."""
+    k = 0.03
+    fl = make_flight(duration_s=320.0, turn=(40.0, 220.0), bank_deg=30.0)
+    fl.pressure = [p._replace(diff_pa=p.diff_pa * 0.81) for p in fl.pressure]
+    fl.imu = [s._replace(p_rps=s.p_rps * (1 + k), q_rps=s.q_rps * (1 + k), r_rps=s.r_rps * (1 + k))
+              for s in fl.imu if not 240.0 <= s.time_s < 242.0]
+    est = InsEstimator(_cfg(gps_delay_s=0.0, initial_pitot_scale_sd=0.1))
+    seen = []
+    realign = est._realign
+
+    def spy(**kw):
+        seen.append((est.f.x.s, est.f.x.kg[2]))
+        realign(**kw)
+    est._realign = spy
+    pairs = run(est, fl)
+    assert est.resets.get("attitude", 0) == 1 and len(seen) == 1
+    assert seen[0][0] == pytest.approx(0.9, abs=0.02) and seen[0][1] == pytest.approx(k / (1 + k), abs=0.01)
+    assert est.f.x.s == pytest.approx(seen[0][0], abs=0.01)
+    assert est.f.x.kg[2] == pytest.approx(seen[0][1], abs=0.005)
+    _, _, _, wind = _errors([(tr, e) for tr, e in pairs if tr[0] >= 260.0], 260.0)
+    assert wind < 0.5, wind

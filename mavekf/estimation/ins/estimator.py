@@ -121,6 +121,7 @@ class InsEstimator(EstimatorBookkeeping):
         # the pitot against GPS and wind (the cascade's monitor); it and its verdict outlive resets
         self.pitot = AirspeedHealth(self.cfg.air_data.pitot_health)
         self._mag_offset: Optional[tuple] = None  # (offset, σ) learnt before a re-alignment or reset
+        self._calibration: dict = {}  # state index → (value, σ) of the sensors' learnt calibration, kept likewise
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -223,7 +224,7 @@ class InsEstimator(EstimatorBookkeeping):
             return
         self.resets["all"] = self.resets.get("all", 0) + 1
         self._n_counted += 1
-        self._keep_mag_offset()
+        self._keep_learnt()
         self.fe.restart()
         self.pitot.reset()  # a new wind is to be learnt
         if not self.pitot.usable:
@@ -462,6 +463,11 @@ class InsEstimator(EstimatorBookkeeping):
         if math.isfinite(self._baro_alt):
             self._alt_ref = self._baro_alt
             sd[8] = self.ic.baro_noise_m
+        # the pitot scale, the gyro scales and the magnetometer deviation
+        # learnt before a re-alignment or reset (_keep_learnt)
+        for i, (v, s) in self._calibration.items():
+            m.set_component(x, i, v)
+            sd[i] = s
         self.f = InsFilter(x, sd)
         self._q_key = None  # its process noise is set at the first step
         self.f.frozen = _SCALE_ONLY  # the pitot scale moves only with the airspeed in turns (_fuse_air)
@@ -476,11 +482,13 @@ class InsEstimator(EstimatorBookkeeping):
         self.out = OutputPredictor(x)
         self.out.reset(x, t)
 
-    def _realign(self) -> None:
+    def _realign(self, keep_calibration: bool = True) -> None:
         """Start over from the accelerometer (an IMU gap longer than
-        ``reset_gap_s``); the navigation origin is kept."""
+        ``reset_gap_s``, a divergence); the navigation origin is kept."""
         frame, alt_ref = self._frame, self._alt_ref
-        self._keep_mag_offset()
+        self._keep_learnt()
+        if not keep_calibration:
+            self._calibration.clear()
         self.f = None
         self.out = None
         self._imuq.clear()
@@ -493,16 +501,31 @@ class InsEstimator(EstimatorBookkeeping):
         self._t_baro = self._t_gps_h = None
         self._frame, self._alt_ref = frame, alt_ref
 
-    def _keep_mag_offset(self) -> None:
+    def _keep_learnt(self) -> None:
         """Before the filter is dropped (a re-alignment, a reset): remember
-        the magnetometer's learnt heading offset. It belongs to the sensor
-        and the place (a field anomaly off the model, a residual soft-iron
+        what it learnt of the sensors. First the magnetometer's heading
+        offset: it belongs to the sensor and the place (a field anomaly off the model, a residual soft-iron
         error), not to the attitude, and re-learning it takes minutes of
         manoeuvring, during which a heading from the raw magnetometer (or
         the GPS course, off by the crab angle) is that far off."""
         f = self.f
-        if f is not None and self._heading == "mag" and f.sd(m.MAGOFF) < self.ic.initial_mag_offset_sd_rad:
+        if f is None:
+            return
+        ic = self.ic
+        if self._heading == "mag" and f.sd(m.MAGOFF) < ic.initial_mag_offset_sd_rad:
             self._mag_offset = (f.x.dm, f.sd(m.MAGOFF))
+        # Likewise the calibration of the sensors that only turns teach (the
+        # pitot scale against the wind, the gyro scales, the magnetometer's
+        # deviation round the compass): a state is kept where it has
+        # learnt something (its σ below the initial one). A divergence
+        # forgets them (_supervise): they may be part of what went wrong.
+        learnt = [(m.SCALE, ic.initial_pitot_scale_sd)] + [(m.GS + i, ic.initial_gyro_scale_sd) for i in range(3)]
+        if self._heading == "mag":
+            learnt += [(m.MAGDEV + i, ic.initial_mag_deviation_sd_rad) for i in range(2)]
+        for i, sd0 in learnt:
+            v, s = m.component(f.x, i), f.sd(i)
+            if math.isfinite(v) and 0.0 < s < sd0:
+                self._calibration[i] = (v, s)
 
     def _set_yaw(self, psi: float, sd: float, source: str) -> None:
         """Turn the attitude about NED down to heading ``psi`` (filter and
@@ -601,7 +624,7 @@ class InsEstimator(EstimatorBookkeeping):
         if not f.healthy(self._max_var):
             self._count_reset("navigation", "covariance diverged: filter re-initialised from the next samples")
             frame, alt_ref = self._frame, self._alt_ref
-            self._realign()
+            self._realign(keep_calibration=False)
             self._frame, self._alt_ref = frame, alt_ref
 
     def _nonaiding(self, t: float) -> bool:

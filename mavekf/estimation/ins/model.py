@@ -314,6 +314,29 @@ class Nominal:
         return Nominal(self.q, self.v, self.p, self.bg, self.ba, self.w, self.bb, self.s, self.dm, self.kg, self.md)
 
 
+# error-state index → (Nominal attribute, element; None for a scalar), past the attitude
+_COMPONENT = {**{VEL + i: ("v", i) for i in range(3)}, **{POS + i: ("p", i) for i in range(3)},
+              **{BG + i: ("bg", i) for i in range(3)}, **{BA + i: ("ba", i) for i in range(3)},
+              **{WIND + i: ("w", i) for i in range(2)}, BARO: ("bb", None), SCALE: ("s", None),
+              MAGOFF: ("dm", None), **{GS + i: ("kg", i) for i in range(3)},
+              **{MAGDEV + i: ("md", i) for i in range(2)}}
+
+
+def component(x: Nominal, i: int) -> float:
+    """The nominal value of error state ``i`` (not the attitude's)."""
+    name, k = _COMPONENT[i]
+    v = getattr(x, name)
+    return v if k is None else v[k]
+
+
+def set_component(x: Nominal, i: int, value: float) -> None:
+    name, k = _COMPONENT[i]
+    if k is None:
+        setattr(x, name, float(value))
+    else:
+        getattr(x, name)[k] = float(value)
+
+
 def inject(x: Nominal, dx) -> None:
     """``x ← x ⊕ δx``: the attitude error rotates in NED axes
     (``q ← Exp(δθ) ⊗ q``), everything else adds."""
