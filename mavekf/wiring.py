@@ -75,7 +75,7 @@ class LogInput:
     config: object
     """The :class:`~mavekf.config.MavekfConfig` to build the estimator from for this log."""
     log_start_utc: Optional[dt.datetime] = None
-    """When the log was recorded, if it says (tlog stamps, ULog GPS time)."""
+    """When the log was recorded, if it says (tlog stamps, DataFlash and ULog GPS time)."""
 
 
 def open_log(path, config=None, dialect: str = "ardupilotmega", copy_input: bool = False,
@@ -101,6 +101,7 @@ def open_log(path, config=None, dialect: str = "ardupilotmega", copy_input: bool
 
         decoder = DataflashDecoder(cfg.input)
         source = DataflashSource(path, decoder.message_types)
+        when = source.start_utc()
     elif fmt == "ulog":
         from mavekf.decode.ulog_to_si import ULOG_FALLBACKS, ULOG_FIELDS, UlogDecoder
         from mavekf.link.ulog_source import UlogSource

@@ -14,11 +14,14 @@ conversion to SI happens in :mod:`mavekf.decode.dataflash_to_si`.
 from __future__ import annotations
 
 import contextlib
+import datetime as dt
 import io
 from pathlib import Path
 from typing import Iterable, Iterator, Optional
 
 from mavekf.link.log_files import LogError, log_format, plain_file
+
+_GPS_EPOCH = dt.datetime(1980, 1, 6, tzinfo=dt.timezone.utc)
 
 
 def is_dataflash(path: str | Path) -> bool:
@@ -76,6 +79,31 @@ class DataflashSource:
             self.stderr_notes += notes.getvalue()
             with contextlib.suppress(Exception):
                 reader.close()
+
+    def start_utc(self, max_messages: int = 20000) -> Optional[dt.datetime]:
+        """When the log was recorded: the GPS time (week and milliseconds of
+        week) of the first GPS message that has one, among the first
+        ``max_messages`` GPS messages; None without (no lock, an old format).
+        The magnetic field model is evaluated at this date (a replay must not
+        depend on the day it is run)."""
+        with plain_file(self.path) as path:
+            reader = self._open(path)
+            try:
+                with contextlib.redirect_stderr(io.StringIO()):
+                    for _ in range(max_messages):
+                        m = reader.recv_match(type="GPS")
+                        if m is None:
+                            return None
+                        week = getattr(m, "GWk", getattr(m, "Week", 0)) or 0
+                        ms = getattr(m, "GMS", getattr(m, "TimeMS", 0)) or 0
+                        if week > 0 and int(getattr(m, "Status", 0)) >= 3:
+                            # GPS time runs ahead of UTC by the leap seconds (18 s): nothing for a date
+                            when = _GPS_EPOCH + dt.timedelta(weeks=week, milliseconds=ms)
+                            return when if 2000 <= when.year <= 2100 else None
+            finally:
+                with contextlib.suppress(Exception):
+                    reader.close()
+        return None
 
     def progress(self) -> float:
         """Fraction of the log read so far (0..1, for a progress bar)."""
