@@ -778,6 +778,10 @@ class InsConfig:
     gps_reset_time_s: float = 5.0
     """GPS position (or velocity) rejected for this long: the filter's
     state, not the receiver, is the suspect; reset position/velocity to GPS."""
+    baro_reset_time_s: float = 5.0
+    """Baro height rejected for this long: the filter's height is the
+    suspect; reset it to the baro (vertical velocity and accelerometer bias
+    re-opened)."""
     mag_reset_time_s: float = 30.0
     """Magnetometer heading rejected this long: re-learn the heading offset
     (or, without GPS, re-align the heading to the magnetometer)."""

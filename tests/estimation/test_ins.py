@@ -508,3 +508,46 @@ def test_pitot_scale_and_gyro_scales_survive_a_realignment():
     assert est.f.x.kg[2] == pytest.approx(seen[0][1], abs=0.005)
     _, _, _, wind = _errors([(tr, e) for tr, e in pairs if tr[0] >= 260.0], 260.0)
     assert wind < 0.5, wind
+
+
+def test_the_field_models_declination_at_the_first_fix_turns_the_heading_without_a_reset():
+    """Before the first fix the field is the configured default (declination
+    0); at the fix the WMM's declination (3.5° at the synthetic flight's
+    47° N, 8° E; its own field 2.9°) moves the magnetometer heading. That is
+    the reference moving, reported as such, not a heading reset (it was
+    counted as one and shown as a warning at every start-up), and the heading
+    is right after it."""
+    cfg = EstimatorConfig()
+    cfg.magnetics.default_inclination_deg = math.degrees(math.atan2(0.43, math.hypot(0.20, 0.01)))
+    est = InsEstimator(cfg)
+    pairs = run(est, make_flight(duration_s=60.0))
+    texts = [ev.text for ev in est.pop_events()]
+    assert any("to the local declination" in t for t in texts), texts
+    assert est.resets.get("heading", 0) == 0, est.resets
+    # (the WMM's 3.5° is 0.7° off the synthetic field's 2.9°)
+    _, _, yaw, _ = _errors(pairs, 30.0)
+    assert yaw < 1.5, yaw
+
+
+@pytest.mark.parametrize("reset_s", [5.0, 1e9])
+def test_a_height_the_baro_persistently_rejects_is_reset_to_it(reset_s):
+    """The filter's height and climb rate thrown 60 m and 8 m/s off with a
+    confident covariance (what log171's crash did to them: they left the
+    baro by 240 m, every baro and GPS height gated from then on). After
+    ``baro_reset_time_s`` of rejections the height is reset to the baro and
+    the altitude is right again; without the reset it is not."""
+    done = []
+
+    def corrupt(est, tr):
+        if tr[0] >= 60.0 and not done and est.f is not None:
+            done.append(tr[0])
+            est.f.x.p[2] -= 60.0
+            est.f.x.v[2] = -8.0
+    est = InsEstimator(_cfg(gps_delay_s=0.0, baro_reset_time_s=reset_s))
+    pairs = run(est, make_flight(duration_s=100.0), on_step=corrupt)
+    late = max(abs(e.alt_m - tr[6]) for tr, e in pairs if tr[0] > 75.0)
+    if reset_s < 100.0:
+        assert est.resets.get("navigation", 0) == 1, est.resets
+        assert late < 2.0, late
+    else:
+        assert late > 20.0, late

@@ -151,6 +151,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._baro_alt = NAN
         self._t_baro: Optional[float] = None  # horizon time of the last baro fused
         self._t_gps_h: Optional[float] = None  # horizon time of the last GPS height
+        self._baro_gated_since: Optional[float] = None
         self._va = NAN
         self._t_va: Optional[float] = None
         self._va_event = False
@@ -499,6 +500,7 @@ class InsEstimator(EstimatorBookkeeping):
         # the new filter has fused no baro and no GPS height yet: the GPS
         # height's weighting (_fuse_gps) must not count from the old one's
         self._t_baro = self._t_gps_h = None
+        self._baro_gated_since = None
         self._frame, self._alt_ref = frame, alt_ref
 
     def _keep_learnt(self) -> None:
@@ -668,22 +670,51 @@ class InsEstimator(EstimatorBookkeeping):
             f.commit()
         if kind == "baro":
             self._t_baro = t
-            self._fuse_baro(data)
+            self._fuse_baro(t, data)
         elif kind == "mag":
             self._fuse_mag(t, data)
         elif kind == "gps":
             self._fuse_gps(t, data)
 
-    def _fuse_baro(self, h_rel: float) -> None:
+    def _fuse_baro(self, t: float, h_rel: float) -> None:
         f = self._filt
+        ic = self.ic
         val, h = m.h_baro(f.x)
         f.begin()
-        ok, _ = f.scalar(h_rel - val, h, self.ic.baro_noise_m ** 2, self.ic.gate_chi2)
+        ok, _ = f.scalar(h_rel - val, h, ic.baro_noise_m ** 2, ic.gate_chi2)
         # left open: the airspeed and sideslip of the same pressure sample,
         # queued next, join this group (one linearisation point, one
         # injection); _advance commits what nothing joined
-        if not ok:
-            self._reject("baro_gated")
+        if ok:
+            self._baro_gated_since = None
+            return
+        self._reject("baro_gated")
+        since = self._baro_gated_since
+        if since is None:
+            self._baro_gated_since = t
+        elif t - since > ic.baro_reset_time_s:
+            self._baro_reset(h_rel)
+
+    def _baro_reset(self, h_rel: float) -> None:
+        """The baro rejected for ``baro_reset_time_s``: the filter's height,
+        not the barometer, is the suspect (nothing else resets the vertical:
+        GPS resets are horizontal). Height reset to the baro's (its offset
+        kept), the vertical velocity and accelerometer bias re-opened, the
+        likely cause (a crash, clipping or vibration read as acceleration)."""
+        f = self._filt
+        ic = self.ic
+        self._baro_gated_since = None
+        f.commit()  # the rejected group: nothing in it; the sample's airspeed starts its own
+        x = f.x
+        x.p[2] = x.bb - h_rel
+        f.set_state_variance((m.POS + 2,), ic.baro_noise_m)
+        # the climb rate that took the height away is as suspect: from 0,
+        # with the old one as its σ
+        sd_vd = max(ic.initial_velocity_sd_mps, abs(x.v[2]))
+        x.v[2] = 0.0
+        f.set_state_variance((m.VEL + 2,), sd_vd)
+        f.set_state_variance((m.BA + 2,), ic.initial_accel_bias_sd_mps2)
+        self._count_reset("navigation", f"baro height persistently rejected: height reset to the baro ({h_rel:.1f} m)")
 
     def _fuse_air(self, t: float, va: Optional[float]) -> None:
         """True airspeed (``va``, None without a pitot) and β = 0; with the
@@ -1037,7 +1068,10 @@ class InsEstimator(EstimatorBookkeeping):
             b0 = self.mag.b0
             dd = math.atan2(b0[1], b0[0]) - math.atan2(b0_old[1], b0_old[0])
             if dd and self.f is not None and self._heading == "mag":
-                self._set_yaw(m.euler(self.f.x.q)[2] + dd, self.f.sd(m.ATT + 2), "mag")
+                # the reference moved, not the estimate: a turn about the
+                # vertical, its variances and the magnetometer's offset kept
+                f = self.f
+                f.x.q = m.quat_normalise(m.quat_mult(m.quat_exp(0.0, 0.0, dd), f.x.q))
                 self._event(notice("field", f"heading moved {math.degrees(dd):+.1f} deg to the local declination", "heading"))
             self._event(notice("origin", f"navigation origin {fix.lat_deg:.6f}, {fix.lon_deg:.6f}, {fix.alt_m:.1f} m", "navigation"))
         n, e = self._frame.to_ne(fix.lat_deg, fix.lon_deg)
