@@ -37,7 +37,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="URL", action="append", default=[], help="also publish our estimates here (repeatable)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (see --print-config)")
     parser.add_argument("--estimator", choices=CLI_CHOICES, default=None,
-                        help="cascade, ins or vgo (default: [estimator] kind of the config, cascade)")
+                        help="cascade, ins or vgo (default: [estimator] kind of the config, ins)")
     parser.add_argument("--print-config", action="store_true", help="print the configuration (defaults, or FILE's values) as TOML and exit")
     parser.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="logging level (default: [logging] level)")
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (tests, benchmarks)")

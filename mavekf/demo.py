@@ -32,7 +32,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--warmup", type=float, default=20.0, metavar="S", help="leave the first S seconds out of the statistics (default 20)")
     parser.add_argument("--config", metavar="FILE", help="daemon TOML configuration")
     parser.add_argument("--estimator", choices=CLI_CHOICES, default=None,
-                        help="cascade, ins or vgo (default: [estimator] kind of the config, cascade)")
+                        help="cascade, ins or vgo (default: [estimator] kind of the config, ins)")
     parser.add_argument("--sitl-arg", action="append", default=[], metavar="ARG", help="extra argument for mavekf-sitl (repeatable), e.g. --sitl-arg=--fault=gps_outage@60+10")
     parser.add_argument("--out", metavar="URL", action="append", default=[], help="also publish our estimates here (e.g. udpout:127.0.0.1:14550 for a ground station)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -84,12 +84,13 @@ class LiveView(Sink):
         roll, pitch, yaw, alt = self.truth
         wn, we = self.wind
         w_true = f"{math.hypot(wn, we):4.1f}" if wn is not None and we is not None else "  ? "
-        w_est = math.hypot(e.wind_north_mps, e.wind_east_mps) if math.isfinite(e.wind_north_mps) else math.nan
+        # (no wind yet: the INS starts its wind states once flying with a heading)
+        w_est = f"{math.hypot(e.wind_north_mps, e.wind_east_mps):4.1f}" if math.isfinite(e.wind_north_mps) else "  - "
         line = (f"t {e.time_s:6.1f} s {self.phase or '':8s} "
                 f"roll {math.degrees(e.roll_rad):+6.1f}/{math.degrees(roll):+6.1f}  "
                 f"pitch {math.degrees(e.pitch_rad):+5.1f}/{math.degrees(pitch):+5.1f}  "
                 f"yaw {math.degrees(e.yaw_rad) % 360:5.1f}/{math.degrees(yaw) % 360:5.1f}  "
-                f"alt {e.alt_m:6.1f}/{alt:6.1f}  wind {w_est:4.1f}/{w_true} m/s  (ours/truth)")
+                f"alt {e.alt_m:6.1f}/{alt:6.1f}  wind {w_est}/{w_true} m/s  (ours/truth)")
         if self.tty:
             self.stream.write("\r" + line + "\x1b[K")
         else:

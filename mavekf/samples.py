@@ -137,7 +137,10 @@ class Estimate(NamedTuple):
     groundspeed_sd: float
     course_sd: float
     wind_north_mps: float
-    """Velocity of the air mass towards north, m/s (NOT the direction it comes from)."""
+    """Velocity of the air mass towards north, m/s (NOT the direction it comes
+    from); NaN where the estimator does not estimate the wind (the INS before
+    its wind states start, and never on a multirotor), whatever
+    ``health.navigation_ok`` says: WIND and WIND_COV are then not sent."""
     wind_east_mps: float
     """Velocity of the air mass towards east, m/s."""
     wind_north_sd: float
@@ -163,7 +166,7 @@ class EstimatorHealth(NamedTuple):
     attitude_ok: bool
     heading_ok: bool
     navigation_ok: bool
-    """Position, velocity and wind are being corrected by GPS."""
+    """Position and velocity (and the wind, where it is estimated) are being corrected by GPS."""
     gps_ok: bool
     """A GPS fix was fused recently."""
     mag_used: bool

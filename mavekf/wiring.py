@@ -33,8 +33,8 @@ from mavekf.link.log_files import LogError, log_format
 __all__ = ["ESTIMATOR_KINDS", "LogError", "LogInput", "build_pipeline", "make_estimator", "open_log", "run_log"]
 
 ESTIMATOR_KINDS = CLI_CHOICES
-"""``--estimator`` choices: ``cascade`` (the three-stage EKF, default), ``ins``
-(the full-state navigation filter), ``vgo`` (the baseline); ``ekf`` is an old
+"""``--estimator`` choices: ``ins`` (the full-state navigation filter,
+default), ``cascade`` (the three-stage EKF), ``vgo`` (the baseline); ``ekf`` is an old
 name of ``cascade``."""
 
 _BATCH = 256

@@ -34,8 +34,8 @@ ARDUPLANE = "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz"
 
 @pytest.fixture(scope="session")
 def public_replay(shared_data):
-    """``public_replay(NAME)`` → ``(summary, recorder)`` of :func:`mavekf.replay.replay_file`
-    on the public log NAME with the default configuration and estimator, replayed once per
+    """``public_replay(NAME[, ESTIMATOR])`` → ``(summary, recorder)`` of :func:`mavekf.replay.replay_file`
+    on the public log NAME with the default configuration and estimator (or ESTIMATOR), replayed once per
     session however many tests look at it (the summary is a fresh copy each time; the
     recorder is shared: read it, do not feed it). Skips when the log is missing."""
     import copy
@@ -44,14 +44,15 @@ def public_replay(shared_data):
 
     cache: dict = {}
 
-    def replay(name: str):
-        if name not in cache:
+    def replay(name: str, estimator=None):
+        key = (name, estimator)
+        if key not in cache:
             path = shared_data / name
             if not path.exists():
                 pytest.skip(f"{name} not in {shared_data}")
-            s = replay_file(path, keep_recorder=True)
-            cache[name] = (s, s.pop("recorder"))
-        s, rec = cache[name]
+            s = replay_file(path, keep_recorder=True, estimator=estimator)
+            cache[key] = (s, s.pop("recorder"))
+        s, rec = cache[key]
         return copy.deepcopy(s), rec
 
     return replay
@@ -60,9 +61,10 @@ def public_replay(shared_data):
 @pytest.fixture(scope="session")
 def arduplane_replay(public_replay):
     """The shared ArduPlane SITL flight (real ArduPilot firmware, 23 MB of tlog read
-    from its .xz): ``(summary, recorder)``, replayed once (~25 s of CPU) for every slow
-    test that looks at it."""
-    return public_replay(ARDUPLANE)
+    from its .xz) through the cascade (issue 10's yardstick; the INS's figures:
+    tests/replay/test_replay_public_logs_ins.py): ``(summary, recorder)``, replayed
+    once (~25 s of CPU) for every slow test that looks at it."""
+    return public_replay(ARDUPLANE, "cascade")
 
 
 # --- Running the suite on several cores (pytest-xdist, `-n auto` in pyproject.toml) ---

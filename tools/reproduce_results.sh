@@ -39,33 +39,35 @@ CFG="$OUT/configs"
 
 # NAME | minutes | RESULTS.md section (the figure) | command (a bash word list; $MK, $PLANE, $DATA, $CFG expand)
 STEPS=$(cat <<'EOF'
-arduplane_cascade|1|ArduPlane SITL flight: cascade, EKF3 and DCM rows|$MK bench reallog $PLANE --truth-wind 9@250
+arduplane_cascade|1|ArduPlane SITL flight: cascade, EKF3 and DCM rows|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250
 arduplane_ins|1|ArduPlane SITL flight: INS row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250
-arduplane_half_rho|1|Airspeed calibration: "read as 1/2 rho V^2" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/old.toml
+arduplane_half_rho|1|Airspeed calibration: "read as 1/2 rho V^2" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/old.toml
 arduplane_ins_d08|1|Full-state filter: "gps_delay_s = 0.08" row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d08.toml
-stage1_none|1|Stage 1, each change alone: "none" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/today.toml
-stage1_residual|1|Stage 1, each change alone: "GPS residual acceleration" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual.toml
-stage1_pause|1|Stage 1, each change alone: "+ bias pause" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/pause.toml
-stage1_bias30|1|Stage 1, each change alone: "faster bias integral" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/bias30.toml
-stage1_turn|1|Stage 1, each change alone: "noise growing with omega x v" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/turn.toml
-stage1_residual_turn|1|Stage 1, each change alone: "residual + turn_model_error" row|$MK bench reallog $PLANE --truth-wind 9@250 --config $CFG/residual_turn.toml
-nonwing_20211202|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211202-132614.tlog --skip 0
-nonwing_20211208|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/brunoolivieri__mavlink-logs__20211208-151717.tlog --skip 0
-nonwing_codelever|1|Logs that are not fixed-wing fliers|$MK bench reallog $DATA/code-lever__mavlink-log__2013-10-13_16-58-51.tlog --skip 0
-nonwing_vtol|1|Logs that are not fixed-wing fliers (vtol)|$MK bench reallog $DATA/ArduPilot__UAVLogViewer__vtol.tlog --skip 0
-public_logs|2|Replaying the public logs: cascade|$MK replay $DATA/*.tlog $DATA/*.bin $DATA/*.ulg --jobs 2 --json
+stage1_none|1|Stage 1, each change alone: "none" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/today.toml
+stage1_residual|1|Stage 1, each change alone: "GPS residual acceleration" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/residual.toml
+stage1_pause|1|Stage 1, each change alone: "+ bias pause" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/pause.toml
+stage1_bias30|1|Stage 1, each change alone: "faster bias integral" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/bias30.toml
+stage1_turn|1|Stage 1, each change alone: "noise growing with omega x v" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/turn.toml
+stage1_residual_turn|1|Stage 1, each change alone: "residual + turn_model_error" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/residual_turn.toml
+nonwing_20211202|1|Logs that are not fixed-wing fliers|$MK bench reallog --estimator cascade $DATA/brunoolivieri__mavlink-logs__20211202-132614.tlog --skip 0
+nonwing_20211208|1|Logs that are not fixed-wing fliers|$MK bench reallog --estimator cascade $DATA/brunoolivieri__mavlink-logs__20211208-151717.tlog --skip 0
+nonwing_codelever|1|Logs that are not fixed-wing fliers|$MK bench reallog --estimator cascade $DATA/code-lever__mavlink-log__2013-10-13_16-58-51.tlog --skip 0
+nonwing_vtol|1|Logs that are not fixed-wing fliers (vtol)|$MK bench reallog --estimator cascade $DATA/ArduPilot__UAVLogViewer__vtol.tlog --skip 0
+public_logs|2|Replaying the public logs: cascade|$MK replay --estimator cascade $DATA/*.tlog $DATA/*.bin $DATA/*.ulg --jobs 2 --json
 public_logs_ins|2|Replaying the public logs: --estimator ins|$MK replay $DATA/*.tlog $DATA/*.bin $DATA/*.ulg --jobs 2 --json --estimator ins
-accuracy|5|Simulated mission: the four phase tables (5 seeds)|$MK bench accuracy --seeds 5 --markdown
-accuracy_seeds12|2|Simulated mission, seeds 1-2: the baseline of the 2-seed rows|$MK bench accuracy --seeds 2 --markdown
-accuracy_still_air|2|Simulated mission, what limits it: "no turbulence" row|$MK bench accuracy --seeds 2 --sitl-args=--turbulence=none --markdown
-accuracy_ideal_sensors|2|Simulated mission, what limits it: "ideal sensors" row|$MK bench accuracy --seeds 2 --sitl-args=--ideal-sensors --markdown
-mission_stage1_none|2|Stage 1, each change alone: the mission with none of them|$MK bench accuracy --seeds 2 --markdown --config $CFG/today.toml
-faults|4|Faults: the cascade (11 scenarios x 3 seeds)|$MK bench faults --markdown
+accuracy|5|Simulated mission: the four phase tables (5 seeds)|$MK bench accuracy --estimator cascade --seeds 5 --markdown
+accuracy_seeds12|2|Simulated mission, seeds 1-2: the baseline of the 2-seed rows|$MK bench accuracy --estimator cascade --seeds 2 --markdown
+accuracy_still_air|2|Simulated mission, what limits it: "no turbulence" row|$MK bench accuracy --estimator cascade --seeds 2 --sitl-args=--turbulence=none --markdown
+accuracy_ideal_sensors|2|Simulated mission, what limits it: "ideal sensors" row|$MK bench accuracy --estimator cascade --seeds 2 --sitl-args=--ideal-sensors --markdown
+mission_stage1_none|2|Stage 1, each change alone: the mission with none of them|$MK bench accuracy --estimator cascade --seeds 2 --markdown --config $CFG/today.toml
+faults|4|Faults: the cascade (11 scenarios x 3 seeds)|$MK bench faults --estimator cascade --markdown
 faults_ins|4|Faults: the full-state filter (11 scenarios x 3 seeds)|$MK bench faults --estimator ins --markdown
-speed|5|Cost and replay throughput, each estimator; --jobs 2|$MK bench speed --kinds cascade,ins,vgo --markdown
+speed|5|Cost and replay throughput, each estimator; --jobs 2|$MK bench speed --estimator cascade --kinds cascade,ins,vgo --markdown
 profile_cascade|2|Cost: where the cascade's time goes|$PY tools/profile_cascade.py
-latency|1|Latency and the daemon's CPU: with the simulator's truth|$MK bench latency
-latency_no_truth|1|Latency and the daemon's CPU: without truth messages|$MK bench latency --no-truth
+latency|1|Latency and the daemon's CPU: with the simulator's truth|$MK bench latency --estimator cascade
+latency_no_truth|1|Latency and the daemon's CPU: without truth messages|$MK bench latency --estimator cascade --no-truth
+latency_ins|1|Latency and the daemon's CPU: the default estimator (ins), with truth|$MK bench latency --estimator ins
+latency_ins_no_truth|1|Latency and the daemon's CPU: the default estimator (ins), without truth|$MK bench latency --estimator ins --no-truth
 EOF
 )
 

@@ -70,8 +70,9 @@ def targets_for(kind: str) -> dict:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--estimator", choices=("cascade", "ins", "vgo", "ekf"), default="cascade",
-                        help="the estimator judged against the targets (all three are printed)")
+    parser.add_argument("--estimator", choices=("cascade", "ins", "vgo", "ekf"), default=None,
+                        help="the estimator judged against the targets (all three are printed; default: the "
+                             "configuration's, ins)")
     parser.add_argument("--seeds", type=int, default=5, help="number of simulated flights (seeds 1..N; default 5)")
     parser.add_argument("--duration", type=float, default=None, help="flight time per seed, s (default: the simulator's full mission)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
@@ -261,10 +262,15 @@ def main(args) -> int:
     except (FileNotFoundError, RuntimeError) as exc:
         print(f"mavekf bench accuracy: {exc}", file=sys.stderr)
         return 1
+    judged = args.estimator
+    if judged is None:
+        from mavekf.config import load_config
+
+        judged = load_config(args.config).estimator.kind
     if args.json:
         print(json.dumps(res, indent=1))
     elif args.markdown:
-        print(format_markdown(res, meta, args.estimator))
+        print(format_markdown(res, meta, judged))
     else:
-        print(format_table(res, meta, args.estimator))
+        print(format_table(res, meta, judged))
     return 1 if any(res["pipeline_errors"].values()) else 0

@@ -60,7 +60,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="measurement window at 100 Hz, s (default 20; 1 kHz uses half)")
     parser.add_argument("--warmup", type=float, default=5.0, metavar="S", help="seconds sent before measuring (default 5)")
     parser.add_argument("--rates", default="100,1000", help="RAW_IMU rates to measure, Hz (default 100,1000)")
-    parser.add_argument("--estimator", choices=CLI_CHOICES, default=None, help="the daemon's estimator (default: the configuration's, cascade)")
+    parser.add_argument("--estimator", choices=CLI_CHOICES, default=None, help="the daemon's estimator (default: the configuration's, ins)")
     parser.add_argument("--no-truth", action="store_true", help="the simulator without its truth messages (SIMSTATE, SIM_STATE, NAMED_VALUE_*): the stream a real ArduPilot sends")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 

@@ -52,7 +52,7 @@ QUANTITIES = ("roll_deg", "pitch_deg", "yaw_deg", "hpos_m", "alt_m", "wind_vec_m
 def add_arguments(parser) -> None:
     parser.add_argument("log", metavar="LOG", help="a .tlog or DataFlash .bin log (with simulator truth, or at least the autopilot's estimate)")
     parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default=None,
-                        help="our estimator, as mavekf replay --estimator (default: the configuration's, cascade)")
+                        help="our estimator, as mavekf replay --estimator (default: the configuration's, ins)")
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (the same file as mavekf run)")
     parser.add_argument("--truth-wind", metavar="SPEED@FROM_DEG", default=None,
                         help="constant truth wind for logs that do not carry it, e.g. 9@250 (m/s, the direction it comes from)")

@@ -54,6 +54,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Optional
 
 
 def add_arguments(parser) -> None:
@@ -63,7 +64,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table (for docs/RESULTS.md)")
     parser.add_argument("--duration", type=float, default=1200.0, help="simulated flight for the throughput test, s (default 1200 = 20 min)")
     parser.add_argument("--tlog", metavar="FILE", help="use this tlog instead of simulating one")
-    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default="ekf")
+    parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default=None,
+                        help="the estimator of the headline figures (default: the configuration's default, ins)")
     parser.add_argument("--repeat", type=int, default=3, help="best of N interleaved runs of each measurement (default 3)")
     parser.add_argument("--kinds", default="cascade,ins,vgo",
                         help="estimator kinds measured side by side (comma-separated; default cascade,ins,vgo; '' for none)")
@@ -358,7 +360,7 @@ US_PER_IMU_TARGET = {"cascade": 15.0, "vgo": 15.0, "ins": 60.0}
 here, a few per cent on a Raspberry Pi)."""
 
 
-def run(duration: float = 1200.0, tlog=None, kind: str = "cascade", repeat: int = 3,
+def run(duration: float = 1200.0, tlog=None, kind: Optional[str] = None, repeat: int = 3,
         kinds=("cascade", "ins", "vgo"), jobs: int = 2) -> dict:
     from mavekf.bench.accuracy import simulate
     from mavekf.decode.mavlink_to_si import MavlinkDecoder

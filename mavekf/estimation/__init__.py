@@ -10,8 +10,8 @@ Three estimators share one interface (``update_imu``, ``update_pressure``,
 configuration (``[estimator] kind``) or a command line (``--estimator``)
 names:
 
-``cascade``  :class:`~mavekf.estimation.cascade.CascadedEKF`, the three-stage EKF (default)
-``ins``      :class:`~mavekf.estimation.ins.estimator.InsEstimator`, the full-state navigation filter
+``cascade``  :class:`~mavekf.estimation.cascade.CascadedEKF`, the three-stage EKF
+``ins``      :class:`~mavekf.estimation.ins.estimator.InsEstimator`, the full-state navigation filter (default)
 ``vgo``      :class:`~mavekf.estimation.vgo.VGO`, the complementary-filter baseline
 """
 
@@ -30,7 +30,7 @@ CLI_CHOICES = ESTIMATOR_KINDS + tuple(ALIASES)
 def estimator_kind(kind: Optional[str], config: Optional[EstimatorConfig] = None) -> str:
     """The canonical kind: ``kind`` (alias resolved) or, if None, the config's."""
     if kind is None:
-        kind = config.kind if config is not None else "cascade"
+        kind = config.kind if config is not None else EstimatorConfig.kind
     kind = ALIASES.get(kind, kind)
     if kind not in ESTIMATOR_KINDS:
         raise ValueError(f"estimator: expected one of {', '.join(ESTIMATOR_KINDS)}, got {kind!r}")

@@ -835,10 +835,11 @@ class EstimatorConfig:
     """Root of the estimator configuration (the ``[estimator]`` section of
     the daemon's file)."""
 
-    kind: str = "cascade"
-    """Which estimator: ``"cascade"`` (the three-stage EKF), ``"ins"`` (the
-    full-state navigation filter) or ``"vgo"`` (the complementary-filter
-    baseline). ``mavekf.estimation.make_estimator`` builds it; ``--estimator``
+    kind: str = "ins"
+    """Which estimator: ``"ins"`` (the full-state navigation filter, the
+    default: the best on real-firmware data, docs/RESULTS.md; it hands
+    1-4 Hz IMU streams to the cascade itself), ``"cascade"`` (the paper's
+    three-stage EKF) or ``"vgo"`` (the complementary-filter baseline). ``mavekf.estimation.make_estimator`` builds it; ``--estimator``
     on the command line overrides it."""
     mode: str = "three_stage"
     """``three_stage`` (paper) or ``two_stage``: no magnetometer, heading

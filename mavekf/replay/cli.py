@@ -47,7 +47,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (the same file as mavekf run)")
     parser.add_argument("--estimator", choices=ESTIMATOR_KINDS, default=None,
                         help="cascade (the three-stage EKF), ins (the full-state navigation filter) or vgo (the baseline);"
-                             " default: [estimator] kind of the config, cascade")
+                             " default: [estimator] kind of the config, ins")
     parser.add_argument("--dialect", default="ardupilotmega", help="pymavlink dialect for tlogs (default ardupilotmega)")
     parser.add_argument("--log-level", type=_log_level, default="WARNING", metavar="LEVEL",
                         help=f"logging level: {', '.join(LOG_LEVELS)} (default WARNING)")

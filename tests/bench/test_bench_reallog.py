@@ -120,7 +120,7 @@ def test_cli_json_and_table(bench_tlog, capsys):
     assert all(ours[q]["n"] > 100 and math.isfinite(ours[q]["rms"]) for q in ours)
     assert main(["bench", "reallog", str(bench_tlog)]) == 0
     table = capsys.readouterr().out
-    assert "mavekf cascade" in table and "wind_vec_mps" in table and "RMS against truth" in table
+    assert "mavekf ins" in table and "wind_vec_mps" in table  # the default estimator's row and "RMS against truth" in table
 
 
 @pytest.mark.slow

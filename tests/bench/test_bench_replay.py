@@ -62,7 +62,7 @@ def test_accuracy_pooling_is_exact():
 def test_bench_speed_keys(bench_tlog):
     from mavekf.bench.speed import format_result, run
 
-    r = run(tlog=bench_tlog, repeat=1, kinds=("cascade", "vgo"), jobs=2)
+    r = run(tlog=bench_tlog, kind="cascade", repeat=1, kinds=("cascade", "vgo"), jobs=2)
     for k in ("us_per_imu_sample", "us_per_imu_updates_only", "replay_msgs_per_s", "parse_floor_msgs_per_s", "replay_to_floor_ratio",
               "mavutil_loop_msgs_per_s", "replay_to_mavutil_ratio", "peak_rss_mb"):
         assert isinstance(r[k], (int, float)) and r[k] > 0, k

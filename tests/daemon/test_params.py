@@ -78,11 +78,11 @@ def test_parameters_list_read_and_read_only_set():
     assert all(v.param_count == n and v.param_type == 9 and v.get_srcComponent() == 191 for v in listed)
     by = {v.param_id: v.param_value for v in listed}
     assert by["MEKF_ATT_HZ"] == 40.0 and by["MEKF_AP_PROFILE"] == 1.0 and by["MEKF_OUT_PROFILE"] == 2.0
-    assert by["MEKF_ESTIMATOR"] == 0.0 and by["MEKF_AP_ATT_HZ"] == 10.0 and by["MEKF_IMU_HZ"] == 100.0
+    assert by["MEKF_ESTIMATOR"] == 2.0 and by["MEKF_AP_ATT_HZ"] == 10.0 and by["MEKF_IMU_HZ"] == 100.0  # 2: the INS, the default
     assert by["MEKF_ACC_NOISE"] == pytest.approx(cfg.estimator.attitude.accel_noise_mps2)
     assert all(math.isfinite(x) for x in by.values())
     after = gcs.values()
-    assert [(v.param_id, v.param_value) for v in after] == [("MEKF_AP_PROFILE", 1.0), (PARAMETERS[0].name, 0.0), ("MEKF_ATT_HZ", 40.0)]
+    assert [(v.param_id, v.param_value) for v in after] == [("MEKF_AP_PROFILE", 1.0), (PARAMETERS[0].name, 2.0), ("MEKF_ATT_HZ", 40.0)]
     texts = [m.text for m in of(gcs.got, "STATUSTEXT")]
     assert any("MEKF_ATT_HZ is read-only" in t for t in texts), texts
 

@@ -242,7 +242,8 @@ def test_multirotor_fuses_no_airspeed_or_sideslip():
     pairs = run(est, fl)
     e = pairs[-1][1]
     assert not est._wind_active
-    assert e.wind_north_mps == 0.0 and e.wind_north_sd == pytest.approx(est.cfg.ins.initial_wind_sd_mps)  # unobserved
+    # unobserved: no wind in the estimate (and so none published), not a calm
+    assert math.isnan(e.wind_north_mps) and math.isnan(e.wind_east_mps) and math.isnan(e.wind_north_sd)
     assert "sideslip_gated" not in e.health.rejected
     # position follows GPS
     tr = pairs[-1][0]

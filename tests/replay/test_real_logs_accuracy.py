@@ -101,7 +101,7 @@ def test_dataflash_copter_49hz_and_its_crash(public_replay):
 
     from mavekf.evaluation import EST_INDEX, error_series
 
-    _, rec = public_replay("dronekit__dronekit-la-testdata__log171.bin")
+    _, rec = public_replay("dronekit__dronekit-la-testdata__log171.bin", "cascade")
     E = rec.estimates()
     R = rec.reference_series("autopilot", ("roll_rad", "pitch_rad"))
     t_est = E[:, EST_INDEX["boot_time_s"]]

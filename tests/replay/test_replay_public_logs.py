@@ -72,7 +72,8 @@ def test_dataflash_log(shared_data, tmp_path):
     while (m := c.recv_match()) is not None:
         assert m.get_srcComponent() == 191
         types.add(m.get_type())
-    assert types == {"ATTITUDE", "ATTITUDE_QUATERNION", "WIND", "GLOBAL_POSITION_INT"}
+    # (no WIND: the default estimator, the INS, estimates no wind for a copter, and publishes none)
+    assert types == {"ATTITUDE", "ATTITUDE_QUATERNION", "GLOBAL_POSITION_INT"}
 
 
 def test_dataflash_decoder_units(shared_data):
@@ -106,29 +107,29 @@ def test_dataflash_decoder_units(shared_data):
     assert -36.0 < fix.lat_deg < -35.0 and 149.0 < fix.lon_deg < 150.0 and 0.0 <= fix.course_rad < 2 * math.pi
 
 
-@pytest.mark.parametrize("name, src, key", [
-    ("brunoolivieri__mavlink-logs__20211208-151717.tlog", "autopilot2", "AHRS2.alt_not_msl"),
-    ("dronekit__dronekit-la-testdata__log171.bin", "autopilot2", "AHR2.alt_not_msl"),
+@pytest.mark.parametrize("name, src, key, alt_m", [
+    ("brunoolivieri__mavlink-logs__20211208-151717.tlog", "autopilot2", "AHRS2.alt_not_msl", 3.0),
+    # (the INS: 8.1 m, the crash's last 20 s; the cascade 4.6 m)
+    ("dronekit__dronekit-la-testdata__log171.bin", "autopilot2", "AHR2.alt_not_msl", 10.0),
 ])
-def test_references_without_a_value_are_left_out_and_counted(public_replay, name, src, key):
+def test_references_without_a_value_are_left_out_and_counted(public_replay, name, src, key, alt_m):
     """AHRS2 / AHR2 altitudes near 0 (relative, or before the origin is set) against a
     ~1050 m / ~580 m MSL GPS altitude made "alt RMS 325 m": they are not compared
     as MSL altitudes now, and the summary says how many were left out."""
-    _left_out_and_counted(public_replay(name)[0], src, key)
+    _left_out_and_counted(public_replay(name)[0], src, key, alt_m)
 
 
 @pytest.mark.slow
 def test_arduplane_positions_before_the_origin_are_left_out_and_counted(arduplane_replay):
     """Before its origin is set, ArduPlane's EKF reports offsets from 0,0 in
     GLOBAL_POSITION_INT (alt RMS was 51 m)."""
-    _left_out_and_counted(arduplane_replay[0], "autopilot", "GLOBAL_POSITION_INT.no_position")
+    _left_out_and_counted(arduplane_replay[0], "autopilot", "GLOBAL_POSITION_INT.no_position", 3.0)
 
 
-def _left_out_and_counted(s, src, key):
+def _left_out_and_counted(s, src, key, alt_m):
     unknown = s["references_unknown"]
     assert unknown[key] > 50 and sum(unknown.values()) > unknown[key]  # position 0,0 too
-    # (log171: 4.6 m, the crash's last 20 s; with them compared as MSL it was 325 m)
-    assert s["errors"][src]["all"]["alt_m"]["rms"] < 6.0
+    assert s["errors"][src]["all"]["alt_m"]["rms"] < alt_m
     assert s["errors"][src]["all"]["alt_m"]["n"] > 500
     assert any("no usable value" in n for n in s["notes"])
     assert "references without a value (left out)" in format_summary(s)

@@ -37,7 +37,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--only", action="append", metavar="NAME", choices=sorted(SCENARIOS),
                         help="run only this scenario (repeatable)")
-    parser.add_argument("--estimator", choices=_estimator_kinds(), default="ekf", help="estimator under test")
+    parser.add_argument("--estimator", choices=_estimator_kinds(), default=None,
+                        help="estimator under test (default: the configuration's default, ins)")
     parser.add_argument("--keep", metavar="DIR", help="keep the generated tlogs in DIR/SCENARIO/seedN.tlog")
 
 
@@ -86,7 +87,9 @@ def main(args) -> int:
     first = int(getattr(args, "seed", 1))
     seeds = list(range(first, first + n))
     names = args.only or list(SCENARIOS)
-    summary = run(names, seeds, getattr(args, "estimator", "ekf"), int(getattr(args, "jobs", 2) or 1),
+    from mavekf.estimation import estimator_kind
+
+    summary = run(names, seeds, estimator_kind(getattr(args, "estimator", None)), int(getattr(args, "jobs", 2) or 1),
                   getattr(args, "keep", None))
     if args.json:
         print(json.dumps(summary, indent=1, default=str))

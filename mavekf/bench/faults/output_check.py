@@ -17,11 +17,11 @@ import math
 from mavekf.pipeline import Sink
 
 # (field, health flag that claims it valid): a NaN there while the flag is
-# set is an estimator fault even though the encoder would skip it
+# set is an estimator fault even though the encoder would skip it (the wind
+# is NaN wherever it is not estimated, navigation_ok or not: samples.Estimate)
 CLAIMS = (("roll_rad", "attitude_ok"), ("pitch_rad", "attitude_ok"), ("yaw_rad", "heading_ok"),
           ("lat_deg", "navigation_ok"), ("lon_deg", "navigation_ok"), ("north_m", "navigation_ok"),
-          ("east_m", "navigation_ok"), ("groundspeed_mps", "navigation_ok"), ("course_rad", "navigation_ok"),
-          ("wind_north_mps", "navigation_ok"), ("wind_east_mps", "navigation_ok"))
+          ("east_m", "navigation_ok"), ("groundspeed_mps", "navigation_ok"), ("course_rad", "navigation_ok"))
 MAX_EXAMPLES = 5
 
 

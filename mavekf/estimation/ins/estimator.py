@@ -553,10 +553,16 @@ class InsEstimator(EstimatorBookkeeping):
         elif source == "mag":
             f.x.dm = 0.0
             f.set_state_variance((m.MAGOFF,), self.ic.initial_mag_offset_sd_rad)
+        was = self._heading
         self._heading = source
         if first or source == "course":
             what = "magnetometer" if source == "mag" else "GPS course"
             self._event(notice("aligned", f"heading aligned from {what}: {math.degrees(psi):.1f} deg", "heading"))
+        elif was != source:
+            # the GPS course's heading (off by the crab angle) handing over to
+            # the magnetometer as it arrives: initialisation, not a failure
+            self._event(notice("aligned", f"heading aligned from magnetometer: {math.degrees(psi):.1f} deg "
+                                          f"({math.degrees(d):+.1f} deg from the GPS course's)", "heading"))
         else:
             self._count_reset("heading", f"heading reset to the {source}: {math.degrees(d):+.1f} deg")
 
@@ -1146,11 +1152,17 @@ class InsEstimator(EstimatorBookkeeping):
         if self._alt_ref is not None:
             alt = self._alt_ref - o.p[2]
             alt_sd = sqrt(pd) if pd > 0.0 else 0.0
-        # inactive wind states (nothing observes them yet, or not a wing): their
-        # value (0) with the prior σ, an estimate that says it knows little
+        # inactive wind states (nothing observes them yet, or not a wing): no
+        # wind (NaN, as the yaw before a heading): their 0 would be published
+        # as a calm (WIND, WIND_COV) and its step to the first estimate read
+        # as the wind's variability
         wn, we = x.w
         wn_sd = sqrt(pwn) if pwn > 0.0 else 0.0
         we_sd = sqrt(pwe) if pwe > 0.0 else 0.0
+        if not self._wind_active:
+            wn_out = we_out = wn_sd_out = we_sd_out = NAN
+        else:
+            wn_out, we_out, wn_sd_out, we_sd_out = wn, we, wn_sd, we_sd
         va_meas = self._t_va is not None and t - self._t_va <= tmo[1]
         if self._wind_active or va_meas:
             a0, a1, a2 = vn - wn, ve - we, vd
@@ -1181,7 +1193,7 @@ class InsEstimator(EstimatorBookkeeping):
         est = Estimate(
             t, roll, pitch, yaw if self._heading is not None else NAN, sd_roll, sd_pitch, sd_yaw,
             north, east, alt, n_sd, e_sd, alt_sd, lat, lon,
-            gs, chi, gs_sd, chi_sd, wn, we, wn_sd, we_sd,
+            gs, chi, gs_sd, chi_sd, wn_out, we_out, wn_sd_out, we_sd_out,
             va, va_sd, -vd, vd_sd, (p_ - bg[0]) * (1.0 - kg[0]), (q_ - bg[1]) * (1.0 - kg[1]), (r_ - bg[2]) * (1.0 - kg[2]), health,
         )
         self._est = est
