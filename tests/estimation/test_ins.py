@@ -552,3 +552,40 @@ def test_a_height_the_baro_persistently_rejects_is_reset_to_it(reset_s):
         assert late < 2.0, late
     else:
         assert late > 20.0, late
+
+
+@pytest.mark.parametrize("reopen", [True, False])
+def test_a_tilt_the_gps_velocity_persistently_rejects_is_reopened_at_the_reset(reopen, monkeypatch):
+    """The attitude thrown 15° off in roll with a confident covariance (what
+    a crash leaves: log171's INS ended with its GPS velocity reset every few
+    seconds). Gravity through the wrong tilt runs the velocity away, the
+    fixes are gated, and after ``gps_reset_time_s`` the velocity is reset to
+    GPS; the tilt is re-opened with it, so the next fixes correct it as at
+    alignment. Without re-opening it the roll takes twice as long to come back."""
+    from mavekf.estimation.ins import estimator as ins_estimator
+
+    if not reopen:
+        real = ins_estimator.InsFilter.set_state_variance
+
+        def keep_tilt(self, idx, sd):
+            if tuple(idx) != (m.ATT, m.ATT + 1):
+                real(self, idx, sd)
+        monkeypatch.setattr(ins_estimator.InsFilter, "set_state_variance", keep_tilt)
+    done = []
+
+    def corrupt(est, tr):
+        if tr[0] >= 60.0 and not done and est.f is not None:
+            done.append(tr[0])
+            f = est.f
+            f.x.q = m.quat_normalise(m.quat_mult(m.quat_exp(math.radians(15.0), 0.0, 0.0), f.x.q))
+            est.out.reset(f.x, tr[0])
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    pairs = run(est, make_flight(duration_s=120.0), on_step=corrupt)
+    assert any("GPS velocity persistently rejected" in ev.text for ev in est.pop_events())
+    # the reset comes at ~66 s; re-opened, the roll is within 1.3° from 72 s,
+    # held, it is still 2-3° off until 80 s
+    roll = max(abs(_wrap(e.roll_rad - tr[1])) for tr, e in pairs if 72.0 < tr[0] < 85.0)
+    if reopen:
+        assert math.degrees(roll) < 1.6, math.degrees(roll)
+    else:
+        assert math.degrees(roll) > 2.5, math.degrees(roll)

@@ -951,6 +951,13 @@ class InsEstimator(EstimatorBookkeeping):
                 for i in range(len(idx)):
                     tgt[i] = vals[i]
                 f.set_state_variance(idx, sd)
+                if what == "velocity":
+                    # the velocity ran away from the GPS for seconds: the tilt
+                    # that turned gravity into it is as suspect (a crash, an
+                    # attitude the gates locked in); re-opened, the next fixes
+                    # correct it as at alignment
+                    sd_t = max(ic.initial_tilt_sd_rad, f.sd(m.ATT), f.sd(m.ATT + 1))
+                    f.set_state_variance((m.ATT, m.ATT + 1), sd_t)
                 self._count_reset("navigation", f"GPS {what} persistently rejected: reset to GPS")
                 self._t_gps_fused = t
 
