@@ -43,6 +43,12 @@ arduplane_cascade|1|ArduPlane SITL flight: cascade, EKF3 and DCM rows|$MK bench 
 arduplane_ins|1|ArduPlane SITL flight: INS row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250
 arduplane_half_rho|1|Airspeed calibration: "read as 1/2 rho V^2" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/old.toml
 arduplane_ins_d08|1|Full-state filter: "gps_delay_s = 0.08" row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d08.toml
+thin_25|1|The default at lower IMU rates: the flight's IMU thinned to 25 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu25.tlog 2
+lowrate_25_ins|1|The default at lower IMU rates: 25 Hz, INS|$MK bench reallog $CFG/plane_imu25.tlog --estimator ins --truth-wind 9@250
+lowrate_25_cascade|1|The default at lower IMU rates: 25 Hz, cascade|$MK bench reallog $CFG/plane_imu25.tlog --estimator cascade --truth-wind 9@250
+thin_17|1|The default at lower IMU rates: the flight's IMU thinned to 16.7 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu17.tlog 3
+lowrate_17_ins|1|The default at lower IMU rates: 16.7 Hz, INS|$MK bench reallog $CFG/plane_imu17.tlog --estimator ins --truth-wind 9@250
+lowrate_17_cascade|1|The default at lower IMU rates: 16.7 Hz, cascade|$MK bench reallog $CFG/plane_imu17.tlog --estimator cascade --truth-wind 9@250
 stage1_none|1|Stage 1, each change alone: "none" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/today.toml
 stage1_residual|1|Stage 1, each change alone: "GPS residual acceleration" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/residual.toml
 stage1_pause|1|Stage 1, each change alone: "+ bias pause" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/pause.toml
