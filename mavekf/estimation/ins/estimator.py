@@ -77,6 +77,7 @@ from ..events import notice, warning
 from ..frontend import InputFrontEnd
 from ..navigation_stage import LocalFrame
 from ..settings import G0, EstimatorConfig
+from ..supervision import GateTimer
 from . import model as m
 from .delay_buffer import ImuQueue, MeasurementQueue, OutputPredictor
 from .filter import InsFilter
@@ -151,7 +152,8 @@ class InsEstimator(EstimatorBookkeeping):
         self._baro_alt = NAN
         self._t_baro: Optional[float] = None  # horizon time of the last baro fused
         self._t_gps_h: Optional[float] = None  # horizon time of the last GPS height
-        self._baro_gated_since: Optional[float] = None
+        # measurements refused for this long: the state, not the sensor, is the suspect
+        self._baro_timer = GateTimer(ic.baro_reset_time_s)
         self._va = NAN
         self._t_va: Optional[float] = None
         self._va_event = False
@@ -160,11 +162,11 @@ class InsEstimator(EstimatorBookkeeping):
         self._gps_ok = False
         self._last_fix: Optional[tuple] = None  # (t, n, e, alt, vn, ve, gs, course) before alignment
         self._nav = False
-        self._pos_gated_since: Optional[float] = None
-        self._vel_gated_since: Optional[float] = None
+        self._pos_timer = GateTimer(ic.gps_reset_time_s)
+        self._vel_timer = GateTimer(ic.gps_reset_time_s)
         self._t_mag: Optional[float] = None
         self._t_mag_q: Optional[float] = None
-        self._mag_gated_since: Optional[float] = None
+        self._mag_timer = GateTimer(ic.mag_reset_time_s)
         self._mag_gated_last = -math.inf
         self._heading: Optional[str] = None  # None, "mag", "course"
         self._wind_active = False
@@ -500,7 +502,7 @@ class InsEstimator(EstimatorBookkeeping):
         # the new filter has fused no baro and no GPS height yet: the GPS
         # height's weighting (_fuse_gps) must not count from the old one's
         self._t_baro = self._t_gps_h = None
-        self._baro_gated_since = None
+        self._baro_timer.clear()
         self._frame, self._alt_ref = frame, alt_ref
 
     def _keep_learnt(self) -> None:
@@ -691,14 +693,9 @@ class InsEstimator(EstimatorBookkeeping):
         # left open: the airspeed and sideslip of the same pressure sample,
         # queued next, join this group (one linearisation point, one
         # injection); _advance commits what nothing joined
-        if ok:
-            self._baro_gated_since = None
-            return
-        self._reject("baro_gated")
-        since = self._baro_gated_since
-        if since is None:
-            self._baro_gated_since = t
-        elif t - since > ic.baro_reset_time_s:
+        if not ok:
+            self._reject("baro_gated")
+        if self._baro_timer.expired(t, not ok):
             self._baro_reset(h_rel)
 
     def _baro_reset(self, h_rel: float) -> None:
@@ -709,7 +706,6 @@ class InsEstimator(EstimatorBookkeeping):
         likely cause (a crash, clipping or vibration read as acceleration)."""
         f = self._filt
         ic = self.ic
-        self._baro_gated_since = None
         f.commit()  # the rejected group: nothing in it; the sample's airspeed starts its own
         x = f.x
         x.p[2] = x.bb - h_rel
@@ -854,14 +850,11 @@ class InsEstimator(EstimatorBookkeeping):
         f.commit()
         self._ratios[1] = rt
         if ok:
-            self._mag_gated_since = None
+            self._mag_timer.clear()
             return
         self._reject("mag_gated")
         self._mag_gated_last = t
-        if self._mag_gated_since is None:
-            self._mag_gated_since = t
-        elif t - self._mag_gated_since > ic.mag_reset_time_s:
-            self._mag_gated_since = None
+        if self._mag_timer.expired(t, True):
             if self._nav and self._gps_ok:
                 yaw = m.euler(x.q)[2]
                 x.dm = wrap_pi(psi_m - yaw - m.mag_deviation(x, yaw)[0])
@@ -937,17 +930,10 @@ class InsEstimator(EstimatorBookkeeping):
         f = self._filt
         x = f.x
         ic = self.ic
-        for ok, attr, idx, vals, sd, what in ((okp, "_pos_gated_since", (m.POS, m.POS + 1), ne, sd_p, "position"),
-                                            (okv, "_vel_gated_since", (m.VEL, m.VEL + 1), v, sd_v, "velocity")):
-            if ok:
-                setattr(self, attr, None)
-                continue
-            since = getattr(self, attr)
-            if since is None:
-                setattr(self, attr, t)
-            elif t - since > ic.gps_reset_time_s:
-                setattr(self, attr, None)
-                tgt = x.p if what == "position" else x.v
+        for ok, timer, tgt, idx, vals, sd, what in (
+                (okp, self._pos_timer, x.p, (m.POS, m.POS + 1), ne, sd_p, "position"),
+                (okv, self._vel_timer, x.v, (m.VEL, m.VEL + 1), v, sd_v, "velocity")):
+            if timer.expired(t, not ok):
                 for i in range(len(idx)):
                     tgt[i] = vals[i]
                 f.set_state_variance(idx, sd)
