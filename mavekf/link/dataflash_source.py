@@ -46,6 +46,10 @@ class DataflashSource:
         self.stderr_notes = ""
         """What DFReader printed about damage (it writes to stderr)."""
         self._reader = None
+        self._opened: Optional[tuple] = None
+        """``(reader, ExitStack of its plain file)`` opened by :meth:`start_utc`
+        and not yet read: the pass over the records takes it over, so that
+        the log is not indexed (and, compressed, unpacked) twice."""
 
     def _open(self, path: Path):
         from pymavlink import DFReader
@@ -56,13 +60,24 @@ class DataflashSource:
         self.stderr_notes += buf.getvalue()
         return reader
 
-    def __iter__(self) -> Iterator[tuple[float, object]]:
+    def _open_plain(self) -> tuple:
         # a compressed log is unpacked to a temporary file first: DFReader memory-maps its input
-        with plain_file(self.path) as path:
-            yield from self._records(path)
+        stack = contextlib.ExitStack()
+        try:
+            reader = self._open(stack.enter_context(plain_file(self.path)))
+        except BaseException:
+            stack.close()
+            raise
+        return reader, stack
 
-    def _records(self, path: Path) -> Iterator[tuple[float, object]]:
-        reader = self._reader = self._open(path)
+    def __iter__(self) -> Iterator[tuple[float, object]]:
+        opened, self._opened = self._opened, None
+        reader, stack = opened if opened is not None else self._open_plain()
+        with stack:
+            yield from self._records(reader)
+
+    def _records(self, reader) -> Iterator[tuple[float, object]]:
+        self._reader = reader
         counts = self.counts
         types = self.types
         notes = io.StringIO()
@@ -85,24 +100,25 @@ class DataflashSource:
         week) of the first GPS message that has one, among the first
         ``max_messages`` GPS messages; None without (no lock, an old format).
         The magnetic field model is evaluated at this date (a replay must not
-        depend on the day it is run)."""
-        with plain_file(self.path) as path:
-            reader = self._open(path)
-            try:
-                with contextlib.redirect_stderr(io.StringIO()):
-                    for _ in range(max_messages):
-                        m = reader.recv_match(type="GPS")
-                        if m is None:
-                            return None
-                        week = getattr(m, "GWk", getattr(m, "Week", 0)) or 0
-                        ms = getattr(m, "GMS", getattr(m, "TimeMS", 0)) or 0
-                        if week > 0 and int(getattr(m, "Status", 0)) >= 3:
-                            # GPS time runs ahead of UTC by the leap seconds (18 s): nothing for a date
-                            when = _GPS_EPOCH + dt.timedelta(weeks=week, milliseconds=ms)
-                            return when if 2000 <= when.year <= 2100 else None
-            finally:
-                with contextlib.suppress(Exception):
-                    reader.close()
+        depend on the day it is run). The reader is rewound and kept for
+        the pass over the records."""
+        if self._opened is None:
+            self._opened = self._open_plain()
+        reader = self._opened[0]
+        try:
+            with contextlib.redirect_stderr(io.StringIO()):
+                for _ in range(max_messages):
+                    m = reader.recv_match(type="GPS")
+                    if m is None:
+                        return None
+                    week = getattr(m, "GWk", getattr(m, "Week", 0)) or 0
+                    ms = getattr(m, "GMS", getattr(m, "TimeMS", 0)) or 0
+                    if week > 0 and int(getattr(m, "Status", 0)) >= 3:
+                        # GPS time runs ahead of UTC by the leap seconds (18 s): nothing for a date
+                        when = _GPS_EPOCH + dt.timedelta(weeks=week, milliseconds=ms)
+                        return when if 2000 <= when.year <= 2100 else None
+        finally:
+            reader.rewind()
         return None
 
     def progress(self) -> float:
