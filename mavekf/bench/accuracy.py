@@ -262,11 +262,10 @@ def main(args) -> int:
     except (FileNotFoundError, RuntimeError) as exc:
         print(f"mavekf bench accuracy: {exc}", file=sys.stderr)
         return 1
-    judged = args.estimator
-    if judged is None:
-        from mavekf.config import load_config
+    from mavekf.config import load_config
+    from mavekf.estimation import estimator_kind
 
-        judged = load_config(args.config).estimator.kind
+    judged = estimator_kind(args.estimator, load_config(args.config).estimator)
     if args.json:
         print(json.dumps(res, indent=1))
     elif args.markdown:
