@@ -869,7 +869,11 @@ class EstimatorConfig:
                 ("attitude.gyro_bias_relearn_max_gain", self.attitude.gyro_bias_relearn_max_gain, 1.0, math.inf),
                 ("ins.scale_learning_weight", self.ins.scale_learning_weight, 0.0, 1.0),
                 ("ins.gps_height_correlation_s", self.ins.gps_height_correlation_s, 0.0, math.inf),
-                ("ins.max_gyro_scale", self.ins.max_gyro_scale, 0.0, 1.0)):
+                ("ins.max_gyro_scale", self.ins.max_gyro_scale, 0.0, 1.0),
+                # (a negative time would act as 0: a reset at the second rejection)
+                ("ins.gps_reset_time_s", self.ins.gps_reset_time_s, 0.0, math.inf),
+                ("ins.baro_reset_time_s", self.ins.baro_reset_time_s, 0.0, math.inf),
+                ("ins.mag_reset_time_s", self.ins.mag_reset_time_s, 0.0, math.inf)):
             if not lo <= v <= hi:
                 raise ValueError(f"{where}: expected {lo:g} to {hi:g}, got {v!r}")
         if self.air_data.density_temperature not in ("isa", "sample"):

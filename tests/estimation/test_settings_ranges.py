@@ -11,7 +11,9 @@ from mavekf.config import ConfigError, load_config
                                              ("ins", "scale_learning_weight", -0.1),
                                              ("ins", "scale_learning_weight", 1.5),
                                              ("ins", "gps_height_correlation_s", -300.0),
-                                             ("ins", "max_gyro_scale", -0.1)])
+                                             ("ins", "max_gyro_scale", -0.1),
+                                             ("ins", "baro_reset_time_s", -1.0),
+                                             ("ins", "gps_reset_time_s", -5.0)])
 def test_out_of_range_extension_settings_are_named(tmp_path, table, key, value):
     path = tmp_path / "bad.toml"
     path.write_text(f"[estimator.{table}]\n{key} = {value}\n")
