@@ -129,6 +129,7 @@ class CascadedEKF(EstimatorBookkeeping):
         self._man_on = ac.manoeuvre_compensation
         self._tilt_w2 = ac.gps_tilt_bias_max_rate_rps**2
         self._t_imu: Optional[float] = None
+        self._t_temp = -INF  # when the bias slope last saw the IMU temperature
         self._pf = self._qf = self._rf = 0.0
         self._est: Optional[Estimate] = None
         self._est_valid = False
@@ -172,6 +173,12 @@ class CascadedEKF(EstimatorBookkeeping):
         b = self.bias.bias
         return (b.p, b.q, b.r)
 
+    @property
+    def gyro_bias_temperature_slope(self) -> tuple:
+        """The learnt change of the gyro bias with the IMU temperature (p, q, r), rad/s per °C."""
+        b = self.bias
+        return (b.cp, b.cq, b.cr)
+
     def _reject(self, name: str) -> None:
         self.rejected[name] = self.rejected.get(name, 0) + 1
         self._n_rej += 1
@@ -188,6 +195,9 @@ class CascadedEKF(EstimatorBookkeeping):
             return
         t, dt, gap, p, q, r, ax, ay, az, pf, qf, rf, acc_ok, axes, mb, _ = u
         self._t_imu = t
+        if t >= self._t_temp and (tc := s.temperature_c) is not None and -60.0 < tc < 125.0:
+            self._t_temp = t + 0.2  # the die's temperature, for the bias slope: it moves over minutes
+            self.bias.temperature(t, tc)
         att = self.att
         if gap:
             self._imu_gap(u)

@@ -13,6 +13,15 @@ accelerometer noise is below ``bias_max_manoeuvre_ratio`` × the steady share
 ``2 τ`` after a stage (re)initialised (its convergence corrections are not a
 bias). The front-end subtracts
 :attr:`GyroBiasLearner.bias` from the rates before the low-pass.
+
+The temperature slope (``gyro_bias_tempco_span_c``): the bias is
+``b₀ + c ΔT``, ΔT the (low-passed) IMU temperature's change since the first
+reading. Each correction ``Δ`` the integral makes to the bias (per axis) also
+teaches the slope, ``c += Δ ΔT / (S² + ΔT²)``, S the span: the normalised
+least-mean-squares step of the regression of the bias on ΔT, which at
+ΔT = 0 leaves ``c`` alone and for |ΔT| ≫ S moves the bias by at most twice
+the integral's own step. A temperature change then moves the bias by
+``c × its change`` (:meth:`GyroBiasLearner.temperature`).
 """
 
 from __future__ import annotations
@@ -25,7 +34,8 @@ from .settings import AttitudeConfig
 
 class GyroBiasLearner:
     __slots__ = ("bias", "k", "kh", "lim", "w2", "man_psd", "hold_s", "from_t", "heading_from_t",
-                 "p", "t_p", "p_max", "attribute", "tq", "tr", "tm", "hp", "hq", "hr", "hm")
+                 "p", "t_p", "p_max", "attribute", "tq", "tr", "tm", "hp", "hq", "hr", "hm",
+                 "span2", "c_lim", "temp_tau", "temp_c", "temp_t", "temp_ref", "cp", "cq", "cr")
 
     def __init__(self, cfg: AttitudeConfig, bias: GyroBias):
         self.bias = bias
@@ -40,10 +50,15 @@ class GyroBiasLearner:
         self.hold_s = 2.0 * tb
         self.p_max = cfg.gyro_bias_relearn_max_gain
         self.attribute = cfg.gyro_bias_attribution
+        self.span2 = cfg.gyro_bias_tempco_span_c**2 if self.k else 0.0  # 0: no slope
+        self.c_lim = cfg.gyro_bias_tempco_limit_rps_per_c
+        self.temp_tau = cfg.gyro_bias_temperature_tau_s
         self.clear()
 
     def clear(self) -> None:
         self.bias.clear()
+        self.cp = self.cq = self.cr = 0.0
+        self.temp_c = self.temp_t = self.temp_ref = math.nan  # no temperature yet
         self.from_t = math.inf  # set at alignment: no learning from the initial transient
         self.heading_from_t = math.inf
         self.p = 1.0  # the bias variance in units of its steady state (see step)
@@ -119,6 +134,52 @@ class GyroBiasLearner:
         p = p / (1.0 + p * dt * self.k)
         self.p = p if p < self.p_max else self.p_max
 
+    # ---------------------------------------------------------- temperature
+    def temperature(self, t: float, temp_c: float) -> None:
+        """An IMU temperature reading at ``t``: low-passed, and the bias moved
+        by the learnt slope × the change."""
+        old = self.temp_c
+        if old != old:  # the first reading: the slope's reference
+            self.temp_c = self.temp_ref = temp_c
+            self.temp_t = t
+            return
+        dt = t - self.temp_t
+        if not dt > 0.0:
+            return
+        self.temp_t = t
+        a = dt / self.temp_tau if self.temp_tau > 0.0 else 1.0
+        new = old + (a if a < 1.0 else 1.0) * (temp_c - old)
+        self.temp_c = new
+        d = new - old
+        if self.cp or self.cq or self.cr:
+            b, lim = self.bias, self.lim
+            b.p = max(-lim, min(lim, b.p + self.cp * d))
+            b.q = max(-lim, min(lim, b.q + self.cq * d))
+            b.r = max(-lim, min(lim, b.r + self.cr * d))
+
+    def _learn_slope(self, dp: float, dq: float, dr: float) -> None:
+        """The slope's step for a correction of the bias by ``dp, dq, dr``."""
+        dT = self.temp_c - self.temp_ref
+        if not dT or dT != dT:
+            return
+        w = dT / (self.span2 + dT * dT)
+        lim, blim, b = self.c_lim, self.lim, self.bias
+        c = self.cp + dp * w
+        c = lim if c > lim else (-lim if c < -lim else c)
+        v = b.p + (c - self.cp) * dT
+        b.p = blim if v > blim else (-blim if v < -blim else v)
+        self.cp = c
+        c = self.cq + dq * w
+        c = lim if c > lim else (-lim if c < -lim else c)
+        v = b.q + (c - self.cq) * dT
+        b.q = blim if v > blim else (-blim if v < -blim else v)
+        self.cq = c
+        c = self.cr + dr * w
+        c = lim if c > lim else (-lim if c < -lim else c)
+        v = b.r + (c - self.cr) * dT
+        b.r = blim if v > blim else (-blim if v < -blim else v)
+        self.cr = c
+
     def variance_ratio(self, t: float) -> float:
         """The bias variance at ``t`` in units of its steady state, grown since it
         last learnt (:meth:`step`): the factor on stages 1 and 2's process noise,
@@ -131,6 +192,7 @@ class GyroBiasLearner:
     def from_attitude(self, dphi: float, dtheta: float, sf: float, cf: float) -> None:
         """The φ, θ part (call where :meth:`learns`, after :meth:`step`); ``sf, cf`` = sin φ, cos φ."""
         kb, lim, b = self.k * self.p, self.lim, self.bias
+        p0, q0, r0 = b.p, b.q, b.r
         v = b.p - kb * dphi
         b.p = lim if v > lim else (-lim if v < -lim else v)
         gq, gr = cf, -sf
@@ -140,6 +202,8 @@ class GyroBiasLearner:
         b.q = lim if v > lim else (-lim if v < -lim else v)
         v = b.r - kb * dtheta * gr
         b.r = lim if v > lim else (-lim if v < -lim else v)
+        if self.span2:
+            self._learn_slope(b.p - p0, b.q - q0, b.r - r0)
 
     def from_heading(self, t: float, dpsi: float, phi: float, theta: float, pf: float, qf: float, rf: float) -> None:
         """The ψ part, after an accepted stage 2 correction ``dpsi``."""
@@ -152,6 +216,9 @@ class GyroBiasLearner:
         else:
             st, ct = math.sin(theta), math.cos(theta)
             gp, gq, gr = -st, math.sin(phi) * ct, math.cos(phi) * ct
+        p0, q0, r0 = b.p, b.q, b.r
         b.p = max(-lim, min(lim, b.p - kb * gp))
         b.q = max(-lim, min(lim, b.q - kb * gq))
         b.r = max(-lim, min(lim, b.r - kb * gr))
+        if self.span2:
+            self._learn_slope(b.p - p0, b.q - q0, b.r - r0)

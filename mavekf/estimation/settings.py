@@ -192,6 +192,24 @@ class AttitudeConfig:
     corrections drive (the magnetometer, course): its errors (field anomaly,
     soft iron) vary slowly with heading, and a fast integral would turn them
     into a yaw-rate bias. 0 = ``gyro_bias_time_constant_s``."""
+    gyro_bias_tempco_span_c: float = 5.0
+    """Extension (docs/estimator.md §3, temperature): the bias integral also
+    learns how the bias changes with the IMU's temperature (RAW_IMU /
+    SCALED_IMU ``temperature``), a slope per axis that the integral's
+    corrections teach in proportion to how far the temperature has moved from
+    where they started: at this span (°C) from it, the slope learns at half
+    the integral's gain. Without temperature coefficients in the
+    configuration a MEMS gyro drifts 0.03 °/s per °C and a warming die (the
+    sun on the wing, a climb) ramps the bias for minutes, which the integral
+    alone trails by slope × warming rate × τ; with the slope the bias follows
+    the temperature. A log without IMU temperature is unaffected. 0 = no
+    slope (the integral alone)."""
+    gyro_bias_tempco_limit_rps_per_c: float = 0.0017
+    """Clamp of the learnt slope per axis, rad/s per °C (0.1 °/s/°C, three
+    times a low-cost MEMS gyro's specified drift)."""
+    gyro_bias_temperature_tau_s: float = 10.0
+    """Low-pass of the IMU temperature the slope multiplies (the die's
+    temperature moves over minutes; its sensor's noise is 0.05 °C)."""
     gyro_bias_max_rate_rps: float = 0.2
     """The bias is learnt only while |ω| is below this (straight flight and
     gentle turns): in manoeuvres the corrections are dominated by the
@@ -867,6 +885,9 @@ class EstimatorConfig:
         # not fail but quietly give negative variances or gains (1 / 0 turn them off)
         for where, v, lo, hi in (
                 ("attitude.gyro_bias_relearn_max_gain", self.attitude.gyro_bias_relearn_max_gain, 1.0, math.inf),
+                ("attitude.gyro_bias_tempco_span_c", self.attitude.gyro_bias_tempco_span_c, 0.0, math.inf),
+                ("attitude.gyro_bias_tempco_limit_rps_per_c", self.attitude.gyro_bias_tempco_limit_rps_per_c, 0.0, math.inf),
+                ("attitude.gyro_bias_temperature_tau_s", self.attitude.gyro_bias_temperature_tau_s, 0.0, math.inf),
                 ("ins.scale_learning_weight", self.ins.scale_learning_weight, 0.0, 1.0),
                 ("ins.gps_height_correlation_s", self.ins.gps_height_correlation_s, 0.0, math.inf),
                 ("ins.max_gyro_scale", self.ins.max_gyro_scale, 0.0, 1.0),

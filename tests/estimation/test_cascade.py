@@ -435,6 +435,74 @@ def test_gyro_bias_integral_removes_a_constant_gyro_bias():
     assert np.allclose(out[20.0][3], bias, atol=0.004), out
 
 
+def _temperature_ramp_flight(slope_dps_per_c, duration_s=300.0):
+    """make_flight(seed 9) with the IMU die warming 20 -> 50 °C over 200 s and the
+    gyro bias following it by ``slope_dps_per_c`` (°/s per °C) per axis."""
+    fl = make_flight(seed=9, duration_s=duration_s)
+    k = np.radians(slope_dps_per_c)
+
+    def temp(t):
+        return 20.0 + 30.0 * min(t / 200.0, 1.0)
+
+    fl.imu = [s._replace(p_rps=s.p_rps + k[0] * (temp(s.time_s) - 20.0), q_rps=s.q_rps + k[1] * (temp(s.time_s) - 20.0),
+                         r_rps=s.r_rps + k[2] * (temp(s.time_s) - 20.0), temperature_c=round(temp(s.time_s), 2))
+              for s in fl.imu]
+    return fl
+
+
+def test_a_bias_that_follows_the_temperature_is_learnt_as_a_slope():
+    """No temperature coefficients configured, a die warming by 30 °C in 200 s and a
+    gyro drifting 0.02-0.03 °/s per °C (0.27 °/s a minute at most): the integral alone
+    trails the ramp (roll / yaw RMS after 100 s 2.25 / 7.0°); with the slope learnt
+    from its corrections 1.24 / 3.5°, the slopes 60 % of the truth by the end."""
+    slope = (0.03, -0.02, 0.025)
+    fl = _temperature_ramp_flight(slope)
+    out = {}
+    for span in (0.0, 5.0):
+        c = _cfg()
+        c.attitude.gyro_bias_tempco_span_c = span
+        ekf = CascadedEKF(c)
+        err = _errors(run(ekf, fl), 100.0)
+        out[span] = (np.sqrt(np.mean(err[:, 0] ** 2)), np.sqrt(np.mean(err[:, 2] ** 2)),
+                     np.degrees(ekf.gyro_bias_temperature_slope))
+    assert out[5.0][0] < 1.45 and out[5.0][1] < 4.1, out
+    assert out[0.0][0] > 1.5 * out[5.0][0] and out[0.0][1] > 1.5 * out[5.0][1], out
+    assert np.all(out[0.0][2] == 0.0), out
+    ratio = out[5.0][2] / np.array(slope)
+    assert np.all((ratio > 0.4) & (ratio < 1.0)), out
+
+
+def test_a_constant_temperature_teaches_no_slope():
+    """The slope learns only from a temperature that moved: at a constant die
+    temperature (a heated IMU) the estimates are those of the integral alone."""
+    fl = make_flight(seed=9, duration_s=120.0)
+    fl.imu = [s._replace(p_rps=s.p_rps + 0.01, temperature_c=45.0) for s in fl.imu]
+    res = {}
+    for span in (0.0, 5.0):
+        c = _cfg()
+        c.attitude.gyro_bias_tempco_span_c = span
+        ekf = CascadedEKF(c)
+        res[span] = [(e.roll_rad, e.pitch_rad, e.yaw_rad) for _, e in run(ekf, fl)]
+        assert ekf.gyro_bias_temperature_slope == (0.0, 0.0, 0.0)
+    assert res[0.0] == res[5.0]
+
+
+def test_a_learnt_slope_moves_the_bias_with_the_temperature():
+    """Where the integral does not learn, a temperature change still moves the bias
+    by the learnt slope × the (low-passed) change."""
+    from mavekf.estimation.frontend import GyroBias
+    from mavekf.estimation.gyro_bias import GyroBiasLearner
+
+    c = EstimatorConfig().attitude
+    gb = GyroBiasLearner(c, GyroBias())
+    gb.temperature(0.0, 30.0)
+    gb.cp, gb.cq, gb.cr = 1e-3, -2e-3, 0.0
+    for k in range(1, 1001):  # +10 °C, held for 200 s: the low-pass has settled
+        gb.temperature(0.2 * k, 40.0)
+    assert gb.bias.p == pytest.approx(1e-2, rel=1e-6) and gb.bias.q == pytest.approx(-2e-2, rel=1e-6)
+    assert gb.bias.r == 0.0
+
+
 def test_bias_gain_grows_while_learning_is_paused():
     """The integral's gain is a scalar Kalman filter's: 1/τ when it learns at every
     step, (1 + T/τ)/τ after a pause of T (the bias random-walked meanwhile), capped."""

@@ -193,16 +193,16 @@ def test_temperature_swing_survived(flights):
     _never_fatal(f)
     _outputs_continue(f, 10, 200, min_rate_hz=45.0)
     assert f["flags"][window(f, 10, 200)][:, 1].all()  # navigation kept throughout
-    # degraded but bounded: ~1.5x the 9.7° / 10.8° / 24.6° measured (the target is the xfail below)
-    for k, bound in (("roll_deg", 15.0), ("pitch_deg", 16.0), ("yaw_deg", 37.0)):
+    # ~1.5x the 4.8° / 4.6° / 8.2° measured with the bias's temperature slope learnt
+    # (9.7° / 10.8° / 24.6° in the last 100 s with the integral alone)
+    for k, bound in (("roll_deg", 7.5), ("pitch_deg", 7.0), ("yaw_deg", 12.5)):
         assert math.isfinite(max_err(f, k, 10, 200)) and max_err(f, k, 10, 200) < bound, (k, max_err(f, k, 10, 200))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "no temperature coefficients in the default config, and the gyro-bias integral trails a bias that "
-    "keeps drifting: in the last 100 s of the 40 °C ramp roll/pitch/yaw reach 9.7° / 10.8° / 24.6° "
-    "(0.8° / 0.8° / 1.1° before the magnetometer flight's fault, same seed)"))
 def test_temperature_swing_attitude_held(flights):
+    """Without temperature coefficients in the configuration the bias's slope with the
+    die temperature is learnt from the integral's corrections: in the last 100 s of the
+    40 °C ramp roll / pitch / yaw stay within 2.1° / 0.9° / 2.1°."""
     f = flights["temp"]
     _attitude_ok(f, 100, 200, bound_deg=3.0)
     assert max_err(f, "yaw_deg", 100, 200) < 5.0

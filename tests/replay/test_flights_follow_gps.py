@@ -54,10 +54,13 @@ def test_arduplane_cascade(arduplane):
     0.71 / 0.61 / 1.56°, 1.06 m/s; with the air velocity's direction in the wind rows'
     noise measured 0.71 / 0.61 / 1.56°, 0.88 m/s; with the bias gain grown after pauses and
     the stages' PSDs with it 0.53 / 0.41 / 1.35°; with each correction mapped to body rates
-    with the geometry that made its error 0.50 / 0.40 / 1.21°, 0.87 m/s. Bounds ~15 % above."""
+    with the geometry that made its error 0.50 / 0.40 / 1.21°, 0.87 m/s; with the bias's
+    slope with the IMU temperature learnt (SITL's die warms 25 -> 43.5 °C over the flight,
+    while its gyro drift is a ramp in time: the slope follows it by correlation, see
+    docs/estimator.md §3) 0.43 / 0.34 / 1.13°, 0.86 m/s. Bounds ~15 % above."""
     ours = arduplane["rows"]["ours"]
-    assert ours["roll_deg"]["rms"] < 0.58 and ours["pitch_deg"]["rms"] < 0.47
-    assert ours["yaw_deg"]["rms"] < 1.40 and ours["wind_vec_mps"]["rms"] < 1.0
+    assert ours["roll_deg"]["rms"] < 0.50 and ours["pitch_deg"]["rms"] < 0.39
+    assert ours["yaw_deg"]["rms"] < 1.30 and ours["wind_vec_mps"]["rms"] < 1.0
 
 
 @pytest.mark.slow
@@ -78,8 +81,8 @@ def test_arduplane_altitude_through_the_doublets(arduplane_replay):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade roll / yaw 0.50 / 1.21° vs DCM "
-                                       "0.43 / 1.08° (pitch 0.40 vs 0.47° and wind 0.87 vs 1.0 m/s met)")
+@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade yaw 1.13° vs DCM 1.08° "
+                                       "(roll 0.432 vs 0.433°, pitch 0.34 vs 0.47° and wind 0.86 vs 1.0 m/s met)")
 def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
     ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
     for q in ("roll_deg", "pitch_deg", "yaw_deg"):
