@@ -145,6 +145,7 @@ def run_demo(duration=120.0, speedup=10.0, seed=1, warmup=20.0, config=None, sit
     wall = time.monotonic() - t0
     d = daemon
     summary = {
+        "estimator": cfg.estimator.kind,
         "flight_s": duration,
         "wall_s": round(wall, 1),
         "speedup": speedup,
@@ -161,7 +162,7 @@ def run_demo(duration=120.0, speedup=10.0, seed=1, warmup=20.0, config=None, sit
 
 
 def format_summary(s: dict) -> str:
-    lines = [f"{s['flight_s']:.0f} s of simulated flight in {s['wall_s']:.1f} s wall ({s['speedup']:g}x); "
+    lines = [f"estimator {s['estimator']}: {s['flight_s']:.0f} s of simulated flight in {s['wall_s']:.1f} s wall ({s['speedup']:g}x); "
              f"{s['messages']} messages in, IMU samples {s['samples'].get('imu', 0)}, published "
              + ", ".join(f"{k} {v}" for k, v in sorted(s["published"].items()) if k in ("ATTITUDE", "WIND", "GLOBAL_POSITION_INT", "HEARTBEAT"))]
     rej = sum(s["rejected"].values())
