@@ -52,11 +52,12 @@ def test_wake_ups_are_counted_and_their_floor_measured():
 def test_the_live_measurement_reports_cpu_per_imu_sample_and_the_estimator():
     """A short live run (the daemon as its own process, the flight sent in real
     time): the CPU per IMU sample beside the percentage of a core, the two
-    consistent with the samples in the window, and the estimator that ran."""
+    consistent with the samples in the window, and the estimator that ran (one
+    that is not the default, so that the choice is seen to reach the daemon)."""
     from mavekf.bench.latency import measure
 
     packets = flight_packets(100.0, 5.0, truth=False)
-    for kind in ("cascade", "vgo"):
+    for kind in ("cascade",):
         r = measure(100.0, 3.0, 2.0, truth=False, estimator=kind, packets=packets)
         assert r["estimator"] == kind and r["truth_messages"] is False
         assert 250 <= r["imu_samples"] <= 350 and r["attitude_received"] > 100
