@@ -16,12 +16,12 @@ bias). The front-end subtracts
 
 The temperature slope (``gyro_bias_tempco_span_c``): the bias is
 ``b₀ + c ΔT``, ΔT the (low-passed) IMU temperature's change since the first
-reading. Each correction ``Δ`` the integral makes to the bias (per axis) also
-teaches the slope, ``c += Δ ΔT / (S² + ΔT²)``, S the span: the normalised
-least-mean-squares step of the regression of the bias on ΔT, which at
-ΔT = 0 leaves ``c`` alone and for |ΔT| ≫ S moves the bias by at most twice
-the integral's own step. A temperature change then moves the bias by
-``c × its change`` (:meth:`GyroBiasLearner.temperature`).
+reading. The corrections ``Δ`` the integral made to the bias (per axis) since
+the last temperature reading also teach the slope, ``c += Δ ΔT / (S² + ΔT²)``,
+S the span: the normalised least-mean-squares step of the regression of the
+bias on ΔT, which at ΔT = 0 leaves ``c`` alone and for |ΔT| ≫ S moves the
+bias by at most twice the integral's own step. A temperature change moves
+the bias by ``c × its change`` (:meth:`GyroBiasLearner.temperature`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from .settings import AttitudeConfig
 class GyroBiasLearner:
     __slots__ = ("bias", "k", "kh", "lim", "w2", "man_psd", "hold_s", "from_t", "heading_from_t",
                  "p", "t_p", "p_max", "attribute", "tq", "tr", "tm", "hp", "hq", "hr", "hm",
-                 "span2", "c_lim", "temp_tau", "temp_c", "temp_t", "temp_ref", "cp", "cq", "cr")
+                 "span2", "c_lim", "temp_tau", "temp_c", "temp_t", "temp_ref", "cp", "cq", "cr", "mp", "mq", "mr")
 
     def __init__(self, cfg: AttitudeConfig, bias: GyroBias):
         self.bias = bias
@@ -58,6 +58,7 @@ class GyroBiasLearner:
     def clear(self) -> None:
         self.bias.clear()
         self.cp = self.cq = self.cr = 0.0
+        self.mp = self.mq = self.mr = 0.0  # the bias after the last temperature reading
         self.temp_c = self.temp_t = self.temp_ref = math.nan  # no temperature yet
         self.from_t = math.inf  # set at alignment: no learning from the initial transient
         self.heading_from_t = math.inf
@@ -136,49 +137,47 @@ class GyroBiasLearner:
 
     # ---------------------------------------------------------- temperature
     def temperature(self, t: float, temp_c: float) -> None:
-        """An IMU temperature reading at ``t``: low-passed, and the bias moved
-        by the learnt slope × the change."""
+        """An IMU temperature reading at ``t`` (the cascade passes one every 0.2 s):
+        the slope learns from the integral's corrections since the last reading,
+        the temperature is low-passed, and the bias moves by the slope × its change.
+        Between readings the slope costs nothing."""
         old = self.temp_c
+        b = self.bias
         if old != old:  # the first reading: the slope's reference
             self.temp_c = self.temp_ref = temp_c
             self.temp_t = t
+            self.mp, self.mq, self.mr = b.p, b.q, b.r
             return
         dt = t - self.temp_t
         if not dt > 0.0:
             return
         self.temp_t = t
+        lim, clim = self.lim, self.c_lim
+        cp, cq, cr = self.cp, self.cq, self.cr
+        dT = old - self.temp_ref
+        if self.span2 and dT:
+            # the integral's corrections since the last reading (the only other writer of
+            # the bias), one normalised LMS step of the regression of the bias on ΔT
+            w = dT / (self.span2 + dT * dT)
+            v = cp + (b.p - self.mp) * w
+            cp = clim if v > clim else (-clim if v < -clim else v)
+            v = cq + (b.q - self.mq) * w
+            cq = clim if v > clim else (-clim if v < -clim else v)
+            v = cr + (b.r - self.mr) * w
+            cr = clim if v > clim else (-clim if v < -clim else v)
         a = dt / self.temp_tau if self.temp_tau > 0.0 else 1.0
         new = old + (a if a < 1.0 else 1.0) * (temp_c - old)
         self.temp_c = new
-        d = new - old
-        if self.cp or self.cq or self.cr:
-            b, lim = self.bias, self.lim
-            b.p = max(-lim, min(lim, b.p + self.cp * d))
-            b.q = max(-lim, min(lim, b.q + self.cq * d))
-            b.r = max(-lim, min(lim, b.r + self.cr * d))
-
-    def _learn_slope(self, dp: float, dq: float, dr: float) -> None:
-        """The slope's step for a correction of the bias by ``dp, dq, dr``."""
-        dT = self.temp_c - self.temp_ref
-        if not dT or dT != dT:
-            return
-        w = dT / (self.span2 + dT * dT)
-        lim, blim, b = self.c_lim, self.lim, self.bias
-        c = self.cp + dp * w
-        c = lim if c > lim else (-lim if c < -lim else c)
-        v = b.p + (c - self.cp) * dT
-        b.p = blim if v > blim else (-blim if v < -blim else v)
-        self.cp = c
-        c = self.cq + dq * w
-        c = lim if c > lim else (-lim if c < -lim else c)
-        v = b.q + (c - self.cq) * dT
-        b.q = blim if v > blim else (-blim if v < -blim else v)
-        self.cq = c
-        c = self.cr + dr * w
-        c = lim if c > lim else (-lim if c < -lim else c)
-        v = b.r + (c - self.cr) * dT
-        b.r = blim if v > blim else (-blim if v < -blim else v)
-        self.cr = c
+        # the bias at the new slope and temperature: b₀ + c ΔT with b₀ unchanged
+        d = new - self.temp_ref
+        v = b.p + cp * d - self.cp * dT
+        b.p = lim if v > lim else (-lim if v < -lim else v)
+        v = b.q + cq * d - self.cq * dT
+        b.q = lim if v > lim else (-lim if v < -lim else v)
+        v = b.r + cr * d - self.cr * dT
+        b.r = lim if v > lim else (-lim if v < -lim else v)
+        self.cp, self.cq, self.cr = cp, cq, cr
+        self.mp, self.mq, self.mr = b.p, b.q, b.r
 
     def variance_ratio(self, t: float) -> float:
         """The bias variance at ``t`` in units of its steady state, grown since it
@@ -192,7 +191,6 @@ class GyroBiasLearner:
     def from_attitude(self, dphi: float, dtheta: float, sf: float, cf: float) -> None:
         """The φ, θ part (call where :meth:`learns`, after :meth:`step`); ``sf, cf`` = sin φ, cos φ."""
         kb, lim, b = self.k * self.p, self.lim, self.bias
-        p0, q0, r0 = b.p, b.q, b.r
         v = b.p - kb * dphi
         b.p = lim if v > lim else (-lim if v < -lim else v)
         gq, gr = cf, -sf
@@ -202,8 +200,6 @@ class GyroBiasLearner:
         b.q = lim if v > lim else (-lim if v < -lim else v)
         v = b.r - kb * dtheta * gr
         b.r = lim if v > lim else (-lim if v < -lim else v)
-        if self.span2:
-            self._learn_slope(b.p - p0, b.q - q0, b.r - r0)
 
     def from_heading(self, t: float, dpsi: float, phi: float, theta: float, pf: float, qf: float, rf: float) -> None:
         """The ψ part, after an accepted stage 2 correction ``dpsi``."""
@@ -216,9 +212,6 @@ class GyroBiasLearner:
         else:
             st, ct = math.sin(theta), math.cos(theta)
             gp, gq, gr = -st, math.sin(phi) * ct, math.cos(phi) * ct
-        p0, q0, r0 = b.p, b.q, b.r
         b.p = max(-lim, min(lim, b.p - kb * gp))
         b.q = max(-lim, min(lim, b.q - kb * gq))
         b.r = max(-lim, min(lim, b.r - kb * gr))
-        if self.span2:
-            self._learn_slope(b.p - p0, b.q - q0, b.r - r0)

@@ -416,6 +416,15 @@ def test_joint_magnetometer_gate_equals_the_explicit_nis():
         assert st.nis_vector == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-9)
 
 
+def _fly_with(fl, t_from, **attitude):
+    """The cascade with these ``[estimator.attitude]`` settings through ``fl``: (ekf, errors from ``t_from``)."""
+    c = _cfg()
+    for k, v in attitude.items():
+        setattr(c.attitude, k, v)
+    ekf = CascadedEKF(c)
+    return ekf, _errors(run(ekf, fl), t_from)
+
+
 def test_gyro_bias_integral_removes_a_constant_gyro_bias():
     """A residual gyro bias of ~1 °/s per axis: with the bias integral the
     attitude and heading errors shrink to the unbiased level; with it
@@ -425,10 +434,7 @@ def test_gyro_bias_integral_removes_a_constant_gyro_bias():
     fl.imu = [s._replace(p_rps=s.p_rps + bias[0], q_rps=s.q_rps + bias[1], r_rps=s.r_rps + bias[2]) for s in fl.imu]
     out = {}
     for tb in (0.0, 20.0):
-        c = _cfg()
-        c.attitude.gyro_bias_time_constant_s = tb
-        ekf = CascadedEKF(c)
-        err = _errors(run(ekf, fl), 250.0)
+        ekf, err = _fly_with(fl, 250.0, gyro_bias_time_constant_s=tb)
         out[tb] = (np.max(np.abs(err[:, 0])), np.max(np.abs(err[:, 1])), np.max(np.abs(err[:, 2])), ekf.gyro_bias)
     assert out[20.0][0] < 1.0 and out[20.0][1] < 1.0 and out[20.0][2] < 3.0, out  # yaw: mag tilt coupling
     assert out[0.0][0] > 5.0 * out[20.0][0] and out[0.0][2] > 5.0 * out[20.0][2], out
@@ -459,10 +465,7 @@ def test_a_bias_that_follows_the_temperature_is_learnt_as_a_slope():
     fl = _temperature_ramp_flight(slope)
     out = {}
     for span in (0.0, 5.0):
-        c = _cfg()
-        c.attitude.gyro_bias_tempco_span_c = span
-        ekf = CascadedEKF(c)
-        err = _errors(run(ekf, fl), 100.0)
+        ekf, err = _fly_with(fl, 100.0, gyro_bias_tempco_span_c=span)
         out[span] = (np.sqrt(np.mean(err[:, 0] ** 2)), np.sqrt(np.mean(err[:, 2] ** 2)),
                      np.degrees(ekf.gyro_bias_temperature_slope))
     assert out[5.0][0] < 1.45 and out[5.0][1] < 4.1, out
@@ -489,18 +492,18 @@ def test_a_constant_temperature_teaches_no_slope():
 
 def test_a_learnt_slope_moves_the_bias_with_the_temperature():
     """Where the integral does not learn, a temperature change still moves the bias
-    by the learnt slope × the (low-passed) change."""
+    by the learnt slope × the (low-passed) change, and the slope stays."""
     from mavekf.estimation.frontend import GyroBias
     from mavekf.estimation.gyro_bias import GyroBiasLearner
 
     c = EstimatorConfig().attitude
     gb = GyroBiasLearner(c, GyroBias())
     gb.temperature(0.0, 30.0)
-    gb.cp, gb.cq, gb.cr = 1e-3, -2e-3, 0.0
+    gb.cp, gb.cq, gb.cr = 1e-3, -1.5e-3, 0.0  # within the clamp (0.0017)
     for k in range(1, 1001):  # +10 °C, held for 200 s: the low-pass has settled
         gb.temperature(0.2 * k, 40.0)
-    assert gb.bias.p == pytest.approx(1e-2, rel=1e-6) and gb.bias.q == pytest.approx(-2e-2, rel=1e-6)
-    assert gb.bias.r == 0.0
+    assert gb.bias.p == pytest.approx(1e-2, rel=1e-6) and gb.bias.q == pytest.approx(-1.5e-2, rel=1e-6)
+    assert gb.bias.r == 0.0 and (gb.cp, gb.cq) == (1e-3, -1.5e-3)
 
 
 def test_bias_gain_grows_while_learning_is_paused():
