@@ -1,10 +1,11 @@
-"""mavekf: a MAVLink companion-computer state estimator (three-stage cascaded EKF).
+"""mavekf: a MAVLink companion-computer state estimator (a full-state navigation
+EKF, ``InsEstimator``, by default; the paper's three-stage ``CascadedEKF``; ``VGO``).
 
 The library API, for a program that brings its own samples::
 
     from mavekf import CascadedEKF, EstimatorConfig, ImuSample, PressureSample, GpsFix
 
-    ekf = CascadedEKF(EstimatorConfig())
+    ekf = CascadedEKF(EstimatorConfig())   # InsEstimator and VGO have the same interface
     ekf.update_imu(ImuSample(time_s=0.01, p_rps=0.0, q_rps=0.0, r_rps=0.0,
                              ax_mps2=0.0, ay_mps2=0.0, az_mps2=-9.81))
     est = ekf.estimate          # an Estimate, or None before stage 1 is aligned

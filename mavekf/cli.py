@@ -25,7 +25,7 @@ COMMANDS = {
 def build_parser() -> argparse.ArgumentParser:
     from mavekf import __version__
 
-    parser = argparse.ArgumentParser(prog="mavekf", description="mavekf: a MAVLink companion-computer state estimator (three-stage cascaded EKF)")
+    parser = argparse.ArgumentParser(prog="mavekf", description="mavekf: a MAVLink companion-computer state estimator (a full-state navigation EKF by default, or the paper's three-stage cascaded EKF)")
     parser.add_argument("--version", action="version", version=f"mavekf {__version__}")
     add_subcommands(parser, COMMANDS, dest="command", metavar="COMMAND", prefix="")
     return parser
