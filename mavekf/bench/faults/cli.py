@@ -40,10 +40,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--estimator", choices=_estimator_kinds(), default=None,
                         help="estimator under test (default: the configuration's default, ins)")
     parser.add_argument("--keep", metavar="DIR", help="keep the generated tlogs in DIR/SCENARIO/seedN.tlog")
+    parser.add_argument("--config", metavar="FILE",
+                        help="TOML configuration for the estimator (e.g. a setting measured on or off)")
 
 
-def run(names, seeds, estimator="ekf", jobs=2, keep=None) -> dict:
-    """Every scenario of ``names`` on every seed; returns the summary dict."""
+def run(names, seeds, estimator="ekf", jobs=2, keep=None, config=None) -> dict:
+    """Every scenario of ``names`` on every seed; returns the summary dict.
+    ``config``: a TOML file for the replays (``None``: the defaults)."""
     from concurrent.futures import ProcessPoolExecutor
 
     t0 = time.perf_counter()
@@ -57,7 +60,7 @@ def run(names, seeds, estimator="ekf", jobs=2, keep=None) -> dict:
 
     refs: dict = {}
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        ref_futs = {s: pool.submit(reference_errors, s, estimator) for s in seeds}
+        ref_futs = {s: pool.submit(reference_errors, s, estimator, config=config) for s in seeds}
         futs = {}
         for s in seeds:
             try:
@@ -67,7 +70,7 @@ def run(names, seeds, estimator="ekf", jobs=2, keep=None) -> dict:
                 print(f"mavekf bench faults: seed {s}: no no-fault reference ({exc}); "
                       "thresholds from the minute before", file=sys.stderr)
             for n in names:
-                futs[n, s] = pool.submit(run_scenario, n, s, workdir(n), estimator, refs[s])
+                futs[n, s] = pool.submit(run_scenario, n, s, workdir(n), estimator, refs[s], config)
         for (n, s), f in futs.items():
             try:
                 per[n][s] = f.result()
@@ -78,7 +81,7 @@ def run(names, seeds, estimator="ekf", jobs=2, keep=None) -> dict:
             shutil.rmtree(Path(path).parent, ignore_errors=True)
     scenarios = {n: combine(per[n]) for n in names}
     return {"scenarios": scenarios, "seeds": list(seeds), "duration_s": DURATION_S, "estimator": estimator,
-            "passed": sum(1 for c in scenarios.values() if c["pass"]), "total": len(scenarios),
+            "config": config, "passed": sum(1 for c in scenarios.values() if c["pass"]), "total": len(scenarios),
             "wall_s": round(time.perf_counter() - t0, 1)}
 
 
@@ -87,10 +90,17 @@ def main(args) -> int:
     first = int(getattr(args, "seed", 1))
     seeds = list(range(first, first + n))
     names = args.only or list(SCENARIOS)
+    from mavekf.config import ConfigError, load_config
     from mavekf.estimation import estimator_kind
 
-    summary = run(names, seeds, estimator_kind(getattr(args, "estimator", None)), int(getattr(args, "jobs", 2) or 1),
-                  getattr(args, "keep", None))
+    config = getattr(args, "config", None)
+    try:
+        cfg = load_config(config)  # a bad file is one line here, not a crash in every worker
+    except ConfigError as exc:
+        print(f"mavekf bench faults: {exc}", file=sys.stderr)
+        return 2
+    summary = run(names, seeds, estimator_kind(getattr(args, "estimator", None), cfg.estimator),
+                  int(getattr(args, "jobs", 2) or 1), getattr(args, "keep", None), config)
     if args.json:
         print(json.dumps(summary, indent=1, default=str))
     elif getattr(args, "markdown", False):
@@ -98,5 +108,6 @@ def main(args) -> int:
     else:
         print(table(summary))
         print(f"{summary['passed']}/{summary['total']} scenarios pass on every seed (seeds {seeds[0]}-{seeds[-1]}, "
-              f"{DURATION_S:g} s missions, estimator {summary['estimator']}, {summary['wall_s']} s wall)")
+              f"{DURATION_S:g} s missions, estimator {summary['estimator']}"
+              + (f", configuration {config}" if config else "") + f", {summary['wall_s']} s wall)")
     return 0 if summary["passed"] == summary["total"] else 1

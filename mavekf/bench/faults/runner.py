@@ -76,9 +76,10 @@ def replay(tlog: Path, estimator: str = "ekf", config=None) -> Flight:
 
 
 def fly(faults, seed: int, duration_s: float = DURATION_S, estimator: str = "ekf", workdir=None,
-        sitl_args=()) -> tuple:
+        sitl_args=(), config=None) -> tuple:
     """Simulate with ``faults`` and replay: ``(sim outcome, Flight or None)``
-    (None when the simulator failed). The tlog is kept only in ``workdir``."""
+    (None when the simulator failed). The tlog is kept only in ``workdir``;
+    ``config``: a TOML file for the replay (``None``: the defaults)."""
     tmp = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="mavekf-fault-"))
     tmp.mkdir(parents=True, exist_ok=True)
     tlog = tmp / f"seed{seed}.tlog"
@@ -86,19 +87,23 @@ def fly(faults, seed: int, duration_s: float = DURATION_S, estimator: str = "ekf
         sim = run_sitl(tlog, faults, duration_s, seed, extra=("-q", *sitl_args))
         if sim["returncode"] != 0 or not tlog.exists():
             return sim, None
+        if config is not None:
+            from mavekf.config import load_config
+
+            return sim, replay(tlog, estimator, load_config(config))
         return sim, replay(tlog, estimator)
     finally:
         if not workdir:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def reference_errors(seed: int, estimator: str = "ekf", out: Optional[str] = None) -> str:
+def reference_errors(seed: int, estimator: str = "ekf", out: Optional[str] = None, config=None) -> str:
     """Fly the same mission and seed without any fault, replay it, and save
     its errors against truth (``.npz``, see :func:`.analysis.errors_to_arrays`);
     returns the file's path."""
     import numpy as np
 
-    sim, flight = fly((), seed, DURATION_S, estimator)
+    sim, flight = fly((), seed, DURATION_S, estimator, config=config)
     if flight is None:
         raise RuntimeError(f"simulator failed without faults: {sim['stderr'][-300:]}")
     path = Path(out) if out else Path(tempfile.mkdtemp(prefix="mavekf-fault-reference-")) / f"seed{seed}.npz"
@@ -116,12 +121,12 @@ def load_reference(path) -> Optional[dict]:
 
 
 def run_scenario(name: str, seed: int = 1, workdir: Optional[str] = None, estimator: str = "ekf",
-                 reference: Optional[str] = None) -> dict:
+                 reference: Optional[str] = None, config=None) -> dict:
     """Fly, replay and analyse one scenario on one seed; ``reference``: the
     no-fault errors file of :func:`reference_errors`; ``workdir`` keeps the tlog."""
     sc = SCENARIOS[name]
     t0 = time.perf_counter()
-    sim, flight = fly(sc.faults, seed, DURATION_S, estimator, workdir)
+    sim, flight = fly(sc.faults, seed, DURATION_S, estimator, workdir, config=config)
     if flight is None:
         res = {"pass": False, "why": [f"simulator failed (rc {sim['returncode']}): {sim['stderr'][-300:]}"],
                "sim": {"returncode": sim["returncode"], "cmd": " ".join(sim["cmd"])}, "crashes": 1}
