@@ -57,13 +57,13 @@ def test_the_live_measurement_reports_cpu_per_imu_sample_and_the_estimator():
     from mavekf.bench.latency import measure
 
     packets = flight_packets(100.0, 5.0, truth=False)
-    for kind in ("cascade",):
-        r = measure(100.0, 3.0, 2.0, truth=False, estimator=kind, packets=packets)
-        assert r["estimator"] == kind and r["truth_messages"] is False
-        assert 250 <= r["imu_samples"] <= 350 and r["attitude_received"] > 100
-        per_sample = r["cpu_us_per_imu_sample"]
-        assert 1.0 < per_sample < 20_000.0
-        implied = 100.0 * per_sample * 1e-6 * r["imu_samples"] / r["window_s"]
-        assert abs(implied - r["cpu_percent_of_one_core"]) <= 0.02 * r["cpu_percent_of_one_core"] + 0.02
-        assert 0.0 < r["latency_median_ms"] < 1000.0
-        assert r["wakes_per_imu_sample"] > 0.1 and r["preempted_per_imu_sample"] >= 0.0
+    kind = "cascade"
+    r = measure(100.0, 3.0, 2.0, truth=False, estimator=kind, packets=packets)
+    assert r["estimator"] == kind and r["truth_messages"] is False
+    assert 250 <= r["imu_samples"] <= 350 and r["attitude_received"] > 100
+    per_sample = r["cpu_us_per_imu_sample"]
+    assert 1.0 < per_sample < 20_000.0
+    implied = 100.0 * per_sample * 1e-6 * r["imu_samples"] / r["window_s"]
+    assert abs(implied - r["cpu_percent_of_one_core"]) <= 0.02 * r["cpu_percent_of_one_core"] + 0.02
+    assert 0.0 < r["latency_median_ms"] < 1000.0
+    assert r["wakes_per_imu_sample"] > 0.1 and r["preempted_per_imu_sample"] >= 0.0

@@ -87,11 +87,9 @@ def fly(faults, seed: int, duration_s: float = DURATION_S, estimator: str = "ekf
         sim = run_sitl(tlog, faults, duration_s, seed, extra=("-q", *sitl_args))
         if sim["returncode"] != 0 or not tlog.exists():
             return sim, None
-        if config is not None:
-            from mavekf.config import load_config
+        from mavekf.config import load_config
 
-            return sim, replay(tlog, estimator, load_config(config))
-        return sim, replay(tlog, estimator)
+        return sim, replay(tlog, estimator, load_config(config))  # load_config(None): the defaults
     finally:
         if not workdir:
             shutil.rmtree(tmp, ignore_errors=True)
