@@ -241,6 +241,12 @@ class InputConfig:
     SIM_GPS1_LAG_MS, GPS_DELAY_MS, ArduPilot's lag for the GPS_TYPE, PX4's
     EKF2_GPS_DELAY: mavekf/decode/gps_delay.py); >= 0 = this value, which
     wins (a disagreement is logged once). Every estimator uses it."""
+    mag_delay_s: float = -1.0
+    """Magnetometer age, s: how long before the IMU message that carries it a
+    reading describes the field. < 0 = by the autopilot's way of reading its
+    compass (ArduPilot: half the interval between new readings, 50 ms at its
+    10 Hz; PX4: the time since the reading's stamp; mavekf/decode/mag_age.py);
+    >= 0 = this value for every reading."""
     default_gps_delay_s: float = 0.12
     """GPS lag while neither the config nor the log gives one: ArduPilot's
     figure for the u-blox 7/8 series (AP_GPS_UBLOX::get_lag), the most

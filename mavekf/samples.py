@@ -49,6 +49,10 @@ class ImuSample(NamedTuple):
     boot: int = 0
     """Autopilot boot counter from the decoder; a change means the autopilot
     rebooted and its clock restarted."""
+    mag_age_s: float = 0.0
+    """How long before ``time_s`` the magnetometer reading describes the
+    field, s (the decoders: mavekf/decode/mag_age.py); the estimators fuse it
+    against their state of then."""
 
 
 class PressureSample(NamedTuple):

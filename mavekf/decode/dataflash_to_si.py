@@ -148,8 +148,12 @@ class DataflashDecoder(LogDecoder):
         if temp is not None and not (-80.0 < temp < 150.0):
             temp = None
         mag, self._mag = self._mag, None
+        age = 0.0
+        if mag is not None:
+            # ArduPilot logs the mean of the compass's samples since its previous read (mag_age.py)
+            age = self._mag_age.averaged(self._t_mag, t - self._t_mag)
         self.accepted["imu"] += 1
-        return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot)]
+        return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age)]
 
     def _mag_msg(self, m):
         if getattr(m, "I", 0):
@@ -161,6 +165,8 @@ class DataflashDecoder(LogDecoder):
         if not (-k < mx < k and -k < my < k and -k < mz < k) or (mx == 0 and my == 0 and mz == 0):
             return self._reject("MAG.absurd")
         self._mag = (mx, my, mz)  # rides on the next IMU sample, as RAW_IMU's field does
+        t = _time_s(m)
+        self._t_mag = t if t is not None else math.nan
         return _EMPTY
 
     def _arsp(self, m):

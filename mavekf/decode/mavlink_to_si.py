@@ -61,6 +61,7 @@ from typing import Optional
 from mavekf.config import InputConfig
 from mavekf.constants import G0
 from mavekf.decode.autopilot_params import AutopilotParams
+from mavekf.decode.mag_age import MagAge
 from mavekf.decode.timebase import DUPLICATE, REORDERED, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
@@ -83,6 +84,7 @@ assert len(Reference._fields) == 16 and Reference._fields[-1] == "boot"
 FIXED_WING_TYPES = frozenset({1, 16, 19, 20, 21, 22, 23, 24, 25})
 _NOT_AUTOPILOT_TYPES = frozenset({6, 18, 26, 27, 30, 31})  # GCS, onboard controller, gimbal, ADSB, camera, charging station
 MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_COMP_ID_AUTOPILOT1 = 1
 
 IMU_PRIORITY = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
@@ -187,6 +189,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         self._pmin_hpa = cfg.min_static_pa / 100.0
         self._pmax_hpa = cfg.max_static_pa / 100.0
         self._last_mag: dict = {}
+        self._mag_age: dict = {}  # message name -> MagAge
         self._last_press: dict = {}
         self._last_gps: dict = {}
         self._last_gps_tu: dict = {}  # name -> (boot, time_usec) of the last accepted fix
@@ -324,6 +327,17 @@ class MavlinkDecoder(DecoderBookkeeping):
         self._last_mag[key] = cur
         return (mx * scale, my * scale, mz * scale)
 
+    def _age_of_mag(self, key: str, t: float) -> float:
+        """The age of a new reading of stream ``key`` at ``t`` (mag_age.py):
+        an ArduPilot's RAW_IMU / SCALED_IMU carry its 10 Hz compass mean,
+        anything else a reading as it was taken."""
+        ma = self._mag_age.get(key)
+        if ma is None:
+            ma = self._mag_age[key] = MagAge(self.config.mag_delay_s)
+        if key != "HIGHRES_IMU" and self.autopilot_type == MAV_AUTOPILOT_ARDUPILOTMEGA:
+            return ma.averaged(t)
+        return ma.sampled()
+
     def _raw_imu(self, m):
         t = m.time_usec * 1e-6
         sel = self.imu
@@ -360,7 +374,9 @@ class MavlinkDecoder(DecoderBookkeeping):
             self._reject(name + ".absurd_mag", "magnetometer field out of range")
         temp = getattr(m, "temperature", 0)  # a MAVLink 2 extension field
         self.accepted["imu"] += 1
-        return [ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None, self.tb.boot)]
+        age = self._age_of_mag(name, t) if mag is not None else 0.0
+        return [ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None,
+                          self.tb.boot, age)]
 
     def _highres_imu(self, m):
         t = m.time_usec * 1e-6
@@ -394,7 +410,8 @@ class MavlinkDecoder(DecoderBookkeeping):
                     else:
                         self._bad_values("HIGHRES_IMU.mag", (mx, my, mz))
                 self.accepted["imu"] += 1
-                out.append(ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot))
+                age = self._age_of_mag("HIGHRES_IMU", t) if mag is not None else 0.0
+                out.append(ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age))
         if want_p:
             psel.last_t = t
             pa, dp = m.abs_pressure, m.diff_pressure

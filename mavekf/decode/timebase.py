@@ -194,6 +194,7 @@ class LogDecoder(DecoderBookkeeping):
     def _start(self, config) -> None:
         from mavekf.config import InputConfig
         from mavekf.decode.autopilot_params import AutopilotParams
+        from mavekf.decode.mag_age import MagAge
 
         self.config = cfg = config or InputConfig()
         self.events: list = []
@@ -209,6 +210,8 @@ class LogDecoder(DecoderBookkeeping):
         self.autopilot_params = AutopilotParams(cfg, self.events)
         self.airspeed_cal = self.autopilot_params.airspeed
         self._mag: tuple | None = None  # the latest magnetometer reading, carried by the next IMU sample
+        self._t_mag = float("nan")  # its own time stamp, s
+        self._mag_age = MagAge(cfg.mag_delay_s)
         self._diff_seen = cfg.airspeed == "on"
 
     def _ignore(self, key):

@@ -150,8 +150,9 @@ class UlogDecoder(LogDecoder):
             return self._reject("sensor_combined.duplicate" if code == 1 else
                                 ("sensor_combined.reordered" if code == 2 else "sensor_combined.time_suspect"))
         mag, self._mag = self._mag, None
+        age = self._mag_age.sampled(t - self._t_mag) if mag is not None else 0.0  # PX4 publishes each sample as read
         self.accepted["imu"] += 1
-        return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, None, self.tb.boot)]
+        return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, None, self.tb.boot, age)]
 
     def _mag_msg(self, f, t):
         try:
@@ -162,6 +163,7 @@ class UlogDecoder(LogDecoder):
         if not all(-k < v < k for v in m) or m == (0.0, 0.0, 0.0):
             return self._reject("vehicle_magnetometer.absurd")
         self._mag = m  # rides on the next IMU sample, as RAW_IMU's field does
+        self._t_mag = t
         return _EMPTY
 
     def _diff_msg(self, f, t):

@@ -193,7 +193,7 @@ class CascadedEKF(EstimatorBookkeeping):
         u = self.fe.imu(s)
         if u is None:
             return
-        t, dt, gap, p, q, r, ax, ay, az, pf, qf, rf, acc_ok, axes, mb, _ = u
+        t, dt, gap, p, q, r, ax, ay, az, pf, qf, rf, acc_ok, axes, mb, mage = u
         self._t_imu = t
         if t >= self._t_temp and (tc := s.temperature_c) is not None and -60.0 < tc < 125.0:
             self._t_temp = t + 0.2  # the die's temperature, for the bias slope: it moves over minutes
@@ -270,9 +270,9 @@ class CascadedEKF(EstimatorBookkeeping):
             gb.from_attitude(att.dphi, att.dtheta, sf, cf)
         hdg = self.hdg
         if hdg.initialised:
-            hdg.predict(pd, dt, vd, qs)
+            self.headc.predict(t, pd, dt, vd, qs, phi, theta)
         if mb is not None:
-            self.headc.mag_update(mb, t, pf, qf, rf)
+            self.headc.mag_update(mb, t, pf, qf, rf, mage)
         if self._man_on:
             man.step(t, dt, phi, theta, pf, qf, rf, va, hdg.psi, ax, ay, az, att.dphi, att.dtheta)
         self.navc.advance(t, dt, pd)

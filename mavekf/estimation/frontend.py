@@ -21,7 +21,8 @@ Every estimator (:class:`~mavekf.estimation.cascade.CascadedEKF`,
 * **Calibration.** Temperature compensation of the IMU and pressure biases
   (:mod:`.temperature`); magnetometer mount rotation and hard/soft-iron
   calibration into body axes (:mod:`.magnetics`), decimated to
-  ``heading.mag_max_rate_hz``.
+  ``heading.mag_max_rate_hz``, with its age (``ImuSample.mag_age_s``, at most
+  :data:`MAX_MAG_AGE_S`).
 * **Prefilters** (optional, off for an estimator that models the raw
   sensor): first-order low-pass of the gyro after removing the estimator's
   own gyro-bias estimate, of the static and of the differential pressure.
@@ -53,6 +54,10 @@ from .temperature import TemperatureModel
 NAN = math.nan
 _BIG = 1.0e12
 _tuple_new = tuple.__new__
+
+MAX_MAG_AGE_S = 0.1
+"""The oldest magnetometer reading fused at its own instant (the cascade keeps
+this much history); an older one is taken as this old."""
 
 ACCEL_X, ACCEL_Y, ACCEL_Z = 1, 2, 4
 ACCEL_ALL = 7
@@ -93,8 +98,10 @@ class ImuInput(NamedTuple):
     mag_body: Optional[tuple]
     """Calibrated body-axes magnetic field, gauss, of a new valid reading
     (after decimation); ``None`` otherwise."""
-    mag_dt_s: float
-    """s since the previous accepted magnetometer reading (0.0 for the first)."""
+    mag_age_s: float
+    """How long before ``time_s`` that reading describes the field, s (the
+    decoder's ``ImuSample.mag_age_s``, at most :data:`MAX_MAG_AGE_S`; a
+    negative or non-finite one is 0); 0.0 without a reading."""
 
 
 class AirData(NamedTuple):
@@ -293,7 +300,7 @@ class InputFrontEnd:
 
         The common case (finite, in range, a regular interval) runs inline;
         the rare ones are methods of their own."""
-        t, p, q, r, ax, ay, az, m, tc, boot = s
+        t, p, q, r, ax, ay, az, m, tc, boot, mage = s
         if boot != self._boot:
             self._check_boot(boot)
         acc_ok = True
@@ -338,10 +345,10 @@ class InputFrontEnd:
             elif not gap:
                 axes = self._saturated_axes(ax, ay, az)
         if m is not None and self.use_mag and not gap:
-            mb, mdt = self._mag_reading(m, t)
+            mb, age = self._mag_reading(m, t, mage)
         else:
-            mb, mdt = None, 0.0
-        return _tuple_new(ImuInput, (t, dt, gap, p, q, r, ax, ay, az, pf, qf, rf, acc_ok, axes, mb, mdt))
+            mb, age = None, 0.0
+        return _tuple_new(ImuInput, (t, dt, gap, p, q, r, ax, ay, az, pf, qf, rf, acc_ok, axes, mb, age))
 
     def _gyro_finite(self, t: float, p: float, q: float, r: float) -> bool:
         """A sample with a non-finite value: unusable if the clock or the
@@ -387,11 +394,10 @@ class InputFrontEnd:
         sat = self._sat
         return (1 if -sat < ax < sat else 0) | (2 if -sat < ay < sat else 0) | (4 if -sat < az < sat else 0)
 
-    def _mag_reading(self, m, t: float) -> tuple:
-        """(calibrated body-axes field, s since the last accepted reading),
-        or (None, 0.0) for an invalid (counted) or decimated reading. Every
-        reading is checked, decimated or not: a bad sensor is counted at its
-        own rate."""
+    def _mag_reading(self, m, t: float, age: float) -> tuple:
+        """(calibrated body-axes field, its age checked), or (None, 0.0) for
+        an invalid (counted) or decimated reading. Every reading is checked,
+        decimated or not: a bad sensor is counted at its own rate."""
         try:
             mx, my, mz = m
             mx + my + mz  # noqa: B018  (numbers only)
@@ -405,7 +411,9 @@ class InputFrontEnd:
         if tm is not None and 0.0 <= t - tm < self._mag_min_dt:
             return None, 0.0  # decimated: not an error, not counted
         self.t_mag = t
-        return self._mag.correct((mx, my, mz)), (t - tm if tm is not None and t > tm else 0.0)
+        if not 0.0 <= age <= MAX_MAG_AGE_S:  # (NaN too)
+            age = MAX_MAG_AGE_S if age > MAX_MAG_AGE_S else 0.0
+        return self._mag.correct((mx, my, mz)), age
 
     # --------------------------------------------------------- pressure
     def pressure(self, s: PressureSample) -> Optional[AirData]:

@@ -26,6 +26,7 @@ the new field.
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Callable, Optional
 
 from .attitude_stage import AttitudeStage
@@ -74,6 +75,10 @@ class HeadingControl:
         self.timer = GateTimer(hc.divergence_time_s)
         self.source: Optional[str] = None
         self.t_mag: Optional[float] = None
+        # (t, φ, θ, ψ − shift) at each IMU step once a reading older than the
+        # state has come (ImuSample.mag_age_s): 0.1 s at up to 1.3 kHz
+        self.history: deque = deque(maxlen=128)
+        self.use_history = False
 
     @property
     def known(self) -> bool:
@@ -90,22 +95,56 @@ class HeadingControl:
         if reason:
             self._count_reset("heading", reason)
 
+    def predict(self, t: float, psidot: float, dt: float, extra_var: float, q_scale: float,
+                phi: float, theta: float) -> None:
+        """Stage 2's predict to this IMU step (:meth:`HeadingStage.predict`),
+        and the state remembered for an older reading (:meth:`mag_update`)."""
+        hdg = self.hdg
+        hdg.predict(psidot, dt, extra_var, q_scale)
+        if self.use_history:
+            self.history.append((t, phi, theta, hdg.psi - hdg.shift))
+
+    def state_at(self, t: float) -> tuple:
+        """(φ, θ, ψ) at the remembered step nearest ``t``, ψ moved by every
+        correction since (``psi`` None: nothing that old, the current
+        roll and pitch)."""
+        h = self.history
+        newer = None
+        for i in range(len(h) - 1, -1, -1):
+            e = h[i]
+            if e[0] <= t:
+                if newer is not None and newer[0] - t < t - e[0]:
+                    e = newer
+                return e[1], e[2], e[3] + self.hdg.shift
+            newer = e
+        if newer is not None and newer[0] - t < 0.02:
+            return newer[1], newer[2], newer[3] + self.hdg.shift
+        return self.att.phi, self.att.theta, None
+
     def _align(self, psi: float, sd: float, t: float) -> None:
         self.hdg.initialise(psi, sd)
         self.bias.hold(t, heading=True)
 
     # ------------------------------------------------------- magnetometer
-    def mag_update(self, mb: tuple, t: float, pf: float, qf: float, rf: float) -> None:
-        """One calibrated body-axes reading (checked and decimated by the front-end)."""
+    def mag_update(self, mb: tuple, t: float, pf: float, qf: float, rf: float, age: float = 0.0) -> None:
+        """One calibrated body-axes reading (checked and decimated by the
+        front-end), ``age`` s old: fused against the roll, pitch and heading
+        of its own instant."""
         tm = self.t_mag
         dtm = t - tm if tm is not None and t > tm else 0.0
         att, hdg = self.att, self.hdg
         if self.source != "mag" and (tm is None or t - tm > self.hc.mag_timeout_s):
             self._event(notice("source", "magnetometer in use for heading", "heading"))
         self.t_mag = t
+        if age > 0.0 and not self.use_history:
+            self.use_history = True  # (from the next step: this one is fused at arrival)
+        if age > 0.0 and self.history and hdg.initialised:
+            phi, theta, psi_then = self.state_at(t - age)
+        else:
+            phi, theta, psi_then = att.phi, att.theta, None
         b0 = self.mag.b0
         if self.mag.source == "default" and not self.b0_configured:
-            b0 = measured_field(mb, att.phi, att.theta, b0)
+            b0 = measured_field(mb, phi, theta, b0)
         if not hdg.initialised:
             psi = tilt_compensated_heading(mb, att.phi, att.theta, b0)
             self._align(psi, self.hc.initial_sd_rad, t)
@@ -114,7 +153,7 @@ class HeadingControl:
             return
         self.source = "mag"
         pp = hdg.pp
-        if hdg.correct_mag(mb, b0, att.phi, att.theta, att.p11, att.p12, att.p22, dtm):
+        if hdg.correct_mag(mb, b0, phi, theta, att.p11, att.p12, att.p22, dtm, psi_then):
             self.bias.decay_heading(pp, hdg.pp)
             self.bias.from_heading(t, hdg.dpsi, att.phi, att.theta, pf, qf, rf)
         if self.timer.expired(t, hdg.consecutive != 0):

@@ -105,7 +105,7 @@ class HeadingStage:
     __slots__ = (
         "psi", "pp", "qpsd", "r0", "gate", "test_ratio", "rejected", "consecutive",
         "initialised", "normalise", "vector_gate", "nis_vector", "dpsi",
-        "nis_mean", "held", "readmit", "readmit_tau",
+        "nis_mean", "held", "readmit", "readmit_tau", "shift",
     )
 
     def __init__(self, cfg: HeadingConfig):
@@ -120,6 +120,7 @@ class HeadingStage:
         self.nis_mean = 0.0  # running mean of nis_vector (time constant readmit_tau)
         self.held = False  # gated: refused until nis_mean <= readmit
         self.dpsi = 0.0  # the last correction (for the gyro-bias integral)
+        self.shift = 0.0  # every change of ψ but the gyro's, summed: ψ − shift is a history corrections do not invalidate
         self.initialised = False
         self.psi = 0.0
         self.pp = math.pi**2
@@ -128,6 +129,7 @@ class HeadingStage:
         self.consecutive = 0
 
     def initialise(self, psi: float, sd: float) -> None:
+        self.shift += wrap_pi(psi - self.psi)
         self.psi = wrap_pi(psi)
         self.pp = sd * sd
         self.consecutive = 0
@@ -148,6 +150,7 @@ class HeadingStage:
     def rotate(self, dpsi: float) -> None:
         """Move the heading by ``dpsi`` (a change of reference, e.g. declination)."""
         self.psi = wrap_pi(self.psi + dpsi)
+        self.shift += dpsi
 
     def widen(self, var: float) -> None:
         """Add ``var`` (rad²) to the covariance (an unintegrated IMU gap)."""
@@ -157,11 +160,15 @@ class HeadingStage:
         """Heading unknown: the next source re-initialises it."""
         self.initialised = False
 
-    def correct_mag(self, mb, b0, phi, theta, p11, p12, p22, dt=0.0) -> int:
+    def correct_mag(self, mb, b0, phi, theta, p11, p12, p22, dt=0.0, psi_then=None) -> int:
         """Scalar updates of the three magnetometer axes (body axes, gauss).
         ``p11 p12 p22`` is stage 1's covariance (handed down); ``dt`` the
         time since the previous magnetometer sample, s (for the running NIS
-        mean; 0 = unknown: the mean is not updated).
+        mean; 0 = unknown: the mean is not updated). ``psi_then``: the
+        heading at the reading's own instant (``phi``, ``theta`` are those of
+        then too) where it is older than the state: the innovation is formed
+        there and the correction added to the current heading, which the
+        gyro alone moved since (``A = 0``, so the error is the same then and now).
 
         Once the joint gate has refused a sample the magnetometer stays
         refused (``held``) until the running mean of the joint NIS is back
@@ -178,7 +185,7 @@ class HeadingStage:
             bx *= k
             by *= k
             bz *= k
-        psi0 = self.psi
+        psi0 = self.psi if psi_then is None else psi_then
         sf, cf = math.sin(phi), math.cos(phi)
         st, ct = math.sin(theta), math.cos(theta)
         sp, cp = math.sin(psi0), math.cos(psi0)
@@ -275,8 +282,8 @@ class HeadingStage:
         self.test_ratio = ratio
         self.pp = pp
         self.dpsi = dpsi
-        psi = psi0 + dpsi
-        self.psi = wrap_pi(psi)
+        self.shift += dpsi
+        self.psi = wrap_pi(self.psi + dpsi)
         return accepted
 
     def correct_heading(self, psi_meas: float, r: float) -> bool:
@@ -293,6 +300,7 @@ class HeadingStage:
             return False
         k = self.pp / s
         self.dpsi = k * y
+        self.shift += k * y
         psi = self.psi + k * y
         self.psi = wrap_pi(psi)
         self.pp = (1.0 - k) ** 2 * self.pp + k * k * r

@@ -57,6 +57,31 @@ def test_repeated_magnetometer_is_not_a_new_reading(wire):
     assert [s.mag_gauss is not None for s in out] == [True, False, True, False]
 
 
+def _mag_ages(dec, wire, autopilot, n=60):
+    """RAW_IMU at 50 Hz whose field changes every 5th message (a 10 Hz compass):
+    the ages of the samples that carry a new reading."""
+    msgs = [heartbeat(1, autopilot=autopilot)]
+    msgs += [raw_imu(1_000_000 + 20_000 * k, mag=(200 + k // 5, 10, 400)) for k in range(n)]
+    return [s.mag_age_s for s in feed_all(dec, wire, msgs) if s.mag_gauss is not None]
+
+
+def test_magnetometer_age_by_the_autopilots_way_of_reading_its_compass(wire):
+    """ArduPilot reports its compass's mean since the previous 10 Hz read: half
+    the interval between new readings old (mavekf/decode/mag_age.py); PX4 (or any
+    other autopilot) a reading as it was taken; the config's value wins."""
+    ages = _mag_ages(plane(), wire, autopilot=3)
+    assert ages[0] == 0.0  # no interval seen yet
+    assert ages[-1] == pytest.approx(0.05, abs=1e-6)
+    assert all(a == 0.0 for a in _mag_ages(plane(), wire, autopilot=12))
+    assert all(a == 0.03 for a in _mag_ages(plane(InputConfig(mag_delay_s=0.03)), wire, autopilot=3))
+    assert all(a == 0.0 for a in _mag_ages(plane(InputConfig(mag_delay_s=0.0)), wire, autopilot=3))
+    # a long gap between readings is not the compass's interval
+    dec = plane()
+    feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000, mag=(200, 10, 400)), raw_imu(1_100_000, mag=(201, 10, 400))])
+    (s,) = feed_all(dec, wire, [raw_imu(3_000_000, mag=(202, 10, 400))])
+    assert s.mag_age_s == pytest.approx(0.05)
+
+
 def test_scaled_imu2_units_and_forced_source(wire):
     dec = MavlinkDecoder(InputConfig(imu_source="SCALED_IMU2"))
     m2 = mavlink.MAVLink_scaled_imu2_message(5000, 10, 20, -990, -1, 2, -3, 100, 200, 300, 2500)

@@ -7,7 +7,7 @@ import pytest
 
 from mavekf.estimation import air_data
 from mavekf.estimation.events import EstimatorEvent, Severity
-from mavekf.estimation.frontend import GyroBias, InputFrontEnd
+from mavekf.estimation.frontend import MAX_MAG_AGE_S, GyroBias, InputFrontEnd
 from mavekf.estimation.settings import EstimatorConfig
 from mavekf.samples import GpsFix, ImuSample, PressureSample
 
@@ -104,14 +104,18 @@ def test_magnetometer_is_checked_calibrated_and_decimated():
     r = Recorder(cfg)
     fe = r.fe
     u = fe.imu(ImuSample(1.0, **LEVEL, mag_gauss=(0.3, 0.0, 0.4)))
-    assert u.mag_body == pytest.approx((0.0, 0.2, 0.4)) and u.mag_dt_s == 0.0
+    assert u.mag_body == pytest.approx((0.0, 0.2, 0.4)) and u.mag_age_s == 0.0
     assert fe.imu(ImuSample(1.01, **LEVEL, mag_gauss=(0.3, 0.0, 0.4))).mag_body is None  # 25 Hz decimation
     u = fe.imu(ImuSample(1.05, **LEVEL, mag_gauss=(0.3, 0.0, 0.4)))
-    assert u.mag_body is not None and u.mag_dt_s == pytest.approx(0.05)
+    assert u.mag_body is not None and u.mag_age_s == 0.0
     assert fe.imu(ImuSample(1.10, **LEVEL, mag_gauss=(math.nan, 0.0, 0.4))).mag_body is None
     assert fe.imu(ImuSample(1.15, **LEVEL, mag_gauss=(0.0, 0.0, 0.0))).mag_body is None
     assert fe.imu(ImuSample(1.20, **LEVEL, mag_gauss=("a", 0.0, 0.4))).mag_body is None
     assert r.rejected == {"mag_invalid": 3}
+    # the decoder's age is passed on, at most MAX_MAG_AGE_S; an impossible one is 0
+    for i, (age, passed) in enumerate(((0.05, 0.05), (0.5, MAX_MAG_AGE_S), (-1.0, 0.0), (math.nan, 0.0))):
+        u = fe.imu(ImuSample(1.25 + 0.05 * i, **LEVEL, mag_gauss=(0.3, 0.0, 0.4), mag_age_s=age))
+        assert u.mag_age_s == passed, age
     off = Recorder(cfg, use_mag=False)
     assert off.fe.imu(ImuSample(1.0, **LEVEL, mag_gauss=(math.nan, 0.0, 0.4))).mag_body is None
     assert not off.rejected

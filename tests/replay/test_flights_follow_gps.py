@@ -57,10 +57,13 @@ def test_arduplane_cascade(arduplane):
     with the geometry that made its error 0.50 / 0.40 / 1.21°, 0.87 m/s; with the bias's
     slope with the IMU temperature learnt (SITL's die warms 25 -> 43.5 °C over the flight,
     while its gyro drift is a ramp in time: the slope follows it by correlation, see
-    docs/estimator.md §3) 0.43 / 0.34 / 1.13°, 0.86 m/s. Bounds ~15 % above."""
+    docs/estimator.md §3) 0.43 / 0.34 / 1.13°, 0.86 m/s; with each magnetometer reading
+    fused against the attitude of its own instant, 55 ms before the RAW_IMU that carries it
+    (ArduPilot's 10 Hz compass mean, mavekf/decode/mag_age.py) 0.38 / 0.33 / 0.83°,
+    0.84 m/s. Bounds ~15 % above."""
     ours = arduplane["rows"]["ours"]
-    assert ours["roll_deg"]["rms"] < 0.50 and ours["pitch_deg"]["rms"] < 0.39
-    assert ours["yaw_deg"]["rms"] < 1.30 and ours["wind_vec_mps"]["rms"] < 1.0
+    assert ours["roll_deg"]["rms"] < 0.44 and ours["pitch_deg"]["rms"] < 0.38
+    assert ours["yaw_deg"]["rms"] < 0.96 and ours["wind_vec_mps"]["rms"] < 0.97
 
 
 @pytest.mark.slow
@@ -81,9 +84,8 @@ def test_arduplane_altitude_through_the_doublets(arduplane_replay):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10's target not reached: cascade yaw 1.13° vs DCM 1.08° "
-                                       "(roll 0.432 vs 0.433°, pitch 0.34 vs 0.47° and wind 0.86 vs 1.0 m/s met)")
 def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
+    """Issue 10's target: 0.38 / 0.33 / 0.83° against DCM's 0.43 / 0.47 / 1.08°, wind 0.84 m/s."""
     ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
     for q in ("roll_deg", "pitch_deg", "yaw_deg"):
         assert ours[q]["rms"] <= dcm[q]["rms"], q

@@ -1,18 +1,21 @@
 """Every public log in ../shared/data through ``--estimator ins``: no
 internal error, estimates out; the 1-4 Hz ground-station tlogs are handed to
-the cascade (and the INS says so)."""
+the cascade (and the INS says so). And issue 9's yardstick, the INS on the
+shared ArduPlane SITL flight against ArduPilot's EKF3."""
 
 from __future__ import annotations
 
 import pytest
 
+from mavekf.bench.reallog import compare, parse_wind
 from mavekf.replay import replay_file
 
+ARDUPLANE = "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz"
 LOGS = sorted([
     "ArduPilot__UAVLogViewer__vtol.tlog", "brunoolivieri__mavlink-logs__20211202-132614.tlog",
     "brunoolivieri__mavlink-logs__20211208-151717.tlog", "code-lever__mavlink-log__2013-10-13_16-58-51.tlog",
     "jschall__magfit_scaling__test.tlog", "MarcusUWA__EAICS__flight.tlog", "dronekit__dronekit-la-testdata__log171.bin",
-    "ArduPlane-SITL__master-90700977__banks-wind9.tlog.xz", "PX4__pyulog__sample_px4_events.ulg",
+    ARDUPLANE, "PX4__pyulog__sample_px4_events.ulg",
 ])
 LOW_RATE = {"ArduPilot__UAVLogViewer__vtol.tlog", "brunoolivieri__mavlink-logs__20211202-132614.tlog",
             "brunoolivieri__mavlink-logs__20211208-151717.tlog", "code-lever__mavlink-log__2013-10-13_16-58-51.tlog",
@@ -21,12 +24,13 @@ LOW_RATE = {"ArduPilot__UAVLogViewer__vtol.tlog", "brunoolivieri__mavlink-logs__
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", LOGS)
-def test_public_log_replays_with_the_ins(shared_data, name):
+def test_public_log_replays_with_the_ins(shared_data, public_replay, name):
     path = shared_data / name
     if not path.exists():
         pytest.skip(f"{name} not in {shared_data}")
     try:
-        s = replay_file(path, estimator="ins")
+        # the ArduPlane flight's replay is kept for the accuracy test below
+        s = public_replay(name, "ins")[0] if name == ARDUPLANE else replay_file(path, estimator="ins")
     except ImportError as exc:  # the ULog reader is the [replay] extra
         pytest.skip(str(exc))
     assert not s["pipeline_errors"], s["notes"]
@@ -34,3 +38,19 @@ def test_public_log_replays_with_the_ins(shared_data, name):
     texts = [e["text"] for e in s["events"]]
     handed = any("too slow to integrate" in t for t in texts)
     assert handed == (name in LOW_RATE), texts[:20]
+
+
+@pytest.mark.slow
+def test_arduplane_ins_at_least_as_good_as_ekf3(public_replay):
+    """``mavekf bench reallog --estimator ins LOG --truth-wind 9@250``: 0.197 / 0.192 /
+    0.556°, 0.29 m, 0.15 m/s with each magnetometer reading fused at its time stamp;
+    at its own instant, 55 ms before the RAW_IMU that carries it (ArduPilot's 10 Hz
+    compass mean, mavekf/decode/mag_age.py) 0.196 / 0.184 / 0.410°, 0.29 m, 0.13 m/s
+    against EKF3's 0.199 / 0.335 / 0.803°, 0.95 m, 0.57 m/s. Bounds ~15 % above ours,
+    and at most EKF3's."""
+    res = compare(public_replay(ARDUPLANE, "ins")[1], parse_wind("9@250"))
+    ours, ekf3 = res["rows"]["ours"], res["rows"]["autopilot"]
+    for q, bound in (("roll_deg", 0.225), ("pitch_deg", 0.21), ("yaw_deg", 0.47), ("hpos_m", 0.33),
+                     ("wind_vec_mps", 0.155)):
+        assert ours[q]["rms"] < bound, q
+        assert ours[q]["rms"] <= ekf3[q]["rms"], q

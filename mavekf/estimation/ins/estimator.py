@@ -346,13 +346,13 @@ class InsEstimator(EstimatorBookkeeping):
         if self.f is None:
             self._align_step(ax, ay, az, p, q, r, dt, t)
             if self.f is None:
-                self._mag_sample(mg, t)
+                self._mag_sample(mg, t - u.mag_age_s)
                 return
             last = None
         if gap:
             dt = gap
         if last is None or dt == 0.0:
-            self._mag_sample(mg, t)
+            self._mag_sample(mg, t - u.mag_age_s)
             return
         if gap:  # counted by the front-end (imu_gap)
             if dt > g.reset_gap_s:
@@ -382,7 +382,7 @@ class InsEstimator(EstimatorBookkeeping):
         assert out is not None
         out.step(da, dv, dt, x.bg, x.ba, x.kg)
         if mg is not None:
-            self._mag_sample(mg, t)
+            self._mag_sample(mg, t - u.mag_age_s)
         acc = self._acc
         if acc is None:  # the usual case, a filter step per sample
             acc_dt = dt

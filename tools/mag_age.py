@@ -1,0 +1,76 @@
+#!/usr/bin/env python3
+"""How old an autopilot's magnetometer readings are, measured against
+simulator truth (mavekf/decode/mag_age.py uses the result).
+
+Usage: python tools/mag_age.py FLIGHT.tlog[.xz]
+
+Reads RAW_IMU (or SCALED_IMU) and the simulator's SIMSTATE from a tlog of
+ArduPilot SITL, keeps the IMU messages that carry a *new* field (the
+autopilot repeats the last one in between), and compares their
+tilt-compensated heading with the true heading of ``shift`` ms earlier
+(truth interpolated on the log's time stamps, the field levelled with the
+true roll and pitch of that instant). The shift with the smallest RMS is
+the readings' age; it prints the scan, the interval between new readings
+and half of it (the decoder's rule).
+"""
+
+from __future__ import annotations
+
+import argparse
+import lzma
+import math
+import tempfile
+
+import numpy as np
+from pymavlink import mavutil
+
+
+def _read(path: str):
+    if path.endswith(".xz"):
+        with lzma.open(path) as f, tempfile.NamedTemporaryFile(suffix=".tlog", delete=False) as out:
+            out.write(f.read())
+            path = out.name
+    conn = mavutil.mavlink_connection(path)
+    imu, truth, last = [], [], None
+    while (m := conn.recv_match(type=["RAW_IMU", "SCALED_IMU", "SIMSTATE"])) is not None:
+        if m.get_type() == "SIMSTATE":
+            truth.append((m._timestamp, m.roll, m.pitch, m.yaw))
+        elif (field := (m.xmag, m.ymag, m.zmag)) != last:
+            last = field
+            t_ap = m.time_usec * 1e-6 if hasattr(m, "time_usec") else m.time_boot_ms * 1e-3
+            imu.append((m._timestamp, t_ap, *field))
+    return np.array(imu), np.array(truth)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tlog")
+    args = ap.parse_args()
+    imu, truth = _read(args.tlog)
+    if len(imu) < 100 or len(truth) < 100:
+        print("needs a tlog with RAW_IMU / SCALED_IMU and SIMSTATE (ArduPilot SITL)")
+        return 2
+    keep = np.arange(len(imu)) > len(imu) // 5  # after the alignment on the ground
+    t, mx, my, mz = imu[keep, 0], imu[keep, 2], imu[keep, 3], imu[keep, 4]
+    yaw_true = np.unwrap(truth[:, 3])
+    best = (math.inf, 0.0)
+    print("shift ms   RMS heading error (deg, mean removed)")
+    for shift in np.arange(0.0, 0.1501, 0.005):
+        ts = t - shift
+        phi = np.interp(ts, truth[:, 0], truth[:, 1])
+        theta = np.interp(ts, truth[:, 0], truth[:, 2])
+        psi = np.interp(ts, truth[:, 0], yaw_true)
+        xh = mx * np.cos(theta) + (my * np.sin(phi) + mz * np.cos(phi)) * np.sin(theta)
+        yh = my * np.cos(phi) - mz * np.sin(phi)
+        err = np.angle(np.exp(1j * (np.arctan2(-yh, xh) - psi)))
+        rms = math.degrees(float(np.sqrt(np.mean((err - np.median(err)) ** 2))))
+        best = min(best, (rms, shift))
+        print(f"{shift * 1000:8.0f}   {rms:.3f}")
+    interval = float(np.median(np.diff(imu[:, 1])))
+    print(f"new readings every {interval * 1000:.1f} ms (autopilot clock); the smallest error at "
+          f"{best[1] * 1000:.0f} ms; half the interval: {interval * 500:.1f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
