@@ -247,6 +247,12 @@ class InputConfig:
     compass (ArduPilot: half the interval between new readings, 50 ms at its
     10 Hz; PX4: the time since the reading's stamp; mavekf/decode/mag_age.py);
     >= 0 = this value for every reading."""
+    imu_filter_delay_s: float = -1.0
+    """How far the IMU data lag their time stamps, s: the autopilot's own
+    low-pass (ArduPilot: INS_GYRO_FILTER, a 2nd-order Butterworth, 11.3 ms at
+    its default 20 Hz; PX4: 0; mavekf/decode/imu_delay.py). Each IMU sample
+    is stamped that much before its message. < 0 = from the autopilot; >= 0
+    = this value (a disagreement is logged once)."""
     default_gps_delay_s: float = 0.12
     """GPS lag while neither the config nor the log gives one: ArduPilot's
     figure for the u-blox 7/8 series (AP_GPS_UBLOX::get_lag), the most

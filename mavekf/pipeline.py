@@ -49,6 +49,7 @@ import time as _time
 from typing import Iterable, Optional
 
 from mavekf.constants import wrap_pi
+from mavekf.estimation.estimate_lead import lead_estimate
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 log = logging.getLogger("mavekf.pipeline")
@@ -280,6 +281,10 @@ class Pipeline:
             self._estimator_events(events, log_time_s)
         if est is None:
             return
+        lead = getattr(self.decoder, "imu_delay_s", 0.0)
+        if lead:  # the IMU samples were stamped before their messages: back to the message's time
+            est = lead_estimate(est, lead)
+            t += lead
         self.last_estimate = est
         self.n_estimates += 1
         for f in self._on_estimate:

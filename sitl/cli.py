@@ -55,6 +55,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gps-lag", "--gps-latency", dest="gps_lag", type=float, default=0.12,
                    help="age of each GPS fix when it is sent, s, invisible in GPS_RAW_INT (default 0.12, "
                         "ArduPilot's figure for u-blox M8; 0 = none)")
+    p.add_argument("--ins-filter", type=float, default=20.0, metavar="HZ",
+                   help="ArduPilot's INS low-pass (INS_GYRO_FILTER): the IMU messages carry the motion of its "
+                        "delay, sqrt(2)/(2 pi HZ), before their time (default 20: 11.3 ms; 0 = none)")
+    p.add_argument("--compass-rate", type=float, default=10.0, metavar="HZ",
+                   help="the compass is read as the mean of its samples at this rate, as ArduPilot's 10 Hz "
+                        "update_compass (default 10; 0 = every IMU message a fresh sample)")
     p.add_argument("--no-field-anomaly", action="store_true",
                    help="the Earth field is exactly the WMM (default: WMM plus a seeded local anomaly of "
                         "~1 deg declination and inclination and ~3 %% intensity)")
@@ -91,7 +97,8 @@ def make_params(args):
         mission = replace(mission, home_lat_deg=args.lat)
     if args.lon is not None:
         mission = replace(mission, home_lon_deg=args.lon)
-    sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_lag_s=args.gps_lag, arspd_ratio=args.arspd_ratio)
+    sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_lag_s=args.gps_lag, arspd_ratio=args.arspd_ratio,
+                           ins_filter_hz=args.ins_filter, compass_read_hz=args.compass_rate)
     geomag = MagneticFieldParams(0.0, 0.0, 0.0) if args.no_field_anomaly else MagneticFieldParams()
     return SimParams(wind=wind, mission=mission, sensors=sensors, geomag=geomag,
                      atmosphere=AtmosphereParams(isa_offset_c=args.isa_offset),
@@ -107,7 +114,8 @@ def main(argv=None) -> int:
                             ("--physics-rate", args.physics_rate, 10.0, 2000.0), ("--gps-rate", args.gps_rate, 0.1, 20.0),
                             ("--pressure-rate", args.pressure_rate, 0.1, 1000.0), ("--truth-rate", args.truth_rate, 0.1, 1000.0),
                             ("--airspeed", args.airspeed, 11.0, 22.0), ("--gps-lag", args.gps_lag, 0.0, 2.0),
-                            ("--arspd-ratio", args.arspd_ratio, 0.5, 10.0)):
+                            ("--arspd-ratio", args.arspd_ratio, 0.5, 10.0), ("--ins-filter", args.ins_filter, 0.0, 1000.0),
+                            ("--compass-rate", args.compass_rate, 0.0, 1000.0)):
         if not (lo <= v <= hi):
             parser.error(f"{name} {v:g} outside [{lo:g}, {hi:g}]")
     dt_us, gps_us = 1e6 / args.physics_rate, 1e6 / args.gps_rate

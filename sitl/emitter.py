@@ -147,6 +147,9 @@ class Emitter:
             "ARSPD2_RATIO": (2.0, r32),
             # ArduPilot SITL's name for the age of a fix (libraries/SITL/SIM_GPS.cpp)
             "SIM_GPS1_LAG_MS": (float(round(sim.p.sensors.gps_lag_s * 1e3)), i16),
+            # the INS low-pass whose delay the IMU messages carry (SensorParams.ins_filter_hz)
+            "INS_GYRO_FILTER": (float(sim.p.sensors.ins_filter_hz), i16),
+            "INS_ACCEL_FILTER": (float(sim.p.sensors.ins_filter_hz), i16),
         }
         self.counts["PARAM_VALUE"] = 0
 

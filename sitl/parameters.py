@@ -309,6 +309,15 @@ class SensorParams:
     imu_noise_bandwidth_hz: float = 22.0
     """Noise-equivalent bandwidth of ArduPilot's 20 Hz INS filters
     (2-pole, ENBW ≈ 1.11 fc) [AP INS_GYRO_FILTER/INS_ACCEL_FILTER defaults]."""
+    ins_filter_hz: float = 20.0
+    """Cut-off of those filters, Hz, whose delay the motion in the IMU messages
+    also has: a 2-pole Butterworth passes the 0-5 Hz of flight √2/(2π fc) late
+    (11.3 ms), so RAW_IMU describes the motion of that long before its
+    time_usec [AP AP_InertialSensor::get_gyro is the filtered rate]. 0: none."""
+    compass_read_hz: float = 10.0
+    """ArduPilot reads its compass at 10 Hz (update_compass in the Plane and
+    Copter schedulers): each read is the mean of the driver's samples since
+    the previous one, and every IMU message carries the newest [AP]."""
     accel_vibration_mps2: float = 0.15
     """1σ airframe/propeller vibration left after the 20 Hz filter, m/s²
     (assumption: a quiet electric pusher; ArduPilot calls <3 m/s² VIBE good)."""

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
+from typing import Optional
 
 from .parameters import DEG, G0, SensorParams
 
@@ -160,6 +161,38 @@ class Magnetometer:
             v = tb[i] + Ei[0] * x + Ei[1] * y + Ei[2] * z
             out.append(_clip(v + u.mag_hard[i] + g(0, self.sd), self.lim))
         return out
+
+
+class CompassRead:
+    """The autopilot's compass path: the driver's samples (one per IMU
+    message here) accumulated, their mean taken at each read
+    (``compass_read_hz``) and reported until the next, as ArduPilot's
+    AP_Compass drains its backends' accumulated samples."""
+
+    def __init__(self, read_hz: float):
+        self.period_us = int(round(1e6 / read_hz)) if read_hz > 0 else 0
+        self.next_us: Optional[int] = None
+        self.acc = [0.0, 0.0, 0.0]
+        self.n = 0
+        self.reported: Optional[list] = None
+
+    def sample(self, t_us: int, field) -> list:
+        """One driver sample (gauss) at t_us; returns what the autopilot reports now."""
+        if not self.period_us:
+            return list(field)
+        a = self.acc
+        a[0] += field[0]
+        a[1] += field[1]
+        a[2] += field[2]
+        self.n += 1
+        if self.next_us is None or t_us >= self.next_us:
+            n = self.n
+            self.reported = [a[0] / n, a[1] / n, a[2] / n]
+            self.acc, self.n = [0.0, 0.0, 0.0], 0
+            nxt = t_us + self.period_us if self.next_us is None else self.next_us + self.period_us
+            self.next_us = nxt if nxt > t_us else t_us + self.period_us  # (after a gap: from now)
+        assert self.reported is not None
+        return self.reported
 
 
 class Barometer:

@@ -27,7 +27,7 @@ from .autopilot import Autopilot
 from .faults import FaultSet
 from .mission import Guidance
 from .parameters import G0, RHO0, MagneticFieldParams, SimParams
-from .sensors import Barometer, Gps, Imu, Magnetometer, Pitot, SensorUnit, Thermal
+from .sensors import Barometer, CompassRead, Gps, Imu, Magnetometer, Pitot, SensorUnit, Thermal
 from .wind import Wind
 
 WGS84_A = 6378137.0
@@ -141,6 +141,12 @@ class Simulation:
         self.imu2 = Imu(sp, self.unit2, rng("imu2"), die0, ideal)
         self.mag = Magnetometer(sp, self.unit, rng("mag"), ideal)
         self.mag2 = Magnetometer(sp, self.unit2, rng("mag2"), ideal)
+        self.compass = CompassRead(sp.compass_read_hz)
+        self.compass2 = CompassRead(sp.compass_read_hz)
+        # the motion in the IMU messages is that of the INS filters' delay ago (SensorParams.ins_filter_hz)
+        fc = sp.ins_filter_hz
+        self.ins_delay_us = int(round(math.sqrt(2.0) / (2.0 * math.pi * fc) * 1e6)) if fc > 0 else 0
+        self.truths: deque = deque(maxlen=self.ins_delay_us // self.dt_us + 3)
         self.baro = Barometer(sp, self.unit, rng("baro"), ideal)
         self.pitot = Pitot(sp, self.unit, rng("pitot"), self.thermal_baro.t_c, ideal)
         self.pitot_gain = (2.0 / RHO0) / sp.arspd_ratio
@@ -158,6 +164,7 @@ class Simulation:
         self.truth = None
         self._evaluate()
         self.prev_truth = self.truth
+        self.truths.append(self.truth)
         self._gps_tick()
 
     # ------------------------------------------------------------------
@@ -279,6 +286,7 @@ class Simulation:
         self.thermal.step(air, self.dt)
         self.thermal_baro.step(air, self.dt)
         self._evaluate()
+        self.truths.append(self.truth)
         self._gps_tick()
 
     # ------------------------------------------------------------------ sensors
@@ -293,13 +301,30 @@ class Simulation:
         mb = tuple(g * x + f * y for x, y in zip(a.mag_body, b.mag_body))
         return sf, w, mb, g * a.die_c + f * b.die_c
 
+    def _motion_at(self, t_us: int):
+        """(specific force, body rates) at t_us, interpolated in the last steps."""
+        h = self.truths
+        for i in range(len(h) - 1, 0, -1):
+            a, b = h[i - 1], h[i]
+            if a.t_us <= t_us:
+                f = (t_us - a.t_us) / (b.t_us - a.t_us) if b.t_us > a.t_us else 1.0
+                f = 1.0 if f > 1.0 else f
+                g = 1.0 - f
+                return (tuple(g * x + f * y for x, y in zip(a.sf, b.sf)),
+                        (g * a.p + f * b.p, g * a.q + f * b.q, g * a.r + f * b.r))
+        a = h[0]
+        return a.sf, (a.p, a.q, a.r)
+
     def imu_reading(self, t_us: int, second: bool = False):
-        """(accel m/s², gyro rad/s, mag gauss, die temperature °C) at t_us in the last step."""
+        """(accel m/s², gyro rad/s, mag gauss, die temperature °C) at t_us in the last step:
+        the motion of the INS filters' delay before t_us, the compass's last read."""
         sf, w, mb, die = self._interp(t_us)
-        imu, mag = (self.imu2, self.mag2) if second else (self.imu, self.mag)
+        if self.ins_delay_us:
+            sf, w = self._motion_at(t_us - self.ins_delay_us)
+        imu, mag, compass = (self.imu2, self.mag2, self.compass2) if second else (self.imu, self.mag, self.compass)
         acc, gyr = imu.sample(t_us * 1e-6, sf, w, die)
         noise = 0.0 if self.p.ideal_sensors else self.fault_rng.gauss(0.0, self.p.sensors.temp_sensor_noise_c)
-        return acc, gyr, mag.sample(mb), die + noise
+        return acc, gyr, compass.sample(t_us, mag.sample(mb)), die + noise
 
     def baro_reading(self):
         """(static Pa, baro temperature °C, differential Pa, pitot temperature °C)."""

@@ -14,7 +14,7 @@ error of the state.
   it is read, and the IMU messages carry the newest. On an ArduPlane SITL
   flight the field changes every 100 ms and its heading is that of the true
   attitude 55 ms before the RAW_IMU that carries it first (0.19° RMS there,
-  1.65° against the attitude of the message's own time; tools/mag_age.py
+  1.65° against the attitude of the message's own time; tools/sensor_timing.py
   prints the scan); ArduPilot's own EKF2/EKF3 assume 60 ms (``magDelay_ms``).
   So the age is half the interval between new readings, tracked as they
   come, plus, where the reading has its own time stamp (DataFlash MAG), the

@@ -85,6 +85,7 @@ FIXED_WING_TYPES = frozenset({1, 16, 19, 20, 21, 22, 23, 24, 25})
 _NOT_AUTOPILOT_TYPES = frozenset({6, 18, 26, 27, 30, 31})  # GCS, onboard controller, gimbal, ADSB, camera, charging station
 MAV_AUTOPILOT_INVALID = 8
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+_ARDUPILOT_OR_UNKNOWN = (None, MAV_AUTOPILOT_ARDUPILOTMEGA)  # RAW_IMU before the first HEARTBEAT: ArduPilot's message
 MAV_COMP_ID_AUTOPILOT1 = 1
 
 IMU_PRIORITY = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
@@ -196,6 +197,10 @@ class MavlinkDecoder(DecoderBookkeeping):
         self._diff_seen = cfg.airspeed == "on"
         self.autopilot_params = AutopilotParams(cfg, self.events)
         self.airspeed_cal = self.autopilot_params.airspeed
+        self._imu_delay = self.autopilot_params.imu
+        self.imu_delay_s = 0.0
+        """What the last IMU sample's time was moved back by, s (imu_delay.py): the pipeline
+        carries each estimate that far forward again (mavekf.estimation.estimate_lead)."""
         self._other_diff: Optional[tuple] = None  # (time, hPa) of the primary airspeed sensor when it rides in a stream not selected
         self._highres_pa = None  # HIGHRES_IMU pressures in Pa (PX4) rather than hPa: decided on the first one
         self._dispatch = {
@@ -334,7 +339,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         ma = self._mag_age.get(key)
         if ma is None:
             ma = self._mag_age[key] = MagAge(self.config.mag_delay_s)
-        if key != "HIGHRES_IMU" and self.autopilot_type == MAV_AUTOPILOT_ARDUPILOTMEGA:
+        if key != "HIGHRES_IMU" and self.autopilot_type in _ARDUPILOT_OR_UNKNOWN:
             return ma.averaged(t)
         return ma.sampled()
 
@@ -375,6 +380,13 @@ class MavlinkDecoder(DecoderBookkeeping):
         temp = getattr(m, "temperature", 0)  # a MAVLink 2 extension field
         self.accepted["imu"] += 1
         age = self._age_of_mag(name, t) if mag is not None else 0.0
+        # stamped at its time of validity, behind the autopilot's own low-pass (imu_delay.py);
+        # the field's age counts from there
+        d = self._imu_delay.ardupilot_s if self.autopilot_type in _ARDUPILOT_OR_UNKNOWN else self._imu_delay.other_s
+        self.imu_delay_s = d
+        if d:
+            t -= d
+            age = age - d if age > d else 0.0
         return [ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None,
                           self.tb.boot, age)]
 

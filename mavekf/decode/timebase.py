@@ -209,6 +209,8 @@ class LogDecoder(DecoderBookkeeping):
         self.sysid: int | None = None
         self.autopilot_params = AutopilotParams(cfg, self.events)
         self.airspeed_cal = self.autopilot_params.airspeed
+        self._imu_delay = self.autopilot_params.imu
+        self.imu_delay_s = 0.0  # what the last IMU sample's time was moved back by (MavlinkDecoder.imu_delay_s)
         self._mag: tuple | None = None  # the latest magnetometer reading, carried by the next IMU sample
         self._t_mag = float("nan")  # its own time stamp, s
         self._mag_age = MagAge(cfg.mag_delay_s)

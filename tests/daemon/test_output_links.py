@@ -87,8 +87,10 @@ def test_each_link_has_its_own_gapless_sequence(three_links):
         # mavutil's own count, as MAVProxy's "link" shows it: 0 % loss
         assert rx.conn.mav_loss == 0 and rx.conn.mav_count >= n, name
     # the sequences are per link: the full link has sent far more packets than the light one
-    full_seq = {m.get_seq() for m in of(three_links["full"].msgs, "ATTITUDE")}
-    assert len(full_seq) == 256  # wrapped around several times, every value used
+    seqs = [m.get_seq() for m in of(three_links["full"].msgs, "ATTITUDE")]
+    wraps = sum(1 for a, b in zip(seqs, seqs[1:]) if b < a)
+    # wrapped around several times; which values ATTITUDE gets depends on the mix of messages sent between two
+    assert wraps >= 3 and len(set(seqs)) > 200
 
 
 def test_profiles_set_each_links_rates(three_links):

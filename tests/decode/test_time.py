@@ -5,11 +5,16 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mavekf.config import InputConfig
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 from mavekf.decode.timebase import DUPLICATE, NEW, REORDERED, SUSPECT, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample
 
 from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
+
+MESSAGE_TIMES = InputConfig(imu_filter_delay_s=0.0)
+"""IMU samples at their messages' times (not before ArduPilot's INS low-pass, imu_delay.py): the time
+base is what these tests are about."""
 
 
 def run(dec, wire, msgs):
@@ -36,14 +41,14 @@ def test_timebase_classification():
 
 
 def test_duplicate_packets_dropped_and_counted():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     out = run(dec, w, [heartbeat(1), raw_imu(1_000_000), raw_imu(1_000_000), raw_imu(1_020_000), raw_imu(1_020_000)])
     assert [s.time_s for s in imus(out)] == pytest.approx([1.0, 1.02])
     assert dec.rejected["RAW_IMU.duplicate"] == 2
 
 
 def test_reordered_samples_dropped():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     out = run(dec, w, [heartbeat(1), raw_imu(1_000_000), raw_imu(1_040_000), raw_imu(1_020_000), raw_imu(1_060_000)])
     assert [s.time_s for s in imus(out)] == pytest.approx([1.0, 1.04, 1.06])
     assert dec.rejected["RAW_IMU.reordered"] == 1
@@ -51,7 +56,7 @@ def test_reordered_samples_dropped():
 
 def test_gps_repeats_at_stream_rate_are_deduplicated():
     """ArduPilot sends GPS_RAW_INT at 10 Hz from a 5 Hz receiver: same time_usec twice."""
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     msgs = [heartbeat(1)]
     for i in range(10):  # 1 s at 10 Hz
         msgs.append(raw_imu(10_000_000 + 100_000 * i))
@@ -64,7 +69,7 @@ def test_gps_repeats_at_stream_rate_are_deduplicated():
 
 
 def test_scaled_pressure_repeats_of_a_slower_baro_are_dropped():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     msgs = [heartbeat(1)]
     for i in range(10):  # 25 Hz stream, baro updating at 10 Hz: values repeat
         msgs.append(scaled_pressure(1000 + 40 * i, 1000.0 + 0.01 * int(i * 0.4), 0.0, 2000))
@@ -74,7 +79,7 @@ def test_scaled_pressure_repeats_of_a_slower_baro_are_dropped():
 
 
 def test_reboot_detected_increments_boot():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     msgs = [heartbeat(1)] + [raw_imu(300_000_000 + 20_000 * i) for i in range(10)]
     msgs += [raw_imu(1_500_000 + 20_000 * i) for i in range(10)]  # clock restarts: rebooted
     out = imus(run(dec, w, msgs))
@@ -90,7 +95,7 @@ def test_reboot_detected_increments_boot():
 
 
 def test_single_absurd_time_is_not_a_reboot_or_jump():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     msgs = [heartbeat(1), raw_imu(5_000_000), raw_imu(5_020_000), raw_imu(4_000_000_000_000), raw_imu(5_040_000), raw_imu(12), raw_imu(5_060_000)]
     out = imus(run(dec, w, msgs))
     assert [s.time_s for s in out] == pytest.approx([5.0, 5.02, 5.04, 5.06])
@@ -99,7 +104,7 @@ def test_single_absurd_time_is_not_a_reboot_or_jump():
 
 
 def test_forward_time_jump_confirmed():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     msgs = [heartbeat(1)] + [raw_imu(5_000_000 + 20_000 * i) for i in range(3)] + [raw_imu(65_000_000 + 20_000 * i) for i in range(5)]
     out = imus(run(dec, w, msgs))
     assert [k for k, _ in dec.pop_events() if k in ("reboot", "jump")] == ["jump"]
@@ -109,7 +114,7 @@ def test_forward_time_jump_confirmed():
 
 
 def test_messages_without_time_get_latest_autopilot_time():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     sim = mavlink.MAVLink_simstate_message(0.1, 0.2, 0.3, 0, 0, 0, 0, 0, 0, 0, 0)
     out = run(dec, w, [heartbeat(1), sim, raw_imu(7_000_000), mavlink.MAVLink_attitude_message(7010, 0, 0, 0, 0, 0, 0), sim])
     refs = [s for s in out if not isinstance(s, ImuSample)]
@@ -128,7 +133,7 @@ def test_real_tlog_with_two_reboots(shared_data):
     if not path.exists():
         pytest.skip("log not present")
     conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
-    dec = MavlinkDecoder()
+    dec = MavlinkDecoder(MESSAGE_TIMES)
     last = {}
     while True:
         m = conn.recv_msg()
@@ -144,7 +149,7 @@ def test_real_tlog_with_two_reboots(shared_data):
 
 
 def test_reordered_gps_fix_dropped():
-    dec, w = MavlinkDecoder(), Wire()
+    dec, w = MavlinkDecoder(MESSAGE_TIMES), Wire()
     msgs = [heartbeat(1), raw_imu(10_000_000), gps_raw(9_800_000, lat=1), raw_imu(10_100_000), gps_raw(10_000_000, lat=3),
             gps_raw(9_900_000, lat=2), raw_imu(10_200_000), gps_raw(10_200_000, lat=4)]
     fixes = [s for s in run(dec, w, msgs) if isinstance(s, GpsFix)]

@@ -15,6 +15,10 @@ from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
 from decode_helpers import Wire, gps_raw, heartbeat, raw_imu, scaled_pressure
 
+AP_IMU_DELAY = math.sqrt(2.0) / (2.0 * math.pi * 20.0)
+"""An ArduPilot's IMU messages lag the motion by its 20 Hz 2-pole INS low-pass: each
+sample is stamped that much before its message (mavekf/decode/imu_delay.py)."""
+
 Q_PER_PA = 0.5 * 1.225 * 1.9936
 """ArduPilot's press_diff Δp means EAS = √(ARSPD_RATIO·Δp), default ratio 1.9936;
 the decoder delivers q = ½·ρ0·EAS²."""
@@ -42,7 +46,7 @@ def test_raw_imu_ardupilot_units(wire):
     out = feed_all(dec, wire, [heartbeat(1), raw_imu(1_234_567, acc=(102, -51, -1003), gyro=(12, -25, 300), mag=(210, -95, 412), temp=3150)])
     (s,) = out
     assert isinstance(s, ImuSample)
-    assert s.time_s == pytest.approx(1.234567, abs=1e-9)
+    assert s.time_s == pytest.approx(1.234567 - AP_IMU_DELAY, abs=1e-9)
     assert (s.ax_mps2, s.ay_mps2, s.az_mps2) == pytest.approx((0.102 * G, -0.051 * G, -1.003 * G), rel=1e-12)
     assert (s.p_rps, s.q_rps, s.r_rps) == pytest.approx((0.012, -0.025, 0.3), rel=1e-12)
     assert s.mag_gauss == pytest.approx((0.210, -0.095, 0.412), rel=1e-12)
@@ -69,17 +73,41 @@ def test_magnetometer_age_by_the_autopilots_way_of_reading_its_compass(wire):
     """ArduPilot reports its compass's mean since the previous 10 Hz read: half
     the interval between new readings old (mavekf/decode/mag_age.py); PX4 (or any
     other autopilot) a reading as it was taken; the config's value wins."""
-    ages = _mag_ages(plane(), wire, autopilot=3)
+    no_filter = InputConfig(imu_filter_delay_s=0.0)  # ages from the message's time
+    ages = _mag_ages(plane(no_filter), wire, autopilot=3)
     assert ages[0] == 0.0  # no interval seen yet
     assert ages[-1] == pytest.approx(0.05, abs=1e-6)
+    # counted from the IMU sample's time, itself 11.25 ms before the message (imu_delay.py)
+    assert _mag_ages(plane(), wire, autopilot=3)[-1] == pytest.approx(0.05 - 0.01125, abs=1e-5)
     assert all(a == 0.0 for a in _mag_ages(plane(), wire, autopilot=12))
-    assert all(a == 0.03 for a in _mag_ages(plane(InputConfig(mag_delay_s=0.03)), wire, autopilot=3))
+    assert all(a == 0.03 for a in _mag_ages(plane(InputConfig(mag_delay_s=0.03, imu_filter_delay_s=0.0)), wire, autopilot=3))
     assert all(a == 0.0 for a in _mag_ages(plane(InputConfig(mag_delay_s=0.0)), wire, autopilot=3))
     # a long gap between readings is not the compass's interval
-    dec = plane()
+    dec = plane(no_filter)
     feed_all(dec, wire, [heartbeat(1), raw_imu(1_000_000, mag=(200, 10, 400)), raw_imu(1_100_000, mag=(201, 10, 400))])
     (s,) = feed_all(dec, wire, [raw_imu(3_000_000, mag=(202, 10, 400))])
     assert s.mag_age_s == pytest.approx(0.05)
+
+
+def test_imu_samples_are_stamped_before_the_autopilots_low_pass(wire):
+    """ArduPilot sends its IMU after a 2-pole low-pass at INS_GYRO_FILTER Hz (20
+    by default): the sample describes √2/(2π f) before the message; PX4's
+    HIGHRES_IMU is unfiltered; the config's value wins over the parameter."""
+    def first_t(cfg, msgs):
+        dec = plane(cfg)
+        out = [s for s in feed_all(dec, wire, msgs) if isinstance(s, ImuSample)]
+        return out[-1].time_s, dec.imu_delay_s
+
+    t, d = first_t(None, [heartbeat(1), raw_imu(2_000_000)])
+    assert d == pytest.approx(math.sqrt(2.0) / (2.0 * math.pi * 20.0)) and t == pytest.approx(2.0 - d)
+    param = mavlink.MAVLink_param_value_message(b"INS_GYRO_FILTER", 10.0, mavlink.MAV_PARAM_TYPE_INT16, 1, 0)
+    t, d = first_t(None, [heartbeat(1), param, raw_imu(2_000_000)])
+    assert d == pytest.approx(math.sqrt(2.0) / (2.0 * math.pi * 10.0)) and t == pytest.approx(2.0 - d)
+    t, d = first_t(InputConfig(imu_filter_delay_s=0.004), [heartbeat(1), param, raw_imu(2_000_000)])
+    assert d == 0.004 and t == pytest.approx(1.996)
+    hr = mavlink.MAVLink_highres_imu_message(2_000_000, 0.1, -0.2, -9.7, 0.01, 0.02, -0.03, 0.2, 0.0, 0.4, 1001.5, 0.9, 100.0, 35.0, 0x3F, 0)
+    t, d = first_t(None, [heartbeat(1, autopilot=12), hr])
+    assert d == 0.0 and t == 2.0
 
 
 def test_scaled_imu2_units_and_forced_source(wire):
@@ -87,7 +115,7 @@ def test_scaled_imu2_units_and_forced_source(wire):
     m2 = mavlink.MAVLink_scaled_imu2_message(5000, 10, 20, -990, -1, 2, -3, 100, 200, 300, 2500)
     out = feed_all(dec, wire, [heartbeat(1), raw_imu(5_000_000), m2])
     (s,) = out  # RAW_IMU is not the configured IMU
-    assert s.time_s == pytest.approx(5.0)
+    assert s.time_s == pytest.approx(5.0 - AP_IMU_DELAY)
     assert s.az_mps2 == pytest.approx(-0.990 * G)
     assert s.r_rps == pytest.approx(-0.003)
     assert s.temperature_c == pytest.approx(25.0)
@@ -255,7 +283,7 @@ def test_sender_selection_ignores_our_output_gcs_and_others(wire):
     out = []
     for m, s, c in msgs:
         out.extend(dec.feed(wire.msg(m, s, c)))
-    assert [x.time_s for x in out] == pytest.approx([2.0, 2.04])
+    assert [x.time_s + AP_IMU_DELAY for x in out] == pytest.approx([2.0, 2.04])
     assert (dec.sysid, dec.compid) == (1, 1)
     assert dec.ignored["own_output"] == 3 and dec.ignored["other_sender"] == 1
 
@@ -280,7 +308,7 @@ def test_auto_imu_prefers_raw_imu_and_falls_back_when_silent(wire):
     # RAW_IMU last at 1.08 s; SCALED_IMU2 taken over once RAW_IMU was silent > 2 s: from 3.10 s
     t = [s.time_s for s in out]
     assert len(out) == 5 + 50
-    assert t[5] == pytest.approx(3.10)
+    assert t[5] + AP_IMU_DELAY == pytest.approx(3.10)
     assert t == sorted(t)
 
 

@@ -38,3 +38,37 @@ def test_each_estimate_field_is_the_state_it_names():
     assert hl.rejected == ekf._rejected_all() and hl.resets == ekf.resets
     # distinct values where a swap would go unnoticed otherwise
     assert len({est.north_m, est.east_m, est.groundspeed_mps, est.course_rad, est.wind_north_mps, est.wind_east_mps}) == 6
+
+
+def test_the_lead_carries_attitude_and_position_by_their_rates():
+    """``lead_estimate`` against the Euler kinematics integrated in small steps
+    (constant body rates), and the position by the ground velocity."""
+    import pytest
+
+    from mavekf.estimation.estimate_lead import lead_estimate
+
+    ekf = CascadedEKF()
+    run(ekf, make_flight(duration_s=60.0))
+    e = ekf.estimate._replace(roll_rad=0.9, pitch_rad=0.3, yaw_rad=3.1, p_rps=1.5, q_rps=0.4, r_rps=-0.7,
+                              groundspeed_mps=25.0, course_rad=2.0, climb_rate_mps=3.0)
+    dt = 0.0113
+    led = lead_estimate(e, dt)
+    phi, theta, psi = e.roll_rad, e.pitch_rad, e.yaw_rad
+    n = 1000
+    for _ in range(n):
+        sf, cf, tt, ct = math.sin(phi), math.cos(phi), math.tan(theta), math.cos(theta)
+        u = e.q_rps * sf + e.r_rps * cf
+        phi, theta, psi = (phi + (e.p_rps + u * tt) * dt / n, theta + (e.q_rps * cf - e.r_rps * sf) * dt / n,
+                           psi + u / ct * dt / n)
+    assert led.time_s == e.time_s + dt
+    # first order over 11 ms: within 1e-4 rad of the integral (the rates move 0.02 rad)
+    assert led.roll_rad == pytest.approx(phi, abs=1e-4) and led.pitch_rad == pytest.approx(theta, abs=1e-4)
+    assert math.remainder(led.yaw_rad - psi, 2 * math.pi) == pytest.approx(0.0, abs=1e-4)  # wrapped through ±180°
+    assert abs(led.yaw_rad) <= math.pi
+    dn, de = 25.0 * math.cos(2.0) * dt, 25.0 * math.sin(2.0) * dt
+    assert (led.north_m - e.north_m, led.east_m - e.east_m) == pytest.approx((dn, de), abs=1e-9)
+    assert led.alt_m - e.alt_m == pytest.approx(3.0 * dt)
+    m_per_deg = 6371008.8 * math.pi / 180.0
+    assert (led.lat_deg - e.lat_deg) * m_per_deg == pytest.approx(dn, abs=1e-6)
+    assert (led.lon_deg - e.lon_deg) * m_per_deg * math.cos(math.radians(e.lat_deg)) == pytest.approx(de, abs=1e-6)
+    assert (led.roll_sd, led.p_rps, led.wind_north_mps) == (e.roll_sd, e.p_rps, e.wind_north_mps)

@@ -70,8 +70,8 @@ class CountingDecoder(MavlinkDecoder):
         samples = super().feed(msg)
         for s in samples:
             k = type(s)
-            if k is ImuSample:
-                self.out["imu"].append(round(s.time_s, 4))
+            if k is ImuSample:  # by its message's time (the sample is stamped before the INS low-pass: imu_delay.py)
+                self.out["imu"].append(round(s.time_s + self.imu_delay_s, 4))
             elif k is PressureSample:
                 self.out["pressure"].append((round(s.time_s, 4), s.diff_pa is not None))
             elif k is GpsFix:

@@ -60,10 +60,12 @@ def test_arduplane_cascade(arduplane):
     docs/estimator.md §3) 0.43 / 0.34 / 1.13°, 0.86 m/s; with each magnetometer reading
     fused against the attitude of its own instant, 55 ms before the RAW_IMU that carries it
     (ArduPilot's 10 Hz compass mean, mavekf/decode/mag_age.py) 0.38 / 0.33 / 0.83°,
-    0.84 m/s. Bounds ~15 % above."""
+    0.84 m/s; with each IMU sample stamped before ArduPilot's 20 Hz INS low-pass
+    (mavekf/decode/imu_delay.py) and the estimate carried forward again 0.34 / 0.32 /
+    0.82°, 0.84 m/s. Bounds ~15 % above."""
     ours = arduplane["rows"]["ours"]
-    assert ours["roll_deg"]["rms"] < 0.44 and ours["pitch_deg"]["rms"] < 0.38
-    assert ours["yaw_deg"]["rms"] < 0.96 and ours["wind_vec_mps"]["rms"] < 0.97
+    assert ours["roll_deg"]["rms"] < 0.40 and ours["pitch_deg"]["rms"] < 0.37
+    assert ours["yaw_deg"]["rms"] < 0.95 and ours["wind_vec_mps"]["rms"] < 0.97
 
 
 @pytest.mark.slow
@@ -85,7 +87,7 @@ def test_arduplane_altitude_through_the_doublets(arduplane_replay):
 
 @pytest.mark.slow
 def test_arduplane_cascade_at_least_as_good_as_dcm(arduplane):
-    """Issue 10's target: 0.38 / 0.33 / 0.83° against DCM's 0.43 / 0.47 / 1.08°, wind 0.84 m/s."""
+    """Issue 10's target: 0.34 / 0.32 / 0.82° against DCM's 0.43 / 0.47 / 1.08°, wind 0.84 m/s."""
     ours, dcm = arduplane["rows"]["ours"], arduplane["rows"]["autopilot2"]
     for q in ("roll_deg", "pitch_deg", "yaw_deg"):
         assert ours[q]["rms"] <= dcm[q]["rms"], q

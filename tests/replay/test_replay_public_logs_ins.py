@@ -45,12 +45,14 @@ def test_arduplane_ins_at_least_as_good_as_ekf3(public_replay):
     """``mavekf bench reallog --estimator ins LOG --truth-wind 9@250``: 0.197 / 0.192 /
     0.556°, 0.29 m, 0.15 m/s with each magnetometer reading fused at its time stamp;
     at its own instant, 55 ms before the RAW_IMU that carries it (ArduPilot's 10 Hz
-    compass mean, mavekf/decode/mag_age.py) 0.196 / 0.184 / 0.410°, 0.29 m, 0.13 m/s
-    against EKF3's 0.199 / 0.335 / 0.803°, 0.95 m, 0.57 m/s. Bounds ~15 % above ours,
-    and at most EKF3's."""
+    compass mean, mavekf/decode/mag_age.py) 0.196 / 0.184 / 0.410°, 0.29 m, 0.13 m/s;
+    with each IMU sample stamped before ArduPilot's 20 Hz INS low-pass (11.3 ms,
+    mavekf/decode/imu_delay.py) and the estimate carried forward again to the message's
+    time 0.090 / 0.108 / 0.358°, 0.17 m, 0.13 m/s; against EKF3's 0.199 / 0.335 /
+    0.803°, 0.95 m, 0.57 m/s. Bounds ~15 % above ours, and at most EKF3's."""
     res = compare(public_replay(ARDUPLANE, "ins")[1], parse_wind("9@250"))
     ours, ekf3 = res["rows"]["ours"], res["rows"]["autopilot"]
-    for q, bound in (("roll_deg", 0.225), ("pitch_deg", 0.21), ("yaw_deg", 0.47), ("hpos_m", 0.33),
-                     ("wind_vec_mps", 0.155)):
+    for q, bound in (("roll_deg", 0.105), ("pitch_deg", 0.125), ("yaw_deg", 0.41), ("hpos_m", 0.20),
+                     ("wind_vec_mps", 0.15)):
         assert ours[q]["rms"] < bound, q
         assert ours[q]["rms"] <= ekf3[q]["rms"], q

@@ -2,7 +2,8 @@
 pipeline's output schedule, the Estimate built positionally, the recorder's
 row slices) give exactly what the plain path gives: pymavlink's own
 ``mavutil`` reader, the decoder, the estimator's update calls and its
-``estimate`` read after every IMU sample."""
+``estimate`` read after every IMU sample (and carried forward by the IMU's
+low-pass delay, :mod:`mavekf.estimation.estimate_lead`)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ def reference_estimates(path) -> dict:
 
     from mavekf.config import MavekfConfig
     from mavekf.decode.mavlink_to_si import MavlinkDecoder
+    from mavekf.estimation.estimate_lead import lead_estimate
     from mavekf.link.tlog_source import first_record_utc
     from mavekf.samples import GpsFix, ImuSample, PressureSample
     from mavekf.wiring import field_model_at, make_estimator
@@ -37,8 +39,8 @@ def reference_estimates(path) -> dict:
             if k is ImuSample:
                 ekf.update_imu(s)
                 est = ekf.estimate
-                if est is not None:
-                    out[(s.boot, s.time_s)] = est
+                if est is not None:  # carried to the message's time past the autopilot's IMU low-pass, as the pipeline does
+                    out[(s.boot, s.time_s + dec.imu_delay_s)] = lead_estimate(est, dec.imu_delay_s)
             elif k is PressureSample:
                 ekf.update_pressure(s)
             elif k is GpsFix:

@@ -39,7 +39,9 @@ def test_parse_fault_defaults_and_errors():
 @pytest.fixture(scope="module")
 def faulty(tmp_path_factory):
     p = tmp_path_factory.mktemp("f") / "faults.tlog"
+    # the raw sensors (no INS low-pass delay, a fresh compass sample in every RAW_IMU): each compared with the truth of its tick
     rc = sitl_main(["--tlog", str(p), "--duration", "60", "--ideal-sensors", "-q", "--gps-lag", "0", "--no-field-anomaly",
+                    "--ins-filter", "0", "--compass-rate", "0",
                     "--fault", "gps_outage@5+5", "--fault", "gps_jump@15+5", "--fault", "imu_dropout@22+2",
                     "--fault", "mag_disturbance@30+5", "--fault", "accel_saturation@40+2",
                     "--fault", "reboot@50+3", "--fault", "temperature_swing@0+60:40"])

@@ -26,8 +26,10 @@ def _parse(buf):
 
 @pytest.fixture(scope="module")
 def ideal_stream():
-    # no GPS lag here: each fix is compared with the truth of its own tick (the lag has its own test)
-    sim = Simulation(SimParams(ideal_sensors=True, sensors=SensorParams(gps_lag_s=0.0)), seed=1, duration=20.0)
+    # no GPS lag, no INS low-pass delay, a fresh compass sample in every RAW_IMU: each message is compared
+    # with the truth of its own tick (the lag, the delay and the compass's 10 Hz mean have their own tests)
+    sim = Simulation(SimParams(ideal_sensors=True, sensors=SensorParams(gps_lag_s=0.0, ins_filter_hz=0.0, compass_read_hz=0.0)),
+                     seed=1, duration=20.0)
     out = bytearray()
     em = Emitter(sim, lambda b, t: out.extend(b))
     em.tick()

@@ -224,3 +224,40 @@ def test_dryden_turbulence_sd_and_scale():
     assert rho(wv) == pytest.approx(0.5 * math.exp(-1.0), abs=0.05)
     none = Wind(WindParams(turbulence="none"), random.Random(1))
     assert none.step(16.0, 0.01) == (0.0, 0.0, 0.0)
+
+
+def test_compass_is_read_as_the_mean_since_the_previous_read():
+    """ArduPilot's 10 Hz compass read: the driver's samples since the last
+    read, averaged, and reported until the next."""
+    from sitl.sensors import CompassRead
+
+    c = CompassRead(10.0)
+    out = [c.sample(10_000 * k, (float(k), 0.0, 1.0)) for k in range(31)]  # 100 Hz driver samples
+    assert out[0] == [0.0, 0.0, 1.0]  # the first read: the first sample
+    assert out[1] == out[9] == [0.0, 0.0, 1.0]  # held until the next read
+    assert out[10] == pytest.approx([5.5, 0.0, 1.0])  # mean of samples 1..10
+    assert out[20] == pytest.approx([15.5, 0.0, 1.0])
+    assert CompassRead(0.0).sample(0, (1.0, 2.0, 3.0)) == [1.0, 2.0, 3.0]  # 0: every sample
+
+
+def test_imu_messages_carry_the_motion_of_the_ins_filters_delay_ago():
+    """RAW_IMU's rates are the truth of √2/(2π·20 Hz) = 11.3 ms before its time
+    (ArduPilot's INS low-pass), and none with ``ins_filter_hz = 0``."""
+    import numpy as np
+
+    from sitl.parameters import SimParams
+    from sitl.simulation import Simulation
+
+    for fc, want_ms in ((20.0, 11.25), (0.0, 0.0)):
+        sim = Simulation(SimParams(ideal_sensors=True, sensors=SensorParams(ins_filter_hz=fc)), seed=3, duration=40.0)
+        t, q_meas, q_true = [], [], []
+        for _ in range(3000):  # 30 s: the climb-out's pitch changes
+            sim.step()
+            t_us = sim.truth.t_us
+            q_meas.append(sim.imu_reading(t_us)[1][1])
+            q_true.append(sim.truth.q)
+            t.append(t_us * 1e-6)
+        t, q_meas, q_true = np.asarray(t), np.asarray(q_meas), np.asarray(q_true)
+        best = min(np.arange(0.0, 0.03, 0.00125),
+                   key=lambda d: float(np.mean((q_meas - np.interp(t - d, t, q_true)) ** 2)))
+        assert best * 1e3 == pytest.approx(want_ms, abs=1.3), fc

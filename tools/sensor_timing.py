@@ -1,17 +1,21 @@
 #!/usr/bin/env python3
-"""How old an autopilot's magnetometer readings are, measured against
-simulator truth (mavekf/decode/mag_age.py uses the result).
+"""How far behind their messages an autopilot's IMU and magnetometer data
+are, measured against simulator truth (mavekf/decode/imu_delay.py and
+mag_age.py use the results).
 
-Usage: python tools/mag_age.py FLIGHT.tlog[.xz]
+Usage: python tools/sensor_timing.py FLIGHT.tlog[.xz]
 
-Reads RAW_IMU (or SCALED_IMU) and the simulator's SIMSTATE from a tlog of
-ArduPilot SITL, keeps the IMU messages that carry a *new* field (the
-autopilot repeats the last one in between), and compares their
-tilt-compensated heading with the true heading of ``shift`` ms earlier
-(truth interpolated on the log's time stamps, the field levelled with the
-true roll and pitch of that instant). The shift with the smallest RMS is
-the readings' age; it prints the scan, the interval between new readings
-and half of it (the decoder's rule).
+Reads RAW_IMU (or SCALED_IMU) and the simulator's SIMSTATE (true attitude
+and body rates) from a tlog of ArduPilot SITL, or of mavekf-sitl.
+
+* The gyro: the RAW_IMU rates against the true rates of ``shift`` ms
+  earlier (truth interpolated on the log's time stamps); the shift with the
+  smallest RMS is the IMU's delay (ArduPilot's INS low-pass: 11.3 ms at 20 Hz).
+* The magnetometer: the IMU messages that carry a *new* field (the autopilot
+  repeats the last one in between), their tilt-compensated heading against
+  the true heading of ``shift`` ms earlier (levelled with the true roll and
+  pitch of that instant); the best shift is the readings' age, printed with
+  the interval between new readings and half of it (the decoder's rule).
 """
 
 from __future__ import annotations
@@ -31,30 +35,41 @@ def _read(path: str):
             out.write(f.read())
             path = out.name
     conn = mavutil.mavlink_connection(path)
-    imu, truth, last = [], [], None
+    imu, gyro, truth, last = [], [], [], None
     while (m := conn.recv_match(type=["RAW_IMU", "SCALED_IMU", "SIMSTATE"])) is not None:
         if m.get_type() == "SIMSTATE":
-            truth.append((m._timestamp, m.roll, m.pitch, m.yaw))
-        elif (field := (m.xmag, m.ymag, m.zmag)) != last:
+            truth.append((m._timestamp, m.roll, m.pitch, m.yaw, m.xgyro, m.ygyro, m.zgyro))
+            continue
+        gyro.append((m._timestamp, m.xgyro * 1e-3, m.ygyro * 1e-3, m.zgyro * 1e-3))
+        if (field := (m.xmag, m.ymag, m.zmag)) != last:
             last = field
             t_ap = m.time_usec * 1e-6 if hasattr(m, "time_usec") else m.time_boot_ms * 1e-3
             imu.append((m._timestamp, t_ap, *field))
-    return np.array(imu), np.array(truth)
+    return np.array(imu), np.array(gyro), np.array(truth)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("tlog")
     args = ap.parse_args()
-    imu, truth = _read(args.tlog)
+    imu, gyro, truth = _read(args.tlog)
     if len(imu) < 100 or len(truth) < 100:
         print("needs a tlog with RAW_IMU / SCALED_IMU and SIMSTATE (ArduPilot SITL)")
         return 2
+    g = gyro[np.arange(len(gyro)) > len(gyro) // 5]
+    scan = []
+    for shift in np.arange(0.0, 0.0401, 0.0025):
+        d = [g[:, 1 + i] - np.interp(g[:, 0] - shift, truth[:, 0], truth[:, 4 + i]) for i in range(3)]
+        scan.append((math.degrees(float(np.sqrt(np.mean(np.square(d))))), shift))
+    print("gyro: shift ms   RMS rate error (deg/s)")
+    for rms, shift in scan:
+        print(f"      {shift * 1000:8.1f}   {rms:.3f}")
+    print(f"the IMU's delay: {min(scan)[1] * 1000:.1f} ms (a 2-pole 20 Hz low-pass: 11.3 ms)")
     keep = np.arange(len(imu)) > len(imu) // 5  # after the alignment on the ground
     t, mx, my, mz = imu[keep, 0], imu[keep, 2], imu[keep, 3], imu[keep, 4]
     yaw_true = np.unwrap(truth[:, 3])
     best = (math.inf, 0.0)
-    print("shift ms   RMS heading error (deg, mean removed)")
+    print("magnetometer: shift ms   RMS heading error (deg, mean removed)")
     for shift in np.arange(0.0, 0.1501, 0.005):
         ts = t - shift
         phi = np.interp(ts, truth[:, 0], truth[:, 1])
@@ -65,7 +80,7 @@ def main() -> int:
         err = np.angle(np.exp(1j * (np.arctan2(-yh, xh) - psi)))
         rms = math.degrees(float(np.sqrt(np.mean((err - np.median(err)) ** 2))))
         best = min(best, (rms, shift))
-        print(f"{shift * 1000:8.0f}   {rms:.3f}")
+        print(f"              {shift * 1000:8.0f}   {rms:.3f}")
     interval = float(np.median(np.diff(imu[:, 1])))
     print(f"new readings every {interval * 1000:.1f} ms (autopilot clock); the smallest error at "
           f"{best[1] * 1000:.0f} ms; half the interval: {interval * 500:.1f} ms")
