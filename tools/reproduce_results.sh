@@ -43,6 +43,8 @@ arduplane_cascade|1|ArduPlane SITL flight: cascade, EKF3 and DCM rows|$MK bench 
 arduplane_ins|1|ArduPlane SITL flight: INS row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250
 arduplane_half_rho|1|Airspeed calibration: "read as 1/2 rho V^2" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/old.toml
 arduplane_no_slope|1|ArduPlane SITL flight: the cascade without the bias's temperature slope|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/noslope.toml
+arduplane_cascade_at_arrival|1|ArduPlane SITL flight: the cascade with IMU and magnetometer at their messages' times|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/arrival.toml
+arduplane_ins_at_arrival|1|ArduPlane SITL flight: the INS with IMU and magnetometer at their messages' times|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/arrival.toml
 arduplane_ins_d08|1|Full-state filter: "gps_delay_s = 0.08" row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d08.toml
 thin_25|1|The default at lower IMU rates: the flight's IMU thinned to 25 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu25.tlog 2
 lowrate_25_ins|1|The default at lower IMU rates: 25 Hz, INS|$MK bench reallog $CFG/plane_imu25.tlog --estimator ins --truth-wind 9@250
@@ -104,6 +106,7 @@ mkdir -p "$CFG"
 printf '[input]\nairspeed_ratio = 1.632653\n' > "$CFG/old.toml"
 printf '[input]\ngps_delay_s = 0.08\n' > "$CFG/d08.toml"
 printf '[estimator.attitude]\ngyro_bias_tempco_span_c = 0.0\n' > "$CFG/noslope.toml"
+printf '[input]\nmag_delay_s = 0.0\nimu_filter_delay_s = 0.0\n' > "$CFG/arrival.toml"
 today() { printf '[estimator.attitude]\nmanoeuvre_compensation = %s\ngyro_bias_time_constant_s = %s\nbias_max_manoeuvre_ratio = %s\nturn_model_error = %s\n' "$@"; }
 today false 100 1e9 0.0 > "$CFG/today.toml"
 today true 100 1e9 0.0 > "$CFG/residual.toml"
