@@ -76,3 +76,24 @@ def test_an_old_reading_is_fused_at_its_own_instant(delayed_flight, kind):
     lag_deg = math.degrees(0.06 * 9.80665 / 16.0)  # a·ψ' = 2.1°
     assert abs(mean_said) < 0.1 * lag_deg
     assert rms_said < 0.4 * rms_unsaid and rms_said < 0.25
+
+
+def test_the_ins_carries_a_reading_valid_between_two_filter_steps():
+    """At 50 Hz a reading's instant falls between filter steps: the INS fuses it
+    at the next one (up to 20 ms later) with its heading carried by the heading's
+    rate. The field here is the mean of those 40 and 60 ms before (valid 50 ms
+    before, between two samples), said 50 ms old; GPS lost in the turn as above.
+    Measured: yaw −0.04 / 0.19° (mean / RMS); fused without the carry −0.13 / 0.23°."""
+    fl = make_flight(duration_s=200.0, imu_hz=50.0, mag_every=1, pressure_every=2, gps_every=10,
+                     bank_deg=45.0, turn=TURN)
+    imu, out = fl.imu, []
+    for k, s in enumerate(imu):
+        mag = None
+        if k >= 3 and k % 5 == 0:
+            a, b = imu[k - 2].mag_gauss, imu[k - 3].mag_gauss
+            mag = tuple(0.5 * (x + y) for x, y in zip(a, b))
+        out.append(s._replace(mag_gauss=mag, mag_age_s=0.05 if mag is not None else 0.0))
+    fl.imu = out
+    fl.gps = [g for g in fl.gps if g.time_s < TURN[0] + 20.0]
+    mean, rms = _yaw_in_turn_deg(InsEstimator(_cfg()), fl)
+    assert abs(mean) < 0.08 and rms < 0.25

@@ -48,11 +48,13 @@ def test_arduplane_ins_at_least_as_good_as_ekf3(public_replay):
     compass mean, mavekf/decode/mag_age.py) 0.196 / 0.184 / 0.410°, 0.29 m, 0.13 m/s;
     with each IMU sample stamped before ArduPilot's 20 Hz INS low-pass (11.3 ms,
     mavekf/decode/imu_delay.py) and the estimate carried forward again to the message's
-    time 0.090 / 0.108 / 0.358°, 0.17 m, 0.13 m/s; against EKF3's 0.199 / 0.335 /
-    0.803°, 0.95 m, 0.57 m/s. Bounds ~15 % above ours, and at most EKF3's."""
+    time 0.090 / 0.108 / 0.358°, 0.17 m, 0.13 m/s; with the magnetometer's heading
+    carried over the up to one IMU interval between its validity and the filter step
+    that fuses it 0.089 / 0.108 / 0.319°, 0.17 m, 0.13 m/s; against EKF3's 0.199 /
+    0.335 / 0.803°, 0.95 m, 0.57 m/s. Bounds ~15 % above ours, and at most EKF3's."""
     res = compare(public_replay(ARDUPLANE, "ins")[1], parse_wind("9@250"))
     ours, ekf3 = res["rows"]["ours"], res["rows"]["autopilot"]
-    for q, bound in (("roll_deg", 0.105), ("pitch_deg", 0.125), ("yaw_deg", 0.41), ("hpos_m", 0.20),
+    for q, bound in (("roll_deg", 0.105), ("pitch_deg", 0.125), ("yaw_deg", 0.37), ("hpos_m", 0.20),
                      ("wind_vec_mps", 0.15)):
         assert ours[q]["rms"] < bound, q
         assert ours[q]["rms"] <= ekf3[q]["rms"], q

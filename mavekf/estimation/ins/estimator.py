@@ -181,6 +181,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._est: Optional[Estimate] = None
         self._est_valid = False
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
+        self._late = 0.0  # how long before the horizon state the measurement being fused is valid, s
         self._q_key: Optional[tuple] = None
         self._cov_dt = ic.covariance_period_s - 1e-9
         self._cov_a2 = ic.covariance_max_angle_rad ** 2
@@ -601,6 +602,9 @@ class InsEstimator(EstimatorBookkeeping):
             fused = False
             while meas and meas[0][0] <= ts:  # (t_valid, n, kind, data)
                 t, _, kind, data = heappop(meas)
+                # valid up to one filter step before the state (ts): the magnetometer's
+                # heading is carried to it (_fuse_mag); GPS and baro are not (RESULTS.md)
+                self._late = ts - t
                 self._fuse(t, kind, data)
                 fused = True
             if f.is_open:  # a baro nothing joined (_fuse_baro)
@@ -815,6 +819,12 @@ class InsEstimator(EstimatorBookkeeping):
             return  # heading undefined near vertical; the gyro carries it
         decl = math.atan2(b0[1], b0[0])
         psi_m = m.tilt_compensated_heading(x.q, mb, decl)
+        if self._late > 0.0:
+            # valid up to a filter step (20 ms at 50 Hz) before the state: carried to it
+            # with the heading's rate (0.7° at 36°/s, a 60° bank)
+            _, q_, r_ = self._rates
+            cr, ct = math.cos(roll), math.cos(pitch)
+            psi_m += (q_ * math.sin(roll) + r_ * cr) / ct * self._late
         self._t_mag = t
         if self._heading != "mag":
             if self._heading is None or not self._nav or f.sd(m.ATT + 2) > 2.0 * ic.mag_heading_noise_rad \
