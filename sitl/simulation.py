@@ -160,10 +160,8 @@ class Simulation:
         lat_steps = int(round(sp.gps_lag_s / self.dt))
         self.history = deque(maxlen=lat_steps + 1)
         self.shock_t0 = None
-        self.prev_truth = None
         self.truth = None
         self._evaluate()
-        self.prev_truth = self.truth
         self.truths.append(self.truth)
         self._gps_tick()
 
@@ -278,7 +276,6 @@ class Simulation:
 
     def step(self):
         """Advance one physics step."""
-        self.prev_truth = self.truth
         self.x = self.ac.rk4(self.x, self.k1, self.dt, self.ctrl, self.wind_ned, self.rho)
         self.t_us += self.dt_us
         self.wind.step(self.va_meas, self.dt)
@@ -291,9 +288,17 @@ class Simulation:
 
     # ------------------------------------------------------------------ sensors
     def _interp(self, t_us: int):
-        a, b = self.prev_truth, self.truth
-        if t_us >= b.t_us or b.t_us == a.t_us:
+        """(specific force, body rates, body field, die temperature) at t_us:
+        linear between the two remembered steps around it (the newest at or
+        after the last, the oldest before the first)."""
+        h = self.truths
+        i = len(h) - 1
+        while i > 0 and h[i - 1].t_us > t_us:
+            i -= 1
+        b = h[i]
+        if i == 0 or t_us >= b.t_us or b.t_us == h[i - 1].t_us:
             return b.sf, (b.p, b.q, b.r), b.mag_body, b.die_c
+        a = h[i - 1]
         f = (t_us - a.t_us) / (b.t_us - a.t_us)
         g = 1.0 - f
         sf = tuple(g * x + f * y for x, y in zip(a.sf, b.sf))
@@ -301,26 +306,12 @@ class Simulation:
         mb = tuple(g * x + f * y for x, y in zip(a.mag_body, b.mag_body))
         return sf, w, mb, g * a.die_c + f * b.die_c
 
-    def _motion_at(self, t_us: int):
-        """(specific force, body rates) at t_us, interpolated in the last steps."""
-        h = self.truths
-        for i in range(len(h) - 1, 0, -1):
-            a, b = h[i - 1], h[i]
-            if a.t_us <= t_us:
-                f = (t_us - a.t_us) / (b.t_us - a.t_us) if b.t_us > a.t_us else 1.0
-                f = 1.0 if f > 1.0 else f
-                g = 1.0 - f
-                return (tuple(g * x + f * y for x, y in zip(a.sf, b.sf)),
-                        (g * a.p + f * b.p, g * a.q + f * b.q, g * a.r + f * b.r))
-        a = h[0]
-        return a.sf, (a.p, a.q, a.r)
-
     def imu_reading(self, t_us: int, second: bool = False):
         """(accel m/s², gyro rad/s, mag gauss, die temperature °C) at t_us in the last step:
         the motion of the INS filters' delay before t_us, the compass's last read."""
         sf, w, mb, die = self._interp(t_us)
         if self.ins_delay_us:
-            sf, w = self._motion_at(t_us - self.ins_delay_us)
+            sf, w, _, _ = self._interp(t_us - self.ins_delay_us)
         imu, mag, compass = (self.imu2, self.mag2, self.compass2) if second else (self.imu, self.mag, self.compass)
         acc, gyr = imu.sample(t_us * 1e-6, sf, w, die)
         noise = 0.0 if self.p.ideal_sensors else self.fault_rng.gauss(0.0, self.p.sensors.temp_sensor_noise_c)
