@@ -154,10 +154,7 @@ class DataflashDecoder(LogDecoder):
             age = self._mag_age.averaged(self._t_mag, t - self._t_mag)
         self.accepted["imu"] += 1
         # logged after ArduPilot's INS low-pass: stamped at its time of validity (imu_delay.py)
-        d = self.imu_delay_s = self._imu_delay.ardupilot_s
-        if d:
-            t -= d
-            age = age - d if age > d else 0.0
+        t, age, self.imu_delay_s = self._imu_delay.stamp(t, age, True)
         return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age)]
 
     def _mag_msg(self, m):

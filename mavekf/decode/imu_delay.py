@@ -56,6 +56,14 @@ class ImuFilterDelay:
         """The delay of any other autopilot's, s."""
         self.params: dict = {}
 
+    def stamp(self, t: float, mag_age_s: float, ardupilot: bool) -> tuple:
+        """``(time of validity, the field's age counted from it, the delay
+        taken off)`` of an IMU sample whose message is stamped ``t``."""
+        d = self.ardupilot_s if ardupilot else self.other_s
+        if not d:
+            return t, mag_age_s, 0.0
+        return t - d, (mag_age_s - d if mag_age_s > d else 0.0), d
+
     def wanted_params(self, autopilot_type) -> tuple:
         return () if autopilot_type == 12 else tuple(n for n in ARDUPILOT_PARAMS if n not in self.params)
 
@@ -66,7 +74,7 @@ class ImuFilterDelay:
             return
         self.params[name] = value
         s = butterworth2_delay_s(float(value))
-        if not 0.0 <= s <= _MAX_S:
+        if value < 0.0 or not s <= _MAX_S:
             self.events.append(("imu_delay", f"INS_GYRO_FILTER={value:g} Hz is no filter an autopilot flies on: ignored"))
             return
         if self.forced:

@@ -28,9 +28,25 @@ error of the state.
 
 from __future__ import annotations
 
+import math
+
+MAX_SETTING_S = 0.1
+"""``[input] mag_delay_s`` at most this: the estimators fuse a reading at its
+own instant up to 0.1 s back (mavekf/estimation/frontend.py ``MAX_MAG_AGE_S``)."""
+
 MAX_INTERVAL_S = 0.5
 """A longer interval between new readings is a gap (or a field too steady to
 change by a count), not the sensor's rate: not tracked."""
+
+
+def checked_setting(setting_s: float) -> float:
+    """``[input] mag_delay_s`` as given, or a ConfigError (a decoder checks it
+    when it is made, not at the first reading)."""
+    if not (math.isfinite(setting_s) and setting_s <= MAX_SETTING_S):
+        from mavekf.config import ConfigError
+
+        raise ConfigError(f"input.mag_delay_s: must be <= {MAX_SETTING_S:g} s (< 0 = the autopilot's), got {setting_s!r}")
+    return setting_s
 
 
 class MagAge:
@@ -39,7 +55,7 @@ class MagAge:
     __slots__ = ("setting", "interval", "t_new")
 
     def __init__(self, setting_s: float = -1.0):
-        self.setting = setting_s
+        self.setting = checked_setting(setting_s)
         """>= 0: this age for every reading; negative: the rule above."""
         self.interval = 0.0
         """The interval between new readings, low-passed (0 before two), s."""

@@ -61,7 +61,7 @@ from typing import Optional
 from mavekf.config import InputConfig
 from mavekf.constants import G0
 from mavekf.decode.autopilot_params import AutopilotParams
-from mavekf.decode.mag_age import MagAge
+from mavekf.decode.mag_age import MagAge, checked_setting
 from mavekf.decode.timebase import DUPLICATE, REORDERED, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
@@ -190,6 +190,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         self._pmin_hpa = cfg.min_static_pa / 100.0
         self._pmax_hpa = cfg.max_static_pa / 100.0
         self._last_mag: dict = {}
+        checked_setting(cfg.mag_delay_s)
         self._mag_age: dict = {}  # message name -> MagAge
         self._last_press: dict = {}
         self._last_gps: dict = {}
@@ -380,13 +381,8 @@ class MavlinkDecoder(DecoderBookkeeping):
         temp = getattr(m, "temperature", 0)  # a MAVLink 2 extension field
         self.accepted["imu"] += 1
         age = self._age_of_mag(name, t) if mag is not None else 0.0
-        # stamped at its time of validity, behind the autopilot's own low-pass (imu_delay.py);
-        # the field's age counts from there
-        d = self._imu_delay.ardupilot_s if self.autopilot_type in _ARDUPILOT_OR_UNKNOWN else self._imu_delay.other_s
-        self.imu_delay_s = d
-        if d:
-            t -= d
-            age = age - d if age > d else 0.0
+        # stamped at its time of validity, behind the autopilot's own low-pass (imu_delay.py)
+        t, age, self.imu_delay_s = self._imu_delay.stamp(t, age, self.autopilot_type in _ARDUPILOT_OR_UNKNOWN)
         return [ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None,
                           self.tb.boot, age)]
 
@@ -423,7 +419,8 @@ class MavlinkDecoder(DecoderBookkeeping):
                         self._bad_values("HIGHRES_IMU.mag", (mx, my, mz))
                 self.accepted["imu"] += 1
                 age = self._age_of_mag("HIGHRES_IMU", t) if mag is not None else 0.0
-                out.append(ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age))
+                ti, age, self.imu_delay_s = self._imu_delay.stamp(t, age, False)  # PX4: unfiltered unless configured
+                out.append(ImuSample(ti, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age))
         if want_p:
             psel.last_t = t
             pa, dp = m.abs_pressure, m.diff_pressure

@@ -151,6 +151,7 @@ class UlogDecoder(LogDecoder):
                                 ("sensor_combined.reordered" if code == 2 else "sensor_combined.time_suspect"))
         mag, self._mag = self._mag, None
         age = self._mag_age.sampled(t - self._t_mag) if mag is not None else 0.0  # PX4 publishes each sample as read
+        t, age, self.imu_delay_s = self._imu_delay.stamp(t, age, False)  # unfiltered unless configured (imu_delay.py)
         self.accepted["imu"] += 1
         return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, None, self.tb.boot, age)]
 

@@ -108,6 +108,19 @@ def test_imu_samples_are_stamped_before_the_autopilots_low_pass(wire):
     hr = mavlink.MAVLink_highres_imu_message(2_000_000, 0.1, -0.2, -9.7, 0.01, 0.02, -0.03, 0.2, 0.0, 0.4, 1001.5, 0.9, 100.0, 35.0, 0x3F, 0)
     t, d = first_t(None, [heartbeat(1, autopilot=12), hr])
     assert d == 0.0 and t == 2.0
+    t, d = first_t(InputConfig(imu_filter_delay_s=0.004), [heartbeat(1, autopilot=12), hr])
+    assert d == 0.004 and t == pytest.approx(1.996)  # the config's value for any autopilot
+    negative = mavlink.MAVLink_param_value_message(b"INS_GYRO_FILTER", -5.0, mavlink.MAV_PARAM_TYPE_INT16, 1, 0)
+    t, d = first_t(None, [heartbeat(1), negative, raw_imu(2_000_000)])
+    assert d == pytest.approx(AP_IMU_DELAY)  # no filter has a negative cut-off: ignored
+
+
+def test_out_of_range_timing_settings_are_refused_when_the_decoder_is_made():
+    from mavekf.config import ConfigError
+
+    for cfg in (InputConfig(mag_delay_s=0.5), InputConfig(mag_delay_s=math.inf), InputConfig(imu_filter_delay_s=0.3)):
+        with pytest.raises(ConfigError):
+            MavlinkDecoder(cfg)
 
 
 def test_scaled_imu2_units_and_forced_source(wire):
