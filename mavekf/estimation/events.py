@@ -30,8 +30,9 @@ class EstimatorEvent(NamedTuple):
     kind: str
     """Stable identifier: ``aligned``, ``stage_reset``, ``estimator_reset``,
     ``gps_lost``, ``gps_fused``, ``source`` (a sensor or heading source
-    chosen or dropped), ``imu_rate``, ``origin``, ``field`` (magnetic field
-    model), ``vehicle``, ``info``."""
+    chosen or dropped), ``imu_rate``, ``rough_rates`` (the IMU's rates too
+    rough for their sample rate: the INS widened its gyro noise), ``origin``,
+    ``field`` (magnetic field model), ``vehicle``, ``info``."""
     severity: Severity
     text: str
     """The line for STATUSTEXT and logs."""

@@ -645,6 +645,27 @@ class InsConfig:
     ArduPlane SITL flight roll/pitch/yaw 0.203/0.212/0.659 →
     0.197/0.192/0.597°, mission yaw 0.87/1.03 → 0.82/0.98° cruise/loiter,
     cruise roll 0.159 → 0.167°)."""
+    rate_roughness_weight: float = 1.0 / 12.0
+    """The gyro noise grows with how rough the sampled rates are
+    (``InsEstimator._roughness``): the trapezoid of two rate samples is the
+    attitude increment only if the rate between them is smooth. A sample
+    that carries an error ``w`` the path between samples does not explain
+    (frame vibration through the INS filter, a copter's control loop at
+    10-20 Hz, aliasing) makes the step err by ``dt (w₁ + w₂)/2``, variance
+    ``dt² σ_w²/2``; white ``w`` gives the second difference
+    ``ω₂ − 2ω₁ + ω₀`` the variance ``6 σ_w²``, so the step's variance is
+    ``dt² E[(Δ²ω)²]/12`` and the added density² ``dt E[(Δ²ω)²]/12`` (this
+    weight, per axis averaged over the three). A smooth rate path adds
+    almost nothing (ArduPlane SITL at 50 Hz: 2e-4 rad/s/√Hz beside the
+    7e-4, the simulated mission at 100 Hz 1e-5); the real ArduCopter
+    DataFlash log of the public set, 50 Hz of a rough roll axis (Δ²ω
+    0.48 rad/s RMS), 1.2e-2, and there the scale, bias and magnetometer
+    offset states no longer absorb the integration's error (in flight,
+    against the autopilot: roll / yaw 2.26 / 6.99° → docs/RESULTS.md).
+    0 turns it off."""
+    rate_roughness_time_constant_s: float = 1.0
+    """Averaging time of ``E[(Δ²ω)²]``: vibration starts with the motors
+    and changes with throttle over seconds."""
     accel_noise_mps2_rthz: float = 0.035
     """Accelerometer white noise density in flight, m/s²/√Hz (velocity
     random walk): ~10× the datasheet's 100-400 µg/√Hz for vibration (PX4
@@ -891,6 +912,8 @@ class EstimatorConfig:
                 ("ins.scale_learning_weight", self.ins.scale_learning_weight, 0.0, 1.0),
                 ("ins.gps_height_correlation_s", self.ins.gps_height_correlation_s, 0.0, math.inf),
                 ("ins.max_gyro_scale", self.ins.max_gyro_scale, 0.0, 1.0),
+                ("ins.rate_roughness_weight", self.ins.rate_roughness_weight, 0.0, 1.0),
+                ("ins.rate_roughness_time_constant_s", self.ins.rate_roughness_time_constant_s, 1e-3, math.inf),
                 # (a negative time would act as 0: a reset at the second rejection)
                 ("ins.gps_reset_time_s", self.ins.gps_reset_time_s, 0.0, math.inf),
                 ("ins.baro_reset_time_s", self.ins.baro_reset_time_s, 0.0, math.inf),

@@ -376,6 +376,41 @@ def test_gyro_scale_state_learns_a_scale_error_in_turns():
     assert res["states"][0][0] < res["pinned"][0][0], res  # roll
 
 
+def test_rough_rate_samples_raise_the_gyro_noise():
+    """Rate samples with errors the path between them does not explain
+    (vibration through a 20 Hz INS filter sampled at 50 Hz, the roll axis
+    roughest, as on the ArduCopter DataFlash log): the trapezoid's error is
+    then far above the configured gyro noise, and the filter that measures
+    it from the second differences keeps roll and heading where the one
+    with the fixed noise lets the bias, scale and magnetometer states take
+    the error. A smooth flight keeps the configured noise exactly."""
+    rng = np.random.default_rng(7)
+    res = {}
+    for sigma in (0.0, 0.1):
+        fl = make_flight(duration_s=240.0, imu_hz=50.0, mag_every=5, pressure_every=2, gps_every=10,
+                         turn=(60.0, 160.0), bank_deg=30.0)
+        w = rng.normal(0.0, 1.0, (len(fl.imu), 3)) * np.array([sigma, sigma / 3, sigma / 6])
+        fl.imu = [s._replace(p_rps=s.p_rps + a, q_rps=s.q_rps + b, r_rps=s.r_rps + c) for s, (a, b, c) in zip(fl.imu, w)]
+        for name, weight in (("measured", 1.0 / 12.0), ("fixed", 0.0)):
+            est = InsEstimator(_cfg(gps_delay_s=0.0, rate_roughness_weight=weight))
+            texts: list = []
+            top = [0]
+
+            def step(e, _truth):
+                texts.extend(ev.text for ev in e.pop_events())
+                top[0] = max(top[0], e._rough_level)
+
+            pairs = run(est, fl, on_step=step)
+            res[sigma, name] = (_errors(pairs, 60.0), top[0], any("rates rough" in t for t in texts))
+    # smooth rates: the configured noise but for a step at the roll-in's corners
+    assert res[0.0, "measured"][1] <= 1 and not res[0.0, "measured"][2], res
+    assert np.allclose(res[0.0, "measured"][0], res[0.0, "fixed"][0], rtol=0.02), res
+    (roll, _, yaw, _), level, told = res[0.1, "measured"]  # level: the highest reached
+    (roll0, _, yaw0, _), _, _ = res[0.1, "fixed"]
+    assert level >= 7 and told, res  # 0.1 rad/s at 50 Hz: ~3e-3 rad/s/√Hz beside 7e-4
+    assert roll < 0.65 * roll0 and yaw < 0.5 * yaw0, res  # measured 1.1 against 2.0°, 1.1 against 2.9°
+
+
 @pytest.mark.parametrize("pressure_every", [1, 5])
 def test_sideslip_fused_at_its_own_rate(pressure_every):
     """β = 0 at ``sideslip_max_rate_hz`` whatever the pitot's rate (100 or

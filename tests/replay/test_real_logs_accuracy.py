@@ -113,3 +113,29 @@ def test_dataflash_copter_49hz_and_its_crash(public_replay):
     upright_ours = t_est[np.abs(np.degrees(E[:, EST_INDEX["roll"]])) <= 150.0][-1]
     upright_ap = R[np.abs(np.degrees(R[:, 2])) <= 150.0][-1, 1]
     assert upright_ours - upright_ap < 2.5  # the 1 s reach check, not the 5 s gate timer
+
+
+def test_log171_ins_in_flight_follows_the_autopilot(public_replay):
+    """The real ArduCopter DataFlash log at 50 Hz, in flight (take-off at
+    80 s to the crash at 236 s), against ArduCopter's own EKF (ATT). Its
+    roll gyro is rough (second differences 0.48 rad/s RMS, 80 times the
+    ArduPlane SITL flight's): with the configured gyro noise the filter's
+    gyro scales ran to their ±10 % clamp and its magnetometer offset to
+    −11° through a pirouette, roll / pitch / yaw 2.26 / 1.49 / 6.99° RMS;
+    with the noise measured from the rates' roughness
+    (``InsConfig.rate_roughness_weight``) 1.67 / 1.51 / 3.87°. ArduCopter's
+    DCM (AHR2) differs from its EKF by 0.99 / 0.53 / 4.46° there."""
+    import math
+
+    import numpy as np
+
+    from mavekf.evaluation import error_series
+
+    _, rec = public_replay("dronekit__dronekit-la-testdata__log171.bin", "ins")
+    errors = error_series(rec, "autopilot", pairing="nearest", clock="autopilot")
+    rms = {}
+    for q in ("roll_deg", "pitch_deg", "yaw_deg"):
+        t, e = np.asarray(errors[q].time_s), np.asarray(errors[q].error)
+        e = e[np.isfinite(e) & (t > 80.0) & (t < 236.0)]
+        rms[q] = math.sqrt(np.mean(e ** 2))
+    assert rms["roll_deg"] < 1.9 and rms["pitch_deg"] < 1.75 and rms["yaw_deg"] < 4.4, rms

@@ -84,6 +84,9 @@ from .filter import InsFilter
 
 NAN = math.nan
 _RATE_SAMPLES = 8
+ROUGH_STEP = 1.25  # the gyro noise's levels for rough rates (_roughness)
+ROUGH_TELL = 4.0  # ... and the one that is reported
+_LOG_ROUGH_STEP = math.log(ROUGH_STEP)
 _VA = (m.VEL, m.VEL + 1, m.VEL + 2, m.WIND, m.WIND + 1)
 _SCALE_ONLY = (m.SCALE,)
 _N = m.N_STATES
@@ -123,6 +126,7 @@ class InsEstimator(EstimatorBookkeeping):
         self.pitot = AirspeedHealth(self.cfg.air_data.pitot_health)
         self._mag_offset: Optional[tuple] = None  # (offset, σ) learnt before a re-alignment or reset
         self._calibration: dict = {}  # state index → (value, σ) of the sensors' learnt calibration, kept likewise
+        self._rough_told = False  # the rough rates' notice, once a flight
         self._setup()
 
     # ------------------------------------------------------------------ setup
@@ -183,6 +187,9 @@ class InsEstimator(EstimatorBookkeeping):
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
         self._late = 0.0  # how long before the horizon state the measurement being fused is valid, s
         self._q_key: Optional[tuple] = None
+        self._rough = 0.0  # E[(Δ²ω)²] averaged over the axes, (rad/s)² (ic.rate_roughness_weight)
+        self._rough_prev: Optional[tuple] = None  # the rates of the sample before _last
+        self._rough_level = 0  # gyro noise × ROUGH_STEP ** level
         self._cov_dt = ic.covariance_period_s - 1e-9
         self._cov_a2 = ic.covariance_max_angle_rad ** 2
         self._max_var = ([0.6 ** 2] * 2 + [4.0 ** 2] + [1e4] * 3 + [1e8] * 3 + [1.0] * 3 + [100.0] * 3
@@ -374,6 +381,7 @@ class InsEstimator(EstimatorBookkeeping):
                 P[i, i] += gr * gr
                 P[m.VEL + i, m.VEL + i] += (G0 * gr) ** 2
             last = self._last
+        self._roughness(p, q, r, last, dt, gap)
         # trapezoid of the two samples: the rate path in between is not known
         h = 0.5 * dt
         da = (h * (p + last[0]), h * (q + last[1]), h * (r + last[2]))
@@ -399,6 +407,31 @@ class InsEstimator(EstimatorBookkeeping):
             self._acc = da + dv
             self._acc_dt = acc_dt
         self._advance(t - self._horizon_lag)
+
+    def _roughness(self, p: float, q: float, r: float, last: tuple, dt: float, gap: float) -> None:
+        """Average the rates' second differences (this sample's ``p q r``,
+        ``last`` and the one before it; none across a gap) and set the gyro
+        noise's level from them (``InsConfig.rate_roughness_weight``):
+        quantised in steps of ``ROUGH_STEP`` so that Q is rebuilt only when
+        the level moves, and told once when it first reaches ×``ROUGH_TELL``."""
+        ic = self.ic
+        prev, self._rough_prev = self._rough_prev, last
+        if prev is None or gap or ic.rate_roughness_weight <= 0.0:
+            return
+        k = dt / ic.rate_roughness_time_constant_s
+        d2p, d2q, d2r = p - 2.0 * last[0] + prev[0], q - 2.0 * last[1] + prev[1], r - 2.0 * last[2] + prev[2]
+        d2 = (d2p * d2p + d2q * d2q + d2r * d2r) * (1.0 / 3.0)
+        self._rough += (d2 - self._rough) * (k if k < 1.0 else 1.0)
+        n0 = ic.gyro_noise_rps_rthz
+        ratio2 = 1.0 + ic.rate_roughness_weight * dt * self._rough / (n0 * n0)
+        level = int(round(0.5 * math.log(ratio2) / _LOG_ROUGH_STEP))
+        if level != self._rough_level:
+            self._rough_level = level
+            if not self._rough_told and ROUGH_STEP ** level >= ROUGH_TELL:
+                self._rough_told = True
+                self._event(notice("rough_rates", f"IMU rates rough (vibration, or motion faster than the "
+                                                  f"{1.0 / dt:.0f} Hz samples resolve): gyro noise x"
+                                                  f"{ROUGH_STEP ** level:.0f}", "attitude"))
 
     def _count_reset(self, stage: str, reason: str) -> None:
         self.resets[stage] = self.resets.get(stage, 0) + 1
@@ -580,12 +613,13 @@ class InsEstimator(EstimatorBookkeeping):
         steps, meas = self._imuq.items, self._measq.heap
         while steps and steps[0][0] <= horizon_t:
             ts, da, dv, dt = steps.popleft()
-            key = (self._wind_active, self._scale_active)
+            key = (self._wind_active, self._scale_active, self._rough_level)
             if key != self._q_key:  # Q = Q1·dt + Q3·dt³ (only the position term is cubic)
                 # (the key changes in a fusion, which predicted the covariance
                 # first: the interval before it keeps the old noise)
                 self._q_key = key
-                q1 = m.process_noise(1.0, ic.gyro_noise_rps_rthz, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
+                gyro_noise = ic.gyro_noise_rps_rthz * ROUGH_STEP ** self._rough_level
+                q1 = m.process_noise(1.0, gyro_noise, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
                                      ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
                                      ic.mag_offset_psd, self._wind_active, self._scale_active, ic.gyro_scale_psd,
                                      ic.mag_deviation_psd if ic.mag_fusion == "heading" else 0.0)
