@@ -263,6 +263,20 @@ class InputConfig:
     reject_log_interval_s: float = 10.0
     """Log each rejection reason at most once per this many seconds."""
 
+    def __post_init__(self) -> None:
+        # the decoders' own checks of the timing and airspeed settings, run
+        # when the file is read: a bad value is then one line naming the
+        # file, not a traceback from inside the replay or the daemon
+        from mavekf.decode.airspeed_calibration import AirspeedCalibration
+        from mavekf.decode.gps_delay import GpsDelay
+        from mavekf.decode.imu_delay import ImuFilterDelay
+        from mavekf.decode.mag_age import checked_setting
+
+        GpsDelay(self, [])
+        ImuFilterDelay(self, [])
+        checked_setting(self.mag_delay_s)
+        AirspeedCalibration(self, [])
+
 
 @dataclass
 class LinkConfig:

@@ -115,10 +115,23 @@ def test_imu_samples_are_stamped_before_the_autopilots_low_pass(wire):
     assert d == pytest.approx(AP_IMU_DELAY)  # no filter has a negative cut-off: ignored
 
 
-def test_out_of_range_timing_settings_are_refused_when_the_decoder_is_made():
-    from mavekf.config import ConfigError
+def test_out_of_range_timing_settings_are_refused_when_the_config_is_read(tmp_path):
+    """Refused where the file is read (one line naming it, what `mavekf
+    replay` and `run` print) and by a decoder given a config built past
+    those checks."""
+    from mavekf.config import ConfigError, load_config
 
-    for cfg in (InputConfig(mag_delay_s=0.5), InputConfig(mag_delay_s=math.inf), InputConfig(imu_filter_delay_s=0.3)):
+    bad = (("mag_delay_s", 0.5), ("mag_delay_s", math.inf), ("imu_filter_delay_s", 0.3), ("gps_delay_s", 2.0),
+           ("default_gps_delay_s", -0.1), ("default_airspeed_ratio", 0.0), ("airspeed_ratio", -1.0))
+    for key, value in bad:
+        with pytest.raises(ConfigError, match=key):
+            InputConfig(**{key: value})
+        f = tmp_path / "bad.toml"
+        f.write_text(f"[input]\n{key} = {'inf' if value == math.inf else value}\n")
+        with pytest.raises(ConfigError, match=f"bad.toml: input.{key}"):
+            load_config(f)
+        cfg = InputConfig()
+        setattr(cfg, key, value)  # past __post_init__
         with pytest.raises(ConfigError):
             MavlinkDecoder(cfg)
 
