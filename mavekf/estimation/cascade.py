@@ -74,6 +74,7 @@ from .bookkeeping import EstimatorBookkeeping
 from .events import notice, warning
 from .frontend import GyroBias, ImuInput, InputFrontEnd
 from .gyro_bias import GyroBiasLearner
+from .hard_iron import HardIronLearner
 from .heading_control import HeadingControl
 from .heading_stage import HeadingStage
 from .manoeuvre import ManoeuvreReference
@@ -103,6 +104,8 @@ class CascadedEKF(EstimatorBookkeeping):
         self.bias = GyroBiasLearner(self.cfg.attitude, bias)
         # the pitot against GPS and wind; it and its verdict outlive resets
         self.pitot = AirspeedHealth(self.cfg.air_data.pitot_health)
+        # the magnetometer's hard iron, likewise (off by default: heading.hard_iron_initial_sd_gauss)
+        self.hard_iron = HardIronLearner(self.cfg.heading) if self.cfg.heading.hard_iron_initial_sd_gauss > 0.0 else None
         self._setup()
 
     def _setup(self) -> None:
@@ -117,7 +120,8 @@ class CascadedEKF(EstimatorBookkeeping):
         self.mag = fe.magnetics
         self.sup = AttitudeSupervisor(c)
         self.aligner = Aligner(c)
-        self.headc = HeadingControl(c, self.hdg, self.att, self.mag, self.bias, self._event, self._count_reset)
+        self.headc = HeadingControl(c, self.hdg, self.att, self.mag, self.bias, self._event, self._count_reset,
+                                    self.hard_iron)
         alt = self.alt
         self.navc = NavigationControl(c, self.nav, self.att, self.headc, fe, self._event, self._reject,
                                       self._count_reset, self.pitot, lambda: alt.v if alt.initialised else 0.0)

@@ -32,6 +32,7 @@ from typing import Callable, Optional
 from .attitude_stage import AttitudeStage
 from .events import EstimatorEvent, notice
 from .gyro_bias import GyroBiasLearner
+from .hard_iron import HardIronLearner
 from .heading_stage import HeadingStage
 from .magnetics import Magnetics, tilt_compensated_heading
 from .navigation_stage import NavigationStage, triangle_heading
@@ -62,8 +63,9 @@ class HeadingControl:
 
     def __init__(self, cfg: EstimatorConfig, hdg: HeadingStage, att: AttitudeStage, mag: Magnetics,
                  bias: GyroBiasLearner, event: Callable[[EstimatorEvent], None],
-                 count_reset: Callable[[str, str], None]):
+                 count_reset: Callable[[str, str], None], hard_iron: Optional[HardIronLearner] = None):
         self.hdg, self.att, self.mag, self.bias = hdg, att, mag, bias
+        self.hard_iron = hard_iron  # learns from each reading and removes the body-axes offset it learnt
         self._event, self._count_reset = event, count_reset
         hc = cfg.heading
         self.hc = hc
@@ -130,6 +132,8 @@ class HeadingControl:
         """One calibrated body-axes reading (checked and decimated by the
         front-end), ``age`` s old: fused against the roll, pitch and heading
         of its own instant."""
+        if self.hard_iron is not None:
+            mb = self.hard_iron.update(mb, t - age)
         tm = self.t_mag
         dtm = t - tm if tm is not None and t > tm else 0.0
         att, hdg = self.att, self.hdg

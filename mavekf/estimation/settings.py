@@ -299,6 +299,37 @@ class HeadingConfig:
     course_heading_noise_rad: float = 0.05
     """σ added to the course-derived heading measurement (sideslip), rad."""
 
+    hard_iron_initial_sd_gauss: float = 0.0
+    """Extension, off by default (:mod:`~mavekf.estimation.hard_iron`,
+    docs/estimator.md §14.4): the magnetometer's residual hard iron, a
+    body-axes offset, learnt in flight from the readings' sphere (one field
+    magnitude at any attitude) and removed before stage 2; this is its prior
+    σ per axis, gauss. 0.02 for a compass known to be poorly calibrated (a
+    30-150 mgauss residual cost the cascade 4.9-29° of yaw on the ArduPlane
+    flight, 0.83° with it). Off by default because a field that changes
+    with the motors' current is not a sphere: on the real ArduCopter log
+    the take-off's current was learnt as 24 mgauss of horizontal offset
+    and the yaw went 4.0 → 7.4° from the autopilot's; the simulator's 1 %
+    soft iron, as large as its 5 mgauss hard iron, also leaves the fit
+    5-10 mgauss off (mission yaw mean absolute error 1.42 → 1.10° in
+    cruise on average, seeds 1 and 3 worse)."""
+    hard_iron_noise_gauss: float = 0.02
+    """σ per axis of a reading about the sphere, gauss: the sensor's noise
+    (LSM303D/HMC5883: ~5 mgauss) and the soft iron a sphere does not model
+    (1 % of a 0.5 gauss field)."""
+    hard_iron_psd_gauss2ps: float = 2.0e-8
+    """Random walk of the offset, gauss²/s (1 mgauss per √min: cables and
+    payload currents move it slowly)."""
+    hard_iron_gate_chi2: float = 9.0
+    """A reading whose m·m is beyond this (3σ) of the sphere teaches nothing
+    (a current switched on, a disturbed field)."""
+    hard_iron_limit_gauss: float = 0.2
+    """Clamp of the learnt offset per axis, gauss (a residual beyond it is no
+    calibration's: the sensor is broken or beside a magnet)."""
+    hard_iron_max_rate_hz: float = 10.0
+    """Readings learnt from at most this often (ArduPilot reads its compass
+    at 10 Hz; RAW_IMU repeats each reading)."""
+
 
 @dataclass
 class NavigationConfig:
