@@ -93,6 +93,20 @@ LONGEST_FIRST = ("tests/estimation/test_ins.py", "tests/faults/test_pitot_blocka
                  "tests/replay/test_replay_public_logs_ins.py", "tests/replay/test_replay_cli.py")
 
 
+@pytest.fixture(scope="session")
+def load_tool():
+    """``load_tool(NAME)`` → the module ``tools/NAME.py`` (the tools are scripts, not a package)."""
+    import importlib.util
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[1] / "tools" / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+
+    return load
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "realtime: asserts wall-clock behaviour; runs alone under pytest-xdist")
     # the controller names the run, so that it can remove the workers' lock files after it

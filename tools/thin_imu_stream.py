@@ -11,11 +11,8 @@ rates", uses it to show which estimator to prefer below the autopilot's rate.
 
 from __future__ import annotations
 
-import lzma
-import shutil
 import struct
 import sys
-import tempfile
 from pathlib import Path
 
 IMU_TYPES = ("RAW_IMU", "SCALED_IMU2", "SCALED_IMU3")
@@ -25,13 +22,10 @@ def thin(src: Path, dst: Path, keep_one_in: int) -> dict:
     """Copy ``src`` to ``dst`` keeping one IMU message in ``keep_one_in`` per type; returns the counts kept."""
     from pymavlink import mavutil
 
-    with tempfile.TemporaryDirectory() as tmp:
-        if src.suffix == ".xz":  # mavutil reads plain tlogs only
-            plain = Path(tmp) / src.stem
-            with lzma.open(src) as f, open(plain, "wb") as g:
-                shutil.copyfileobj(f, g)
-            src = plain
-        conn = mavutil.mavlink_connection(str(src), dialect="ardupilotmega")
+    from mavekf.link.log_files import plain_file
+
+    with plain_file(src) as plain:  # mavutil reads plain tlogs only
+        conn = mavutil.mavlink_connection(str(plain), dialect="ardupilotmega")
         seen: dict = {}
         kept: dict = {}
         with open(dst, "wb") as out:

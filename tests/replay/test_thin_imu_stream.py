@@ -2,21 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 import struct
-from pathlib import Path
-
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "thin_imu_stream.py"
 
 
-def _tool():
-    spec = importlib.util.spec_from_file_location("thin_imu_stream", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_one_imu_message_in_n_is_kept_and_the_rest_copied(tmp_path):
+def test_one_imu_message_in_n_is_kept_and_the_rest_copied(tmp_path, load_tool):
     from pymavlink import mavutil
     from pymavlink.dialects.v20 import ardupilotmega as mav
 
@@ -29,7 +18,7 @@ def test_one_imu_message_in_n_is_kept_and_the_rest_copied(tmp_path):
             if k % 4 == 0:
                 f.write(struct.pack(">Q", int(t * 1e6)) + m.heartbeat_encode(1, 3, 0, 0, 0).pack(m))
     dst = tmp_path / "out.tlog"
-    assert _tool().thin(src, dst, 3) == {"RAW_IMU": 4}
+    assert load_tool("thin_imu_stream").thin(src, dst, 3) == {"RAW_IMU": 4}
     conn = mavutil.mavlink_connection(str(dst), dialect="ardupilotmega")
     got = []
     while (msg := conn.recv_msg()) is not None:
