@@ -676,24 +676,29 @@ class InsConfig:
     ArduPlane SITL flight roll/pitch/yaw 0.203/0.212/0.659 →
     0.197/0.192/0.597°, mission yaw 0.87/1.03 → 0.82/0.98° cruise/loiter,
     cruise roll 0.159 → 0.167°)."""
-    rate_roughness_weight: float = 1.0 / 12.0
+    rate_roughness_weight: float = 1.0 / 40.0
     """The gyro noise grows with how rough the sampled rates are
     (``InsEstimator._roughness``): the trapezoid of two rate samples is the
     attitude increment only if the rate between them is smooth. A sample
     that carries an error ``w`` the path between samples does not explain
     (frame vibration through the INS filter, a copter's control loop at
     10-20 Hz, aliasing) makes the step err by ``dt (w₁ + w₂)/2``, variance
-    ``dt² σ_w²/2``; white ``w`` gives the second difference
-    ``ω₂ − 2ω₁ + ω₀`` the variance ``6 σ_w²``, so the step's variance is
-    ``dt² E[(Δ²ω)²]/12`` and the added density² ``dt E[(Δ²ω)²]/12`` (this
-    weight, per axis averaged over the three). A smooth rate path adds
-    almost nothing (ArduPlane SITL at 50 Hz: 2e-4 rad/s/√Hz beside the
-    7e-4, the simulated mission at 100 Hz 1e-5); the real ArduCopter
-    DataFlash log of the public set, 50 Hz of a rough roll axis (Δ²ω
-    0.48 rad/s RMS), 1.2e-2, and there the scale, bias and magnetometer
-    offset states no longer absorb the integration's error (in flight,
-    against the autopilot: roll / yaw 2.26 / 6.99° → docs/RESULTS.md).
-    0 turns it off."""
+    ``dt² σ_w²/2``. White ``w`` gives the third difference
+    ``ω₃ − 3ω₂ + 3ω₁ − ω₀`` the variance ``20 σ_w²``, so the step's variance
+    is ``dt² E[(Δ³ω)²]/40``: a density² of ``dt E[(Δ³ω)²]/40`` (this weight,
+    averaged over the three axes), which replaces ``gyro_noise_rps_rthz``
+    where it is larger (that already covers white sample noise of its own
+    size: 7e-4 rad/s/√Hz is σ_w 7 mrad/s at 50 Hz). The third, not the second,
+    difference: motion the samples resolve leaks into it less (by (2π f dt)²
+    more), which at a ground station's 17-25 Hz the second difference
+    counted as noise (ArduPlane flight thinned to 16.7 Hz: σ_w 0.0106 from
+    Δ², 0.0067 rad/s from Δ³, and the INS's yaw 0.50 → 0.53° with Δ²). A
+    smooth rate path adds almost nothing (ArduPlane SITL at 50 Hz: 2e-4
+    rad/s/√Hz beside the 7e-4; the simulated mission at 100 Hz 1e-5); the
+    real ArduCopter DataFlash log of the public set, 50 Hz of a rough roll
+    axis (σ_w 0.20 rad/s), 1.2e-2, and there the scale, bias and
+    magnetometer offset states no longer absorb the integration's error (in
+    flight, against the autopilot: docs/estimator.md §14.3). 0 turns it off."""
     rate_roughness_time_constant_s: float = 1.0
     """Averaging time of ``E[(Δ²ω)²]``: vibration starts with the motors
     and changes with throttle over seconds."""

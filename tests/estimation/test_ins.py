@@ -13,7 +13,7 @@ from mavekf.estimation import make_estimator
 from mavekf.estimation.ins import model as m
 from mavekf.estimation.ins.delay_buffer import OutputPredictor
 from mavekf.estimation.ins.estimator import InsEstimator
-from mavekf.estimation.settings import G0, EstimatorConfig
+from mavekf.estimation.settings import G0, EstimatorConfig, InsConfig
 from mavekf.samples import GpsFix, ImuSample
 
 from .synthetic import make_flight, run
@@ -381,7 +381,7 @@ def test_rough_rate_samples_raise_the_gyro_noise():
     (vibration through a 20 Hz INS filter sampled at 50 Hz, the roll axis
     roughest, as on the ArduCopter DataFlash log): the trapezoid's error is
     then far above the configured gyro noise, and the filter that measures
-    it from the second differences keeps roll and heading where the one
+    it from the third differences keeps roll and heading where the one
     with the fixed noise lets the bias, scale and magnetometer states take
     the error. A smooth flight keeps the configured noise exactly."""
     rng = np.random.default_rng(7)
@@ -391,7 +391,7 @@ def test_rough_rate_samples_raise_the_gyro_noise():
                          turn=(60.0, 160.0), bank_deg=30.0)
         w = rng.normal(0.0, 1.0, (len(fl.imu), 3)) * np.array([sigma, sigma / 3, sigma / 6])
         fl.imu = [s._replace(p_rps=s.p_rps + a, q_rps=s.q_rps + b, r_rps=s.r_rps + c) for s, (a, b, c) in zip(fl.imu, w)]
-        for name, weight in (("measured", 1.0 / 12.0), ("fixed", 0.0)):
+        for name, weight in (("measured", InsConfig().rate_roughness_weight), ("fixed", 0.0)):
             est = InsEstimator(_cfg(gps_delay_s=0.0, rate_roughness_weight=weight))
             texts: list = []
             top = [0]
@@ -402,9 +402,9 @@ def test_rough_rate_samples_raise_the_gyro_noise():
 
             pairs = run(est, fl, on_step=step)
             res[sigma, name] = (_errors(pairs, 60.0), top[0], any("rates rough" in t for t in texts))
-    # smooth rates: the configured noise but for a step at the roll-in's corners
-    assert res[0.0, "measured"][1] <= 1 and not res[0.0, "measured"][2], res
-    assert np.allclose(res[0.0, "measured"][0], res[0.0, "fixed"][0], rtol=0.02), res
+    # smooth rates (and white noise within the configured density's): the same filter
+    assert res[0.0, "measured"][1] == 0 and not res[0.0, "measured"][2], res
+    assert res[0.0, "measured"][0] == res[0.0, "fixed"][0], res
     (roll, _, yaw, _), level, told = res[0.1, "measured"]  # level: the highest reached
     (roll0, _, yaw0, _), _, _ = res[0.1, "fixed"]
     assert level >= 7 and told, res  # 0.1 rad/s at 50 Hz: ~3e-3 rad/s/√Hz beside 7e-4

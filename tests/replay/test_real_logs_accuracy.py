@@ -118,12 +118,12 @@ def test_dataflash_copter_49hz_and_its_crash(public_replay):
 def test_log171_ins_in_flight_follows_the_autopilot(public_replay):
     """The real ArduCopter DataFlash log at 50 Hz, in flight (take-off at
     80 s to the crash at 236 s), against ArduCopter's own EKF (ATT). Its
-    roll gyro is rough (second differences 0.48 rad/s RMS, 80 times the
-    ArduPlane SITL flight's): with the configured gyro noise the filter's
+    roll gyro is rough (sample noise σ_w 0.20 rad/s from its third
+    differences, 100 times the ArduPlane SITL flight's): with the configured gyro noise the filter's
     gyro scales ran to their ±10 % clamp and its magnetometer offset to
     −11° through a pirouette, roll / pitch / yaw 2.26 / 1.49 / 6.99° RMS;
     with the noise measured from the rates' roughness
-    (``InsConfig.rate_roughness_weight``) 1.67 / 1.51 / 3.87°. ArduCopter's
+    (``InsConfig.rate_roughness_weight``) 1.68 / 1.52 / 3.89°. ArduCopter's
     DCM (AHR2) differs from its EKF by 0.99 / 0.53 / 4.46° there."""
     import math
 

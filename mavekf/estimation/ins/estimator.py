@@ -187,8 +187,8 @@ class InsEstimator(EstimatorBookkeeping):
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
         self._late = 0.0  # how long before the horizon state the measurement being fused is valid, s
         self._q_key: Optional[tuple] = None
-        self._rough = 0.0  # E[(Δ²ω)²] averaged over the axes, (rad/s)² (ic.rate_roughness_weight)
-        self._rough_prev: Optional[tuple] = None  # the rates of the sample before _last
+        self._rough = 0.0  # E[(Δ³ω)²] averaged over the axes, (rad/s)² (ic.rate_roughness_weight)
+        self._rough_prev: Optional[tuple] = None  # (the rates of the sample before _last, of the one before that)
         self._rough_level = 0  # gyro noise × ROUGH_STEP ** level
         self._cov_dt = ic.covariance_period_s - 1e-9
         self._cov_a2 = ic.covariance_max_angle_rad ** 2
@@ -409,22 +409,28 @@ class InsEstimator(EstimatorBookkeeping):
         self._advance(t - self._horizon_lag)
 
     def _roughness(self, p: float, q: float, r: float, last: tuple, dt: float, gap: float) -> None:
-        """Average the rates' second differences (this sample's ``p q r``,
-        ``last`` and the one before it; none across a gap) and set the gyro
+        """Average the rates' third differences (this sample's ``p q r``,
+        ``last`` and the two before it; none across a gap) and set the gyro
         noise's level from them (``InsConfig.rate_roughness_weight``):
         quantised in steps of ``ROUGH_STEP`` so that Q is rebuilt only when
         the level moves, and told once when it first reaches ×``ROUGH_TELL``."""
         ic = self.ic
-        prev, self._rough_prev = self._rough_prev, last
-        if prev is None or gap or ic.rate_roughness_weight <= 0.0:
+        prev = self._rough_prev
+        self._rough_prev = None if gap else (last, prev[0] if prev is not None else None)
+        if prev is None or prev[1] is None or gap or ic.rate_roughness_weight <= 0.0:
             return
+        a, b = prev
         k = dt / ic.rate_roughness_time_constant_s
-        d2p, d2q, d2r = p - 2.0 * last[0] + prev[0], q - 2.0 * last[1] + prev[1], r - 2.0 * last[2] + prev[2]
-        d2 = (d2p * d2p + d2q * d2q + d2r * d2r) * (1.0 / 3.0)
-        self._rough += (d2 - self._rough) * (k if k < 1.0 else 1.0)
+        d3p = p - 3.0 * (last[0] - a[0]) - b[0]
+        d3q = q - 3.0 * (last[1] - a[1]) - b[1]
+        d3r = r - 3.0 * (last[2] - a[2]) - b[2]
+        d3 = (d3p * d3p + d3q * d3q + d3r * d3r) * (1.0 / 3.0)
+        self._rough += (d3 - self._rough) * (k if k < 1.0 else 1.0)
+        # the configured density is the floor: it already covers white sample
+        # noise of its own size, so the measured one replaces it only above it
         n0 = ic.gyro_noise_rps_rthz
-        ratio2 = 1.0 + ic.rate_roughness_weight * dt * self._rough / (n0 * n0)
-        level = int(round(0.5 * math.log(ratio2) / _LOG_ROUGH_STEP))
+        ratio2 = ic.rate_roughness_weight * dt * self._rough / (n0 * n0)
+        level = int(round(0.5 * math.log(ratio2) / _LOG_ROUGH_STEP)) if ratio2 > 1.0 else 0
         if level != self._rough_level:
             self._rough_level = level
             if not self._rough_told and ROUGH_STEP ** level >= ROUGH_TELL:
@@ -618,7 +624,7 @@ class InsEstimator(EstimatorBookkeeping):
                 # (the key changes in a fusion, which predicted the covariance
                 # first: the interval before it keeps the old noise)
                 self._q_key = key
-                gyro_noise = ic.gyro_noise_rps_rthz * ROUGH_STEP ** self._rough_level
+                gyro_noise = ic.gyro_noise_rps_rthz * ROUGH_STEP ** self._rough_level  # (_roughness)
                 q1 = m.process_noise(1.0, gyro_noise, ic.accel_noise_mps2_rthz, ic.gyro_bias_psd,
                                      ic.accel_bias_psd, ic.wind_psd, ic.baro_offset_psd, ic.pitot_scale_psd,
                                      ic.mag_offset_psd, self._wind_active, self._scale_active, ic.gyro_scale_psd,
