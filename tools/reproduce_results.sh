@@ -52,6 +52,39 @@ lowrate_25_cascade|1|The default at lower IMU rates: 25 Hz, cascade|$MK bench re
 thin_17|1|The default at lower IMU rates: the flight's IMU thinned to 16.7 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu17.tlog 3
 lowrate_17_ins|1|The default at lower IMU rates: 16.7 Hz, INS|$MK bench reallog $CFG/plane_imu17.tlog --estimator ins --truth-wind 9@250
 lowrate_17_cascade|1|The default at lower IMU rates: 16.7 Hz, cascade|$MK bench reallog $CFG/plane_imu17.tlog --estimator cascade --truth-wind 9@250
+alter_noasp|1|The ArduPlane flight altered: no airspeed sensor (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_noasp.tlog no-airspeed
+altered_noasp_ins|1|The ArduPlane flight altered: no airspeed sensor, INS|$MK bench reallog $CFG/plane_noasp.tlog --estimator ins --truth-wind 9@250
+altered_noasp_cascade|1|The ArduPlane flight altered: no airspeed sensor, cascade|$MK bench reallog $CFG/plane_noasp.tlog --estimator cascade --truth-wind 9@250
+alter_nomag|1|The ArduPlane flight altered: no compass (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_nomag.tlog no-mag
+altered_nomag_ins|1|The ArduPlane flight altered: no compass, INS|$MK bench reallog $CFG/plane_nomag.tlog --estimator ins --truth-wind 9@250
+altered_nomag_cascade|1|The ArduPlane flight altered: no compass, cascade|$MK bench reallog $CFG/plane_nomag.tlog --estimator cascade --truth-wind 9@250
+alter_hardiron36|1|The ArduPlane flight altered: a 36 mgauss hard iron (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_hardiron36.tlog mag-offset=30,-20,25
+altered_hardiron36_ins|1|The ArduPlane flight altered: a 36 mgauss hard iron, INS|$MK bench reallog $CFG/plane_hardiron36.tlog --estimator ins --truth-wind 9@250
+altered_hardiron36_cascade|1|The ArduPlane flight altered: a 36 mgauss hard iron, cascade|$MK bench reallog $CFG/plane_hardiron36.tlog --estimator cascade --truth-wind 9@250
+alter_hardiron150|1|The ArduPlane flight altered: a 150 mgauss hard iron (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_hardiron150.tlog mag-offset=120,-80,60
+altered_hardiron150_ins|1|The ArduPlane flight altered: a 150 mgauss hard iron, INS|$MK bench reallog $CFG/plane_hardiron150.tlog --estimator ins --truth-wind 9@250
+altered_hardiron150_cascade|1|The ArduPlane flight altered: a 150 mgauss hard iron, cascade|$MK bench reallog $CFG/plane_hardiron150.tlog --estimator cascade --truth-wind 9@250
+alter_pitot085|1|The ArduPlane flight altered: a pitot reading 15 % of dp low (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_pitot085.tlog pitot-scale=0.85
+altered_pitot085_ins|1|The ArduPlane flight altered: a pitot reading 15 % of dp low, INS|$MK bench reallog $CFG/plane_pitot085.tlog --estimator ins --truth-wind 9@250
+altered_pitot085_cascade|1|The ArduPlane flight altered: a pitot reading 15 % of dp low, cascade|$MK bench reallog $CFG/plane_pitot085.tlog --estimator cascade --truth-wind 9@250
+alter_imubias|1|The ArduPlane flight altered: gyro and accelerometer biases (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_imubias.tlog gyro-bias=9,-6,5 accel-bias=20,-15,10
+altered_imubias_ins|1|The ArduPlane flight altered: gyro and accelerometer biases, INS|$MK bench reallog $CFG/plane_imubias.tlog --estimator ins --truth-wind 9@250
+altered_imubias_cascade|1|The ArduPlane flight altered: gyro and accelerometer biases, cascade|$MK bench reallog $CFG/plane_imubias.tlog --estimator cascade --truth-wind 9@250
+alter_imunoise|1|The ArduPlane flight altered: IMU noise (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_imunoise.tlog imu-noise=10,30
+altered_imunoise_ins|1|The ArduPlane flight altered: IMU noise, INS|$MK bench reallog $CFG/plane_imunoise.tlog --estimator ins --truth-wind 9@250
+altered_imunoise_cascade|1|The ArduPlane flight altered: IMU noise, cascade|$MK bench reallog $CFG/plane_imunoise.tlog --estimator cascade --truth-wind 9@250
+alter_drop10|1|The ArduPlane flight altered: 10 % of the messages lost (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_drop10.tlog drop=0.1
+altered_drop10_ins|1|The ArduPlane flight altered: 10 % of the messages lost, INS|$MK bench reallog $CFG/plane_drop10.tlog --estimator ins --truth-wind 9@250
+altered_drop10_cascade|1|The ArduPlane flight altered: 10 % of the messages lost, cascade|$MK bench reallog $CFG/plane_drop10.tlog --estimator cascade --truth-wind 9@250
+alter_drop30|1|The ArduPlane flight altered: 30 % of the messages lost (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_drop30.tlog drop=0.3
+altered_drop30_ins|1|The ArduPlane flight altered: 30 % of the messages lost, INS|$MK bench reallog $CFG/plane_drop30.tlog --estimator ins --truth-wind 9@250
+altered_drop30_cascade|1|The ArduPlane flight altered: 30 % of the messages lost, cascade|$MK bench reallog $CFG/plane_drop30.tlog --estimator cascade --truth-wind 9@250
+alter_start400|1|The ArduPlane flight altered: the log starting in flight at 400 s (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_start400.tlog start=400
+altered_start400_ins|1|The ArduPlane flight altered: the log starting in flight at 400 s, INS|$MK bench reallog $CFG/plane_start400.tlog --estimator ins --truth-wind 9@250
+altered_start400_cascade|1|The ArduPlane flight altered: the log starting in flight at 400 s, cascade|$MK bench reallog $CFG/plane_start400.tlog --estimator cascade --truth-wind 9@250
+altered_hardiron36_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner|$MK bench reallog $CFG/plane_hardiron36.tlog --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
+altered_hardiron150_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner|$MK bench reallog $CFG/plane_hardiron150.tlog --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
+arduplane_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner, the flight as it is|$MK bench reallog $PLANE --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
 stage1_none|1|Stage 1, each change alone: "none" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/today.toml
 stage1_residual|1|Stage 1, each change alone: "GPS residual acceleration" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/residual.toml
 stage1_pause|1|Stage 1, each change alone: "+ bias pause" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/pause.toml
@@ -107,6 +140,7 @@ printf '[input]\nairspeed_ratio = 1.632653\n' > "$CFG/old.toml"
 printf '[input]\ngps_delay_s = 0.08\n' > "$CFG/d08.toml"
 printf '[estimator.attitude]\ngyro_bias_tempco_span_c = 0.0\n' > "$CFG/noslope.toml"
 printf '[input]\nmag_delay_s = 0.0\nimu_filter_delay_s = 0.0\n' > "$CFG/arrival.toml"
+printf '[estimator.heading]\nhard_iron_initial_sd_gauss = 0.02\n' > "$CFG/hard_iron.toml"
 today() { printf '[estimator.attitude]\nmanoeuvre_compensation = %s\ngyro_bias_time_constant_s = %s\nbias_max_manoeuvre_ratio = %s\nturn_model_error = %s\n' "$@"; }
 today false 100 1e9 0.0 > "$CFG/today.toml"
 today true 100 1e9 0.0 > "$CFG/residual.toml"
