@@ -7,7 +7,7 @@
 # step: the command, its exit status, wall time, CPU time of the step and its children, and the load
 # average before it, with the commit measured. Steps run one at a time under `nice -n 10` (the machine
 # is shared); the benchmarks with worker processes use their default of two. The minutes in the list
-# are rough wall times on the 2-core VM at a load average of ~1; all steps together took 22 minutes idle.
+# are rough wall times on the 2-core VM at a load average of ~1; all steps together took 26 minutes idle.
 # The timing steps (speed, profile_cascade, latency*) come last: re-run them alone (--only) on a quiet
 # machine. Paste the figures into RESULTS.md from the .out files with the commit and load from SUMMARY.md.
 #

@@ -679,26 +679,29 @@ class InsConfig:
     rate_roughness_weight: float = 1.0 / 40.0
     """The gyro noise grows with how rough the sampled rates are
     (``InsEstimator._roughness``): the trapezoid of two rate samples is the
-    attitude increment only if the rate between them is smooth. A sample
-    that carries an error ``w`` the path between samples does not explain
-    (frame vibration through the INS filter, a copter's control loop at
-    10-20 Hz, aliasing) makes the step err by ``dt (w₁ + w₂)/2``, variance
-    ``dt² σ_w²/2``. White ``w`` gives the third difference
-    ``ω₃ − 3ω₂ + 3ω₁ − ω₀`` the variance ``20 σ_w²``, so the step's variance
-    is ``dt² E[(Δ³ω)²]/40``: a density² of ``dt E[(Δ³ω)²]/40`` (this weight,
-    averaged over the three axes), which replaces ``gyro_noise_rps_rthz``
-    where it is larger (that already covers white sample noise of its own
-    size: 7e-4 rad/s/√Hz is σ_w 7 mrad/s at 50 Hz). The third, not the second,
-    difference: motion the samples resolve leaks into it less (by (2π f dt)²
-    more), which at a ground station's 17-25 Hz the second difference
-    counted as noise (ArduPlane flight thinned to 16.7 Hz: σ_w 0.0106 from
-    Δ², 0.0067 rad/s from Δ³, and the INS's yaw 0.50 → 0.53° with Δ²). A
-    smooth rate path adds almost nothing (ArduPlane SITL at 50 Hz: 2e-4
-    rad/s/√Hz beside the 7e-4; the simulated mission at 100 Hz 1e-5); the
-    real ArduCopter DataFlash log of the public set, 50 Hz of a rough roll
-    axis (σ_w 0.20 rad/s), 1.2e-2, and there the scale, bias and
-    magnetometer offset states no longer absorb the integration's error (in
-    flight, against the autopilot: docs/estimator.md §14.3). 0 turns it off."""
+    attitude increment only if the rate between them is smooth. Samples that
+    carry an error ``w`` the path between them does not explain (frame
+    vibration through the INS filter, a copter's control loop at 10-20 Hz,
+    aliasing) make the steps err by ``dt (w₁ + w₂)/2``; over many steps the
+    sum telescopes to ``dt Σ w``, a random walk of density² ``dt σ_w²`` for
+    white ``w``, whose third difference ``ω₃ − 3ω₂ + 3ω₁ − ω₀`` has the
+    variance ``20 σ_w²``. The filter takes ``weight × dt E[(Δ³ω)²]``
+    (averaged over the three axes) as the gyro density² where it exceeds
+    ``gyro_noise_rps_rthz``² (that already covers white sample noise of its
+    own size, 7-10 mrad/s at 50 Hz). White noise alone would give the weight
+    1/20; half of it is used because part of a real Δ³ is motion the
+    samples resolve (by (2π f dt)²) and the measured cases say so: the real
+    ArduCopter log's roll / pitch / yaw in flight 1.68 / 1.52 / 3.89° at
+    1/40 against 1.94 / 1.65 / 4.15° at 1/20 (2.26 / 1.49 / 6.99° without),
+    the ArduPlane flight thinned to 16.7 Hz yaw 0.516 against 0.529° (0.496°
+    without). The third difference rather than the second for the same
+    reason: at 16.7 Hz σ_w reads 0.0106 rad/s from Δ², 0.0067 from Δ³.
+    Smooth rates stay on the configured noise (ArduPlane SITL at 50 Hz, σ_w
+    0.002 rad/s; the simulated mission at 100 Hz, 0.0005: every figure as
+    without it); the real ArduCopter DataFlash log of the public set, a
+    rough roll axis at 50 Hz (σ_w 0.20 rad/s), gets 1.2e-2 rad/s/√Hz, and
+    its scale, bias and magnetometer-offset states no longer absorb the
+    integration's error (docs/estimator.md §14.3). 0 turns it off."""
     rate_roughness_time_constant_s: float = 1.0
     """Averaging time of ``E[(Δ²ω)²]``: vibration starts with the motors
     and changes with throttle over seconds."""

@@ -407,7 +407,7 @@ def test_rough_rate_samples_raise_the_gyro_noise():
     assert res[0.0, "measured"][0] == res[0.0, "fixed"][0], res
     (roll, _, yaw, _), level, told = res[0.1, "measured"]  # level: the highest reached
     (roll0, _, yaw0, _), _, _ = res[0.1, "fixed"]
-    assert level >= 7 and told, res  # 0.1 rad/s at 50 Hz: ~3e-3 rad/s/√Hz beside 7e-4
+    assert level >= 7 and told, res  # 0.1 rad/s on roll at 50 Hz: ~6e-3 rad/s/√Hz beside 7e-4 (level 10)
     assert roll < 0.65 * roll0 and yaw < 0.5 * yaw0, res  # measured 1.1 against 2.0°, 1.1 against 2.9°
 
 
