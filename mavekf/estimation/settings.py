@@ -312,7 +312,8 @@ class HeadingConfig:
     and the yaw went 4.0 → 7.4° from the autopilot's; the simulator's 1 %
     soft iron, as large as its 5 mgauss hard iron, also leaves the fit
     5-10 mgauss off (mission yaw mean absolute error 1.42 → 1.10° in
-    cruise on average, seeds 1 and 3 worse)."""
+    cruise on average, seeds 1 and 3 worse). It learns what remains after
+    the configured calibration (``magnetics.hard_iron_gauss``)."""
     hard_iron_noise_gauss: float = 0.02
     """σ per axis of a reading about the sphere, gauss: the sensor's noise
     (LSM303D/HMC5883: ~5 mgauss) and the soft iron a sphere does not model
