@@ -84,7 +84,9 @@ class HardIronLearner:
         mm = mx * mx + my * my + mz * mz
         P = self.P
         self.t = t
-        if P is None or t0 is None or t < t0:
+        if P is not None and t0 is not None and t < t0:
+            return  # the clock went back (a reboot): what was learnt stays, the interval restarts
+        if P is None or t0 is None:
             v = self.sd * self.sd
             # the first reading lies on the sphere: k = m·m − 2 b·m, so with b
             # from its prior (0, v I) k has variance 4 |m|² v, correlated −2 m_i v

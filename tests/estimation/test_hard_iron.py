@@ -79,3 +79,14 @@ def test_off_by_default_and_a_poor_calibration_fixed_when_on():
     # vertical of the turn (every sphere through that circle of readings), so
     # part of the offset stays (docs/estimator.md §14.4)
     assert res["off"] > 3.0 and res["on"] < 0.45 * res["off"], res
+
+
+def test_a_clock_going_back_keeps_what_was_learnt():
+    b = (0.04, -0.03, 0.02)
+    hi = _learner()
+    for t, m in _readings(b, 60.0, n=1500):
+        hi.update(m, t)
+    learnt = hi.offset
+    for t, m in _readings(b, 60.0, n=10, seed=4):
+        hi.update(m, t - 1000.0)  # the autopilot rebooted
+    assert np.allclose(hi.offset, learnt, atol=0.002) and np.allclose(hi.offset, b, atol=0.003), hi.offset
