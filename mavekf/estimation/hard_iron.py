@@ -56,9 +56,6 @@ class HardIronLearner:
         # 20 % slack: readings at the very rate, with jitter, are all learnt
         self.min_dt = 0.8 / cfg.hard_iron_max_rate_hz if cfg.hard_iron_max_rate_hz > 0.0 else 0.0
         self.rejected = 0
-        self.clear()
-
-    def clear(self) -> None:
         self.x = [0.0, 0.0, 0.0, 0.0]
         self.P: Optional[list] = None  # set at the first reading (k's prior is its magnitude²)
         self.t: Optional[float] = None
@@ -72,10 +69,9 @@ class HardIronLearner:
     def update(self, m: tuple, t: float) -> tuple:
         """Learn from the body-axes reading ``m`` (gauss) at ``t`` and return it
         with the learnt offset removed."""
-        if self.sd > 0.0:
-            t0 = self.t
-            if t0 is None or t - t0 >= self.min_dt or t < t0:
-                self._learn(m, t, t0)
+        t0 = self.t
+        if t0 is None or t - t0 >= self.min_dt or t < t0:
+            self._learn(m, t, t0)
         x = self.x
         return (m[0] - x[0], m[1] - x[1], m[2] - x[2])
 
