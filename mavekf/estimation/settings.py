@@ -953,6 +953,12 @@ class EstimatorConfig:
                 ("ins.gps_height_correlation_s", self.ins.gps_height_correlation_s, 0.0, math.inf),
                 ("ins.max_gyro_scale", self.ins.max_gyro_scale, 0.0, 1.0),
                 ("ins.rate_roughness_weight", self.ins.rate_roughness_weight, 0.0, 1.0),
+                ("heading.hard_iron_initial_sd_gauss", self.heading.hard_iron_initial_sd_gauss, 0.0, 1.0),
+                ("heading.hard_iron_noise_gauss", self.heading.hard_iron_noise_gauss, 1e-6, 1.0),
+                ("heading.hard_iron_psd_gauss2ps", self.heading.hard_iron_psd_gauss2ps, 0.0, 1.0),
+                ("heading.hard_iron_gate_chi2", self.heading.hard_iron_gate_chi2, 0.0, math.inf),
+                ("heading.hard_iron_limit_gauss", self.heading.hard_iron_limit_gauss, 0.0, 20.0),
+                ("heading.hard_iron_max_rate_hz", self.heading.hard_iron_max_rate_hz, 0.0, math.inf),
                 ("ins.rate_roughness_time_constant_s", self.ins.rate_roughness_time_constant_s, 1e-3, math.inf),
                 # (a negative time would act as 0: a reset at the second rejection)
                 ("ins.gps_reset_time_s", self.ins.gps_reset_time_s, 0.0, math.inf),

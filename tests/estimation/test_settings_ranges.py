@@ -13,7 +13,15 @@ from mavekf.config import ConfigError, load_config
                                              ("ins", "gps_height_correlation_s", -300.0),
                                              ("ins", "max_gyro_scale", -0.1),
                                              ("ins", "baro_reset_time_s", -1.0),
-                                             ("ins", "gps_reset_time_s", -5.0)])
+                                             ("ins", "gps_reset_time_s", -5.0),
+                                             ("ins", "rate_roughness_weight", -0.025),
+                                             ("ins", "rate_roughness_time_constant_s", 0.0),
+                                             ("heading", "hard_iron_initial_sd_gauss", -0.02),
+                                             ("heading", "hard_iron_noise_gauss", 0.0),
+                                             ("heading", "hard_iron_psd_gauss2ps", -1e-8),
+                                             ("heading", "hard_iron_gate_chi2", -9.0),
+                                             ("heading", "hard_iron_limit_gauss", "nan"),
+                                             ("heading", "hard_iron_max_rate_hz", -10.0)])
 def test_out_of_range_extension_settings_are_named(tmp_path, table, key, value):
     path = tmp_path / "bad.toml"
     path.write_text(f"[estimator.{table}]\n{key} = {value}\n")
