@@ -253,6 +253,11 @@ class InputConfig:
     its default 20 Hz; PX4: 0; mavekf/decode/imu_delay.py). Each IMU sample
     is stamped that much before its message. < 0 = from the autopilot; >= 0
     = this value (a disagreement is logged once)."""
+    ahrs_trim: str = "autopilot"
+    """autopilot: turn the IMU data into the vehicle's body axes by the
+    autopilot's AHRS trim (ArduPilot AHRS_TRIM_X/Y/Z, from PARAM_VALUE or
+    DataFlash PARM; mavekf/decode/ahrs_trim.py), so the attitude is the one
+    the autopilot's own means; off: keep the IMU board's axes."""
     default_gps_delay_s: float = 0.12
     """GPS lag while neither the config nor the log gives one: ArduPilot's
     figure for the u-blox 7/8 series (AP_GPS_UBLOX::get_lag), the most
@@ -267,6 +272,7 @@ class InputConfig:
         # the decoders' own checks of the timing and airspeed settings, run
         # when the file is read: a bad value is then one line naming the
         # file, not a traceback from inside the replay or the daemon
+        from mavekf.decode.ahrs_trim import AhrsTrim
         from mavekf.decode.airspeed_calibration import AirspeedCalibration
         from mavekf.decode.gps_delay import GpsDelay
         from mavekf.decode.imu_delay import ImuFilterDelay
@@ -276,6 +282,7 @@ class InputConfig:
         ImuFilterDelay(self, [])
         checked_setting(self.mag_delay_s)
         AirspeedCalibration(self, [])
+        AhrsTrim(self, [])
 
 
 @dataclass

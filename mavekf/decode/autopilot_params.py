@@ -7,36 +7,42 @@ with what it knows: the pitot calibration
 (:mod:`~mavekf.decode.airspeed_calibration`, applied to ``diff_pa``) and the
 GPS receiver's lag (:mod:`~mavekf.decode.gps_delay`, carried on every
 ``GpsFix.delay_s``) and the IMU's own low-pass delay
-(:mod:`~mavekf.decode.imu_delay`, taken off every IMU sample's time). The daemon asks the autopilot for
+(:mod:`~mavekf.decode.imu_delay`, taken off every IMU sample's time) and
+the AHRS trim (:mod:`~mavekf.decode.ahrs_trim`, turning every IMU sample
+into the vehicle's axes). The daemon asks the autopilot for
 :meth:`AutopilotParams.wanted_params`. A new parameter an estimator needs is
 one more member here, not another path through the decoders.
 """
 
 from __future__ import annotations
 
+from .ahrs_trim import AhrsTrim
 from .airspeed_calibration import AirspeedCalibration
 from .gps_delay import GpsDelay
 from .imu_delay import ImuFilterDelay
 
 
 class AutopilotParams:
-    """Pitot calibration (``airspeed``), GPS lag (``gps``) and IMU filter delay (``imu``) of one autopilot."""
+    """Pitot calibration (``airspeed``), GPS lag (``gps``), IMU filter delay (``imu``) and AHRS trim (``trim``) of one autopilot."""
 
     def __init__(self, config, events: list):
         self.airspeed = AirspeedCalibration(config, events)
         self.gps = GpsDelay(config, events)
         self.imu = ImuFilterDelay(config, events)
+        self.trim = AhrsTrim(config, events)
 
     def param(self, name: str, value) -> None:
         """A parameter reported by the autopilot or its log; unknown names are ignored."""
         self.airspeed.param(name, value)
         self.gps.param(name, value)
         self.imu.param(name, value)
+        self.trim.param(name, value)
 
     def wanted_params(self, autopilot_type, fixed_wing: bool = True) -> tuple:
         """Names not yet known, to ask the autopilot for (the airspeed ones only for a plane)."""
         air = self.airspeed.wanted_params(autopilot_type) if fixed_wing else ()
-        return air + self.gps.wanted_params(autopilot_type) + self.imu.wanted_params(autopilot_type)
+        return (air + self.gps.wanted_params(autopilot_type) + self.imu.wanted_params(autopilot_type)
+                + self.trim.wanted_params(autopilot_type))
 
     @property
     def gps_delay_s(self) -> float:

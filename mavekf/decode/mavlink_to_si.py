@@ -199,6 +199,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         self.autopilot_params = AutopilotParams(cfg, self.events)
         self.airspeed_cal = self.autopilot_params.airspeed
         self._imu_delay = self.autopilot_params.imu
+        self._trim = self.autopilot_params.trim
         self.imu_delay_s = 0.0
         """What the last IMU sample's time was moved back by, s (imu_delay.py): the pipeline
         carries each estimate that far forward again (mavekf.estimation.estimate_lead)."""
@@ -383,6 +384,10 @@ class MavlinkDecoder(DecoderBookkeeping):
         age = self._age_of_mag(name, t) if mag is not None else 0.0
         # stamped at its time of validity, behind the autopilot's own low-pass (imu_delay.py)
         t, age, self.imu_delay_s = self._imu_delay.stamp(t, age, self.autopilot_type in _ARDUPILOT_OR_UNKNOWN)
+        if self._trim.active:
+            # board axes -> the vehicle's, as the autopilot reports its attitude (ahrs_trim.py)
+            return [self._trim.sample(ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag,
+                                            temp * 0.01 if temp else None, self.tb.boot, age))]
         return [ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None,
                           self.tb.boot, age)]
 

@@ -210,6 +210,7 @@ class LogDecoder(DecoderBookkeeping):
         self.autopilot_params = AutopilotParams(cfg, self.events)
         self.airspeed_cal = self.autopilot_params.airspeed
         self._imu_delay = self.autopilot_params.imu
+        self._trim = self.autopilot_params.trim
         self.imu_delay_s = 0.0  # what the last IMU sample's time was moved back by (MavlinkDecoder.imu_delay_s)
         self._mag: tuple | None = None  # the latest magnetometer reading, carried by the next IMU sample
         self._t_mag = float("nan")  # its own time stamp, s

@@ -88,7 +88,8 @@ def test_daemon_asks_for_the_gps_lag_of_any_vehicle_and_the_airspeed_of_a_plane(
     dec = MavlinkDecoder()
     ap = dec.autopilot_params
     assert ap.wanted_params(3, fixed_wing=False) == ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE",
-                                                      "SIM_GPS1_LAG_MS", "INS_GYRO_FILTER")  # (imu_delay.py)
+                                                      "SIM_GPS1_LAG_MS", "INS_GYRO_FILTER",  # (imu_delay.py)
+                                                      "AHRS_TRIM_X", "AHRS_TRIM_Y", "AHRS_TRIM_Z")  # (ahrs_trim.py)
     assert "ARSPD_RATIO" in ap.wanted_params(3, fixed_wing=True)
     assert "INS_GYRO_FILTER" not in ap.wanted_params(12)  # PX4's IMU messages are not low-passed
 

@@ -123,8 +123,9 @@ def test_log171_ins_in_flight_follows_the_autopilot(public_replay):
     gyro scales ran to their ±10 % clamp and its magnetometer offset to
     −11° through a pirouette, roll / pitch / yaw 2.26 / 1.49 / 6.99° RMS;
     with the noise measured from the rates' roughness
-    (``InsConfig.rate_roughness_weight``) 1.68 / 1.52 / 3.89°. ArduCopter's
-    DCM (AHR2) differs from its EKF by 0.99 / 0.53 / 4.46° there."""
+    (``InsConfig.rate_roughness_weight``) 1.68 / 1.52 / 3.89°, and 1.76 /
+    1.38 / 3.89° in the vehicle's axes (AHRS_TRIM, the test below).
+    ArduCopter's DCM (AHR2) differs from its EKF by 0.99 / 0.53 / 4.46° there."""
     import math
 
     import numpy as np
@@ -138,4 +139,24 @@ def test_log171_ins_in_flight_follows_the_autopilot(public_replay):
         t, e = np.asarray(errors[q].time_s), np.asarray(errors[q].error)
         e = e[np.isfinite(e) & (t > 80.0) & (t < 236.0)]
         rms[q] = math.sqrt(np.mean(e ** 2))
-    assert rms["roll_deg"] < 1.9 and rms["pitch_deg"] < 1.75 and rms["yaw_deg"] < 4.4, rms
+    assert rms["roll_deg"] < 1.9 and rms["pitch_deg"] < 1.5 and rms["yaw_deg"] < 4.4, rms
+
+
+@pytest.mark.parametrize("kind", ["ins", "cascade"])
+def test_log171_on_the_ground_agrees_with_the_autopilot_in_the_vehicles_axes(public_replay, kind):
+    """The copter's board sits rolled 1.18° on its frame (AHRS_TRIM_X 0.0205
+    rad, PARM), and ArduCopter reports the frame's attitude. Before take-off
+    (25-75 s) the board's roll from its accelerometer was 1.21° above ATT's
+    for both estimators; turned by the trim (mavekf/decode/ahrs_trim.py),
+    0.04° (pitch, trim 0.30°: INS 0.16 → −0.14°, cascade −0.03 → −0.33°)."""
+    import numpy as np
+
+    from mavekf.evaluation import error_series
+
+    _, rec = public_replay("dronekit__dronekit-la-testdata__log171.bin", kind)
+    errors = error_series(rec, "autopilot", pairing="nearest", clock="autopilot")
+    mean = {}
+    for q in ("roll_deg", "pitch_deg"):
+        t, e = np.asarray(errors[q].time_s), np.asarray(errors[q].error)
+        mean[q] = float(np.mean(e[np.isfinite(e) & (t > 25.0) & (t < 75.0)]))
+    assert abs(mean["roll_deg"]) < 0.25 and abs(mean["pitch_deg"]) < 0.45, mean
