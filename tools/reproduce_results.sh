@@ -45,13 +45,24 @@ arduplane_half_rho|1|Airspeed calibration: "read as 1/2 rho V^2" row|$MK bench r
 arduplane_no_slope|1|ArduPlane SITL flight: the cascade without the bias's temperature slope|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/noslope.toml
 arduplane_cascade_at_arrival|1|ArduPlane SITL flight: the cascade with IMU and magnetometer at their messages' times|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/arrival.toml
 arduplane_ins_at_arrival|1|ArduPlane SITL flight: the INS with IMU and magnetometer at their messages' times|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/arrival.toml
-arduplane_ins_d08|1|Full-state filter: "gps_delay_s = 0.08" row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d08.toml
+arduplane_ins_d10|1|Full-state filter: "gps_delay_s = 0.10" row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --config $CFG/d10.toml
 thin_25|1|The default at lower IMU rates: the flight's IMU thinned to 25 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu25.tlog 2
 lowrate_25_ins|1|The default at lower IMU rates: 25 Hz, INS|$MK bench reallog $CFG/plane_imu25.tlog --estimator ins --truth-wind 9@250
 lowrate_25_cascade|1|The default at lower IMU rates: 25 Hz, cascade|$MK bench reallog $CFG/plane_imu25.tlog --estimator cascade --truth-wind 9@250
 thin_17|1|The default at lower IMU rates: the flight's IMU thinned to 16.7 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu17.tlog 3
 lowrate_17_ins|1|The default at lower IMU rates: 16.7 Hz, INS|$MK bench reallog $CFG/plane_imu17.tlog --estimator ins --truth-wind 9@250
 lowrate_17_cascade|1|The default at lower IMU rates: 16.7 Hz, cascade|$MK bench reallog $CFG/plane_imu17.tlog --estimator cascade --truth-wind 9@250
+thin_10|1|The default at lower IMU rates: the flight's IMU thinned to 10 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu10.tlog 5
+lowrate_10_ins|1|The default at lower IMU rates: 10 Hz, INS|$MK bench reallog $CFG/plane_imu10.tlog --estimator ins --truth-wind 9@250
+lowrate_10_cascade|1|The default at lower IMU rates: 10 Hz, cascade|$MK bench reallog $CFG/plane_imu10.tlog --estimator cascade --truth-wind 9@250
+thin_4|1|The default at lower IMU rates: the flight's IMU thinned to 4.2 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu4.tlog 12
+lowrate_4_ins|1|The default at lower IMU rates: 4.2 Hz, INS|$MK bench reallog $CFG/plane_imu4.tlog --estimator ins --truth-wind 9@250
+lowrate_4_cascade|1|The default at lower IMU rates: 4.2 Hz, cascade|$MK bench reallog $CFG/plane_imu4.tlog --estimator cascade --truth-wind 9@250
+thin_2|1|The default at lower IMU rates: the flight's IMU thinned to 2.5 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu2.tlog 20
+lowrate_2_ins|1|The default at lower IMU rates: 2.5 Hz, INS|$MK bench reallog $CFG/plane_imu2.tlog --estimator ins --truth-wind 9@250
+lowrate_2_cascade|1|The default at lower IMU rates: 2.5 Hz, cascade|$MK bench reallog $CFG/plane_imu2.tlog --estimator cascade --truth-wind 9@250
+lowrate_2_ins_forced|1|The default at lower IMU rates: 2.5 Hz, the INS kept (min_imu_rate_hz = 1)|$MK bench reallog $CFG/plane_imu2.tlog --estimator ins --truth-wind 9@250 --config $CFG/ins_any_rate.toml
+sensor_timing|1|The IMU's, the magnetometer's and the GPS's timing on the ArduPlane flight|$PY tools/sensor_timing.py $PLANE
 alter_noasp|1|The ArduPlane flight altered: no airspeed sensor (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_noasp.tlog no-airspeed
 altered_noasp_ins|1|The ArduPlane flight altered: no airspeed sensor, INS|$MK bench reallog $CFG/plane_noasp.tlog --estimator ins --truth-wind 9@250
 altered_noasp_cascade|1|The ArduPlane flight altered: no airspeed sensor, cascade|$MK bench reallog $CFG/plane_noasp.tlog --estimator cascade --truth-wind 9@250
@@ -137,7 +148,8 @@ mkdir -p "$CFG"
 # "before" settings of docs/RESULTS.md: airspeed read as 1/2 rho V^2 (2/rho0), this log's measured GPS delay,
 # and stage 1 without the issue-10 changes (today.toml), then each change alone
 printf '[input]\nairspeed_ratio = 1.632653\n' > "$CFG/old.toml"
-printf '[input]\ngps_delay_s = 0.08\n' > "$CFG/d08.toml"
+printf '[input]\ngps_delay_s = 0.10\n' > "$CFG/d10.toml"
+printf '[estimator.ins]\nmin_imu_rate_hz = 1.0\n' > "$CFG/ins_any_rate.toml"
 printf '[estimator.attitude]\ngyro_bias_tempco_span_c = 0.0\n' > "$CFG/noslope.toml"
 printf '[input]\nmag_delay_s = 0.0\nimu_filter_delay_s = 0.0\n' > "$CFG/arrival.toml"
 printf '[estimator.heading]\nhard_iron_initial_sd_gauss = 0.02\n' > "$CFG/hard_iron.toml"

@@ -16,24 +16,23 @@ and body rates) from a tlog of ArduPilot SITL, or of mavekf-sitl.
   the true heading of ``shift`` ms earlier (levelled with the true roll and
   pitch of that instant); the best shift is the readings' age, printed with
   the interval between new readings and half of it (the decoder's rule).
+* The GPS: each fix as the decoder stamps it (``GpsFix.time_s``), its
+  position against SIMSTATE's and its velocity against SIM_STATE's of
+  ``shift`` ms before (truth on the autopilot clock of its arrival); the best
+  shift is the fixes' true lag (mavekf/decode/gps_delay.py: 85 ms on the
+  shared ArduPlane SITL flight, against SITL's SIM_GPS1_LAG_MS of 100 ms).
 """
 
 from __future__ import annotations
 
 import argparse
-import lzma
 import math
-import tempfile
 
 import numpy as np
 from pymavlink import mavutil
 
 
 def _read(path: str):
-    if path.endswith(".xz"):
-        with lzma.open(path) as f, tempfile.NamedTemporaryFile(suffix=".tlog", delete=False) as out:
-            out.write(f.read())
-            path = out.name
     conn = mavutil.mavlink_connection(path)
     imu, gyro, truth, last = [], [], [], None
     while (m := conn.recv_match(type=["RAW_IMU", "SCALED_IMU", "SIMSTATE"])) is not None:
@@ -48,11 +47,67 @@ def _read(path: str):
     return np.array(imu), np.array(gyro), np.array(truth)
 
 
+def _gps_and_truth(path: str):
+    """(fixes: t, lat, lon, vn, ve), (SIMSTATE: t, lat, lon), (SIM_STATE: t, vn, ve), all on the autopilot clock."""
+    from mavekf.decode.mavlink_to_si import MavlinkDecoder
+    from mavekf.samples import GpsFix
+
+    conn = mavutil.mavlink_connection(path)
+    dec = MavlinkDecoder()
+    fixes, pos, vel = [], [], []
+    while (m := conn.recv_match()) is not None:
+        now, kind = dec.tb.now, m.get_type()
+        if now is not None and kind == "SIMSTATE":
+            pos.append((now, m.lat * 1e-7, m.lng * 1e-7))
+        elif now is not None and kind == "SIM_STATE":
+            vel.append((now, m.vn, m.ve))
+        for x in dec.feed(m):
+            if isinstance(x, GpsFix) and x.fix_type >= 3:
+                v = x.groundspeed_mps
+                fixes.append((x.time_s, x.lat_deg, x.lon_deg, v * math.cos(x.course_rad), v * math.sin(x.course_rad)))
+    return np.array(fixes), np.array(pos), np.array(vel)
+
+
+def _gps_lag(path: str):
+    """Prints the scan; returns the best shifts (position, velocity), s, or None."""
+    fix, pos, vel = _gps_and_truth(path)
+    if len(fix) < 50 or len(pos) < 50:
+        print("GPS: needs GPS_RAW_INT fixes and SIMSTATE")
+        return None
+    k_n = 6378137.0 * math.pi / 180.0
+    k_e = k_n * math.cos(math.radians(float(fix[0, 1])))
+    print("GPS: shift ms   RMS position error vs SIMSTATE (m)   RMS velocity error vs SIM_STATE (m/s)")
+    best_p, best_v = (math.inf, 0.0), (math.inf, 0.0)
+    for shift in np.arange(0.0, 0.2001, 0.005):
+        ts = fix[:, 0] - shift
+        dn = (fix[:, 1] - np.interp(ts, pos[:, 0], pos[:, 1])) * k_n
+        de = (fix[:, 2] - np.interp(ts, pos[:, 0], pos[:, 2])) * k_e
+        rp = float(np.sqrt(np.mean(dn * dn + de * de)))
+        best_p = min(best_p, (rp, shift))
+        rv = math.nan
+        if len(vel) >= 50:
+            dvn = fix[:, 3] - np.interp(ts, vel[:, 0], vel[:, 1])
+            dve = fix[:, 4] - np.interp(ts, vel[:, 0], vel[:, 2])
+            rv = float(np.sqrt(np.mean(dvn * dvn + dve * dve)))
+            best_v = min(best_v, (rv, shift))
+        print(f"     {shift * 1000:8.0f}   {rp:.3f}   {rv:.3f}")
+    print(f"the fixes' lag behind their stamps: {best_p[1] * 1000:.0f} ms by position, "
+          f"{best_v[1] * 1000:.0f} ms by velocity")
+    return best_p[1], best_v[1]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("tlog")
     args = ap.parse_args()
-    imu, gyro, truth = _read(args.tlog)
+    from mavekf.link.log_files import plain_file
+
+    with plain_file(args.tlog) as plain:  # mavutil reads plain tlogs only
+        return _report(str(plain))
+
+
+def _report(path: str) -> int:
+    imu, gyro, truth = _read(path)
     if len(imu) < 100 or len(truth) < 100:
         print("needs a tlog with RAW_IMU / SCALED_IMU and SIMSTATE (ArduPilot SITL)")
         return 2
@@ -84,6 +139,7 @@ def main() -> int:
     interval = float(np.median(np.diff(imu[:, 1])))
     print(f"new readings every {interval * 1000:.1f} ms (autopilot clock); the smallest error at "
           f"{best[1] * 1000:.0f} ms; half the interval: {interval * 500:.1f} ms")
+    _gps_lag(path)
     return 0
 
 

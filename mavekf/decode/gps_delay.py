@@ -16,8 +16,10 @@ change is said once as a ``("gps_delay", text)`` event):
 2. The simulator's own lag, where the log is of ArduPilot SITL:
    ``SIM_GPS1_LAG_MS`` (``SIM_GPS_LAG_MS`` before ArduPilot 4.5), the delay
    libraries/SITL/SIM_GPS.cpp applies to the physics state it sends as a fix
-   (default 100 ms). That is the true lag; the autopilot's GPS_DELAY_MS is
-   only the autopilot's assumption about it.
+   (default 100 ms). That is the true lag (our simulator's exactly; an
+   ArduPilot SITL's fixes would be ~15 ms younger at their stamps, source
+   5, but no such log with the parameter has been measured); the
+   autopilot's GPS_DELAY_MS is only the autopilot's assumption about it.
 3. The autopilot's setting: ArduPilot ``GPS_DELAY_MS`` (``GPS1_DELAY_MS``
    from 4.6) when > 0 (AP_GPS::get_lag: "the user is always right"); the
    EKF2 of ArduPilot 3.x had its own ``EK2_GPS_DELAY``; PX4's
@@ -30,7 +32,17 @@ change is said once as a ``("gps_delay", text)`` event):
    ExternalAHRS 0.11 s, Unicore NMEA (24/25) 0.14 s. ``GPS_TYPE`` 1 (auto)
    says nothing about the receiver found.
 5. A log with simulator truth (SIMSTATE) but without its parameters:
-   ArduPilot SITL's default lag, ``SIM_GPS1_LAG_MS`` = 100 ms.
+   ArduPilot SITL, whose fixes are 85 ms old at their stamp: its default
+   ``SIM_GPS1_LAG_MS`` = 100 ms less the ~15 ms by which ArduPilot stamps a
+   simulated fix before the simulator wrote it. The GPS driver stamps a fix
+   at the time its message *started* arriving on the serial port, the
+   arrival of its last byte less its length's transfer time at the port's
+   baud rate (AP_GPS_Backend::check_new_itow, ``receive_time_constraint_us``);
+   a real receiver's bytes take that time, SITL's arrive at once. Measured
+   on the shared ArduPlane SITL flight: the fixes match the truth (SIMSTATE
+   position, SIM_STATE velocity) 85 ms before their stamp, both ways
+   (``tools/sensor_timing.py``). Our own simulator stamps its fixes as
+   ``SIM_GPS1_LAG_MS`` says and sends that parameter (source 2).
 6. ``[input] default_gps_delay_s``.
 """
 
@@ -40,6 +52,8 @@ import math
 
 SITL_DEFAULT_LAG_S = 0.100
 """ArduPilot SITL's SIM_GPS1_LAG_MS default (libraries/SITL/SIM_GPS.cpp)."""
+SITL_STAMP_EARLY_S = 0.015
+"""How far before the simulator wrote it ArduPilot SITL stamps a fix (module doc, source 5)."""
 
 ARDUPILOT_DRIVER_LAG_S = {2: 0.12, 17: 0.12, 18: 0.12, 19: 0.11, 21: 0.11, 24: 0.14, 25: 0.14}
 """ArduPilot GPS_TYPE → the driver's get_lag() for the receivers it names (module doc)."""
@@ -84,7 +98,9 @@ class GpsDelay:
 
     def simulator(self) -> None:
         """The log carries simulator truth (SIMSTATE): ArduPilot SITL."""
-        self._offer(SITL_DEFAULT_LAG_S, "simulator default", "simulator truth in the log (ArduPilot SITL), its SIM_GPS1_LAG_MS not: SITL's default")
+        self._offer(SITL_DEFAULT_LAG_S - SITL_STAMP_EARLY_S, "simulator default",
+                    "simulator truth in the log (ArduPilot SITL), its SIM_GPS1_LAG_MS not: SITL's default 100 ms, "
+                    "less the 15 ms its fixes are stamped early")
 
     def param(self, name: str, value) -> None:
         if not (isinstance(value, (int, float)) and math.isfinite(value)):

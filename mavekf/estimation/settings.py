@@ -806,8 +806,9 @@ class InsConfig:
     """Age of a GPS fix at its time stamp, s, for fixes that do not carry
     their own (``GpsFix.delay_s``: every decoder fills it from the log, the
     autopilot or ``[input] gps_delay_s``, mavekf/decode/gps_delay.py).
-    Measured on the shared ArduPlane SITL log at 80 ms (GPS velocity aligned
-    with the simulator truth; SITL applies SIM_GPS1_LAG_MS = 100 ms); u-blox
+    Measured on the shared ArduPlane SITL log at 85 ms (position and velocity
+    against the simulator truth, tools/sensor_timing.py; SITL applies
+    SIM_GPS1_LAG_MS = 100 ms, and the decoder now assumes the 85); u-blox
     receivers on real autopilots are 100-200 ms (ArduPilot assumes 120 ms
     for the u-blox 7/8). An online estimate from the velocity innovations in
     manoeuvres was tried and dropped: in a steady turn the filter absorbs a
@@ -819,7 +820,7 @@ class InsConfig:
     to the fix's variance (EKF3 scales its GPS noise with the acceleration
     the same way). 40 ms is the spread between the lags assumed for one
     receiver family (u-blox M8: ArduPilot 120 ms, PX4 110 ms; the shared
-    SITL flight measured at 80 ms against SITL's 100 ms). Without it a
+    SITL flight measured at 85 ms against SITL's 100 ms). Without it a
     wrong lag is explained as attitude: on the shared flight, 0.12 s
     instead of 0.08 s cost roll/pitch/yaw 0.27/0.41/1.09° against
     0.23/0.31/0.98° with it (docs/results-history.md, "Full-state navigation filter")."""
@@ -871,10 +872,17 @@ class InsConfig:
     min_flying_groundspeed_mps: float = 5.0
     """Without an airspeed sensor the sideslip constraint applies above this
     GPS ground speed (a fixed wing in flight)."""
-    min_imu_rate_hz: float = 15.0
-    """Below this IMU rate (1-4 Hz ground-station tlogs) the strapdown
-    integration cannot follow the motion: the estimator hands the log to the
-    cascade, which was made for it, and says so."""
+    min_imu_rate_hz: float = 3.0
+    """Below this IMU rate the strapdown integration cannot follow the
+    motion: the estimator hands the log to the cascade and says so. Measured
+    on the shared ArduPlane SITL flight thinned to a ground station's rates
+    (tools/thin_imu_stream.py; docs/RESULTS.md, "The default at lower IMU
+    rates"), the INS stays far ahead of the cascade down to 2 Hz (at 4.2 Hz
+    roll / pitch / yaw 0.52 / 0.52 / 0.96° and 0.24 m against 4.3 / 6.9 /
+    15.4° and 12 m; at 2 Hz 3.5° and 1 m against 33° and 82 m) and only at
+    1.4 Hz does it break down (altitude 28 m); on the 1.4 Hz copter tlog the
+    cascade is the better one. It was 15 Hz while GPS fixes were fused up
+    to an IMU interval late (c. f. ``_fuse_gps``)."""
     fake_position_noise_m: float = 10.0
     """Without GPS and airspeed, a constant-position pseudo-measurement with
     this σ keeps the velocity bounded so the accelerometer still levels the

@@ -64,7 +64,7 @@ def test_simulator_lag_beats_the_autopilots_assumption_and_the_config_beats_all(
 def test_ardupilot_sitl_truth_without_its_parameters_means_sitls_default_lag():
     dec = MavlinkDecoder()
     f, = fixes(dec, [heartbeat(1), raw_imu(1_000_000), simstate(), gps_raw(1_000_000)])
-    assert f.delay_s == pytest.approx(0.100) and dec.autopilot_params.gps.source == "simulator default"
+    assert f.delay_s == pytest.approx(0.085) and dec.autopilot_params.gps.source == "simulator default"
     # a driver's lag is the autopilot's guess; SITL's own is better, and its parameter better still
     fixes(dec, [param("GPS_TYPE", 2), param("SIM_GPS1_LAG_MS", 60)])
     assert dec.autopilot_params.gps.delay_s == pytest.approx(0.06)

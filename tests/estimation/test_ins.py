@@ -224,7 +224,7 @@ def test_board_rotated_through_the_full_sphere():
 def test_low_rate_stream_goes_to_the_cascade():
     from mavekf.estimation.cascade import CascadedEKF
 
-    fl = make_flight(duration_s=60.0, imu_hz=4.0, mag_every=1, pressure_every=1, gps_every=1)
+    fl = make_flight(duration_s=60.0, imu_hz=2.0, mag_every=1, pressure_every=1, gps_every=1)
     est = InsEstimator(_cfg())
     ev = []
     for kind, s in fl.events():
@@ -233,6 +233,27 @@ def test_low_rate_stream_goes_to_the_cascade():
     assert isinstance(est.delegate, CascadedEKF)
     assert any("too slow to integrate" in getattr(x, "text", x) for x in ev)
     assert est.estimate is not None and est.initialised
+
+
+@pytest.mark.slow
+def test_a_ground_stations_4_hz_stream_is_integrated_with_each_fix_at_its_instant():
+    """4 Hz IMU (a MAVProxy tlog's rate), a fix every 0.25 s valid halfway
+    between two IMU samples: the filter step after it is 0.125 s later, and
+    a fix fused there as if it were valid then put the position 2.9 m RMS
+    off (25 m/s × 0.125 s = 3.1 m along-track); carried back to its instant
+    with the filter's velocity and acceleration (``_fuse_gps``) 1.00 m, as
+    good as the same flight at 8 Hz with every fix on an IMU sample (0.95 m:
+    the fixes' own 1 m noise). Roll / pitch / yaw 0.30 / 0.28 / 1.34°."""
+    fl = make_flight(duration_s=200.0, imu_hz=8.0, va=25.0, bank_deg=35.0, mag_every=1, pressure_every=2, gps_every=2)
+    fl.imu = fl.imu[1::2]  # 4 Hz, the fixes (even samples) between them
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    pairs = run(est, fl)
+    assert est.delegate is None  # integrated, not handed to the cascade
+    rows = [(tr, e) for tr, e in pairs if tr[0] > 60.0]
+    hpos = float(np.sqrt(np.mean([_hpos(tr, e) ** 2 for tr, e in rows])))
+    roll, pitch, yaw, wind = _errors(pairs, 60.0)
+    assert hpos < 1.3, hpos
+    assert roll < 0.4 and pitch < 0.4 and yaw < 1.6, (roll, pitch, yaw)
 
 
 def test_multirotor_fuses_no_airspeed_or_sideslip():

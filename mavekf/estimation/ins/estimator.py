@@ -12,9 +12,9 @@ Life cycle
 ==========
 
 1. **Rate check.** The first 8 IMU intervals decide whether the stream can
-   be integrated: below ``ins.min_imu_rate_hz`` (a 1-4 Hz ground-station
-   tlog) an aircraft turns by tens of degrees between samples and strapdown
-   integration is fiction. The estimator then says so (an event) and hands
+   be integrated: below ``ins.min_imu_rate_hz`` (3 Hz: a 1-2 Hz
+   ground-station tlog) an aircraft turns by tens of degrees between samples
+   and strapdown integration is fiction. The estimator then says so (an event) and hands
    everything, including the samples seen so far, to a
    :class:`~mavekf.estimation.cascade.CascadedEKF`, whose accelerometer and
    magnetometer model was made for such rates.
@@ -731,9 +731,11 @@ class InsEstimator(EstimatorBookkeeping):
     def _fuse_baro(self, t: float, h_rel: float) -> None:
         f = self._filt
         ic = self.ic
-        val, h = m.h_baro(f.x)
+        x = f.x
+        val, h = m.h_baro(x)
         f.begin()
-        ok, _ = f.scalar(h_rel - val, h, ic.baro_noise_m ** 2, ic.gate_chi2)
+        # carried back to the sample's instant like a GPS fix (_fuse_gps)
+        ok, _ = f.scalar(h_rel - val - x.v[2] * self._late, h, ic.baro_noise_m ** 2, ic.gate_chi2)
         # left open: the airspeed and sideslip of the same pressure sample,
         # queued next, join this group (one linearisation point, one
         # injection); _advance commits what nothing joined
@@ -944,6 +946,18 @@ class InsEstimator(EstimatorBookkeeping):
         z = (n, e, vn, ve, alt - self._alt_ref)
         r = (r_p, r_p, r_v, r_v, r_h)
         y = [zj - vj for zj, vj in zip(z, m.h_gps(x))]
+        late = self._late
+        if late > 0.0:
+            # the fix describes the vehicle ``late`` before the state (up to one
+            # IMU interval): the state is carried back to it with its velocity
+            # and acceleration (at a 4 Hz stream 27 m/s × 0.12 s on average
+            # is 3 m; docs/estimator.md §14.3, "Time of validity")
+            v, a = x.v, self._acc_h
+            y[0] += v[0] * late
+            y[1] += v[1] * late
+            y[2] += a[0] * late
+            y[3] += a[1] * late
+            y[4] -= v[2] * late
         ratios = f.linear_group(y, m.GPS_INDEX, m.GPS_SIGN, r, gate)
         if ratios is not None:
             okp = okv = okh = True
