@@ -16,10 +16,12 @@ change is said once as a ``("gps_delay", text)`` event):
 2. The simulator's own lag, where the log is of ArduPilot SITL:
    ``SIM_GPS1_LAG_MS`` (``SIM_GPS_LAG_MS`` before ArduPilot 4.5), the delay
    libraries/SITL/SIM_GPS.cpp applies to the physics state it sends as a fix
-   (default 100 ms). That is the true lag (our simulator's exactly; an
-   ArduPilot SITL's fixes would be ~15 ms younger at their stamps, source
-   5, but no such log with the parameter has been measured); the
-   autopilot's GPS_DELAY_MS is only the autopilot's assumption about it.
+   (default 100 ms), less, for ArduPilot's own SITL (recognised by its
+   ``SIM_SPEEDUP``, which every ArduPilot SITL has and our simulator does
+   not send), the ~15 ms by which its fixes are stamped early (source 5);
+   our simulator stamps its fixes as the parameter says. That is the true
+   lag; the autopilot's GPS_DELAY_MS is only the autopilot's assumption
+   about it.
 3. The autopilot's setting: ArduPilot ``GPS_DELAY_MS`` (``GPS1_DELAY_MS``
    from 4.6) when > 0 (AP_GPS::get_lag: "the user is always right"); the
    EKF2 of ArduPilot 3.x had its own ``EK2_GPS_DELAY``; PX4's
@@ -58,7 +60,7 @@ SITL_STAMP_EARLY_S = 0.015
 ARDUPILOT_DRIVER_LAG_S = {2: 0.12, 17: 0.12, 18: 0.12, 19: 0.11, 21: 0.11, 24: 0.14, 25: 0.14}
 """ArduPilot GPS_TYPE → the driver's get_lag() for the receivers it names (module doc)."""
 
-ARDUPILOT_PARAMS = ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE", "SIM_GPS1_LAG_MS")
+ARDUPILOT_PARAMS = ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE", "SIM_GPS1_LAG_MS", "SIM_SPEEDUP")
 """What the daemon asks an ArduPilot for (a firmware lacking one does not answer: only SITL
 has SIM_GPS1_LAG_MS)."""
 PX4_PARAMS = ("EKF2_GPS_DELAY",)
@@ -91,6 +93,8 @@ class GpsDelay:
         """Where :attr:`delay_s` comes from (a key of the ranking in the module doc)."""
         self.params: dict = {}
         self._said: set = set()
+        self._sim_lag: tuple | None = None  # (s, why) of the simulator's parameter
+        self._ardupilot_sitl = False
 
     def wanted_params(self, autopilot_type) -> tuple:
         names = PX4_PARAMS if autopilot_type == 12 else ARDUPILOT_PARAMS
@@ -105,6 +109,13 @@ class GpsDelay:
     def param(self, name: str, value) -> None:
         if not (isinstance(value, (int, float)) and math.isfinite(value)):
             return
+        if name == "SIM_SPEEDUP":
+            if not self._ardupilot_sitl:
+                self._ardupilot_sitl = True
+                self.params[name] = value
+                if self._sim_lag is not None:
+                    self._offer_sim(*self._sim_lag)
+            return
         if name in _SIM or name in _AUTOPILOT:
             if self.params.get(name) == value:
                 return
@@ -115,7 +126,11 @@ class GpsDelay:
             if not 0.0 <= s <= _MAX_S:
                 self._say_once(name, f"{name}={value:g} ms is no receiver lag: ignored")
                 return
-            self._offer(s, "simulator" if name in _SIM else "autopilot", f"{name}={value:g}")
+            if name in _SIM:
+                self._sim_lag = (s, f"{name}={value:g}")
+                self._offer_sim(s, f"{name}={value:g}")
+            else:
+                self._offer(s, "autopilot", f"{name}={value:g}")
         elif name in _TYPE:
             if self.params.get(name) == value:
                 return
@@ -123,6 +138,11 @@ class GpsDelay:
             lag = ARDUPILOT_DRIVER_LAG_S.get(int(value))
             if lag is not None:
                 self._offer(lag, "driver", f"{name}={int(value)}: ArduPilot's lag for that receiver")
+
+    def _offer_sim(self, s: float, why: str) -> None:
+        if self._ardupilot_sitl and s > SITL_STAMP_EARLY_S:
+            s, why = s - SITL_STAMP_EARLY_S, why + ", less the 15 ms ArduPilot SITL's fixes are stamped early"
+        self._offer(s, "simulator", why)
 
     def _offer(self, s: float, source: str, why: str) -> None:
         if _RANK[source] > _RANK[self.source]:

@@ -70,6 +70,19 @@ def test_ardupilot_sitl_truth_without_its_parameters_means_sitls_default_lag():
     assert dec.autopilot_params.gps.delay_s == pytest.approx(0.06)
 
 
+@pytest.mark.parametrize("speedup_first", [True, False])
+def test_ardupilot_sitls_own_lag_parameter_less_its_early_stamp(speedup_first):
+    """ArduPilot SITL (its SIM_SPEEDUP) stamps a fix ~15 ms before the
+    simulator wrote it (gps_delay.py, source 5): its SIM_GPS1_LAG_MS of 100 ms
+    is 85 ms at the stamp, whichever parameter comes first. Our simulator
+    sends no SIM_SPEEDUP and stamps exactly (the test above)."""
+    dec = MavlinkDecoder()
+    lag, speedup = param("SIM_GPS1_LAG_MS", 100), param("SIM_SPEEDUP", 1)
+    f, = fixes(dec, [heartbeat(1), *((speedup, lag) if speedup_first else (lag, speedup)), raw_imu(1_000_000), gps_raw(1_000_000)])
+    assert f.delay_s == pytest.approx(0.085) and dec.autopilot_params.gps.source == "simulator"
+    assert "SIM_SPEEDUP" not in dec.autopilot_params.wanted_params(3)
+
+
 def test_px4_delay_and_nonsense_values():
     dec = MavlinkDecoder()
     fixes(dec, [heartbeat(1, autopilot=12), param("EKF2_GPS_DELAY", 110, mavlink.MAV_PARAM_TYPE_REAL32)])
@@ -88,7 +101,7 @@ def test_daemon_asks_for_the_gps_lag_of_any_vehicle_and_the_airspeed_of_a_plane(
     dec = MavlinkDecoder()
     ap = dec.autopilot_params
     assert ap.wanted_params(3, fixed_wing=False) == ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE",
-                                                      "SIM_GPS1_LAG_MS", "INS_GYRO_FILTER",  # (imu_delay.py)
+                                                      "SIM_GPS1_LAG_MS", "SIM_SPEEDUP", "INS_GYRO_FILTER",  # (imu_delay.py)
                                                       "AHRS_TRIM_X", "AHRS_TRIM_Y", "AHRS_TRIM_Z")  # (ahrs_trim.py)
     assert "ARSPD_RATIO" in ap.wanted_params(3, fixed_wing=True)
     assert "INS_GYRO_FILTER" not in ap.wanted_params(12)  # PX4's IMU messages are not low-passed
