@@ -16,9 +16,12 @@ change is said once as a ``("gps_delay", text)`` event):
 2. The simulator's own lag, where the log is of ArduPilot SITL:
    ``SIM_GPS1_LAG_MS`` (``SIM_GPS_LAG_MS`` before ArduPilot 4.5), the delay
    libraries/SITL/SIM_GPS.cpp applies to the physics state it sends as a fix
-   (default 100 ms), less, for ArduPilot's own SITL (recognised by its
-   ``SIM_SPEEDUP``, which every ArduPilot SITL has and our simulator does
-   not send), the ~15 ms by which its fixes are stamped early (source 5);
+   (default 100 ms; older SITL counted it in fixes, ``SIM_GPS_DELAY`` at
+   ``SIM_GPS_HZ``: 1 at 5 Hz, 200 ms, which the shared VTOL tlog's fixes
+   show against its truth: best at 200 ms, 170-230 ms within 1 %), less,
+   for ArduPilot's own SITL (recognised by its ``SIM_SPEEDUP``, which every
+   ArduPilot SITL has and our simulator does not send), the ~15 ms by
+   which its fixes are stamped early (source 5);
    our simulator stamps its fixes as the parameter says. That is the true
    lag; the autopilot's GPS_DELAY_MS is only the autopilot's assumption
    about it.
@@ -66,6 +69,8 @@ has SIM_GPS1_LAG_MS)."""
 PX4_PARAMS = ("EKF2_GPS_DELAY",)
 
 _SIM = ("SIM_GPS1_LAG_MS", "SIM_GPS_LAG_MS")
+_SIM_SAMPLES = ("SIM_GPS_DELAY", "SIM_GPS_HZ")
+"""Older ArduPilot SITL: the lag as a number of fixes at the simulated receiver's rate."""
 _AUTOPILOT = ("GPS_DELAY_MS", "GPS1_DELAY_MS", "EK2_GPS_DELAY", "EKF2_GPS_DELAY")
 _TYPE = ("GPS_TYPE", "GPS1_TYPE")
 _RANK = {"config": 0, "simulator": 1, "autopilot": 2, "driver": 3, "simulator default": 4, "default": 5}
@@ -109,14 +114,9 @@ class GpsDelay:
     def param(self, name: str, value) -> None:
         if not (isinstance(value, (int, float)) and math.isfinite(value)):
             return
-        if name == "SIM_SPEEDUP":
-            if not self._ardupilot_sitl:
-                self._ardupilot_sitl = True
-                self.params[name] = value
-                if self._sim_lag is not None:
-                    self._offer_sim(*self._sim_lag)
-            return
-        if name in _SIM or name in _AUTOPILOT:
+        if name == "SIM_SPEEDUP" or name in _SIM_SAMPLES:
+            self._sitl_param(name, value)
+        elif name in _SIM or name in _AUTOPILOT:
             if self.params.get(name) == value:
                 return
             self.params[name] = value
@@ -138,6 +138,27 @@ class GpsDelay:
             lag = ARDUPILOT_DRIVER_LAG_S.get(int(value))
             if lag is not None:
                 self._offer(lag, "driver", f"{name}={int(value)}: ArduPilot's lag for that receiver")
+
+    def _sitl_param(self, name: str, value) -> None:
+        """ArduPilot SITL's SIM_SPEEDUP (it is that simulator) and its older
+        lag in fixes (SIM_GPS_DELAY at SIM_GPS_HZ)."""
+        if name == "SIM_SPEEDUP":
+            if not self._ardupilot_sitl:
+                self._ardupilot_sitl = True
+                self.params[name] = value
+                if self._sim_lag is not None:
+                    self._offer_sim(*self._sim_lag)
+            return
+        if self.params.get(name) == value:
+            return
+        self.params[name] = value
+        n, hz = self.params.get("SIM_GPS_DELAY"), self.params.get("SIM_GPS_HZ", 5.0)
+        if n is None or any(k in self.params for k in _SIM) or not (hz > 0.0 and n >= 0.0):
+            return  # the lag in ms, where the simulator has it, is the one
+        s = float(n) / float(hz)
+        if s <= _MAX_S:
+            self._sim_lag = (s, f"SIM_GPS_DELAY={n:g} fixes at SIM_GPS_HZ={hz:g}")
+            self._offer_sim(*self._sim_lag)
 
     def _offer_sim(self, s: float, why: str) -> None:
         if self._ardupilot_sitl and s > SITL_STAMP_EARLY_S:

@@ -83,6 +83,20 @@ def test_ardupilot_sitls_own_lag_parameter_less_its_early_stamp(speedup_first):
     assert "SIM_SPEEDUP" not in dec.autopilot_params.wanted_params(3)
 
 
+def test_older_sitls_lag_in_fixes():
+    """ArduPilot SITL before SIM_GPS_LAG_MS counted its lag in fixes: the shared
+    VTOL tlog's SIM_GPS_DELAY 1 at SIM_GPS_HZ 5 is 200 ms, 185 ms at the stamp;
+    a lag in ms, where a simulator also has one, wins whatever the order."""
+    dec = MavlinkDecoder()
+    f, = fixes(dec, [heartbeat(1), param("SIM_GPS_DELAY", 1), param("SIM_SPEEDUP", -1), param("SIM_GPS_HZ", 5),
+                     raw_imu(1_000_000), gps_raw(1_000_000)])
+    assert f.delay_s == pytest.approx(0.185) and dec.autopilot_params.gps.source == "simulator"
+    fixes(dec, [param("SIM_GPS_HZ", 10)])
+    assert dec.autopilot_params.gps.delay_s == pytest.approx(0.085)
+    fixes(dec, [param("SIM_GPS_LAG_MS", 60), param("SIM_GPS_DELAY", 3)])
+    assert dec.autopilot_params.gps.delay_s == pytest.approx(0.045)
+
+
 def test_px4_delay_and_nonsense_values():
     dec = MavlinkDecoder()
     fixes(dec, [heartbeat(1, autopilot=12), param("EKF2_GPS_DELAY", 110, mavlink.MAV_PARAM_TYPE_REAL32)])
