@@ -314,7 +314,8 @@ class Daemon:
     def _param_requests(self, now: float) -> None:
         """Ask the autopilot for the parameters the estimator needs (a plane's
         airspeed calibration, ARSPD_RATIO and friends, PX4's ASPD_SCALE_1; the GPS
-        lag, GPS_DELAY_MS / GPS_TYPE or EKF2_GPS_DELAY: mavekf/decode/autopilot_params.py)
+        lag, GPS_DELAY_MS / GPS_TYPE or EKF2_GPS_DELAY; the IMU filter, INS_GYRO_FILTER; the
+        board's trim, AHRS_TRIM_X/Y/Z: mavekf/decode/autopilot_params.py)
         with PARAM_REQUEST_READ until it has answered,
         at most 5 times 3 s apart (a parameter the firmware lacks gets no answer);
         the answers reach the decoder as PARAM_VALUE like any other message."""
