@@ -49,3 +49,16 @@ def scaled_pressure(t_ms, press_hpa=1000.0, diff_hpa=0.0, temp_cdeg=2000, name="
 
 def gps_raw(t_us, lat=473977420, lon=85455940, alt_mm=500000, vel=1500, cog=9000, fix=3, h_acc=1500, v_acc=2500, vel_acc=300, eph=120, epv=200, sats=12):
     return mavlink.MAVLink_gps_raw_int_message(t_us, fix, lat, lon, alt_mm, eph, epv, vel, cog, sats, 0, h_acc, v_acc, vel_acc, 0, 0)
+
+
+def param(name, value, ptype=mavlink.MAV_PARAM_TYPE_REAL32):
+    """PARAM_VALUE of one parameter, as an autopilot answers PARAM_REQUEST_READ."""
+    return mavlink.MAVLink_param_value_message(name.encode(), value, ptype, 900, 17)
+
+
+def run(dec, wire, msgs) -> list:
+    """Every sample the decoder makes of ``msgs`` sent over ``wire``."""
+    out = []
+    for m in msgs:
+        out.extend(dec.feed(wire.msg(m)))
+    return out

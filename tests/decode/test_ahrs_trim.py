@@ -10,17 +10,12 @@ import math
 
 import numpy as np
 import pytest
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavekf.config import ConfigError, InputConfig
 from mavekf.constants import G0
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 
-from decode_helpers import Wire, heartbeat, raw_imu
-
-
-def param(name, value):
-    return mavlink.MAVLink_param_value_message(name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32, 900, 17)
+from decode_helpers import Wire, heartbeat, param, raw_imu, run
 
 
 def rx(a):
@@ -36,13 +31,6 @@ def ry(a):
 @pytest.fixture
 def wire():
     return Wire()
-
-
-def run(dec, wire, msgs):
-    out = []
-    for m in msgs:
-        out.extend(dec.feed(wire.msg(m)))
-    return out
 
 
 TRIM_X, TRIM_Y = 0.03, -0.02

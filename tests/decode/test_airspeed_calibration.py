@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from mavekf.config import ConfigError, InputConfig
 from mavekf.decode.mavlink_to_si import MavlinkDecoder
 
-from decode_helpers import Wire, heartbeat, scaled_pressure
+from decode_helpers import Wire, heartbeat, param, run, scaled_pressure
 
 RHO0 = 1.225
 
@@ -23,20 +23,9 @@ def q_of(ratio, dp_hpa):
     return 0.5 * RHO0 * ratio * dp_hpa * 100.0
 
 
-def param(name, value, ptype=mavlink.MAV_PARAM_TYPE_REAL32):
-    return mavlink.MAVLink_param_value_message(name.encode(), value, ptype, 900, 17)
-
-
 @pytest.fixture
 def wire():
     return Wire()
-
-
-def run(dec, wire, msgs):
-    out = []
-    for m in msgs:
-        out.extend(dec.feed(wire.msg(m)))
-    return out
 
 
 def airspeed_events(dec):
