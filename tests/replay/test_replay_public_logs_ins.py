@@ -51,7 +51,9 @@ def test_arduplane_ins_at_least_as_good_as_ekf3(public_replay):
     mavekf/decode/imu_delay.py) and the estimate carried forward again to the message's
     time 0.090 / 0.108 / 0.358°, 0.17 m, 0.13 m/s; with the magnetometer's heading
     carried over the up to one IMU interval between its validity and the filter step
-    that fuses it 0.089 / 0.108 / 0.319°, 0.17 m, 0.13 m/s; against EKF3's 0.199 /
+    that fuses it 0.089 / 0.108 / 0.319°, 0.17 m, 0.13 m/s; with GPS and baro carried
+    likewise and this SITL's fixes taken as 85 ms old (mavekf/decode/gps_delay.py)
+    0.090 / 0.109 / 0.320°, 0.18 m, 0.13 m/s; against EKF3's 0.199 /
     0.335 / 0.803°, 0.95 m, 0.57 m/s. Bounds ~15 % above ours, and at most EKF3's."""
     res = compare(public_replay(ARDUPLANE, "ins")[1], parse_wind("9@250"))
     ours, ekf3 = res["rows"]["ours"], res["rows"]["autopilot"]
