@@ -76,10 +76,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arspd-ratio", type=float, default=1.9936,
                    help="ArduPilot ARSPD_RATIO of the airspeed sensor: press_diff = EAS²/ratio; answered to "
                         "PARAM_REQUEST_READ (default 1.9936, ArduPilot's)")
+    p.add_argument("--board-trim", type=board_trim, default=(0.0, 0.0), metavar="ROLL,PITCH",
+                   help="the IMU board's tilt on the airframe, deg: its readings are in the board's axes, and "
+                        "AHRS_TRIM_X/Y say it to PARAM_REQUEST_READ (default 0,0)")
     p.add_argument("--fault", action="append", default=[], metavar="NAME[@START[+DUR]][:VALUE]",
                    help="inject a fault (see below); repeatable")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
     return p
+
+
+def board_trim(text: str) -> tuple:
+    """``ROLL,PITCH`` in degrees, each within ArduPilot's ±10° of AHRS_TRIM."""
+    try:
+        trim = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        trim = ()
+    if len(trim) != 2 or not all(math.isfinite(v) and abs(v) <= 10.0 for v in trim):
+        raise argparse.ArgumentTypeError(f"{text!r}: want ROLL,PITCH in degrees, each within ±10 (ArduPilot's AHRS_TRIM range)")
+    return trim
 
 
 def make_params(args):
@@ -98,7 +112,8 @@ def make_params(args):
     if args.lon is not None:
         mission = replace(mission, home_lon_deg=args.lon)
     sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_lag_s=args.gps_lag, arspd_ratio=args.arspd_ratio,
-                           ins_filter_hz=args.ins_filter, compass_read_hz=args.compass_rate)
+                           ins_filter_hz=args.ins_filter, compass_read_hz=args.compass_rate,
+                           board_trim_deg=args.board_trim)
     geomag = MagneticFieldParams(0.0, 0.0, 0.0) if args.no_field_anomaly else MagneticFieldParams()
     return SimParams(wind=wind, mission=mission, sensors=sensors, geomag=geomag,
                      atmosphere=AtmosphereParams(isa_offset_c=args.isa_offset),

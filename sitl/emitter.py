@@ -44,7 +44,8 @@ Commands: COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL (param2 µs; 0 default,
 stream groups; no ack, as ArduPilot). COMMAND_ACK ACCEPTED, or UNSUPPORTED
 for other commands and unknown message ids. PARAM_REQUEST_READ (by name or
 index) and PARAM_REQUEST_LIST are answered with PARAM_VALUE from the small
-table ``Emitter.params`` (the airspeed-sensor parameters an estimator needs,
+table ``Emitter.params`` (the airspeed sensor's, the GPS lag, the INS
+filter and the board's AHRS trim: the parameters an estimator needs,
 ArduPilot's names; integers sent as float values, as ArduPilot does); an
 unknown name gets no answer, as from ArduPilot.
 """
@@ -150,6 +151,9 @@ class Emitter:
             # the INS low-pass whose delay the IMU messages carry (SensorParams.ins_filter_hz)
             "INS_GYRO_FILTER": (float(sim.p.sensors.ins_filter_hz), i16),
             "INS_ACCEL_FILTER": (float(sim.p.sensors.ins_filter_hz), i16),
+            # the board's tilt on the airframe from the level calibration (SensorParams.board_trim_deg)
+            "AHRS_TRIM_X": (math.radians(sim.p.sensors.board_trim_deg[0]), r32),
+            "AHRS_TRIM_Y": (math.radians(sim.p.sensors.board_trim_deg[1]), r32),
         }
         self.counts["PARAM_VALUE"] = 0
 

@@ -314,6 +314,13 @@ class SensorParams:
     also has: a 2-pole Butterworth passes the 0-5 Hz of flight √2/(2π fc) late
     (11.3 ms), so RAW_IMU describes the motion of that long before its
     time_usec [AP AP_InertialSensor::get_gyro is the filtered rate]. 0: none."""
+    board_trim_deg: tuple = (0.0, 0.0)
+    """Roll, pitch of the IMU board on the airframe, deg: what ArduPilot's
+    level calibration measures and keeps as AHRS_TRIM_X/Y (rad, answered to
+    PARAM_REQUEST_READ). The IMU and compass readings are in the board's axes
+    (the body's vectors turned by the transpose of that Z-Y-X rotation); the
+    truth and the attitude an ArduPilot reports stay the body's [AP AP_AHRS
+    update_trig, _rotation_autopilot_body_to_vehicle_body]."""
     compass_read_hz: float = 10.0
     """ArduPilot reads its compass at 10 Hz (update_compass in the Plane and
     Copter schedulers): each read is the mean of the driver's samples since

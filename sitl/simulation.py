@@ -146,6 +146,10 @@ class Simulation:
         # the motion in the IMU messages is that of the INS filters' delay ago (SensorParams.ins_filter_hz)
         fc = sp.ins_filter_hz
         self.ins_delay_us = int(round(math.sqrt(2.0) / (2.0 * math.pi * fc) * 1e6)) if fc > 0 else 0
+        tr, tp = (math.radians(a) for a in sp.board_trim_deg)
+        cr, sr, cp, spi = math.cos(tr), math.sin(tr), math.cos(tp), math.sin(tp)
+        # body -> board: the transpose of the board's Z-Y-X rotation (roll tr, pitch tp) on the airframe
+        self.to_board = None if not (tr or tp) else ((cp, 0.0, -spi), (sr * spi, cr, sr * cp), (cr * spi, -sr, cr * cp))
         self.truths: deque = deque(maxlen=self.ins_delay_us // self.dt_us + 3)
         self.baro = Barometer(sp, self.unit, rng("baro"), ideal)
         self.pitot = Pitot(sp, self.unit, rng("pitot"), self.thermal_baro.t_c, ideal)
@@ -312,6 +316,9 @@ class Simulation:
         sf, w, mb, die = self._interp(t_us)
         if self.ins_delay_us:
             sf, w, _, _ = self._interp(t_us - self.ins_delay_us)
+        m = self.to_board
+        if m is not None:  # the sensors sit on the board, tilted on the airframe by its trim
+            sf, w, mb = (tuple(r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in m) for v in (sf, w, mb))
         imu, mag, compass = (self.imu2, self.mag2, self.compass2) if second else (self.imu, self.mag, self.compass)
         acc, gyr = imu.sample(t_us * 1e-6, sf, w, die)
         noise = 0.0 if self.p.ideal_sensors else self.fault_rng.gauss(0.0, self.p.sensors.temp_sensor_noise_c)
