@@ -61,7 +61,9 @@ lowrate_4_cascade|1|The default at lower IMU rates: 4.2 Hz, cascade|$MK bench re
 thin_2|1|The default at lower IMU rates: the flight's IMU thinned to 2.5 Hz|$PY tools/thin_imu_stream.py $PLANE $CFG/plane_imu2.tlog 20
 lowrate_2_ins|1|The default at lower IMU rates: 2.5 Hz, INS|$MK bench reallog $CFG/plane_imu2.tlog --estimator ins --truth-wind 9@250
 lowrate_2_cascade|1|The default at lower IMU rates: 2.5 Hz, cascade|$MK bench reallog $CFG/plane_imu2.tlog --estimator cascade --truth-wind 9@250
-lowrate_2_ins_forced|1|The default at lower IMU rates: 2.5 Hz, the INS kept (min_imu_rate_hz = 1)|$MK bench reallog $CFG/plane_imu2.tlog --estimator ins --truth-wind 9@250 --config $CFG/ins_any_rate.toml
+sim_2hz|1|The default at lower IMU rates: the simulated mission at Mission Planner's 2 Hz (the tlog)|$BIN/mavekf-sitl --tlog $CFG/sim2hz.tlog --duration 600 --seed 3 --imu-rate 2 -q
+lowrate_sim2_ins|1|The default at lower IMU rates: the simulated mission at 2 Hz, INS|$MK bench reallog $CFG/sim2hz.tlog --estimator ins
+lowrate_sim2_cascade|1|The default at lower IMU rates: the simulated mission at 2 Hz, cascade|$MK bench reallog $CFG/sim2hz.tlog --estimator cascade
 sensor_timing|1|The IMU's, the magnetometer's and the GPS's timing on the ArduPlane flight|$PY tools/sensor_timing.py $PLANE
 alter_noasp|1|The ArduPlane flight altered: no airspeed sensor (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_noasp.tlog no-airspeed
 altered_noasp_ins|1|The ArduPlane flight altered: no airspeed sensor, INS|$MK bench reallog $CFG/plane_noasp.tlog --estimator ins --truth-wind 9@250
@@ -149,7 +151,6 @@ mkdir -p "$CFG"
 # and stage 1 without the issue-10 changes (today.toml), then each change alone
 printf '[input]\nairspeed_ratio = 1.632653\n' > "$CFG/old.toml"
 printf '[input]\ngps_delay_s = 0.10\n' > "$CFG/d10.toml"
-printf '[estimator.ins]\nmin_imu_rate_hz = 1.0\n' > "$CFG/ins_any_rate.toml"
 printf '[estimator.attitude]\ngyro_bias_tempco_span_c = 0.0\n' > "$CFG/noslope.toml"
 printf '[input]\nmag_delay_s = 0.0\nimu_filter_delay_s = 0.0\n' > "$CFG/arrival.toml"
 printf '[estimator.heading]\nhard_iron_initial_sd_gauss = 0.02\n' > "$CFG/hard_iron.toml"

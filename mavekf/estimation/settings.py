@@ -873,16 +873,23 @@ class InsConfig:
     """Without an airspeed sensor the sideslip constraint applies above this
     GPS ground speed (a fixed wing in flight)."""
     min_imu_rate_hz: float = 3.0
-    """Below this IMU rate the strapdown integration cannot follow the
-    motion: the estimator hands the log to the cascade and says so. Measured
-    on the shared ArduPlane SITL flight thinned to a ground station's rates
-    (tools/thin_imu_stream.py; docs/RESULTS.md, "The default at lower IMU
-    rates"), the INS stays far ahead of the cascade down to 2 Hz (at 4.2 Hz
-    roll / pitch / yaw 0.52 / 0.52 / 0.96° and 0.24 m against 4.3 / 6.9 /
-    15.4° and 12 m; at 2 Hz 3.5° and 1 m against 33° and 82 m) and only at
-    1.4 Hz does it break down (altitude 28 m); on the 1.4 Hz copter tlog the
-    cascade is the better one. It was 15 Hz while GPS fixes were fused up
-    to an IMU interval late (c. f. ``_fuse_gps``)."""
+    """Below this IMU rate the strapdown integration of a multirotor's
+    stream (a vehicle the decoder says is no fixed wing) is handed to the
+    cascade, which says so; a wing's limit is ``min_wing_imu_rate_hz``. On
+    the 1.3-1.9 Hz copter tlog the INS's position ran 44 m from the
+    autopilot's where the cascade's is 2.9 m. It was 15 Hz for every
+    vehicle while GPS fixes were fused up to an IMU interval late (c. f.
+    ``_fuse_gps``)."""
+    min_wing_imu_rate_hz: float = 1.8
+    """The same for a fixed wing (the default while the vehicle is not yet
+    known). Measured (docs/RESULTS.md, "The default at lower IMU rates"):
+    the shared ArduPlane SITL flight thinned to 4.2 / 2.5 / 2 Hz gives the
+    INS 0.52 / 1.55 / 3.5° of roll and 0.2-0.8 m against the cascade's 7 /
+    24 / 40° and 0.5-87 m; the simulated mission at Mission Planner's 2 Hz
+    "sensor" rate 0.40 / 0.63 / 0.77° against 10.6 / 7.1 / 16.3°. At 1.4 Hz
+    the INS's altitude breaks (28 m). The one wing log where the INS is worse
+    is the VTOL tlog, whose hover the cascade follows ~1° better in roll and
+    pitch."""
     fake_position_noise_m: float = 10.0
     """Without GPS and airspeed, a constant-position pseudo-measurement with
     this σ keeps the velocity bounded so the accelerometer still levels the
@@ -971,7 +978,10 @@ class EstimatorConfig:
                 # (a negative time would act as 0: a reset at the second rejection)
                 ("ins.gps_reset_time_s", self.ins.gps_reset_time_s, 0.0, math.inf),
                 ("ins.baro_reset_time_s", self.ins.baro_reset_time_s, 0.0, math.inf),
-                ("ins.mag_reset_time_s", self.ins.mag_reset_time_s, 0.0, math.inf)):
+                ("ins.mag_reset_time_s", self.ins.mag_reset_time_s, 0.0, math.inf),
+                # (0 = integrate any stream; a negative rate would do the same, said wrongly)
+                ("ins.min_imu_rate_hz", self.ins.min_imu_rate_hz, 0.0, 1000.0),
+                ("ins.min_wing_imu_rate_hz", self.ins.min_wing_imu_rate_hz, 0.0, 1000.0)):
             if not lo <= v <= hi:
                 raise ValueError(f"{where}: expected {lo:g} to {hi:g}, got {v!r}")
         if self.air_data.density_temperature not in ("isa", "sample"):

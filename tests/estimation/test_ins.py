@@ -221,17 +221,21 @@ def test_board_rotated_through_the_full_sphere():
     assert worst < math.radians(3.0), math.degrees(worst)
 
 
-def test_low_rate_stream_goes_to_the_cascade():
+@pytest.mark.parametrize("imu_hz,wing,handed", [(1.0, True, True), (2.0, False, True), (2.0, True, False)])
+def test_low_rate_stream_goes_to_the_cascade(imu_hz, wing, handed):
+    """Below 1.8 Hz for a wing and 3 Hz for a multirotor (ins.min_wing_imu_rate_hz,
+    ins.min_imu_rate_hz) the stream goes to the cascade, and the INS says so."""
     from mavekf.estimation.cascade import CascadedEKF
 
-    fl = make_flight(duration_s=60.0, imu_hz=2.0, mag_every=1, pressure_every=1, gps_every=1)
+    fl = make_flight(duration_s=60.0, imu_hz=imu_hz, mag_every=1, pressure_every=1, gps_every=1)
     est = InsEstimator(_cfg())
+    est.set_vehicle(wing)
     ev = []
     for kind, s in fl.events():
         getattr(est, {"imu": "update_imu", "pressure": "update_pressure", "gps": "update_gps"}[kind])(s)
         ev += est.pop_events()
-    assert isinstance(est.delegate, CascadedEKF)
-    assert any("too slow to integrate" in getattr(x, "text", x) for x in ev)
+    assert isinstance(est.delegate, CascadedEKF) == handed
+    assert any("too slow to integrate" in getattr(x, "text", x) for x in ev) == handed
     assert est.estimate is not None and est.initialised
 
 

@@ -16,6 +16,8 @@ from mavekf.config import ConfigError, load_config
                                              ("ins", "gps_reset_time_s", -5.0),
                                              ("ins", "rate_roughness_weight", -0.025),
                                              ("ins", "rate_roughness_time_constant_s", 0.0),
+                                             ("ins", "min_imu_rate_hz", -1.0),
+                                             ("ins", "min_wing_imu_rate_hz", "nan"),
                                              ("heading", "hard_iron_initial_sd_gauss", -0.02),
                                              ("heading", "hard_iron_noise_gauss", 0.0),
                                              ("heading", "hard_iron_psd_gauss2ps", -1e-8),

@@ -17,9 +17,9 @@ LOGS = sorted([
     "jschall__magfit_scaling__test.tlog", "MarcusUWA__EAICS__flight.tlog", "dronekit__dronekit-la-testdata__log171.bin",
     ARDUPLANE, "PX4__pyulog__sample_px4_events.ulg",
 ])
-# below the INS's 3 Hz (ins.min_imu_rate_hz) over their first samples; the 4 Hz
-# tlogs (jschall, MarcusUWA) are integrated
-LOW_RATE = {"ArduPilot__UAVLogViewer__vtol.tlog", "brunoolivieri__mavlink-logs__20211202-132614.tlog",
+# multirotors below the INS's 3 Hz (ins.min_imu_rate_hz) over their first samples;
+# the wings' limit is 1.8 Hz (the VTOL tlog, jschall's and MarcusUWA's are integrated)
+LOW_RATE = {"brunoolivieri__mavlink-logs__20211202-132614.tlog",
             "brunoolivieri__mavlink-logs__20211208-151717.tlog", "code-lever__mavlink-log__2013-10-13_16-58-51.tlog"}
 
 

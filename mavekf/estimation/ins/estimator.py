@@ -12,9 +12,9 @@ Life cycle
 ==========
 
 1. **Rate check.** The first 8 IMU intervals decide whether the stream can
-   be integrated: below ``ins.min_imu_rate_hz`` (3 Hz: a 1-2 Hz
-   ground-station tlog) an aircraft turns by tens of degrees between samples
-   and strapdown integration is fiction. The estimator then says so (an event) and hands
+   be integrated: below ``ins.min_imu_rate_hz`` (3 Hz) for a multirotor,
+   ``ins.min_wing_imu_rate_hz`` (1.8 Hz) for a wing, an aircraft turns by
+   tens of degrees between samples and strapdown integration is fiction. The estimator then says so (an event) and hands
    everything, including the samples seen so far, to a
    :class:`~mavekf.estimation.cascade.CascadedEKF`, whose accelerometer and
    magnetometer model was made for such rates.
@@ -280,13 +280,14 @@ class InsEstimator(EstimatorBookkeeping):
             return False
         dt = sorted(self._rate_dts)[len(self._rate_dts) // 2]
         self._early = None
-        if dt * self.ic.min_imu_rate_hz > 1.0:
+        limit = self.ic.min_wing_imu_rate_hz if self._wing else self.ic.min_imu_rate_hz
+        if dt * limit > 1.0:
             from ..cascade import CascadedEKF
 
             cas = CascadedEKF(self.cfg)
             cas.set_vehicle(self._wing)
             self._event(warning("imu_rate", f"INS: IMU at {1.0 / dt:.1f} Hz is too slow to integrate (needs "
-                                f"{self.ic.min_imu_rate_hz:.0f} Hz): the cascaded EKF estimates this stream"))
+                                f"{limit:g} Hz): the cascaded EKF estimates this stream"))
             cas.pop_events()  # its own "accelerometer model" line says nothing new here
             self._fallback = cas
             for x in early:
