@@ -167,3 +167,25 @@ def stop_process(proc, timeout=10.0):
     except subprocess.TimeoutExpired:
         proc.kill()
         return proc.communicate()
+
+
+def fly_against_sitl(cfg, sink, sitl_args=(), duration_s=40.0, speedup=10.0, seed=3):
+    """``mavekf run`` (a :class:`~mavekf.daemon.Daemon` with ``sink`` added)
+    against a ``mavekf-sitl`` process on UDP loopback for ``duration_s`` of
+    simulated flight; returns the daemon once the simulator has finished."""
+    import subprocess
+
+    from mavekf.daemon import Daemon
+    from mavekf.sitl_process import sitl_command
+
+    port = free_udp_port()
+    cfg.logging.status_interval_s = 0
+    daemon = Daemon(cfg, f"udpin:127.0.0.1:{port}", extra_sinks=[sink])
+    proc = subprocess.Popen(sitl_command("--out", f"udpout:127.0.0.1:{port}", "--duration", f"{duration_s:g}",
+                                         "--speedup", f"{speedup:g}", "--seed", str(seed), "-q", *sitl_args),
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        daemon.run(duration_s / speedup + 30.0, until=lambda: proc.poll() is not None)
+    finally:
+        stop_process(proc)
+    return daemon

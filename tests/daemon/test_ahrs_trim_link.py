@@ -9,12 +9,11 @@ in the board's axes they would be off by the trim."""
 from __future__ import annotations
 
 import math
-import subprocess
 
 from mavekf.config import load_config
-from mavekf.daemon import Daemon
 from mavekf.pipeline import Sink
-from mavekf.sitl_process import free_udp_port, sitl_command
+
+from daemon_helpers import fly_against_sitl
 
 TRIM_DEG = (3.0, -2.0)
 
@@ -36,21 +35,9 @@ class AttitudeLog(Sink):
 
 
 def test_run_reads_the_ahrs_trim_and_reports_the_airframes_attitude():
-    port = free_udp_port()
-    cfg = load_config()
-    cfg.logging.status_interval_s = 0
     sink = AttitudeLog()
-    daemon = Daemon(cfg, f"udpin:127.0.0.1:{port}", extra_sinks=[sink])
-    duration = 60.0
-    proc = subprocess.Popen(sitl_command("--out", f"udpout:127.0.0.1:{port}", "--duration", f"{duration:g}", "--speedup", "10",
-                                         "--seed", "2", "-q", "--board-trim", ",".join(f"{a:g}" for a in TRIM_DEG)),
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        daemon.run(duration / 10.0 + 30.0, until=lambda: proc.poll() is not None)
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-        proc.communicate(timeout=10)
+    daemon = fly_against_sitl(load_config(), sink, ("--board-trim", ",".join(f"{a:g}" for a in TRIM_DEG)),
+                              duration_s=60.0, seed=2)
     trim = daemon.decoder.autopilot_params.trim
     assert trim.active and [round(math.degrees(a), 3) for a in trim.angles_rad[:2]] == list(TRIM_DEG)
     assert sum("AHRS trim" in e for e in sink.events) == 2  # AHRS_TRIM_X, then _Y

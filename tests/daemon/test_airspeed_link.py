@@ -7,14 +7,12 @@ of the truth (1.4 m/s low at 16 m/s)."""
 
 from __future__ import annotations
 
-import subprocess
-
 import pytest
 
 from mavekf.config import load_config
-from mavekf.daemon import Daemon
 from mavekf.pipeline import Sink
-from mavekf.sitl_process import free_udp_port, sitl_command
+
+from daemon_helpers import fly_against_sitl
 
 RATIO = 2.4
 
@@ -36,19 +34,8 @@ class AirspeedLog(Sink):
 
 
 def _fly(cfg, duration=40.0):
-    port = free_udp_port()
-    cfg.logging.status_interval_s = 0
     sink = AirspeedLog()
-    daemon = Daemon(cfg, f"udpin:127.0.0.1:{port}", extra_sinks=[sink])
-    proc = subprocess.Popen(sitl_command("--out", f"udpout:127.0.0.1:{port}", "--duration", f"{duration:g}", "--speedup", "10",
-                                         "--seed", "3", "-q", "--arspd-ratio", str(RATIO)),
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        daemon.run(duration / 10.0 + 30.0, until=lambda: proc.poll() is not None)
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-        proc.communicate(timeout=10)
+    daemon = fly_against_sitl(cfg, sink, ("--arspd-ratio", str(RATIO)), duration_s=duration)
     return daemon, sink
 
 
