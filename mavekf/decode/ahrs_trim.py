@@ -8,7 +8,8 @@ practice). The accelerometer calibration's "level" step, or "calibrate
 level" alone, sets them from the board's tilt while the vehicle sits level,
 so most real aircraft carry a few tenths of a degree to a degree or two.
 The IMU and compass data the autopilot sends and logs (RAW_IMU,
-SCALED_IMU/2/3, DataFlash IMU and MAG) are in the board's axes (after
+SCALED_IMU/2/3, HIGHRES_IMU where it sends it, DataFlash IMU and MAG) are
+in the board's axes (after
 ``AHRS_ORIENTATION`` and the calibrations, before the trim).
 
 AP_AHRS builds ``R_trim`` = ``from_euler(trim_x, trim_y, trim_z)`` (Z-Y-X,

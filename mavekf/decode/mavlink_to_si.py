@@ -425,7 +425,9 @@ class MavlinkDecoder(DecoderBookkeeping):
                 self.accepted["imu"] += 1
                 age = self._age_of_mag("HIGHRES_IMU", t) if mag is not None else 0.0
                 ti, age, self.imu_delay_s = self._imu_delay.stamp(t, age, False)  # PX4: unfiltered unless configured
-                out.append(ImuSample(ti, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age))
+                sample = ImuSample(ti, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age)
+                # an ArduPilot that sends HIGHRES_IMU sends its board's axes there too (ahrs_trim.py; PX4 has no AHRS_TRIM)
+                out.append(self._trim.sample(sample) if self._trim.active else sample)
         if want_p:
             psel.last_t = t
             pa, dp = m.abs_pressure, m.diff_pressure

@@ -101,3 +101,13 @@ def test_the_daemon_asks_an_ardupilot_for_the_trim_and_a_px4_not(wire):
 def test_a_bad_choice_is_a_config_error():
     with pytest.raises(ConfigError, match="input.ahrs_trim"):
         InputConfig(ahrs_trim="vehicle")
+
+
+def test_an_ardupilots_highres_imu_is_turned_too(wire):
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    dec = MavlinkDecoder()
+    f = R_TRIM.T @ F_VEHICLE
+    hr = mavlink.MAVLink_highres_imu_message(1_000_000, *f, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, 950.0, 0.0, 0.0, 25.0, 0x3F)
+    (s,) = run(dec, wire, [heartbeat(1), param("AHRS_TRIM_X", TRIM_X), param("AHRS_TRIM_Y", TRIM_Y), hr])
+    assert np.array([s.ax_mps2, s.ay_mps2, s.az_mps2]) == pytest.approx(F_VEHICLE, abs=1e-5)
