@@ -336,14 +336,22 @@ class MavlinkDecoder(DecoderBookkeeping):
 
     def _age_of_mag(self, key: str, t: float) -> float:
         """The age of a new reading of stream ``key`` at ``t`` (mag_age.py):
-        an ArduPilot's RAW_IMU / SCALED_IMU carry its 10 Hz compass mean,
-        anything else a reading as it was taken."""
+        an ArduPilot's IMU messages (RAW_IMU, SCALED_IMU, and HIGHRES_IMU
+        where it sends one) carry its 10 Hz compass mean, anything else a
+        reading as it was taken (HIGHRES_IMU before a HEARTBEAT: PX4's)."""
         ma = self._mag_age.get(key)
         if ma is None:
             ma = self._mag_age[key] = MagAge(self.config.mag_delay_s)
-        if key != "HIGHRES_IMU" and self.autopilot_type in _ARDUPILOT_OR_UNKNOWN:
+        if self._ardupilot_imu(key):
             return ma.averaged(t)
         return ma.sampled()
+
+    def _ardupilot_imu(self, key: str) -> bool:
+        """Whether IMU message ``key`` is an ArduPilot's: its filtered IMU
+        (imu_delay.py) and 10 Hz compass mean (mag_age.py)."""
+        if key == "HIGHRES_IMU":
+            return self.autopilot_type == MAV_AUTOPILOT_ARDUPILOTMEGA
+        return self.autopilot_type in _ARDUPILOT_OR_UNKNOWN
 
     def _raw_imu(self, m):
         t = m.time_usec * 1e-6
@@ -424,7 +432,8 @@ class MavlinkDecoder(DecoderBookkeeping):
                         self._bad_values("HIGHRES_IMU.mag", (mx, my, mz))
                 self.accepted["imu"] += 1
                 age = self._age_of_mag("HIGHRES_IMU", t) if mag is not None else 0.0
-                ti, age, self.imu_delay_s = self._imu_delay.stamp(t, age, False)  # PX4: unfiltered unless configured
+                # PX4's samples are unfiltered (unless configured); an ArduPilot's are its filtered ones
+                ti, age, self.imu_delay_s = self._imu_delay.stamp(t, age, self._ardupilot_imu("HIGHRES_IMU"))
                 sample = ImuSample(ti, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age)
                 # an ArduPilot that sends HIGHRES_IMU sends its board's axes there too (ahrs_trim.py; PX4 has no AHRS_TRIM)
                 out.append(self._trim.sample(sample) if self._trim.active else sample)

@@ -61,11 +61,17 @@ def test_repeated_magnetometer_is_not_a_new_reading(wire):
     assert [s.mag_gauss is not None for s in out] == [True, False, True, False]
 
 
-def _mag_ages(dec, wire, autopilot, n=60):
-    """RAW_IMU at 50 Hz whose field changes every 5th message (a 10 Hz compass):
-    the ages of the samples that carry a new reading."""
+def _highres(t_us, mag):
+    return mavlink.MAVLink_highres_imu_message(t_us, 0.0, 0.0, -9.8, 0.0, 0.0, 0.0, *(1e-3 * m for m in mag),
+                                               1001.5, 0.0, 100.0, 35.0, 0x1FF, 0)
+
+
+def _mag_ages(dec, wire, autopilot, n=60, highres=False):
+    """RAW_IMU (or HIGHRES_IMU) at 50 Hz whose field changes every 5th message
+    (a 10 Hz compass): the ages of the samples that carry a new reading."""
     msgs = [heartbeat(1, autopilot=autopilot)]
-    msgs += [raw_imu(1_000_000 + 20_000 * k, mag=(200 + k // 5, 10, 400)) for k in range(n)]
+    imu = _highres if highres else (lambda t, mag: raw_imu(t, mag=mag))
+    msgs += [imu(1_000_000 + 20_000 * k, (200 + k // 5, 10, 400)) for k in range(n)]
     return [s.mag_age_s for s in feed_all(dec, wire, msgs) if s.mag_gauss is not None]
 
 
@@ -80,6 +86,9 @@ def test_magnetometer_age_by_the_autopilots_way_of_reading_its_compass(wire):
     # counted from the IMU sample's time, itself 11.25 ms before the message (imu_delay.py)
     assert _mag_ages(plane(), wire, autopilot=3)[-1] == pytest.approx(0.05 - 0.01125, abs=1e-5)
     assert all(a == 0.0 for a in _mag_ages(plane(), wire, autopilot=12))
+    # an ArduPilot's HIGHRES_IMU carries the same compass mean, PX4's a reading as taken
+    assert _mag_ages(plane(), wire, autopilot=3, highres=True)[-1] == pytest.approx(0.05 - 0.01125, abs=1e-5)
+    assert all(a == 0.0 for a in _mag_ages(plane(), wire, autopilot=12, highres=True))
     assert all(a == 0.03 for a in _mag_ages(plane(InputConfig(mag_delay_s=0.03, imu_filter_delay_s=0.0)), wire, autopilot=3))
     assert all(a == 0.0 for a in _mag_ages(plane(InputConfig(mag_delay_s=0.0)), wire, autopilot=3))
     # a long gap between readings is not the compass's interval
@@ -110,6 +119,8 @@ def test_imu_samples_are_stamped_before_the_autopilots_low_pass(wire):
     assert d == 0.0 and t == 2.0
     t, d = first_t(InputConfig(imu_filter_delay_s=0.004), [heartbeat(1, autopilot=12), hr])
     assert d == 0.004 and t == pytest.approx(1.996)  # the config's value for any autopilot
+    t, d = first_t(None, [heartbeat(1, autopilot=3), hr])  # an ArduPilot's HIGHRES_IMU: its filtered IMU
+    assert d == pytest.approx(AP_IMU_DELAY) and t == pytest.approx(2.0 - d)
     negative = mavlink.MAVLink_param_value_message(b"INS_GYRO_FILTER", -5.0, mavlink.MAV_PARAM_TYPE_INT16, 1, 0)
     t, d = first_t(None, [heartbeat(1), negative, raw_imu(2_000_000)])
     assert d == pytest.approx(AP_IMU_DELAY)  # no filter has a negative cut-off: ignored
