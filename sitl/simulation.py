@@ -147,9 +147,8 @@ class Simulation:
         fc = sp.ins_filter_hz
         self.ins_delay_us = int(round(math.sqrt(2.0) / (2.0 * math.pi * fc) * 1e6)) if fc > 0 else 0
         tr, tp = (math.radians(a) for a in sp.board_trim_deg)
-        cr, sr, cp, spi = math.cos(tr), math.sin(tr), math.cos(tp), math.sin(tp)
-        # body -> board: the transpose of the board's Z-Y-X rotation (roll tr, pitch tp) on the airframe
-        self.to_board = None if not (tr or tp) else ((cp, 0.0, -spi), (sr * spi, cr, sr * cp), (cr * spi, -sr, cr * cp))
+        # body -> board: the transpose of the board's attitude (roll tr, pitch tp) on the airframe
+        self.to_board = tuple(zip(*rot_body_to_ned(*quat_from_euler(tr, tp, 0.0)))) if (tr or tp) else None
         self.truths: deque = deque(maxlen=self.ins_delay_us // self.dt_us + 3)
         self.baro = Barometer(sp, self.unit, rng("baro"), ideal)
         self.pitot = Pitot(sp, self.unit, rng("pitot"), self.thermal_baro.t_c, ideal)

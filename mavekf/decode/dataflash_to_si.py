@@ -155,9 +155,8 @@ class DataflashDecoder(LogDecoder):
         self.accepted["imu"] += 1
         # logged after ArduPilot's INS low-pass: stamped at its time of validity (imu_delay.py)
         t, age, self.imu_delay_s = self._imu_delay.stamp(t, age, True)
-        if self._trim.active:  # board axes -> the vehicle's (ahrs_trim.py)
-            return [self._trim.sample(ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age))]
-        return [ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age)]
+        s = ImuSample(t, gx, gy, gz, ax, ay, az, mag, temp, self.tb.boot, age)
+        return [self._trim.sample(s) if self._trim.active else s]  # board axes -> the vehicle's (ahrs_trim.py)
 
     def _mag_msg(self, m):
         if getattr(m, "I", 0):

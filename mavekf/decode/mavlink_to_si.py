@@ -392,12 +392,10 @@ class MavlinkDecoder(DecoderBookkeeping):
         age = self._age_of_mag(name, t) if mag is not None else 0.0
         # stamped at its time of validity, behind the autopilot's own low-pass (imu_delay.py)
         t, age, self.imu_delay_s = self._imu_delay.stamp(t, age, self.autopilot_type in _ARDUPILOT_OR_UNKNOWN)
-        if self._trim.active:
-            # board axes -> the vehicle's, as the autopilot reports its attitude (ahrs_trim.py)
-            return [self._trim.sample(ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag,
-                                            temp * 0.01 if temp else None, self.tb.boot, age))]
-        return [ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None,
-                          self.tb.boot, age)]
+        s = ImuSample(t, gx * 1e-3, gy * 1e-3, gz * 1e-3, ax * G_MG, ay * G_MG, az * G_MG, mag, temp * 0.01 if temp else None,
+                      self.tb.boot, age)
+        # board axes -> the vehicle's, as the autopilot reports its attitude (ahrs_trim.py)
+        return [self._trim.sample(s) if self._trim.active else s]
 
     def _highres_imu(self, m):
         t = m.time_usec * 1e-6

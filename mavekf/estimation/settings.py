@@ -704,7 +704,7 @@ class InsConfig:
     its scale, bias and magnetometer-offset states no longer absorb the
     integration's error (docs/estimator.md §14.3). 0 turns it off."""
     rate_roughness_time_constant_s: float = 1.0
-    """Averaging time of ``E[(Δ²ω)²]``: vibration starts with the motors
+    """Averaging time of ``E[(Δ³ω)²]``: vibration starts with the motors
     and changes with throttle over seconds."""
     accel_noise_mps2_rthz: float = 0.035
     """Accelerometer white noise density in flight, m/s²/√Hz (velocity
