@@ -224,6 +224,14 @@ class AttitudeConfig:
     align_tolerance_g: float = 0.3
     """Alignment needs |f| within this of 1 g (a vehicle roughly at rest or
     in steady flight)."""
+    align_steady_g: float = 0.1
+    """An alignment window in which an axis of the accelerometer moved by
+    more than this, peak to peak, is not averaged into a tilt: the vehicle
+    accelerated (rocking on its wheels, carried by hand, a gust). 0 = off
+    (:class:`~mavekf.estimation.supervision.Aligner`)."""
+    align_max_wait_s: float = 3.0
+    """Longest wait for a steady window (``align_steady_g``); after it the
+    average is taken as it is (a motor's vibration, turbulence)."""
     max_sd_rad: float = 0.6
     """A roll or pitch σ above this (rad) means divergence: reset the stage."""
     beyond_reach_time_s: float = 1.0
@@ -981,7 +989,10 @@ class EstimatorConfig:
                 ("ins.mag_reset_time_s", self.ins.mag_reset_time_s, 0.0, math.inf),
                 # (0 = integrate any stream; a negative rate would do the same, said wrongly)
                 ("ins.min_imu_rate_hz", self.ins.min_imu_rate_hz, 0.0, 1000.0),
-                ("ins.min_wing_imu_rate_hz", self.ins.min_wing_imu_rate_hz, 0.0, 1000.0)):
+                ("ins.min_wing_imu_rate_hz", self.ins.min_wing_imu_rate_hz, 0.0, 1000.0),
+                # (a negative range would refuse every window until the wait ran out)
+                ("attitude.align_steady_g", self.attitude.align_steady_g, 0.0, math.inf),
+                ("attitude.align_max_wait_s", self.attitude.align_max_wait_s, 0.0, 60.0)):
             if not lo <= v <= hi:
                 raise ValueError(f"{where}: expected {lo:g} to {hi:g}, got {v!r}")
         if self.air_data.density_temperature not in ("isa", "sample"):

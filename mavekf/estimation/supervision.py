@@ -207,21 +207,38 @@ class Aligner:
     (``initial_sd_rad``) since the window began (a board turned by hand,
     ten samples at 4 Hz = 2.5 s), the window restarts at this sample and
     aligns from it alone (one sample's tilt, σ ≈ σ_a / g ≈ 3°, is within
-    that σ). Any attitude is accepted (upside down included)."""
+    that σ). Any attitude is accepted (upside down included).
 
-    __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot")
+    Nor is it a tilt if the vehicle accelerated meanwhile: the average is
+    taken once an axis of the accelerometer has stayed within
+    ``align_steady_g`` peak to peak over a window and the window's mean is
+    within half that of the window before (a plane rocking on its wheels, a
+    vehicle being carried, a gust restart it), for at most
+    ``align_max_wait_s``; after that (a motor's vibration, turbulence) the
+    next window is taken as it is. ArduPilot SITL's plane rocks fore and
+    aft by ±0.37 g for a second after start-up with no rotation at all:
+    its first ten samples read as 13° of pitch."""
+
+    __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot", "lo", "hi", "steady",
+                 "max_wait", "waited", "prev")
 
     def __init__(self, cfg: EstimatorConfig):
         a = cfg.attitude
         self.need = max(1, a.align_samples)
         self.tol = a.align_tolerance_g
         self.max_rot = a.initial_sd_rad
+        self.steady = a.align_steady_g * G0
+        self.max_wait = a.align_max_wait_s
+        self.waited = 0.0  # time spent in windows refused as unsteady, s
+        self.prev: Optional[tuple] = None  # the mean of the last window, if it was steady
         self.clear()
 
     def clear(self) -> None:
         self.n = 0
         self.sx = self.sy = self.sz = self.sq = self.sr = 0.0
         self.rot = 0.0  # gyro rotation during the window, rad
+        self.lo = [math.inf] * 3  # the window's accelerometer extremes, per axis
+        self.hi = [-math.inf] * 3
 
     def step(self, ax: float, ay: float, az: float, p: float, q: float, r: float, dt: float,
              va: float) -> Optional[tuple[float, ...]]:
@@ -245,11 +262,32 @@ class Aligner:
         self.sz += az
         self.sq += q
         self.sr += r
+        lo, hi = self.lo, self.hi
+        for i, a in enumerate((ax, ay, az)):
+            if a < lo[i]:
+                lo[i] = a
+            if a > hi[i]:
+                hi[i] = a
+        self.waited += dt
         if self.n < need:
             return None
         k = 1.0 / self.n
-        tilt = tilt_from_accelerometer(self.sx * k, self.sy * k, self.sz * k, self.sq * k, self.sr * k, va, self.tol)
+        mx, my, mz = self.sx * k, self.sy * k, self.sz * k
+        if need > 1 and self.steady > 0.0 and self.waited < self.max_wait:
+            # steady within the window, and level with the one before (a
+            # sustained acceleration, e.g. the crest of a slow rocking, is
+            # as steady as gravity over one window, not over two)
+            prev = self.prev
+            calm = max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) <= self.steady
+            self.prev = (mx, my, mz) if calm else None
+            if not calm or prev is None or max(abs(mx - prev[0]), abs(my - prev[1]), abs(mz - prev[2])) > 0.5 * self.steady:
+                self.clear()  # moved while averaging: the next window
+                return None
+            mx, my, mz = 0.5 * (mx + prev[0]), 0.5 * (my + prev[1]), 0.5 * (mz + prev[2])  # both windows
+        tilt = tilt_from_accelerometer(mx, my, mz, self.sq * k, self.sr * k, va, self.tol)
+        self.clear()  # aligned or refused: the next alignment (a re-alignment) starts afresh
         if tilt is None:
-            self.clear()
             return REFUSED
+        self.waited = 0.0
+        self.prev = None
         return tilt

@@ -112,7 +112,7 @@ def test_every_sample_and_reboot_resets_the_schedule():
     for m in messages(ap, 300):
         p.process(m)
     n1 = len([1 for _, due, _ in rec.estimates if due & ATTITUDE])
-    assert n1 >= 290  # one per IMU sample once aligned
+    assert n1 >= 280  # one per IMU sample once aligned (two windows of align_samples)
     ap.reboot(boot_offset_s=0.5)
     for m in messages(ap, 300):
         p.process(m)

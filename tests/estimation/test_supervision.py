@@ -42,8 +42,65 @@ def test_tilt_from_accelerometer_any_attitude(roll_deg):
 def test_aligner_averages_and_refuses_non_tilt_samples():
     a = Aligner(EstimatorConfig())
     assert a.step(0.0, 0.0, -3.0 * G, 0.0, 0.0, 0.0, 0.01, 0.0) == REFUSED
-    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.01, 0.0) for _ in range(10)]
-    assert out[:-1] == [None] * 9 and out[-1][0] == pytest.approx(0.1)
+    # two steady windows of align_samples: the second level with the first
+    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.01, 0.0) for _ in range(20)]
+    assert out[:-1] == [None] * 19 and out[-1][0] == pytest.approx(0.1)
+
+
+def _rocking(k: int, hz: float = 50.0) -> tuple:
+    """Specific force of a level vehicle rocking fore and aft on its wheels for
+    its first second (±0.37 g at 1 Hz, no rotation: ArduPilot SITL's plane at
+    start-up), still after it."""
+    t = k / hz
+    ax = 0.37 * G * math.sin(2.0 * math.pi * t) * math.exp(-t) if t < 1.5 else 0.0
+    return ax, 0.0, -G
+
+
+def test_aligner_waits_for_a_steady_window():
+    """A level vehicle rocking without rotating: each window's mean is a false
+    tilt of up to ~13°; the aligner averages only once the accelerometer
+    stays within ``align_steady_g`` over a window."""
+    hz = 50.0
+    out = []
+    a = Aligner(EstimatorConfig())
+    for k in range(200):
+        r = a.step(*_rocking(k), 0.0, 0.0, 0.0, 1.0 / hz, 0.0)
+        if r:
+            out.append((k, r))
+            break
+    k, (roll, pitch) = out[0]
+    assert k / hz >= 1.0 and abs(math.degrees(pitch)) < 0.5 and roll == 0.0
+    # off: the first window is taken, false pitch and all
+    cfg = EstimatorConfig()
+    cfg.attitude.align_steady_g = 0.0
+    a = Aligner(cfg)
+    first = [a.step(*_rocking(k), 0.0, 0.0, 0.0, 1.0 / hz, 0.0) for k in range(10)][-1]
+    assert math.degrees(first[1]) > 5.0
+
+
+def test_aligner_takes_a_vibrating_window_after_the_longest_wait():
+    """A motor's vibration (±0.3 g every other sample) never gives a steady
+    window: after ``align_max_wait_s`` the average is taken, and it is level."""
+    cfg = EstimatorConfig()
+    a = Aligner(cfg)
+    hz = 100.0
+    for k in range(1000):
+        r = a.step(0.3 * G * (-1) ** k, 0.0, -G, 0.0, 0.0, 0.0, 1.0 / hz, 0.0)
+        if r:
+            break
+    assert cfg.attitude.align_max_wait_s <= k / hz < cfg.attitude.align_max_wait_s + 0.2
+    assert abs(r[1]) < 1e-9
+
+
+def test_an_unsteady_window_is_refused_for_both_estimators():
+    """The cascade and the INS share the aligner: neither starts from the
+    rocking's false pitch."""
+    from mavekf.estimation.ins.estimator import InsEstimator
+
+    for est in (CascadedEKF(EstimatorConfig()), InsEstimator(EstimatorConfig())):
+        for k in range(150):
+            est.update_imu(ImuSample(k / 50.0, 0.0, 0.0, 0.0, *_rocking(k)))
+        assert abs(math.degrees(est.estimate.pitch_rad)) < 0.5, type(est).__name__
 
 
 def test_upside_down_is_followed_at_the_first_gate_expiry():

@@ -38,7 +38,9 @@ class Last(Sink):
 
     def on_estimate(self, est, due, log_time_s, boot_time_s):
         self.n += 1
-        ok = math.isfinite(est.roll_rad) and math.isfinite(est.pitch_rad) and math.isfinite(est.yaw_rad)
+        # yaw is nan only while the heading is unknown (the sample the attitude aligns at)
+        ok = math.isfinite(est.roll_rad) and math.isfinite(est.pitch_rad) and (
+            math.isfinite(est.yaw_rad) or not est.health.heading_ok)
         if est.health.navigation_ok:
             ok = ok and math.isfinite(est.north_m) and math.isfinite(est.east_m) and math.isfinite(est.wind_north_mps)
         if not ok:

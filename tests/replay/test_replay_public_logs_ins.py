@@ -61,3 +61,22 @@ def test_arduplane_ins_at_least_as_good_as_ekf3(public_replay):
                      ("wind_vec_mps", 0.15)):
         assert ours[q]["rms"] < bound, q
         assert ours[q]["rms"] <= ekf3[q]["rms"], q
+
+
+@pytest.mark.slow
+def test_arduplane_ins_starts_level_on_the_rocking_plane(public_replay):
+    """ArduPilot SITL's plane rocks fore and aft on its wheels for a second after
+    start-up (±0.37 g on x, no rotation, truth level): its first ten samples read as
+    12.9° of pitch, and the INS aligned there took 9 s to recover (0.82° pitch RMS
+    over the whole flight against 0.11° after its first 20 %). The aligner waits
+    for two steady windows (supervision.Aligner): within 0.3° from the first
+    estimate (0.25° measured)."""
+    import numpy as np
+
+    from mavekf.evaluation import error_series
+
+    es = error_series(public_replay(ARDUPLANE, "ins")[1], "truth", pairing="nearest", clock="log", only_valid=False)
+    p = es["pitch_deg"]
+    first = np.isfinite(p.error) & (p.log_time_s - p.log_time_s[0] < 15.0)
+    assert first.sum() > 500
+    assert np.max(np.abs(p.error[first])) < 0.3

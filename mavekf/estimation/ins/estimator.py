@@ -71,13 +71,12 @@ from mavekf.constants import wrap_pi
 from mavekf.samples import Estimate, EstimatorHealth, GpsFix, ImuSample, PressureSample
 
 from ..airspeed_health import AirspeedHealth
-from ..attitude_stage import accel_tilt
 from ..bookkeeping import EstimatorBookkeeping
 from ..events import notice, warning
 from ..frontend import InputFrontEnd
 from ..navigation_stage import LocalFrame
 from ..settings import G0, EstimatorConfig
-from ..supervision import GateTimer
+from ..supervision import REFUSED, Aligner, GateTimer
 from . import model as m
 from .delay_buffer import ImuQueue, MeasurementQueue, OutputPredictor
 from .filter import InsFilter
@@ -148,8 +147,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._gps_timeout = c.navigation.gps_timeout_s
         self._timeouts = (self._gps_timeout + self._horizon_lag, c.air_data.airspeed_timeout_s, c.heading.mag_timeout_s)
         self._t_health = -math.inf
-        self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        self._align_rot = 0.0
+        self._aligner = Aligner(c)
         self._t_h: float = -math.inf  # horizon time
         self._frame: Optional[LocalFrame] = None
         self._alt_ref: Optional[float] = None  # altitude (MSL, or baro) of p_D = 0
@@ -169,7 +167,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._pos_timer = GateTimer(ic.gps_reset_time_s)
         self._vel_timer = GateTimer(ic.gps_reset_time_s)
         self._t_mag: Optional[float] = None
-        self._t_mag_q: Optional[float] = None
+        self._t_mag_seen: Optional[float] = None  # validity of the last magnetometer reading
         self._mag_timer = GateTimer(ic.mag_reset_time_s)
         self._mag_gated_last = -math.inf
         self._heading: Optional[str] = None  # None, "mag", "course"
@@ -451,40 +449,16 @@ class InsEstimator(EstimatorBookkeeping):
 
     # ------------------------------------------------------------ alignment
     def _align_step(self, ax, ay, az, p, q, r, dt, t) -> None:
-        """Average the accelerometer (restart when the gyro says the vehicle
-        turned, as the cascade), remove the centripetal term of a wing in
-        flight, and start the filter from it."""
-        n = math.sqrt(ax * ax + ay * ay + az * az)
-        tol = self.cfg.attitude.align_tolerance_g * G0
-        if abs(n - G0) > 2.0 * tol:
-            self._reject("align_accel")
-            return
-        al = self._align
-        need = max(1, self.cfg.attitude.align_samples)
-        if al[0]:
-            self._align_rot += math.sqrt(p * p + q * q + r * r) * dt
-            if self._align_rot > self.cfg.attitude.initial_sd_rad:
-                al[:] = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
-                need = 1
-        else:
-            self._align_rot = 0.0
-        al[0] += 1
-        al[1] += ax
-        al[2] += ay
-        al[3] += az
-        al[4] += q
-        al[5] += r
-        if al[0] < need:
-            return
-        k = 1.0 / al[0]
+        """The cascade's alignment (:class:`~mavekf.estimation.supervision.Aligner`:
+        the accelerometer averaged while the vehicle neither turns nor, at
+        rest, accelerates, the centripetal term of a wing in flight removed),
+        and the filter started from it."""
         va = self._flight_speed() if self._wing else 0.0
-        gx, gy, gz = al[1] * k, al[2] * k - al[5] * k * va, al[3] * k + al[4] * k * va
-        self._align = [0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        if abs(math.sqrt(gx * gx + gy * gy + gz * gz) - G0) > tol:
+        tilt = self._aligner.step(ax, ay, az, p, q, r, dt, va)
+        if tilt == REFUSED:
             self._reject("align_accel")
-            return
-        roll, pitch = accel_tilt(gx, gy, gz)
-        self._start(roll, pitch, t, in_flight=va > 0.0)
+        elif tilt:
+            self._start(tilt[0], tilt[1], t, in_flight=va > 0.0)
 
     def _flight_speed(self) -> float:
         """Speed along the nose for the alignment's centripetal term."""
@@ -926,7 +900,7 @@ class InsEstimator(EstimatorBookkeeping):
         x = f.x
         gate = ic.gate_chi2
         if (self._heading is None or (self._heading == "course" and f.sd(m.ATT + 2) > 0.3)) \
-                and gs >= self.cfg.navigation.min_course_speed_mps:
+                and gs >= self.cfg.navigation.min_course_speed_mps and not self._mag_coming(t):
             self._set_yaw(course, 0.5, "course")
             x = f.x
         r_p, r_v = self._gps_variances(sd_p, sd_v)
@@ -1078,7 +1052,7 @@ class InsEstimator(EstimatorBookkeeping):
         f.set_state_variance((m.VEL, m.VEL + 1), sd_v)
         self._nav = True  # the output predictor follows at this step's correction
         self._t_gps_fused = self._t_h
-        if self._heading is None and gs >= self.cfg.navigation.min_course_speed_mps:
+        if self._heading is None and gs >= self.cfg.navigation.min_course_speed_mps and not self._mag_coming(self._t_h):
             self._set_yaw(course, 0.5, "course")
         self._event(notice("aligned", f"navigation initialised: ground speed {gs:.1f} m/s", "navigation"))
 
@@ -1086,9 +1060,19 @@ class InsEstimator(EstimatorBookkeeping):
     def _mag_sample(self, mb, t: float) -> None:
         """A calibrated body-axes reading (the front-end checked, calibrated
         and decimated it to ``ins.mag_max_rate_hz``), fused at the horizon."""
-        if mb is None or self.f is None:
+        if mb is None:
             return
-        self._measq.push(t, "mag", mb)
+        self._t_mag_seen = t
+        if self.f is not None:
+            self._measq.push(t, "mag", mb)
+
+    def _mag_coming(self, t: float) -> bool:
+        """Magnetometer readings are arriving: the heading starts from the
+        next one fused, not from the GPS course (off by the wind's crab
+        angle) that a fix fused first would give for the fraction of a
+        second before it."""
+        tm = self._t_mag_seen
+        return tm is not None and t - tm < self._timeouts[2]
 
     def update_pressure(self, s: PressureSample) -> None:
         if not self._taken_elsewhere(s, "update_pressure"):
