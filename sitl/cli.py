@@ -120,9 +120,25 @@ def make_params(args):
                      physics_rate_hz=args.physics_rate, ideal_sensors=args.ideal_sensors)
 
 
+PAIR_OPTIONS = ("--wind", "--board-trim")
+
+
+def join_negative_pairs(argv: list) -> list:
+    """``--wind -3,-2`` as ``--wind=-3,-2``: argparse takes a value that starts
+    with '-' and is not a single number for an option of its own, and refuses
+    the pair the help shows (the default wind is -2.83,-2.83)."""
+    out: list = []
+    for a in argv:
+        if out and out[-1] in PAIR_OPTIONS and a.startswith("-") and "," in a:
+            out[-1] = f"{out[-1]}={a}"
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_pairs(sys.argv[1:] if argv is None else list(argv)))
     if not args.out and not args.tlog:
         parser.error("give at least one --out or --tlog")
     for name, v, lo, hi in (("--duration", args.duration, 0.01, 1e6), ("--imu-rate", args.imu_rate, 0.1, 1000.0),
