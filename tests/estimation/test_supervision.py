@@ -42,9 +42,12 @@ def test_tilt_from_accelerometer_any_attitude(roll_deg):
 def test_aligner_averages_and_refuses_non_tilt_samples():
     a = Aligner(EstimatorConfig())
     assert a.step(0.0, 0.0, -3.0 * G, 0.0, 0.0, 0.0, 0.01, 0.0) == REFUSED
-    # two steady windows of align_samples: the second level with the first
-    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.01, 0.0) for _ in range(20)]
-    assert out[:-1] == [None] * 19 and out[-1][0] == pytest.approx(0.1)
+    # steady windows of align_samples at one level for align_steady_s (0.35 s): four at 100 Hz
+    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.01, 0.0) for _ in range(40)]
+    assert out[:-1] == [None] * 39 and out[-1][0] == pytest.approx(0.1)
+    # one window at 4 Hz (2.5 s, more than align_steady_s alone)
+    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.25, 0.0) for _ in range(10)]
+    assert out[:-1] == [None] * 9 and out[-1][0] == pytest.approx(0.1)
 
 
 def _rocking(k: int, hz: float = 50.0) -> tuple:
