@@ -216,9 +216,9 @@ class Aligner:
     windows at 50 Hz, four at 100 Hz, one at 25 Hz or less); a plane
     rocking on its wheels, a vehicle being carried or a gust restart the
     count, for at most ``align_max_wait_s``; after that (a motor's
-    vibration, turbulence) the next window is taken as it is. ArduPilot SITL's plane rocks fore and
-    aft by ±0.37 g for a second after start-up with no rotation at all:
-    its first ten samples read as 13° of pitch."""
+    vibration, turbulence) the next window is taken as it is. ArduPilot
+    SITL's plane rocks fore and aft by ±0.37 g for a second after start-up
+    with no rotation at all: its first ten samples read as 13° of pitch."""
 
     __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot", "lo", "hi", "span", "steady",
                  "min_span", "max_wait", "waited", "run")
@@ -271,7 +271,7 @@ class Aligner:
                 lo[i] = a
             if a > hi[i]:
                 hi[i] = a
-        self.waited += dt
+        self.waited += dt if dt > 1e-3 else 1e-3  # (a stream whose time stands still must not wait forever)
         self.span += dt
         if self.n < need:
             return None

@@ -95,6 +95,16 @@ def test_aligner_takes_a_vibrating_window_after_the_longest_wait():
     assert abs(r[1]) < 1e-9
 
 
+def test_a_stream_whose_time_stands_still_still_aligns():
+    """Samples 0 s apart (a frozen clock, repeated stamps) never add up to
+    ``align_steady_s``: each counts as 1 ms of the wait, so the aligner
+    does not wait forever."""
+    cfg = EstimatorConfig()
+    a = Aligner(cfg)
+    out = [a.step(0.0, 0.0, -G, 0.0, 0.0, 0.0, 0.0, 0.0) for _ in range(int(cfg.attitude.align_max_wait_s / 1e-3) + 20)]
+    assert any(out) and abs(next(o for o in out if o)[1]) < 1e-9
+
+
 def test_an_unsteady_window_is_refused_for_both_estimators():
     """The cascade and the INS share the aligner: neither starts from the
     rocking's false pitch."""
