@@ -41,6 +41,8 @@ CFG="$OUT/configs"
 STEPS=$(cat <<'EOF'
 arduplane_cascade|1|ArduPlane SITL flight: cascade, EKF3 and DCM rows|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250
 arduplane_ins|1|ArduPlane SITL flight: INS row|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250
+arduplane_ins_from_start|1|ArduPlane SITL flight from its first sample: INS|$MK bench reallog $PLANE --estimator ins --truth-wind 9@250 --skip 0
+arduplane_cascade_from_start|1|ArduPlane SITL flight from its first sample: cascade, EKF3, DCM|$MK bench reallog $PLANE --estimator cascade --truth-wind 9@250 --skip 0
 arduplane_half_rho|1|Airspeed calibration: "read as 1/2 rho V^2" row|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/old.toml
 arduplane_no_slope|1|ArduPlane SITL flight: the cascade without the bias's temperature slope|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/noslope.toml
 arduplane_cascade_at_arrival|1|ArduPlane SITL flight: the cascade with IMU and magnetometer at their messages' times|$MK bench reallog --estimator cascade $PLANE --truth-wind 9@250 --config $CFG/arrival.toml

@@ -229,10 +229,6 @@ class AttitudeConfig:
     more than this, peak to peak, is not averaged into a tilt: the vehicle
     accelerated (rocking on its wheels, carried by hand, a gust). 0 = off
     (:class:`~mavekf.estimation.supervision.Aligner`)."""
-    align_steady_s: float = 0.35
-    """How long the accelerometer must have been steady (``align_steady_g``,
-    consecutive windows at one level) before its mean is a tilt: a third of
-    a second, over which a slow rocking's crest (~1 Hz) is not steady."""
     align_max_wait_s: float = 3.0
     """Longest wait for a steady window (``align_steady_g``); after it the
     average is taken as it is (a motor's vibration, turbulence)."""
@@ -996,8 +992,7 @@ class EstimatorConfig:
                 ("ins.min_wing_imu_rate_hz", self.ins.min_wing_imu_rate_hz, 0.0, 1000.0),
                 # (a negative range would refuse every window until the wait ran out)
                 ("attitude.align_steady_g", self.attitude.align_steady_g, 0.0, math.inf),
-                ("attitude.align_max_wait_s", self.attitude.align_max_wait_s, 0.0, 60.0),
-                ("attitude.align_steady_s", self.attitude.align_steady_s, 0.0, 60.0)):
+                ("attitude.align_max_wait_s", self.attitude.align_max_wait_s, 0.0, 60.0)):
             if not lo <= v <= hi:
                 raise ValueError(f"{where}: expected {lo:g} to {hi:g}, got {v!r}")
         if self.air_data.density_temperature not in ("isa", "sample"):

@@ -210,18 +210,20 @@ class Aligner:
     that σ). Any attitude is accepted (upside down included).
 
     Nor is it a tilt if the vehicle accelerated meanwhile: the average is
-    taken once every axis of the accelerometer has stayed within
-    ``align_steady_g`` peak to peak in each window, and each window's mean
-    within half that of the windows before, for ``align_steady_s`` (two
-    windows at 50 Hz, four at 100 Hz, one at 25 Hz or less); a plane
-    rocking on its wheels, a vehicle being carried or a gust restart the
-    count, for at most ``align_max_wait_s``; after that (a motor's
-    vibration, turbulence) the next window is taken as it is. ArduPilot
-    SITL's plane rocks fore and aft by ±0.37 g for a second after start-up
-    with no rotation at all: its first ten samples read as 13° of pitch."""
+    taken once an axis of the accelerometer has stayed within
+    ``align_steady_g`` peak to peak over a window and the window's mean is
+    within half that of the window before (a plane rocking on its wheels, a
+    vehicle being carried, a gust restart it), for at most
+    ``align_max_wait_s``; after that (a motor's vibration, turbulence) the
+    next window is taken as it is. ArduPilot SITL's plane rocks fore and
+    aft by ±0.37 g for a second after start-up with no rotation at all:
+    its first ten samples read as 13° of pitch. (A steadiness of several
+    windows, 0.35 s, was tried: it also delays a start in flight into a
+    roll entry, where a coordinated turn's accelerometer shows no bank:
+    1.7° of roll off at the simulated mission's start.)"""
 
-    __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot", "lo", "hi", "span", "steady",
-                 "min_span", "max_wait", "waited", "run")
+    __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot", "lo", "hi", "steady",
+                 "max_wait", "waited", "prev")
 
     def __init__(self, cfg: EstimatorConfig):
         a = cfg.attitude
@@ -231,8 +233,7 @@ class Aligner:
         self.steady = a.align_steady_g * G0
         self.max_wait = a.align_max_wait_s
         self.waited = 0.0  # time spent in windows refused as unsteady, s
-        self.min_span = a.align_steady_s
-        self.run: Optional[list] = None  # [span s, samples, Σ per axis] of the steady windows so far
+        self.prev: Optional[tuple] = None  # the mean of the last window, if it was steady
         self.clear()
 
     def clear(self) -> None:
@@ -241,7 +242,6 @@ class Aligner:
         self.rot = 0.0  # gyro rotation during the window, rad
         self.lo = [math.inf] * 3  # the window's accelerometer extremes, per axis
         self.hi = [-math.inf] * 3
-        self.span = 0.0  # the window's duration, s
 
     def step(self, ax: float, ay: float, az: float, p: float, q: float, r: float, dt: float,
              va: float) -> Optional[tuple[float, ...]]:
@@ -272,43 +272,25 @@ class Aligner:
             if a > hi[i]:
                 hi[i] = a
         self.waited += dt if dt > 1e-3 else 1e-3  # (a stream whose time stands still must not wait forever)
-        self.span += dt
         if self.n < need:
             return None
         k = 1.0 / self.n
         mx, my, mz = self.sx * k, self.sy * k, self.sz * k
         if need > 1 and self.steady > 0.0 and self.waited < self.max_wait:
-            # steady within each window, and level across windows for at
-            # least align_steady_s (a sustained acceleration, e.g. the crest
-            # of a slow rocking, is as steady as gravity over a tenth of a
-            # second, not over a third)
-            run = self.run
-            if max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) > self.steady:
-                self.run = None
+            # steady within the window, and level with the one before (a
+            # sustained acceleration, e.g. the crest of a slow rocking, is
+            # as steady as gravity over one window, not over two)
+            prev = self.prev
+            calm = max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) <= self.steady
+            self.prev = (mx, my, mz) if calm else None
+            if not calm or prev is None or max(abs(mx - prev[0]), abs(my - prev[1]), abs(mz - prev[2])) > 0.5 * self.steady:
                 self.clear()  # moved while averaging: the next window
                 return None
-            if run is not None:
-                kr = 1.0 / run[1]
-                if max(abs(mx - run[2] * kr), abs(my - run[3] * kr), abs(mz - run[4] * kr)) > 0.5 * self.steady:
-                    run = None  # steady, but not at the level of the windows before: from this one
-            if run is None:
-                run = [self.span, self.n, self.sx, self.sy, self.sz]
-            else:
-                run[0] += self.span
-                run[1] += self.n
-                run[2] += self.sx
-                run[3] += self.sy
-                run[4] += self.sz
-            self.run = run
-            if run[0] < self.min_span:
-                self.clear()
-                return None
-            kr = 1.0 / run[1]
-            mx, my, mz = run[2] * kr, run[3] * kr, run[4] * kr  # the steady windows' mean
+            mx, my, mz = 0.5 * (mx + prev[0]), 0.5 * (my + prev[1]), 0.5 * (mz + prev[2])  # both windows
         tilt = tilt_from_accelerometer(mx, my, mz, self.sq * k, self.sr * k, va, self.tol)
         self.clear()  # aligned or refused: the next alignment (a re-alignment) starts afresh
         if tilt is None:
             return REFUSED
         self.waited = 0.0
-        self.run = None
+        self.prev = None
         return tilt

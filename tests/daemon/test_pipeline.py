@@ -112,13 +112,13 @@ def test_every_sample_and_reboot_resets_the_schedule():
     for m in messages(ap, 300):
         p.process(m)
     n1 = len([1 for _, due, _ in rec.estimates if due & ATTITUDE])
-    assert n1 >= 260  # one per IMU sample once aligned (after align_steady_s, 0.35 s)
+    assert n1 >= 280  # one per IMU sample once aligned (two windows of align_samples)
     ap.reboot(boot_offset_s=0.5)
     for m in messages(ap, 300):
         p.process(m)
     assert any("rebooted" in t and sev == 4 for t, sev in rec.events)
     after = [t for t, due, _ in rec.estimates if t < 10.0]
-    assert len(after) >= 260 and after == sorted(after)
+    assert len(after) >= 280 and after == sorted(after)
 
 
 def test_evaluation_recorder_rows_hold_exactly_what_it_was_given():

@@ -171,7 +171,7 @@ def test_extreme_and_invalid_inputs_leave_the_filter_running(flight, cls):
     # a boot change resets, and the filter re-aligns and runs on
     ekf.pop_events()
     s = flight.imu[-1]
-    for k in range(40):  # (the alignment wants align_steady_s = 0.35 s of a steady accelerometer)
+    for k in range(20):
         ekf.update_imu(s._replace(time_s=1.0 + 0.01 * k, boot=1))
     assert any(ev.kind == "estimator_reset" and "reboot" in ev.text for ev in ekf.pop_events())
     assert ekf.initialised and _finite_attitude(ekf.estimate)

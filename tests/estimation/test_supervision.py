@@ -42,12 +42,9 @@ def test_tilt_from_accelerometer_any_attitude(roll_deg):
 def test_aligner_averages_and_refuses_non_tilt_samples():
     a = Aligner(EstimatorConfig())
     assert a.step(0.0, 0.0, -3.0 * G, 0.0, 0.0, 0.0, 0.01, 0.0) == REFUSED
-    # steady windows of align_samples at one level for align_steady_s (0.35 s): four at 100 Hz
-    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.01, 0.0) for _ in range(40)]
-    assert out[:-1] == [None] * 39 and out[-1][0] == pytest.approx(0.1)
-    # one window at 4 Hz (2.5 s, more than align_steady_s alone)
-    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.25, 0.0) for _ in range(10)]
-    assert out[:-1] == [None] * 9 and out[-1][0] == pytest.approx(0.1)
+    # two steady windows of align_samples: the second level with the first
+    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.01, 0.0) for _ in range(20)]
+    assert out[:-1] == [None] * 19 and out[-1][0] == pytest.approx(0.1)
 
 
 def _rocking(k: int, hz: float = 50.0) -> tuple:
@@ -96,13 +93,15 @@ def test_aligner_takes_a_vibrating_window_after_the_longest_wait():
 
 
 def test_a_stream_whose_time_stands_still_still_aligns():
-    """Samples 0 s apart (a frozen clock, repeated stamps) never add up to
-    ``align_steady_s``: each counts as 1 ms of the wait, so the aligner
-    does not wait forever."""
+    """Vibrating samples 0 s apart (a frozen clock, repeated stamps) never
+    give a steady window, and no time passes: each sample counts as 1 ms of
+    the wait, so the aligner does not wait forever."""
     cfg = EstimatorConfig()
     a = Aligner(cfg)
-    out = [a.step(0.0, 0.0, -G, 0.0, 0.0, 0.0, 0.0, 0.0) for _ in range(int(cfg.attitude.align_max_wait_s / 1e-3) + 20)]
+    n = int(cfg.attitude.align_max_wait_s / 1e-3)
+    out = [a.step(0.3 * G * (-1) ** k, 0.0, -G, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(n + 20)]
     assert any(out) and abs(next(o for o in out if o)[1]) < 1e-9
+    assert not any(out[:n - 20])
 
 
 def test_an_unsteady_window_is_refused_for_both_estimators():

@@ -69,8 +69,8 @@ def test_arduplane_ins_starts_level_on_the_rocking_plane(public_replay):
     start-up (±0.37 g on x, no rotation, truth level): its first ten samples read as
     12.9° of pitch, and the INS aligned there took 9 s to recover (0.82° pitch RMS
     over the whole flight against 0.11° after its first 20 %). The aligner waits
-    until the accelerometer has been steady for ``align_steady_s``
-    (supervision.Aligner): within 0.3° from the first estimate (0.25° measured)."""
+    for two steady windows at one level (supervision.Aligner): within 0.3° from
+    the first estimate (0.25° measured)."""
     import numpy as np
 
     from mavekf.evaluation import error_series
