@@ -195,6 +195,10 @@ class AttitudeSupervisor:
         return g * g
 
 
+LONG_WINDOW_S = 0.3
+"""An alignment window this long is steady on its own (:class:`Aligner`)."""
+
+
 class Aligner:
     """Stage 1's first alignment: average the accelerometer and remove the
     centripetal term ω × v, v ≈ [Va, 0, 0], with the airspeed known at the
@@ -211,8 +215,9 @@ class Aligner:
 
     Nor is it a tilt if the vehicle accelerated meanwhile: the average is
     taken once an axis of the accelerometer has stayed within
-    ``align_steady_g`` peak to peak over a window and the window's mean is
-    within half that of the window before (a plane rocking on its wheels, a
+    ``align_steady_g`` peak to peak over a window and, for a window shorter
+    than 0.3 s (above 33 Hz), the window's mean is within half that of the
+    window before (a plane rocking on its wheels, a
     vehicle being carried, a gust restart it), for at most
     ``align_max_wait_s``; after that (a motor's vibration, turbulence) the
     next window is taken as it is. ArduPilot SITL's plane rocks fore and
@@ -222,7 +227,7 @@ class Aligner:
     roll entry, where a coordinated turn's accelerometer shows no bank:
     1.7° of roll off at the simulated mission's start.)"""
 
-    __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot", "lo", "hi", "steady",
+    __slots__ = ("n", "sx", "sy", "sz", "sq", "sr", "rot", "need", "tol", "max_rot", "lo", "hi", "span", "steady",
                  "max_wait", "waited", "prev")
 
     def __init__(self, cfg: EstimatorConfig):
@@ -242,6 +247,7 @@ class Aligner:
         self.rot = 0.0  # gyro rotation during the window, rad
         self.lo = [math.inf] * 3  # the window's accelerometer extremes, per axis
         self.hi = [-math.inf] * 3
+        self.span = 0.0  # the window's duration, s
 
     def step(self, ax: float, ay: float, az: float, p: float, q: float, r: float, dt: float,
              va: float) -> Optional[tuple[float, ...]]:
@@ -272,17 +278,22 @@ class Aligner:
             if a > hi[i]:
                 hi[i] = a
         self.waited += dt if dt > 1e-3 else 1e-3  # (a stream whose time stands still must not wait forever)
+        self.span += dt
         if self.n < need:
             return None
         k = 1.0 / self.n
         mx, my, mz = self.sx * k, self.sy * k, self.sz * k
         if need > 1 and self.steady > 0.0 and self.waited < self.max_wait:
-            # steady within the window, and level with the one before (a
-            # sustained acceleration, e.g. the crest of a slow rocking, is
-            # as steady as gravity over one window, not over two)
+            # steady within the window, and, for a short window, level with
+            # the one before (a sustained acceleration, e.g. the crest of a
+            # slow rocking, is as steady as gravity over 0.1-0.2 s, not over
+            # twice that; a window of 0.3 s or more, 10 samples at 33 Hz or
+            # less, is not at a crest throughout)
             prev = self.prev
             calm = max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) <= self.steady
             self.prev = (mx, my, mz) if calm else None
+            if calm and self.span >= LONG_WINDOW_S:
+                prev = (mx, my, mz)
             if not calm or prev is None or max(abs(mx - prev[0]), abs(my - prev[1]), abs(mz - prev[2])) > 0.5 * self.steady:
                 self.clear()  # moved while averaging: the next window
                 return None

@@ -45,6 +45,9 @@ def test_aligner_averages_and_refuses_non_tilt_samples():
     # two steady windows of align_samples: the second level with the first
     out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.01, 0.0) for _ in range(20)]
     assert out[:-1] == [None] * 19 and out[-1][0] == pytest.approx(0.1)
+    # a window of 0.3 s or more (10 samples at 4 Hz: 2.5 s) is steady on its own
+    out = [a.step(0.0, -G * math.sin(0.1), -G * math.cos(0.1), 0.0, 0.0, 0.0, 0.25, 0.0) for _ in range(10)]
+    assert out[:-1] == [None] * 9 and out[-1][0] == pytest.approx(0.1)
 
 
 def _rocking(k: int, hz: float = 50.0) -> tuple:
