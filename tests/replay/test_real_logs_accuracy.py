@@ -60,7 +60,7 @@ def test_heading_before_b0_is_known_southern_hemisphere(public_replay):
     vertical component the joint gate refused 813 of 813 samples and yaw
     was 8.6-8.8° RMS vs ATTITUDE; with the levelled measured field (only the
     declination from B0) none is refused and yaw is ~5.9° (the cascade; the
-    INS, the default for this 4 Hz stream, 8.2°: docs/RESULTS.md)."""
+    INS, the default for this 4 Hz stream, 9.1°: docs/RESULTS.md)."""
     s, _ = public_replay("MarcusUWA__EAICS__flight.tlog", "cascade")
     assert s["rejected"]["estimator"].get("mag_gated", 0) < 50
     assert _rms(s, "autopilot", "yaw_deg") < 7.5
