@@ -227,8 +227,9 @@ class AttitudeConfig:
     align_steady_g: float = 0.1
     """An alignment window in which an axis of the accelerometer moved by
     more than this, peak to peak, is not averaged into a tilt: the vehicle
-    accelerated (rocking on its wheels, carried by hand, a gust). 0 = off
-    (:class:`~mavekf.estimation.supervision.Aligner`)."""
+    accelerated (rocking on its wheels, carried by hand, a gust). A window
+    shorter than 0.3 s must also be within half this of the one before.
+    0 = off (:class:`~mavekf.estimation.supervision.Aligner`)."""
     align_max_wait_s: float = 3.0
     """Longest wait for a steady window (``align_steady_g``); after it the
     average is taken as it is (a motor's vibration, turbulence)."""

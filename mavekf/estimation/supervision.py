@@ -217,10 +217,9 @@ class Aligner:
     taken once an axis of the accelerometer has stayed within
     ``align_steady_g`` peak to peak over a window and, for a window shorter
     than 0.3 s (above 33 Hz), the window's mean is within half that of the
-    window before (a plane rocking on its wheels, a
-    vehicle being carried, a gust restart it), for at most
-    ``align_max_wait_s``; after that (a motor's vibration, turbulence) the
-    next window is taken as it is. ArduPilot SITL's plane rocks fore and
+    window before (a plane rocking on its wheels, a vehicle being carried,
+    a gust restart it), for at most ``align_max_wait_s``; after that (a
+    motor's vibration, turbulence) the next window is taken as it is. ArduPilot SITL's plane rocks fore and
     aft by ±0.37 g for a second after start-up with no rotation at all:
     its first ten samples read as 13° of pitch. (A steadiness of several
     windows, 0.35 s, was tried: it also delays a start in flight into a
@@ -237,7 +236,7 @@ class Aligner:
         self.max_rot = a.initial_sd_rad
         self.steady = a.align_steady_g * G0
         self.max_wait = a.align_max_wait_s
-        self.waited = 0.0  # time spent in windows refused as unsteady, s
+        self.waited = 0.0  # time since this alignment began, s (each sample at least 1 ms)
         self.prev: Optional[tuple] = None  # the mean of the last window, if it was steady
         self.clear()
 
@@ -289,15 +288,15 @@ class Aligner:
             # slow rocking, is as steady as gravity over 0.1-0.2 s, not over
             # twice that; a window of 0.3 s or more, 10 samples at 33 Hz or
             # less, is not at a crest throughout)
-            prev = self.prev
             calm = max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) <= self.steady
-            self.prev = (mx, my, mz) if calm else None
-            if calm and self.span >= LONG_WINDOW_S:
-                prev = (mx, my, mz)
-            if not calm or prev is None or max(abs(mx - prev[0]), abs(my - prev[1]), abs(mz - prev[2])) > 0.5 * self.steady:
+            prev, self.prev = self.prev, ((mx, my, mz) if calm else None)
+            short = self.span < LONG_WINDOW_S
+            if not calm or (short and (prev is None or max(abs(mx - prev[0]), abs(my - prev[1]),
+                                                               abs(mz - prev[2])) > 0.5 * self.steady)):
                 self.clear()  # moved while averaging: the next window
                 return None
-            mx, my, mz = 0.5 * (mx + prev[0]), 0.5 * (my + prev[1]), 0.5 * (mz + prev[2])  # both windows
+            if short and prev is not None:  # (short without one has returned above)
+                mx, my, mz = 0.5 * (mx + prev[0]), 0.5 * (my + prev[1]), 0.5 * (mz + prev[2])  # both windows
         tilt = tilt_from_accelerometer(mx, my, mz, self.sq * k, self.sr * k, va, self.tol)
         self.clear()  # aligned or refused: the next alignment (a re-alignment) starts afresh
         if tilt is None:

@@ -450,9 +450,9 @@ class InsEstimator(EstimatorBookkeeping):
     # ------------------------------------------------------------ alignment
     def _align_step(self, ax, ay, az, p, q, r, dt, t) -> None:
         """The cascade's alignment (:class:`~mavekf.estimation.supervision.Aligner`:
-        the accelerometer averaged while the vehicle neither turns nor, at
-        rest, accelerates, the centripetal term of a wing in flight removed),
-        and the filter started from it."""
+        the accelerometer averaged while the vehicle neither turns nor
+        accelerates, the centripetal term of a wing in flight removed), and
+        the filter started from it."""
         va = self._flight_speed() if self._wing else 0.0
         tilt = self._aligner.step(ax, ay, az, p, q, r, dt, va)
         if tilt == REFUSED:
