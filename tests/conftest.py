@@ -76,9 +76,11 @@ def arduplane_replay(public_replay):
 # number crunching: they take an exclusive lock that every other test takes shared, so
 # they run alone, as they would in a serial run.
 
-# files whose tests run alone; a single test elsewhere can be marked @pytest.mark.realtime
+# files whose tests run alone; a single test elsewhere can be marked @pytest.mark.realtime, and
+# one in these files that asserts nothing about time (a pure function, a CLI error) @pytest.mark.no_wall_clock
 REALTIME_FILES = ("tests/daemon/", "tests/sitl/test_links.py", "tests/bench/test_bench_latency.py")
-NOT_REALTIME_FILES = ("tests/daemon/test_output_encoding.py", "tests/daemon/test_pipeline.py")  # no live link
+NOT_REALTIME_FILES = ("tests/daemon/test_output_encoding.py", "tests/daemon/test_pipeline.py",  # no live link
+                      "tests/daemon/test_deploy.py")
 
 # files that share an expensive session fixture (one replay of the ArduPlane flight, ~25 s)
 SHARED_FIXTURE_GROUPS = {
@@ -109,6 +111,7 @@ def load_tool():
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "realtime: asserts wall-clock behaviour; runs alone under pytest-xdist")
+    config.addinivalue_line("markers", "no_wall_clock: in a real-time file but asserts nothing about time; runs beside others")
     # the controller names the run, so that it can remove the workers' lock files after it
     if not hasattr(config, "workerinput") and getattr(config.option, "testrunuid", "") is None:
         config.option.testrunuid = uuid.uuid4().hex
@@ -129,7 +132,7 @@ def pytest_collection_modifyitems(config, items):
     has_module_fixture: dict = {}
     for item in items:
         rel = _rel(item)
-        if rel.startswith(REALTIME_FILES) and rel not in NOT_REALTIME_FILES:
+        if rel.startswith(REALTIME_FILES) and rel not in NOT_REALTIME_FILES and not item.get_closest_marker("no_wall_clock"):
             item.add_marker(pytest.mark.realtime)
         group = next((g for g, files in SHARED_FIXTURE_GROUPS.items() if rel in files), None)
         if group is None:
@@ -141,8 +144,10 @@ def pytest_collection_modifyitems(config, items):
             group = rel if has_module_fixture[rel] else None
         if group is not None:
             item.add_marker(pytest.mark.xdist_group(group))
+    # the tests that run alone first, in one block: each switch between them and the others
+    # leaves a worker idle until the other's current test ends; then the longest files
     rank = {f: i for i, f in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda it: rank.get(_rel(it), len(rank)))  # stable: each file stays in one piece, in order
+    items.sort(key=lambda it: (it.get_closest_marker("realtime") is None, rank.get(_rel(it), len(rank))))  # stable
 
 
 def _lock_paths(run: str) -> tuple[Path, Path]:

@@ -10,7 +10,7 @@ from mavekf.demo import format_summary
 
 
 def test_demo_runs_and_reports_accuracy_against_truth():
-    r = subprocess.run([sys.executable, "-m", "mavekf.cli", "demo", "--duration", "70", "--speedup", "7", "--json"],
+    r = subprocess.run([sys.executable, "-m", "mavekf.cli", "demo", "--duration", "70", "--speedup", "10", "--json"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads(r.stdout)

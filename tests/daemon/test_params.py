@@ -117,6 +117,7 @@ def test_mavproxy_fetches_our_parameters(tmp_path):
     assert f"Received {len(PARAMETERS)} parameters" in out
 
 
+@pytest.mark.no_wall_clock
 def test_readme_lists_every_parameter():
     from pathlib import Path
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -77,13 +78,15 @@ def through_mavproxy(tmp_path_factory):
                                "--streamrate=-1", "--non-interactive", "--no-state", "--default-modules=link"],
                               cwd=cwd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     run = subprocess.Popen([sys.executable, "-m", "mavekf.cli", "run", "--master", f"udpin:127.0.0.1:{p_ekf_in}",
-                            "--out", f"udpout:127.0.0.1:{p_ekf_out}", "--duration", str(FLIGHT_S / SPEEDUP + 6), "--status-interval", "3"],
+                            "--out", f"udpout:127.0.0.1:{p_ekf_out}", "--duration", str(FLIGHT_S / SPEEDUP + 30), "--status-interval", "3"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sitl = None
     try:
         time.sleep(2.0)  # MAVProxy's start-up
         sitl = subprocess.Popen(sitl_flight(p_sitl, FLIGHT_S, SPEEDUP, 2), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         sitl.wait(timeout=FLIGHT_S / SPEEDUP + 60)
+        time.sleep(1.0)  # the last packets through MAVProxy; then stopped as systemd stops it
+        run.send_signal(signal.SIGTERM)
         _, run_log = run.communicate(timeout=30)
     finally:
         for p in (sitl, run):

@@ -84,7 +84,7 @@ def flight():
 
     assert sdk.add_any_connection(f"udpin://127.0.0.1:{p_mavsdk}") == ConnectionResult.SUCCESS
     run = subprocess.Popen(mavekf_cmd("run", "--master", f"udpin:127.0.0.1:{p_daemon}", "--out", f"udpout:127.0.0.1:{p_listen}",
-                                      "--out", f"udpout:127.0.0.1:{p_mavsdk}", "--duration", str(FLIGHT_S / SPEEDUP + 4), "--status-interval", "2"),
+                                      "--out", f"udpout:127.0.0.1:{p_mavsdk}", "--duration", str(FLIGHT_S / SPEEDUP + 3), "--status-interval", "2"),
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(0.5)
     sitl = subprocess.Popen(sitl_flight(p_daemon, FLIGHT_S, SPEEDUP, 3, ["--out", f"udpout:127.0.0.1:{p_listen}"]), stderr=subprocess.PIPE)
@@ -239,6 +239,7 @@ def test_sigterm_is_graceful():
     assert p.returncode == 0 and "stopped" in err
 
 
+@pytest.mark.no_wall_clock
 def test_print_config_round_trips_and_bad_config_is_named(tmp_path):
     from mavekf.config import MavekfConfig, load_config
 

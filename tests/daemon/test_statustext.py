@@ -6,6 +6,8 @@ from __future__ import annotations
 import time
 from types import SimpleNamespace
 
+import pytest
+
 from mavekf.publish.statustext import StatusTextPolicy
 
 from daemon_helpers import DaemonThread, UdpAutopilot, free_udp_port, of, pump
@@ -23,6 +25,7 @@ class Clock:
         return self.t
 
 
+@pytest.mark.no_wall_clock
 def test_start_up_notices_become_one_initialised_line():
     clock = Clock()
     p = StatusTextPolicy(clock=clock)
@@ -37,6 +40,7 @@ def test_start_up_notices_become_one_initialised_line():
     assert p.on_event("vehicle type 1", 6) == []  # informational: the log only
 
 
+@pytest.mark.no_wall_clock
 def test_degraded_and_recovered_once_each_and_no_flood():
     clock = Clock()
     p = StatusTextPolicy(clock=clock)
@@ -60,6 +64,7 @@ def test_degraded_and_recovered_once_each_and_no_flood():
     assert len(burst) == 5
 
 
+@pytest.mark.no_wall_clock
 def test_without_gps_one_line_says_so():
     clock = Clock()
     p = StatusTextPolicy(clock=clock)

@@ -87,6 +87,7 @@ def _hostile(rng: random.Random, good: list) -> list:
     return out
 
 
+@pytest.mark.no_wall_clock
 def test_one_frame_path_equals_pymavlink_stream_parser(sim_datagrams):
     fast, robust = _parser(), _parser()
     n_fast = 0

@@ -21,6 +21,7 @@ def feed(v, seconds, rate_hz, wind):
         v.update(t, *wind(t))
 
 
+@pytest.mark.no_wall_clock
 def test_variability_of_a_steady_wind_is_zero_and_unknown_at_first():
     v = WindVariability()
     feed(v, 5.0, 5.0, lambda t: (3.0, -2.0))
@@ -29,6 +30,7 @@ def test_variability_of_a_steady_wind_is_zero_and_unknown_at_first():
     assert v.sd_mps == pytest.approx(0.0, abs=1e-9)
 
 
+@pytest.mark.no_wall_clock
 def test_variability_follows_slow_gusts_not_fast_noise():
     # a 0.05 Hz gust of amplitude 2 m/s on the north component: σ = 2/√2 = 1.41 m/s
     slow = WindVariability()
@@ -41,6 +43,7 @@ def test_variability_follows_slow_gusts_not_fast_noise():
     assert 0.3 < fast.sd_mps < 1.0
 
 
+@pytest.mark.no_wall_clock
 def test_variability_restarts_after_a_reboot():
     v = WindVariability()
     feed(v, 60.0, 5.0, lambda t: (2.0 * math.sin(t), 0.0))

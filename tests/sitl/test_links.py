@@ -43,6 +43,17 @@ class UdpPeer:
             out.extend(m for m in self.parser.parse_buffer(data) or [] if m.get_type() != "BAD_DATA")
         return out
 
+    def params_for(self, n, seconds, settle_s=0.3):
+        """PARAM_VALUE answers: until ``n`` came (None: a whole list, its
+        param_count) or ``seconds`` passed, then ``settle_s`` more for any
+        answer that should not be there."""
+        got, end = [], time.monotonic() + seconds
+        while time.monotonic() < end:
+            got += [m for m in self.recv_for(0.05) if m.get_type() == "PARAM_VALUE"]
+            if got and len(got) >= (n if n is not None else got[0].param_count):
+                break
+        return got + [m for m in self.recv_for(settle_s) if m.get_type() == "PARAM_VALUE"]
+
     def send(self, msg):
         self.sock.sendto(msg.pack(self.mav), self.addr)
 
@@ -244,12 +255,12 @@ def test_param_request_read_and_list_like_ardupilot():
         peer.send(peer.mav.param_request_read_encode(1, 1, b"ARSPD_RATIO", -1))
         peer.send(peer.mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1))
         peer.send(peer.mav.param_request_read_encode(1, 1, b"", 2))
-        got = [m for m in peer.recv_for(2.0) if m.get_type() == "PARAM_VALUE"]
+        got = peer.params_for(2, 2.0)
         assert [(m.param_id, m.param_index) for m in got] == [("ARSPD_RATIO", 4), ("ARSPD_USE", 2)]
         assert got[0].param_value == pytest.approx(2.35, rel=1e-6)
         assert got[0].param_type == mavlink.MAV_PARAM_TYPE_REAL32 and got[1].param_value == 1.0
         peer.send(peer.mav.param_request_list_encode(1, 1))
-        listed = [m for m in peer.recv_for(2.0) if m.get_type() == "PARAM_VALUE"]
+        listed = peer.params_for(None, 2.0)
         assert [m.param_index for m in listed] == list(range(listed[0].param_count))
         assert {"ARSPD_TYPE", "ARSPD_RATIO", "ARSPD2_RATIO", "ARSPD_PRIMARY"} <= {m.param_id for m in listed}
     finally:
