@@ -42,6 +42,12 @@ the :mod:`mavekf.samples` they carry (``ImuSample``, ``PressureSample``,
   :mod:`mavekf.decode.airspeed_calibration`. PX4 fills HIGHRES_IMU's pressures
   in Pa although the message says hPa; the unit is recognised by the static
   pressure's size.
+* **magnetometer**: a reading only when the field changed since the last IMU
+  message (an ArduPilot repeats its latest 10 Hz compass reading in every
+  one; all zero: no compass), or when it stayed the same for
+  ``STEADY_MAG_REPEAT_S`` while the gyro shows the vehicle at rest (a compass
+  without noise, as ArduPilot SITL's, on the ground: the heading is not left
+  to wait for the take-off).
 * **bad values**: NaN/inf and physically absurd fields are rejected, counted by
   reason (:attr:`rejected`) and logged at most once per 10 s per reason.
 
@@ -81,6 +87,13 @@ _new_ref = tuple.__new__
 assert len(Reference._fields) == 16 and Reference._fields[-1] == "boot"
 
 # MAV_TYPE values of aircraft that fly on a wing (and may carry a pitot tube).
+STEADY_MAG_REPEAT_S = 0.5
+"""An IMU message's magnetometer field unchanged this long, on a vehicle at
+rest, is passed again as a reading (``_new_mag``)."""
+STILL_RATE_SQ = 0.05 ** 2
+"""At rest for that: |ω| below 0.05 rad/s (3°/s: 1.5° of heading in
+``STEADY_MAG_REPEAT_S``, several counts of a real compass)."""
+
 FIXED_WING_TYPES = frozenset({1, 16, 19, 20, 21, 22, 23, 24, 25})
 _NOT_AUTOPILOT_TYPES = frozenset({6, 18, 26, 27, 30, 31})  # GCS, onboard controller, gimbal, ADSB, camera, charging station
 MAV_AUTOPILOT_INVALID = 8
@@ -324,14 +337,24 @@ class MavlinkDecoder(DecoderBookkeeping):
             self.events.append(("vehicle", f"vehicle type {vt} ({'fixed wing: airspeed sensor may be used' if self.fixed_wing else 'not a fixed wing: press_diff ignored'})"))
         return _EMPTY
 
-    def _new_mag(self, key, mx, my, mz, scale):
+    def _new_mag(self, key, t, mx, my, mz, scale, rate_sq):
+        """A new reading in IMU message ``key`` (None: none, or the last one
+        again). ``rate_sq``: the message's |ω|², (rad/s)²."""
         if mx == 0 and my == 0 and mz == 0:
             return None
         last = self._last_mag.get(key)
         cur = (mx, my, mz)
-        if last == cur:
-            return None  # the compass did not update since the last IMU message
-        self._last_mag[key] = cur
+        if last is not None and last[0] == cur:
+            # the compass did not update since the last IMU message (ArduPilot
+            # repeats its latest 10 Hz reading in every one). But a compass
+            # without noise (ArduPilot SITL's) on a vehicle at rest never
+            # changes: a field unchanged for STEADY_MAG_REPEAT_S while the gyro
+            # shows no rotation is the field now, passed again (else the
+            # heading waits for the take-off). Time back: a reboot, a new reading.
+            dt = t - last[1]
+            if dt >= 0.0 and (dt < STEADY_MAG_REPEAT_S or rate_sq >= STILL_RATE_SQ):
+                return None
+        self._last_mag[key] = (cur, t)
         return (mx * scale, my * scale, mz * scale)
 
     def _age_of_mag(self, key: str, t: float) -> float:
@@ -383,7 +406,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         mx, my, mz = m.xmag, m.ymag, m.zmag
         k = self._mag_mg
         if -k < mx < k and -k < my < k and -k < mz < k:
-            mag = self._new_mag(name, mx, my, mz, 1e-3)
+            mag = self._new_mag(name, t, mx, my, mz, 1e-3, (gx * gx + gy * gy + gz * gz) * 1e-6)
         else:
             mag = None
             self._reject(name + ".absurd_mag", "magnetometer field out of range")
@@ -425,7 +448,7 @@ class MavlinkDecoder(DecoderBookkeeping):
                     mx, my, mz = m.xmag, m.ymag, m.zmag
                     k = self._mag
                     if -k < mx < k and -k < my < k and -k < mz < k:
-                        mag = self._new_mag("HIGHRES_IMU", mx, my, mz, 1.0)
+                        mag = self._new_mag("HIGHRES_IMU", t, mx, my, mz, 1.0, gx * gx + gy * gy + gz * gz)
                     else:
                         self._bad_values("HIGHRES_IMU.mag", (mx, my, mz))
                 self.accepted["imu"] += 1

@@ -61,6 +61,22 @@ def test_repeated_magnetometer_is_not_a_new_reading(wire):
     assert [s.mag_gauss is not None for s in out] == [True, False, True, False]
 
 
+def test_a_steady_field_on_a_vehicle_at_rest_is_a_reading_every_half_second(wire):
+    """ArduPilot SITL's compass has no noise: on the ground its field never changes,
+    and a decoder that waited for a change gave no heading until the take-off
+    (23 s on the shared ArduPlane flight). Turning, the same field is a compass
+    that did not update; after a reboot (time back) it is a reading again."""
+    dec = plane()
+    still = [raw_imu(1_000_000 + 20_000 * k, mag=(200, 10, 400)) for k in range(60)]  # 1.2 s at 50 Hz
+    out = feed_all(dec, wire, [heartbeat(1)] + still)
+    assert [round(s.time_s + AP_IMU_DELAY - 1.0, 3) for s in out if s.mag_gauss is not None] == [0.0, 0.5, 1.0]
+    dec = plane()
+    turning = [raw_imu(100_000_000 + 20_000 * k, gyro=(0, 0, 60), mag=(200, 10, 400)) for k in range(60)]  # 3.4°/s
+    assert sum(s.mag_gauss is not None for s in feed_all(dec, wire, [heartbeat(1)] + turning)) == 1
+    rebooted = feed_all(dec, wire, [raw_imu(1_000_000 + 20_000 * k, gyro=(0, 0, 60), mag=(200, 10, 400)) for k in range(20)])
+    assert rebooted and rebooted[0].boot == 1 and [s.mag_gauss is not None for s in rebooted] == [True] + [False] * (len(rebooted) - 1)
+
+
 def _highres(t_us, mag):
     return mavlink.MAVLink_highres_imu_message(t_us, 0.0, 0.0, -9.8, 0.0, 0.0, 0.0, *(1e-3 * m for m in mag),
                                                1001.5, 0.0, 100.0, 35.0, 0x1FF, 0)

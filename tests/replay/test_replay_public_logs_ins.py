@@ -80,3 +80,30 @@ def test_arduplane_ins_starts_level_on_the_rocking_plane(public_replay):
     first = np.isfinite(p.error) & (p.log_time_s - p.log_time_s[0] < 15.0)
     assert first.sum() > 500
     assert np.max(np.abs(p.error[first])) < 0.3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["ins", "cascade"])
+def test_arduplane_heading_on_the_ground_from_its_still_compass(public_replay, kind):
+    """ArduPilot SITL's compass has no noise: on the ground, for the 23 s before the
+    take-off, RAW_IMU repeats one field, which the decoder took as no new reading,
+    and neither estimator had a heading (no ATTITUDE published) until the GPS course
+    after the take-off. A steady field on a vehicle at rest is a reading
+    (mavlink_to_si.STEADY_MAG_REPEAT_S): a heading from the first seconds, true once
+    the first fix places the field model (declination 12.7° here), and within 0.3° of
+    the truth on the ground after it (0.04-0.06° RMS measured)."""
+    import numpy as np
+
+    from mavekf.evaluation import error_series
+
+    s, rec = public_replay(ARDUPLANE, kind)
+    texts = [(e["t_s"], e["text"]) for e in s["events"]]
+    t_mag = next(t for t, x in texts if x.startswith("heading aligned from magnetometer"))
+    t_wmm = next(t for t, x in texts if x.startswith("magnetic field from wmm"))
+    assert t_mag < 4.0 and t_wmm < 10.0
+    es = error_series(rec, "truth", pairing="nearest", clock="log", only_valid=False)
+    y = es["yaw_deg"]
+    t = y.log_time_s - y.log_time_s[0]
+    ground = np.isfinite(y.error) & (t > t_wmm + 0.5) & (t < 24.0)
+    assert ground.sum() > 500
+    assert np.max(np.abs(y.error[ground])) < 0.3
