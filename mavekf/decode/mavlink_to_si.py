@@ -67,7 +67,7 @@ from typing import Optional
 from mavekf.config import InputConfig
 from mavekf.constants import G0
 from mavekf.decode.autopilot_params import AutopilotParams
-from mavekf.decode.mag_age import MagAge, checked_setting
+from mavekf.decode.mag_age import MAX_INTERVAL_S, MagAge, checked_setting
 from mavekf.decode.timebase import DUPLICATE, REORDERED, DecoderBookkeeping, TimeBase
 from mavekf.samples import GpsFix, ImuSample, PressureSample, Reference
 
@@ -86,14 +86,16 @@ _EMPTY = ()
 _new_ref = tuple.__new__
 assert len(Reference._fields) == 16 and Reference._fields[-1] == "boot"
 
-# MAV_TYPE values of aircraft that fly on a wing (and may carry a pitot tube).
-STEADY_MAG_REPEAT_S = 0.5
+STEADY_MAG_REPEAT_S = MAX_INTERVAL_S
 """An IMU message's magnetometer field unchanged this long, on a vehicle at
-rest, is passed again as a reading (``_new_mag``)."""
+rest, is passed again as a reading (``_new_mag``). No shorter than
+mag_age's longest tracked interval: a repeat passed again must not be taken
+for the compass's rate, which sets every reading's age."""
 STILL_RATE_SQ = 0.05 ** 2
 """At rest for that: |ω| below 0.05 rad/s (3°/s: 1.5° of heading in
 ``STEADY_MAG_REPEAT_S``, several counts of a real compass)."""
 
+# MAV_TYPE values of aircraft that fly on a wing (and may carry a pitot tube).
 FIXED_WING_TYPES = frozenset({1, 16, 19, 20, 21, 22, 23, 24, 25})
 _NOT_AUTOPILOT_TYPES = frozenset({6, 18, 26, 27, 30, 31})  # GCS, onboard controller, gimbal, ADSB, camera, charging station
 MAV_AUTOPILOT_INVALID = 8
