@@ -29,6 +29,16 @@ PX4 (sensors module, airspeed_selector)
     ``IAS = √(2 |Δp| / ρ0)`` and ``CAS = ASPD_SCALE_1 · IAS`` (``ASPD_SCALE``
     before PX4 1.13). So ``q = ASPD_SCALE_1² · (Δp − SENS_DPRES_OFF)``.
 
+The zero calibration (ArduPilot)
+    At boot (and on a preflight calibration) ArduPilot measures its pitot's
+    zero for a second or two, saying ``Airspeed N calibration started`` and
+    then ``Airspeed N calibrated`` in STATUSTEXT (DataFlash MSG) and
+    reporting the new ``ARSPD_OFFSET``. Until then ``press_diff`` carries the
+    old offset: SITL's sensor reads ~2 kPa at rest before its first
+    calibration, 63 m/s. Between the two texts (or the offset's report, or
+    ``ZERO_CAL_TIMEOUT_S`` when the second text is lost) the sensor's Δp is
+    not airspeed: :meth:`AirspeedCalibration.calibrating`.
+
 Sources of the numbers, in order: ``[input]`` config (``airspeed_ratio``,
 ``airspeed2_ratio``, ``px4_airspeed_scale``; a value > 0 wins, and a
 disagreement with the autopilot's is said once), the autopilot's parameter
@@ -40,6 +50,7 @@ arrives mid-stream applies from then on, said once), else
 from __future__ import annotations
 
 import math
+import re
 from typing import Optional
 
 RHO0 = 1.225
@@ -55,6 +66,20 @@ PX4_PARAMS = ("ASPD_SCALE_1", "SENS_DPRES_OFF")
 _RATIO = {"ARSPD_RATIO": 0, "ARSPD2_RATIO": 1}
 _TYPE = {"ARSPD_TYPE": 0, "ARSPD2_TYPE": 1}
 _USE = {"ARSPD_USE": 0, "ARSPD2_USE": 1}
+_OFFSET = {"ARSPD_OFFSET": 0, "ARSPD2_OFFSET": 1}
+_ZERO_CAL = re.compile(r"^airspeed\s+(?:sensor\s+)?(\d)?\s*calibrat(ion started|ed|ion failed|ion complete)", re.IGNORECASE)
+ZERO_CAL_TIMEOUT_S = 5.0
+"""Longest an ArduPilot zero calibration is waited for, s (it takes 1-2 s): a
+lost ``calibrated`` text costs this much airspeed, not the flight's."""
+ZERO_CAL_SETTLE_S = 0.2
+"""After the end, Δp stamped within this long still carries the old zero: ArduPilot reads
+its pitot at 10 Hz and its SCALED_PRESSURE repeats the last reading at the stream rate
+(in the shared SITL flight the first message after ``calibrated``, 80 ms later, still read
+2 kPa; the next reading, 240 ms later, 0.7 Pa): two read periods."""
+_PENDING = object()  # an end whose time is the next Δp sample's
+ZERO_CAL_LEAD_S = 0.5
+"""Pressure samples stamped up to this long before the ``started`` text
+(which has no time of its own and may travel behind them) are in the window."""
 _DISAGREE_REL = 0.005
 """Relative difference between two ratios worth a word (ArduPilot stores floats)."""
 
@@ -96,6 +121,7 @@ class AirspeedCalibration:
         self.params: dict = {}
         """Every calibration parameter the autopilot or its log reported, by name."""
         self._said: set = set()
+        self._zero_cal: list = [None, None]  # per sensor: [start, end] of an ArduPilot zero calibration (autopilot time, s)
 
     # ------------------------------------------------------------- queries
 
@@ -120,6 +146,51 @@ class AirspeedCalibration:
         if self.config.airspeed == "on":
             return True
         return self.sensor_type[sensor] != 0 and self.use[sensor] != 0
+
+    def calibrating(self, sensor: int, t: float) -> bool:
+        """True while ArduPilot measures sensor ``sensor``'s zero (see the module
+        doc): a Δp stamped ``t`` (autopilot time, s) is then no airspeed."""
+        z = self._zero_cal[sensor]
+        if z is None:
+            return False
+        start, end = z
+        if end is _PENDING:  # ended by a parameter, which has no time: from this sample on
+            z[1] = end = t
+        if end is not None:
+            if start - ZERO_CAL_LEAD_S <= t < end + ZERO_CAL_SETTLE_S:
+                return True
+            self._zero_cal[sensor] = None
+            return False
+        if t - start >= ZERO_CAL_TIMEOUT_S or t < start - ZERO_CAL_LEAD_S:  # over, or another boot's clock
+            self._zero_cal[sensor] = None
+            if t - start >= ZERO_CAL_TIMEOUT_S:
+                self._say(f"airspeed sensor {sensor + 1}: no end of the autopilot's zero calibration in "
+                          f"{ZERO_CAL_TIMEOUT_S:g} s: its differential pressure is used again")
+            return False
+        return True
+
+    def statustext(self, text: str, t: Optional[float]) -> None:
+        """An autopilot's STATUSTEXT (DataFlash MSG) at autopilot time ``t``:
+        ArduPilot's zero calibration of a pitot starts or ends."""
+        m = _ZERO_CAL.match(text.strip())
+        if m is None or t is None:
+            return
+        sensor = int(m.group(1)) - 1 if m.group(1) else 0
+        if sensor not in (0, 1):
+            return
+        if m.group(2).lower() == "ion started":
+            self._zero_cal[sensor] = [t, None]
+            self._say(f"airspeed sensor {sensor + 1}: the autopilot is calibrating its zero: "
+                      "its differential pressure is not airspeed until it is done")
+        else:
+            self._end_zero_cal(sensor, text.strip(), t)
+
+    def _end_zero_cal(self, sensor: int, why: str, t) -> None:
+        z = self._zero_cal[sensor]
+        if z is not None and z[1] is None:
+            z[1] = t
+            self._say(f"airspeed sensor {sensor + 1}: zero calibration over ({why}): its differential pressure "
+                      "is airspeed again from the autopilot's next reading")
 
     # ---------------------------------------------------------- conversion
 
@@ -158,6 +229,8 @@ class AirspeedCalibration:
             self._set_flag(self.sensor_type, _TYPE[name], name, int(value), "no sensor of that kind: its pressure is not airspeed")
         elif name in _USE:
             self._set_flag(self.use, _USE[name], name, int(value), "the autopilot does not fly on it, and neither does mavekf (input.airspeed = \"on\" does)")
+        elif name in _OFFSET:
+            self._end_zero_cal(_OFFSET[name], f"{name}={value:g} reported", _PENDING)
         elif name == "ARSPD_PRIMARY":
             v = 1 if int(value) == 1 else 0
             if v != self.primary or name not in self.params:

@@ -2,7 +2,9 @@
 
 Every decoder owns one :class:`AutopilotParams`, hands it each parameter the
 autopilot or its log reports (PARAM_VALUE on a link or in a tlog, PARM in a
-DataFlash log, a ULog's parameters), and turns raw readings into SI samples
+DataFlash log, a ULog's parameters) and each text it sends (STATUSTEXT,
+DataFlash MSG: ArduPilot announces its pitot's zero calibration there), and
+turns raw readings into SI samples
 with what it knows: the pitot calibration
 (:mod:`~mavekf.decode.airspeed_calibration`, applied to ``diff_pa``) and the
 GPS receiver's lag (:mod:`~mavekf.decode.gps_delay`, carried on every
@@ -37,6 +39,11 @@ class AutopilotParams:
         self.gps.param(name, value)
         self.imu.param(name, value)
         self.trim.param(name, value)
+
+    def statustext(self, text: str, t) -> None:
+        """A text the autopilot sent (STATUSTEXT, DataFlash MSG) at autopilot time ``t``
+        (s, None when not known yet): some announce a calibration (the pitot's zero)."""
+        self.airspeed.statustext(text, t)
 
     def wanted_params(self, autopilot_type, fixed_wing: bool = True) -> tuple:
         """Names not yet known, to ask the autopilot for (the airspeed ones only for a plane)."""

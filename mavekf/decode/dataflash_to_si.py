@@ -105,6 +105,7 @@ class DataflashDecoder(LogDecoder):
 
     def _msg(self, m):
         text = str(getattr(m, "Message", ""))
+        self.autopilot_params.statustext(text, _time_s(m))
         if self.vehicle is None:
             for name in ("ArduPlane", "APM:Plane", "ArduCopter", "APM:Copter", "ArduRover", "APM:Rover", "ArduSub", "PX4"):
                 if name in text:
@@ -189,6 +190,8 @@ class DataflashDecoder(LogDecoder):
             self._reject("ARSP.unhealthy")
         elif getattr(m, "U", 1) == 0 and self.config.airspeed != "on":
             self._ignore("ARSP.not_in_use")  # ARSPD_USE=0 (or 2 with throttle): the autopilot's EKF does not fuse it either
+        elif cal.calibrating(i, t):
+            self._reject("ARSP.pitot_calibrating")
         elif cal.usable(i):
             eas = getattr(m, "Airspeed", None)
             q = cal.q_ardupilot(i, d) if eas is None else cal.q_from_eas(i, eas, d)

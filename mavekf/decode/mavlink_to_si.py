@@ -241,6 +241,7 @@ class MavlinkDecoder(DecoderBookkeeping):
             "NAMED_VALUE_FLOAT": self._named_float,
             "NAMED_VALUE_INT": self._named_int,
             "PARAM_VALUE": self._param_value,
+            "STATUSTEXT": self._statustext,
         }
         self.message_types = frozenset(self._dispatch)
         """The message types this decoder reads (a source need decode no others)."""
@@ -522,7 +523,9 @@ class MavlinkDecoder(DecoderBookkeeping):
         if press_diff is not None and (self.fixed_wing or self.config.airspeed == "on") and self.config.airspeed != "off" and (px4 or cal.usable(sensor)):
             dp = press_diff * 100.0
             d = cal.q_px4(dp) if px4 else cal.q_ardupilot(sensor, dp)
-            if not (self.config.min_diff_pa < d < self.config.max_diff_pa):
+            if not px4 and cal.calibrating(sensor, t):
+                self._reject(name + ".pitot_calibrating", "the autopilot is measuring the pitot's zero", level=logging.INFO)
+            elif not (self.config.min_diff_pa < d < self.config.max_diff_pa):
                 self._reject(name + ".diff_implausible", f"{d!r} Pa is no pitot reading", level=logging.INFO)
             elif dp != 0.0 or self._diff_seen:
                 # exactly 0 before any non-zero reading: a plane without a sensor
@@ -593,6 +596,13 @@ class MavlinkDecoder(DecoderBookkeeping):
         if isinstance(pid, bytes):
             pid = pid.decode("ascii", "replace")
         self.autopilot_params.param(pid.rstrip("\x00"), m.param_value)
+        return _EMPTY
+
+    def _statustext(self, m):
+        text = m.text
+        if isinstance(text, bytes):
+            text = text.decode("ascii", "replace")
+        self.autopilot_params.statustext(text.rstrip("\x00"), self.tb.now)
         return _EMPTY
 
     # ----------------------------------------------------------- references

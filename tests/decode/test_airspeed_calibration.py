@@ -151,3 +151,55 @@ def test_print_config_documents_the_calibration_keys():
     assert lines[i - 4].startswith("# ArduPilot ARSPD_RATIO of airspeed sensor 1")
     assert "# ARSPD_RATIO used while neither the config nor the autopilot gives one" in lines
     assert from_dict(MavekfConfig, tomllib.loads(text)) == MavekfConfig()
+
+
+def statustext(text, severity=mavlink.MAV_SEVERITY_INFO):
+    return mavlink.MAVLink_statustext_message(severity, text.encode())
+
+
+def test_ardupilots_zero_calibration_is_no_airspeed_and_the_static_pressure_stays(wire):
+    """ArduPilot announces its pitot's zero calibration; until the next reading
+    after ``calibrated`` press_diff still carries the old zero (2 kPa at rest on
+    SITL's first boot: 63 m/s). Those Δp are dropped and counted, the static
+    pressure of the same messages is kept, and what follows is airspeed again."""
+    dec = MavlinkDecoder()
+    run(dec, wire, [heartbeat(1), scaled_pressure(1000, 950.0, 0.05)])
+    airspeed_events(dec)
+    out = run(dec, wire, [statustext("Airspeed 1 calibration started"), scaled_pressure(1040, 950.01, 20.14),
+                          scaled_pressure(1900, 950.02, 20.14), statustext("Airspeed 1 calibrated"),
+                          scaled_pressure(2080, 950.03, 20.14),  # sent 80 ms after the text: the old reading
+                          scaled_pressure(2240, 950.04, 0.05)])
+    assert [p.diff_pa for p in out[:3]] == [None, None, None]
+    assert [p.static_pa for p in out] == [pytest.approx(v * 100.0) for v in (950.01, 950.02, 950.03, 950.04)]
+    assert out[3].diff_pa == pytest.approx(q_of(1.9936, 0.05), rel=1e-6)
+    assert dec.rejected["SCALED_PRESSURE.pitot_calibrating"] == 3
+    ev = airspeed_events(dec)
+    assert len(ev) == 2 and "calibrating its zero" in ev[0] and "Airspeed 1 calibrated" in ev[1]
+
+
+def test_zero_calibration_ended_by_the_offset_or_by_the_timeout_and_of_sensor_2_only(wire):
+    dec = MavlinkDecoder()
+    out = run(dec, wire, [heartbeat(1), scaled_pressure(1000, 950.0, 0.05), statustext("Airspeed 1 calibration started"),
+                          scaled_pressure(1100, 950.1, 20.0), param("ARSPD_OFFSET", 2000.0),
+                          scaled_pressure(1200, 950.2, 20.0), scaled_pressure(1500, 950.3, 0.06)])
+    assert [p.diff_pa is None for p in out] == [False, True, True, False]  # the offset's report: over from the next reading
+    # the text lost: after ZERO_CAL_TIMEOUT_S (5 s) the pressure is airspeed again, and that is said
+    dec = MavlinkDecoder()
+    out = run(dec, wire, [heartbeat(1), scaled_pressure(1000, 950.0, 0.05), statustext("Airspeed 1 calibration started"),
+                          scaled_pressure(5900, 950.1, 0.05), scaled_pressure(6100, 950.2, 0.05)])
+    assert [p.diff_pa is None for p in out] == [False, True, False]
+    assert any("no end" in e for e in airspeed_events(dec))
+    # sensor 2's calibration leaves sensor 1's pressure alone
+    dec = MavlinkDecoder()
+    out = run(dec, wire, [heartbeat(1), scaled_pressure(1000, 950.0, 0.05), statustext("Airspeed 2 calibration started"),
+                          scaled_pressure(1100, 950.1, 0.05)])
+    assert out[1].diff_pa is not None
+
+
+def test_a_calibration_text_from_another_component_changes_nothing(wire):
+    """Only the autopilot's own texts count (a GCS or a companion could relay anything)."""
+    dec = MavlinkDecoder()
+    run(dec, wire, [heartbeat(1), scaled_pressure(1000, 950.0, 0.05)])
+    dec.feed(wire.msg(statustext("Airspeed 1 calibration started"), sysid=1, compid=190))
+    (p,) = run(dec, wire, [scaled_pressure(1100, 950.1, 0.05)])
+    assert p.diff_pa is not None and "SCALED_PRESSURE.pitot_calibrating" not in dec.rejected

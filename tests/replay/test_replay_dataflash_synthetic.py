@@ -214,3 +214,30 @@ def test_dataflash_primary_and_use_flags(tmp_path):
     assert s["sensors"]["airspeed_measured"] > 0.9 and abs(_final_airspeed(s) - 20.0) < 0.3
     s = replay_file(_arsp_flight(tmp_path / "e.bin", use=0), keep_recorder=True)
     assert s["sensors"]["airspeed_measured"] == 0.0
+
+
+def test_dataflash_zero_calibration_is_no_airspeed(tmp_path):
+    """ArduPilot's MSG 'Airspeed 1 calibration started' ... 'calibrated': the
+    ARSP records between them carry the old zero (here 2 kPa, 63 m/s, as SITL's
+    first boot logs it) and are not airspeed; after them the airspeed is."""
+    from mavekf.evaluation import EST_INDEX
+
+    w = DataflashWriter(tmp_path / "z.bin", FORMATS_ARSP)
+    w.write("MSG", 0, b"ArduPlane V4.5.7 (abcdef12)")
+    w.write("MSG", 1_000_000, b"Airspeed 1 calibration started")
+
+    def arsp(w, tu, eas):
+        if tu < 2_500_000:
+            w.write("ARSP", tu, 0, math.sqrt(1.9936 * 2014.0), 2014.0, 2800, 0.0, 0.0, 1, 1, 0.0, 0)
+            return
+        if 2_500_000 <= tu < 2_510_000:
+            w.write("MSG", tu, b"Airspeed 1 calibrated")
+        w.write("ARSP", tu, 0, eas, eas ** 2 / 1.9936, 2800, 0.0, 0.0, 1, 1, 0.0, 0)
+
+    _level_flight(w, 30.0, 20.0, arsp)
+    s = replay_file(tmp_path / "z.bin", keep_recorder=True)
+    va = s["recorder"].estimates()[:, EST_INDEX["airspeed"]]
+    # 1.0-2.5 s at 10 Hz, and the two of the 0.2 s after the end that a MAVLink stream would repeat the old reading in
+    assert s["rejected"]["decoder"]["ARSP.pitot_calibrating"] == 15 + 2
+    assert not (va > 30.0).any() and abs(va[-1] - 20.0) < 0.3
+    assert any("calibrating its zero" in e for e in _airspeed_events(s))
