@@ -801,7 +801,9 @@ class InsConfig:
     mag_fusion: str = "heading"
     """``"heading"``: fuse the tilt-compensated heading (roll/pitch untouched
     by field errors); ``"field"``: the 3-D field (σ ``mag_field_noise_gauss``
-    per axis) against the WMM, turned by the heading offset."""
+    per axis) against the WMM, turned by the heading offset, once the field
+    is known (the first fix, or ``[magnetics]`` with all three elements): the
+    heading alone before."""
     mag_field_noise_gauss: float = 0.05
     mag_max_rate_hz: float = 10.0
     """Magnetometer samples fused at most this often (its errors are

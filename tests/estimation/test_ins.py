@@ -649,3 +649,30 @@ def test_a_tilt_the_gps_velocity_persistently_rejects_is_reopened_at_the_reset(r
         assert math.degrees(roll) < 1.6, math.degrees(roll)
     else:
         assert math.degrees(roll) > 2.5, math.degrees(roll)
+
+
+def test_3d_field_fusion_waits_for_a_known_field():
+    """``ins.mag_fusion = "field"`` before any fix (nothing configured): the default
+    field's +60° inclination is ~130° off a southern-hemisphere field (here −65°),
+    and fused in 3-D it pulled the pitch 8° off (every sample gated after that).
+    Until the field is known the heading alone is fused, as in "heading" mode:
+    the same attitude, nothing gated."""
+    flight = make_flight(duration_s=80.0, b0=(0.20, 0.05, -0.45))
+    flight.gps = []  # no fix: no WMM field
+    att = {}
+    for fusion in ("heading", "field"):
+        cfg = EstimatorConfig()
+        cfg.ins.mag_fusion = fusion
+        est = InsEstimator(cfg)
+        errs = []
+
+        def on_step(e, tr, errs=errs):
+            x = e.estimate
+            if x is not None and tr[0] > 15.0:
+                errs.append((math.degrees(x.roll_rad - tr[1]), math.degrees(x.pitch_rad - tr[2])))
+
+        run(est, flight, on_step)
+        att[fusion] = np.sqrt(np.mean(np.square(errs), axis=0))
+        assert est.rejected.get("mag_gated", 0) == 0, (fusion, est.rejected)
+    assert att["field"] == pytest.approx(att["heading"], abs=0.05)
+    assert max(att["field"]) < 1.0, att
