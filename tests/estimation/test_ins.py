@@ -169,6 +169,31 @@ def test_in_flight_alignment_in_a_turn():
     assert roll < 1.0 and pitch < 1.0 and yaw < 2.0, (roll, pitch, yaw)
 
 
+def test_a_start_in_a_bank_before_the_first_compass_reading_keeps_the_tilt():
+    """Started in a 45° banked turn, the magnetometer's first reading 0.5 s
+    after the IMU and GPS: until then the specific force is turned into
+    north/east on no heading, and the velocity integrated meanwhile pulled
+    the roll 5° off (10° at worst) at the next fixes although the alignment
+    was right. Once the heading is known that velocity is taken as unknown."""
+    fl = make_flight(duration_s=60.0, turn=(0.0, 110.0), bank_deg=45.0)
+    start, late = 30.0, 0.5
+    fl.imu = [s if s.time_s >= start + late else s._replace(mag_gauss=None) for s in fl.imu if s.time_s >= start]
+    fl.pressure = [s for s in fl.pressure if s.time_s >= start]
+    fl.gps = [s for s in fl.gps if s.time_s >= start - 0.3]
+    est = InsEstimator(_cfg(gps_delay_s=0.0))
+    errs = []
+
+    def on_step(e, tr):
+        x = e.estimate
+        if x is not None and start + late < tr[0] < start + late + 4.0:
+            errs.append((math.degrees(x.roll_rad - tr[1]), math.degrees(x.pitch_rad - tr[2])))
+
+    run(est, fl, on_step)
+    a = np.abs(np.array(errs))
+    assert len(a) > 300
+    assert np.sqrt(np.mean(a ** 2, axis=0)).max() < 1.0 and a.max() < 2.0, (np.sqrt(np.mean(a ** 2, axis=0)), a.max(axis=0))
+
+
 @pytest.mark.slow
 def test_pitot_scale_is_learnt_in_turns():
     """A pitot reading 10 % low (scale 0.9): the state finds it in turns and

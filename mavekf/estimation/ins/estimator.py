@@ -565,6 +565,12 @@ class InsEstimator(EstimatorBookkeeping):
         f.x.q = m.quat_normalise(m.quat_mult(rz, f.x.q))  # the output follows at this step's correction
         f.set_state_variance((m.ATT + 2,), sd)
         first = self._heading is None
+        if first and self._nav and math.hypot(f.x.v[0], f.x.v[1]) >= self.ic.min_flying_groundspeed_mps:
+            # moving before a heading was known (a start in flight): the specific force was
+            # turned into north/east on a heading σ π (in a 48° bank 11 m/s² sideways), so the
+            # velocity integrated since the fix is unknown, not a reason for the next fix to
+            # tilt (started in a 48° bank and aligned within 0.4°, the roll was 12° off for 2 s)
+            f.set_state_variance((m.VEL, m.VEL + 1), max(5.0, self.ic.initial_velocity_sd_mps))
         if kept is not None:
             f.x.dm = kept[0]
             f.set_state_variance((m.MAGOFF,), kept[1])
