@@ -97,6 +97,7 @@ altered_drop30_cascade|1|The ArduPlane flight altered: 30 % of the messages lost
 alter_start400|1|The ArduPlane flight altered: the log starting in flight at 400 s (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_start400.tlog start=400
 altered_start400_ins|1|The ArduPlane flight altered: the log starting in flight at 400 s, INS|$MK bench reallog $CFG/plane_start400.tlog --estimator ins --truth-wind 9@250
 altered_start400_cascade|1|The ArduPlane flight altered: the log starting in flight at 400 s, cascade|$MK bench reallog $CFG/plane_start400.tlog --estimator cascade --truth-wind 9@250
+starts_in_flight|5|The ArduPlane flight altered: starts in flight at 12 times|$PY tools/starts_in_flight.py $PLANE --truth-wind 9@250
 altered_hardiron36_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner|$MK bench reallog $CFG/plane_hardiron36.tlog --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
 altered_hardiron150_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner|$MK bench reallog $CFG/plane_hardiron150.tlog --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
 arduplane_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner, the flight as it is|$MK bench reallog $PLANE --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
