@@ -194,31 +194,6 @@ def test_a_start_in_a_bank_before_the_first_compass_reading_keeps_the_tilt():
     assert np.sqrt(np.mean(a ** 2, axis=0)).max() < 1.0 and a.max() < 2.0, (np.sqrt(np.mean(a ** 2, axis=0)), a.max(axis=0))
 
 
-@pytest.mark.parametrize("rate", [0.0, 0.8])
-def test_an_alignment_while_rotating_starts_as_uncertain_as_its_centripetal_model(rate):
-    """The aligner removes ω × [Va, 0, 0]; the air velocity's direction is known to
-    δ = attitude.velocity_direction_sd_rad, so an alignment at a rate |ω| leaves up to
-    Va δ |ω| of unmodelled specific force: the tilt starts with that uncertainty as
-    well (a roll rate enters ω × v only through δ: the level samples here are exact)."""
-    from mavekf.samples import PressureSample
-
-    cfg = EstimatorConfig()
-    est = InsEstimator(cfg)
-    va, ps = 25.0, 95000.0
-    rho = ps / (287.05287 * 288.15)
-    t = 10.0
-    est.update_pressure(PressureSample(t, ps, 0.5 * rho * va * va, 15.0))
-    for i in range(40):
-        est.update_imu(ImuSample(t + 0.01 * (i + 1), rate, 0.0, 0.0, 0.0, 0.0, -G0))
-        if est.f is not None:
-            break
-    assert est.f is not None
-    want = math.hypot(2.0 * cfg.ins.initial_tilt_sd_rad,
-                      va * cfg.attitude.velocity_direction_sd_rad * rate / G0)
-    assert est.f.sd(m.ATT) == pytest.approx(want, rel=0.05)
-    assert est.f.sd(m.ATT + 1) == pytest.approx(want, rel=0.05)
-
-
 @pytest.mark.slow
 def test_pitot_scale_is_learnt_in_turns():
     """A pitot reading 10 % low (scale 0.9): the state finds it in turns and

@@ -460,12 +460,7 @@ class InsEstimator(EstimatorBookkeeping):
         if tilt == REFUSED:
             self._reject("align_accel")
         elif tilt:
-            # the aligner removes ω × [Va, 0, 0]; the air velocity's direction is known to
-            # ±δ (α, β: stage 1's velocity_direction_sd_rad), so a sample taken while rotating
-            # carries up to Va δ |ω| of specific force the model did not remove (a push-over
-            # at 0.87 rad/s and 25 m/s: 18.5° of pitch at a true 2.6°)
-            extra = va * self.cfg.attitude.velocity_direction_sd_rad * math.sqrt(p * p + q * q + r * r) / G0
-            self._start(tilt[0], tilt[1], t, in_flight=va > 0.0, extra_tilt_sd=min(extra, 0.5))
+            self._start(tilt[0], tilt[1], t, in_flight=va > 0.0)
 
     def _flight_speed(self) -> float:
         """Speed along the nose for the alignment's centripetal term."""
@@ -476,10 +471,10 @@ class InsEstimator(EstimatorBookkeeping):
             return lf[6]
         return 0.0
 
-    def _start(self, roll: float, pitch: float, t: float, in_flight: bool, extra_tilt_sd: float = 0.0) -> None:
+    def _start(self, roll: float, pitch: float, t: float, in_flight: bool) -> None:
         ic = self.ic
         x = m.Nominal(q=m.quat_from_euler(roll, pitch, 0.0))
-        tilt_sd = math.hypot(ic.initial_tilt_sd_rad * (2.0 if in_flight else 1.0), extra_tilt_sd)
+        tilt_sd = ic.initial_tilt_sd_rad * (2.0 if in_flight else 1.0)
         sd = [tilt_sd, tilt_sd, math.pi, *([ic.initial_velocity_sd_mps] * 3), *([1e3] * 3),
               *([ic.initial_gyro_bias_sd_rps] * 3), *([ic.initial_accel_bias_sd_mps2] * 3),
               ic.initial_wind_sd_mps, ic.initial_wind_sd_mps, ic.initial_baro_offset_sd_m,
