@@ -71,8 +71,6 @@ class HeadingControl:
         self.hc = hc
         self.min_course_speed = cfg.navigation.min_course_speed_mps
         self.two_stage = cfg.mode == "two_stage"
-        m = cfg.magnetics
-        self.b0_configured = None not in (m.declination_deg, m.inclination_deg, m.intensity_gauss)
         self.max_var = hc.max_sd_rad**2
         self.timer = GateTimer(hc.divergence_time_s)
         self.source: Optional[str] = None
@@ -147,7 +145,7 @@ class HeadingControl:
         else:
             phi, theta, psi_then = att.phi, att.theta, None
         b0 = self.mag.b0
-        if self.mag.source == "default" and not self.b0_configured:
+        if not self.mag.field_known:
             b0 = measured_field(mb, phi, theta, b0)
         if not hdg.initialised:
             psi = tilt_compensated_heading(mb, att.phi, att.theta, b0)

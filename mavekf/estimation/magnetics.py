@@ -103,8 +103,17 @@ class Magnetics:
             raise ValueError("magnetics.soft_iron must be a 3x3 matrix")
         self.matrix = _matmul(mount, soft)
         self.offset = tuple(float(v) for v in cfg.hard_iron_gauss)
+        self.configured = None not in (cfg.declination_deg, cfg.inclination_deg, cfg.intensity_gauss)
+        """All three field elements come from the configuration (no WMM needed)."""
         self.source = "default"
         self.b0 = self._elements_to_field(None)
+
+    @property
+    def field_known(self) -> bool:
+        """B0 is more than the default field (before the first fix): the WMM's or the
+        configuration's. The default's inclination (+60°) and intensity are ~130° and
+        tens of per cent off in the southern hemisphere; only its declination is used then."""
+        return self.source != "default" or self.configured
 
     def _elements_to_field(self, wmm: Optional[tuple]) -> tuple:
         c = self.cfg
@@ -125,7 +134,7 @@ class Magnetics:
         """Compute B0 at the first GPS fix; returns a line for the event log."""
         c = self.cfg
         wmm = None
-        if None in (c.declination_deg, c.inclination_deg, c.intensity_gauss):
+        if not self.configured:
             year = c.wmm_decimal_year if c.wmm_decimal_year is not None else decimal_year()
             try:
                 wmm = wmm_elements(lat_deg, lon_deg, alt_m, year)

@@ -134,8 +134,6 @@ class InsEstimator(EstimatorBookkeeping):
         ic = c.ins
         self.ic = ic
         self.mag = self.fe.magnetics
-        mc = c.magnetics
-        self._b0_configured = None not in (mc.declination_deg, mc.inclination_deg, mc.intensity_gauss)
         self.f: Optional[InsFilter] = None
         self.out: Optional[OutputPredictor] = None
         self._imuq = ImuQueue()
@@ -869,7 +867,7 @@ class InsEstimator(EstimatorBookkeeping):
         # configured) the default's +60° inclination is ~130° off in the southern
         # hemisphere, and its vertical part would pull roll and pitch (8° of pitch on a
         # synthetic flight); the heading needs only the declination
-        if ic.mag_fusion == "heading" or (self.mag.source == "default" and not self._b0_configured):
+        if ic.mag_fusion == "heading" or not self.mag.field_known:
             # ψ_m was levelled with the state's own roll and pitch, so its
             # tilt sensitivity is not the model's: fuse it as a rotation about
             # the vertical only, and keep the magnetometer out of roll/pitch
