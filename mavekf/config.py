@@ -263,6 +263,13 @@ class InputConfig:
     figure for the u-blox 7/8 series (AP_GPS_UBLOX::get_lag), the most
     common receiver on both autopilots (PX4's EKF2_GPS_DELAY default is
     0.11 s)."""
+    gps_antenna_m: tuple[float, ...] = ()
+    """Where the GPS antenna is from the IMU, m, body axes [x forward, y
+    right, z down]: the full-state filter fuses each fix as that point's
+    position and velocity. [] = from the autopilot (ArduPilot GPS_POS1_X/Y/Z
+    or GPS1_POS_* less INS_POS1_*, PX4 EKF2_GPS_POS_* less EKF2_IMU_POS_*;
+    mavekf/decode/gps_antenna.py), at the IMU where it says nothing; a value
+    wins (a disagreement is logged once)."""
     hdop_sigma_m: float = 0.0
     """If > 0 and the receiver gives no h_acc/v_acc: 1σ = HDOP (VDOP) × this, m."""
     reject_log_interval_s: float = 10.0
@@ -274,6 +281,7 @@ class InputConfig:
         # file, not a traceback from inside the replay or the daemon
         from mavekf.decode.ahrs_trim import AhrsTrim
         from mavekf.decode.airspeed_calibration import AirspeedCalibration
+        from mavekf.decode.gps_antenna import checked_setting as checked_antenna
         from mavekf.decode.gps_delay import GpsDelay
         from mavekf.decode.imu_delay import ImuFilterDelay
         from mavekf.decode.mag_age import checked_setting
@@ -283,6 +291,7 @@ class InputConfig:
         checked_setting(self.mag_delay_s)
         AirspeedCalibration(self, [])
         AhrsTrim(self, [])
+        checked_antenna(self.gps_antenna_m)
 
 
 @dataclass

@@ -100,6 +100,11 @@ class GpsFix(NamedTuple):
     """Receiver lag, s: the fix describes the vehicle at ``time_s - delay_s``
     (the decoders fill it from the log or the config: mavekf/decode/gps_delay.py);
     None = unknown, the estimator's own default."""
+    antenna_m: Optional[tuple] = None
+    """Where the antenna is from the IMU, body axes (x forward, y right, z
+    down), m: the fix is that point's position and velocity (the decoders
+    fill it from the autopilot or the config: mavekf/decode/gps_antenna.py);
+    None = at the IMU."""
 
 
 class Estimate(NamedTuple):

@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--board-trim", type=board_trim, default=(0.0, 0.0), metavar="ROLL,PITCH",
                    help="the IMU board's tilt on the airframe, deg: its readings are in the board's axes, and "
                         "AHRS_TRIM_X/Y say it to PARAM_REQUEST_READ (default 0,0)")
+    p.add_argument("--gps-antenna", type=gps_antenna, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+                   help="the GPS antenna from the IMU, m, body axes (forward, right, down): the fixes are its "
+                        "position and velocity, and GPS_POS1_X/Y/Z say it to PARAM_REQUEST_READ (default 0,0,0)")
     p.add_argument("--fault", action="append", default=[], metavar="NAME[@START[+DUR]][:VALUE]",
                    help="inject a fault (see below); repeatable")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
@@ -94,6 +97,17 @@ def board_trim(text: str) -> tuple:
     if len(trim) != 2 or not all(math.isfinite(v) and abs(v) <= 10.0 for v in trim):
         raise argparse.ArgumentTypeError(f"{text!r}: want ROLL,PITCH in degrees, each within ±10 (ArduPilot's AHRS_TRIM range)")
     return trim
+
+
+def gps_antenna(text: str) -> tuple:
+    """``X,Y,Z`` in metres, each within ArduPilot's ±5 m of GPS_POS1_*."""
+    try:
+        r = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        r = ()
+    if len(r) != 3 or not all(math.isfinite(v) and abs(v) <= 5.0 for v in r):
+        raise argparse.ArgumentTypeError(f"{text!r}: want X,Y,Z in metres, each within ±5 (ArduPilot's GPS_POS1 range)")
+    return r
 
 
 def make_params(args):
@@ -113,14 +127,14 @@ def make_params(args):
         mission = replace(mission, home_lon_deg=args.lon)
     sensors = SensorParams(gps_rate_hz=args.gps_rate, gps_lag_s=args.gps_lag, arspd_ratio=args.arspd_ratio,
                            ins_filter_hz=args.ins_filter, compass_read_hz=args.compass_rate,
-                           board_trim_deg=args.board_trim)
+                           board_trim_deg=args.board_trim, gps_antenna_m=args.gps_antenna)
     geomag = MagneticFieldParams(0.0, 0.0, 0.0) if args.no_field_anomaly else MagneticFieldParams()
     return SimParams(wind=wind, mission=mission, sensors=sensors, geomag=geomag,
                      atmosphere=AtmosphereParams(isa_offset_c=args.isa_offset),
                      physics_rate_hz=args.physics_rate, ideal_sensors=args.ideal_sensors)
 
 
-PAIR_OPTIONS = ("--wind", "--board-trim")
+PAIR_OPTIONS = ("--wind", "--board-trim", "--gps-antenna")
 
 
 def join_negative_pairs(argv: list) -> list:

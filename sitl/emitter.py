@@ -154,6 +154,10 @@ class Emitter:
             # the board's tilt on the airframe from the level calibration (SensorParams.board_trim_deg)
             "AHRS_TRIM_X": (math.radians(sim.p.sensors.board_trim_deg[0]), r32),
             "AHRS_TRIM_Y": (math.radians(sim.p.sensors.board_trim_deg[1]), r32),
+            # where the GPS antenna is (SensorParams.gps_antenna_m; the IMU at the origin: INS_POS1_* 0)
+            "GPS_POS1_X": (float(sim.p.sensors.gps_antenna_m[0]), r32),
+            "GPS_POS1_Y": (float(sim.p.sensors.gps_antenna_m[1]), r32),
+            "GPS_POS1_Z": (float(sim.p.sensors.gps_antenna_m[2]), r32),
         }
         self.counts["PARAM_VALUE"] = 0
 

@@ -415,6 +415,11 @@ class SensorParams:
     """1σ per-axis velocity noise m/s; 0.05 m/s (50 %) [M8N] in open sky,
     doubled for an aircraft."""
     gps_vel_noise_d: float = 0.15
+    gps_antenna_m: tuple = (0.0, 0.0, 0.0)
+    """The GPS antenna from the IMU, m, body axes (x forward, y right, z
+    down): a fix is that point's position and velocity, ``p + R r`` and
+    ``v + R (ω × r)``; ArduPilot keeps it as GPS_POS1_X/Y/Z (answered to
+    PARAM_REQUEST_READ) [AP AP_GPS antenna offset]. 0: at the IMU."""
     gps_lag_s: float = 0.12
     """Age of the solution when GPS_RAW_INT leaves the autopilot: the fix
     describes the vehicle this long before its ``time_usec`` (the arrival

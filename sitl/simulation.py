@@ -269,7 +269,17 @@ class Simulation:
         T.course = chi
         T.vg = vg
         self.truth = T
-        self.history.append((self.t_us, x[0], x[1], h, vn, ve, vd))
+        ar = self.p.sensors.gps_antenna_m
+        if ar[0] or ar[1] or ar[2]:
+            # the antenna's place and motion (SensorParams.gps_antenna_m): p + R r, v + R (ω × r)
+            r0, r1, r2 = ar
+            wp, wq, wr = x[10], x[11], x[12]
+            c = (wq * r2 - wr * r1, wr * r0 - wp * r2, wp * r1 - wq * r0)
+            a = [R[i][0] * r0 + R[i][1] * r1 + R[i][2] * r2 for i in range(3)]
+            b = [R[i][0] * c[0] + R[i][1] * c[1] + R[i][2] * c[2] for i in range(3)]
+            self.history.append((self.t_us, x[0] + a[0], x[1] + a[1], h - a[2], vn + b[0], ve + b[1], vd + b[2]))
+        else:
+            self.history.append((self.t_us, x[0], x[1], h, vn, ve, vd))
 
     def _gps_tick(self):
         while self.t_us >= self.next_gps_us:

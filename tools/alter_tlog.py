@@ -14,6 +14,9 @@ system and component kept), except what the alterations change:
 ``accel-bias=X,Y,Z``    the IMUs' accelerometers + X,Y,Z mG
 ``imu-noise=G,A``       the IMUs + white noise of σ G mrad/s (gyro) and A mG (accelerometer) per message
 ``drop=P``              each message lost with probability P (a telemetry radio's losses)
+``gps-antenna=X,Y,Z``   GPS_RAW_INT moved to an antenna X,Y,Z m from the IMU (body axes, forward,
+                        right, down), by the truth's attitude and rates (SIMSTATE) at each fix's
+                        instant, and GPS1_POS_X/Y/Z parameters sent at the start to say so
 ``start=T``             nothing before the autopilot's boot time T s (a companion computer that
                         starts in flight; the parameters sent before T are lost with it)
 
@@ -25,6 +28,8 @@ autopilot's own estimates are left as they were.
 from __future__ import annotations
 
 import argparse
+import bisect
+import math
 import random
 import struct
 import sys
@@ -48,7 +53,7 @@ def parse_alterations(items: list) -> dict:
         name, _, value = item.partition("=")
         if name in ("no-airspeed", "no-mag") and not value:
             out[name] = True
-        elif name in ("mag-offset", "gyro-bias", "accel-bias"):
+        elif name in ("mag-offset", "gyro-bias", "accel-bias", "gps-antenna"):
             out[name] = _triple(value)
         elif name == "imu-noise":
             g, a = (float(x) for x in value.split(","))
@@ -78,6 +83,53 @@ def _alter_imu(m, alt: dict, rng: random.Random) -> None:
         m.xacc, m.yacc, m.zacc = (int(round(v + rng.gauss(0.0, a))) for v in (m.xacc, m.yacc, m.zacc))
 
 
+GPS_FIX_AGE_S = 0.085
+"""How long before its stamp an ArduPilot SITL fix describes the vehicle (mavekf/decode/gps_delay.py, source 5)."""
+EARTH_RADIUS_M = 6378137.0
+
+
+class _Antenna:
+    """Moves each GPS_RAW_INT to an antenna ``r`` off the IMU, from the truth (SIMSTATE)
+    at the fix's own instant: position + R r, velocity + R (ω × r)."""
+
+    def __init__(self, r: tuple):
+        self.r = r
+        self.t: list = []  # boot time of each SIMSTATE (that of the IMU message before it)
+        self.truth: list = []
+        self.done: dict = {}  # time_usec -> (lat, lon, alt, vel, cog): a repeated fix moves alike
+
+    def simstate(self, boot: float, m) -> None:
+        if self.t and boot <= self.t[-1]:
+            return
+        self.t.append(boot)
+        self.truth.append((m.roll, m.pitch, m.yaw, m.xgyro, m.ygyro, m.zgyro))
+
+    def gps(self, m) -> bool:
+        key = m.time_usec
+        if key not in self.done:
+            if not self.t or m.fix_type < 3:
+                return False
+            i = min(bisect.bisect_left(self.t, key * 1e-6 - GPS_FIX_AGE_S), len(self.t) - 1)
+            roll, pitch, yaw, p, q, rr = self.truth[i]
+            cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+            R = ((cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy),
+                 (cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy),
+                 (-sp, sr * cp, cr * cp))
+            r0, r1, r2 = self.r
+            c = (q * r2 - rr * r1, rr * r0 - p * r2, p * r1 - q * r0)
+            a = [R[k][0] * r0 + R[k][1] * r1 + R[k][2] * r2 for k in range(3)]
+            b = [R[k][0] * c[0] + R[k][1] * c[1] + R[k][2] * c[2] for k in range(3)]
+            lat = m.lat * 1e-7
+            vn = m.vel * 0.01 * math.cos(math.radians(m.cog * 0.01)) + b[0]
+            ve = m.vel * 0.01 * math.sin(math.radians(m.cog * 0.01)) + b[1]
+            self.done[key] = (int(round(m.lat + math.degrees(a[0] / EARTH_RADIUS_M) * 1e7)),
+                              int(round(m.lon + math.degrees(a[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat)))) * 1e7)),
+                              int(round(m.alt - a[2] * 1e3)), int(round(math.hypot(vn, ve) * 100.0)),
+                              int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000)
+        m.lat, m.lon, m.alt, m.vel, m.cog = self.done[key]
+        return True
+
+
 def alter(src: Path, dst: Path, alt: dict, seed: int = 1) -> dict:
     """Copy ``src`` to ``dst`` with the alterations; returns counts of what was changed."""
     from pymavlink import mavutil
@@ -91,11 +143,21 @@ def alter(src: Path, dst: Path, alt: dict, seed: int = 1) -> dict:
         conn = mavutil.mavlink_connection(str(plain), dialect="ardupilotmega")
         packer = mavutil.mavlink.MAVLink(None)
         boot = 0.0
+        antenna = _Antenna(alt["gps-antenna"]) if "gps-antenna" in alt else None
+        antenna_said = False
         with open(dst, "wb") as out:
             while (m := conn.recv_msg()) is not None:
                 t = m.get_type()
                 if t == "BAD_DATA":
                     continue
+                if antenna is not None and not antenna_said and t == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    # the autopilot says where its antenna is (ArduPilot 4.6+ names), once, first
+                    antenna_said = True
+                    packer.seq, packer.srcSystem, packer.srcComponent = 0, m.get_srcSystem(), 1
+                    for k, name in enumerate(("GPS1_POS_X", "GPS1_POS_Y", "GPS1_POS_Z")):
+                        buf = packer.param_value_encode(name.encode(), antenna.r[k], 9, 3, k).pack(packer)
+                        out.write(struct.pack(">Q", int(round(m._timestamp * 1e6))) + bytes(buf))
+                    counts["changed"] += 3
                 if hasattr(m, "time_boot_ms"):
                     boot = m.time_boot_ms * 1e-3
                 elif hasattr(m, "time_usec") and t in IMU_TYPES:
@@ -113,6 +175,10 @@ def alter(src: Path, dst: Path, alt: dict, seed: int = 1) -> dict:
                 if t in IMU_TYPES and imu_changed:
                     _alter_imu(m, alt, rng)
                     changed = True
+                elif antenna is not None and t == "SIMSTATE":
+                    antenna.simstate(boot, m)
+                elif antenna is not None and t == "GPS_RAW_INT":
+                    changed = antenna.gps(m)
                 elif t in PRESSURE_TYPES and (alt.get("no-airspeed") or "pitot-scale" in alt):
                     m.press_diff = 0.0 if alt.get("no-airspeed") else m.press_diff * alt["pitot-scale"]
                     changed = True

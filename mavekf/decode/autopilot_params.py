@@ -11,7 +11,8 @@ GPS receiver's lag (:mod:`~mavekf.decode.gps_delay`, carried on every
 ``GpsFix.delay_s``) and the IMU's own low-pass delay
 (:mod:`~mavekf.decode.imu_delay`, taken off every IMU sample's time) and
 the AHRS trim (:mod:`~mavekf.decode.ahrs_trim`, turning every IMU sample
-into the vehicle's axes). The daemon asks the autopilot for
+into the vehicle's axes) and the GPS antenna's place
+(:mod:`~mavekf.decode.gps_antenna`, carried on every ``GpsFix.antenna_m``). The daemon asks the autopilot for
 :meth:`AutopilotParams.wanted_params`. A new parameter an estimator needs is
 one more member here, not another path through the decoders.
 """
@@ -20,18 +21,20 @@ from __future__ import annotations
 
 from .ahrs_trim import AhrsTrim
 from .airspeed_calibration import AirspeedCalibration
+from .gps_antenna import GpsAntenna
 from .gps_delay import GpsDelay
 from .imu_delay import ImuFilterDelay
 
 
 class AutopilotParams:
-    """Pitot calibration (``airspeed``), GPS lag (``gps``), IMU filter delay (``imu``) and AHRS trim (``trim``) of one autopilot."""
+    """Pitot calibration (``airspeed``), GPS lag (``gps``), IMU filter delay (``imu``), AHRS trim (``trim``) and GPS antenna (``antenna``) of one autopilot."""
 
     def __init__(self, config, events: list):
         self.airspeed = AirspeedCalibration(config, events)
         self.gps = GpsDelay(config, events)
         self.imu = ImuFilterDelay(config, events)
         self.trim = AhrsTrim(config, events)
+        self.antenna = GpsAntenna(config, events)
 
     def param(self, name: str, value) -> None:
         """A parameter reported by the autopilot or its log; unknown names are ignored."""
@@ -39,6 +42,7 @@ class AutopilotParams:
         self.gps.param(name, value)
         self.imu.param(name, value)
         self.trim.param(name, value)
+        self.antenna.param(name, value)
 
     def statustext(self, text: str, t) -> None:
         """A text the autopilot sent (STATUSTEXT, DataFlash MSG) at autopilot time ``t``
@@ -49,7 +53,7 @@ class AutopilotParams:
         """Names not yet known, to ask the autopilot for (the airspeed ones only for a plane)."""
         air = self.airspeed.wanted_params(autopilot_type) if fixed_wing else ()
         return (air + self.gps.wanted_params(autopilot_type) + self.imu.wanted_params(autopilot_type)
-                + self.trim.wanted_params(autopilot_type))
+                + self.trim.wanted_params(autopilot_type) + self.antenna.wanted_params(autopilot_type))
 
     @property
     def gps_delay_s(self) -> float:

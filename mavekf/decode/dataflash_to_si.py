@@ -265,7 +265,8 @@ class DataflashDecoder(LogDecoder):
         self.accepted["gps"] += 1
         if fix >= 3:
             self.gps_alt_m = alt
-        return [GpsFix(tt, fix, lat, lon, alt, spd, course, h, v, s, sats, self.tb.boot, self.autopilot_params.gps.delay_s)]
+        return [GpsFix(tt, fix, lat, lon, alt, spd, course, h, v, s, sats, self.tb.boot, self.autopilot_params.gps.delay_s,
+                       self.autopilot_params.antenna.fix_offset())]
 
     # --------------------------------------------------------- references
 

@@ -589,7 +589,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         if course >= 2.0 * math.pi:
             course -= 2.0 * math.pi
         return [GpsFix(t, fix, lat, lon, alt, vel * 0.01, course, h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats, tb.boot,
-                       self.autopilot_params.gps.delay_s)]
+                       self.autopilot_params.gps.delay_s, self.autopilot_params.antenna.fix_offset())]
 
     def _param_value(self, m):
         pid = m.param_id

@@ -227,7 +227,8 @@ class UlogDecoder(LogDecoder):
             self.gps_alt_m = alt
         return [GpsFix(tt, fix, lat, lon, alt, spd, crs % (2.0 * math.pi) if math.isfinite(crs) else crs,
                        positive("eph"), positive("epv"), positive("s_variance_m_s"),
-                       int(sats) if sats is not None else None, self.tb.boot, self.autopilot_params.gps.delay_s)]
+                       int(sats) if sats is not None else None, self.tb.boot, self.autopilot_params.gps.delay_s,
+                       self.autopilot_params.antenna.fix_offset())]
 
     # --------------------------------------------------------- references
 

@@ -73,6 +73,7 @@ from .attitude_stage import AttitudeStage
 from .bookkeeping import EstimatorBookkeeping
 from .events import notice, warning
 from .frontend import GyroBias, ImuInput, InputFrontEnd
+from .gps_lever_arm import fix_at_imu
 from .gyro_bias import GyroBiasLearner
 from .hard_iron import HardIronLearner
 from .heading_control import HeadingControl
@@ -369,6 +370,8 @@ class CascadedEKF(EstimatorBookkeeping):
             self._reject("gps_before_attitude")
             return
         self._est_valid = False
+        if g.fix.antenna_m is not None and self.hdg.initialised:  # the IMU's, not the antenna's (gps_lever_arm.py)
+            g = fix_at_imu(g, self.att.phi, self.att.theta, self.hdg.psi, self._pf, self._qf, self._rf)
         if self._man_on:
             man = self.man
             man.fix(g.fix.time_s, g.vn_mps, g.ve_mps, g.speed_sd_mps, self._manoeuvre_heading, g.fix.delay_s)

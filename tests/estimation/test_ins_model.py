@@ -128,6 +128,26 @@ def test_gps_rows(axis):
         _check(m.h_wind(x, axis)[1], lambda y: m.h_wind(y, axis)[0], x)
 
 
+def test_gps_antenna_rows():
+    """The lever arm's five rows (position, velocity, height of an antenna
+    off the IMU) against a numerical derivative, the rate measured; with the
+    antenna at the IMU they are h_gps's."""
+    for _ in range(N):
+        x = _random_state()
+        r = RNG.uniform(-1.0, 1.0, 3)
+        rate = RNG.uniform(-3.0, 3.0, 3)
+        values, rows = m.h_gps_antenna(x, r, rate)
+        for j in range(5):
+            _check(rows[j], lambda y: m.h_gps_antenna(y, r, rate)[0][j], x)
+    values, rows = m.h_gps_antenna(x, (0.0, 0.0, 0.0), rate)
+    assert np.allclose(values, m.h_gps(x)) and all(np.array_equal(a, b) for a, b in zip(rows, m.GPS_ROWS))
+    # a level wing rolling at 2 rad/s with its antenna 0.5 m right of the IMU: the antenna moves down at 1 m/s
+    # (seen as no horizontal velocity), 0.5 m forward yawing at 1 rad/s: 0.5 m/s to the right (east, heading north)
+    x = m.Nominal(q=m.quat_from_euler(0.0, 0.0, 0.0))
+    assert np.allclose(m.h_gps_antenna(x, (0.0, 0.5, 0.0), (2.0, 0.0, 0.0))[0], (0.0, 0.5, 0.0, 0.0, 0.0))
+    assert np.allclose(m.h_gps_antenna(x, (0.5, 0.0, -0.2), (0.0, 0.0, 1.0))[0], (0.5, 0.0, 0.0, 0.5, 0.2))
+
+
 def test_height_and_baro_rows():
     for _ in range(10):
         x = _random_state()

@@ -12,9 +12,11 @@ from sitl.cli import build_parser, join_negative_pairs
 def test_negative_pairs_are_taken_as_the_help_writes_them():
     """``--wind -3,-2`` (the help's own default is -2.83,-2.83) and a negative
     ``--board-trim``: argparse alone refuses a value that starts with '-'."""
-    argv = ["--tlog", "x.tlog", "--wind", "-8.5,-8.5", "--board-trim", "-2,3", "--lat", "-33.9"]
+    argv = ["--tlog", "x.tlog", "--wind", "-8.5,-8.5", "--board-trim", "-2,3", "--lat", "-33.9",
+            "--gps-antenna", "-0.2,0.5,-0.1"]
     args = build_parser().parse_args(join_negative_pairs(argv))
     assert args.wind == "-8.5,-8.5" and args.board_trim == (-2.0, 3.0) and args.lat == -33.9
+    assert args.gps_antenna == (-0.2, 0.5, -0.1)
     assert join_negative_pairs(["--wind=1,2", "--seed", "3"]) == ["--wind=1,2", "--seed", "3"]
 
 

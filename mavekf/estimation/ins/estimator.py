@@ -183,6 +183,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._est: Optional[Estimate] = None
         self._est_valid = False
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
+        self._da_h: tuple = ((0.0, 0.0, 0.0), 1.0)  # the horizon step's delta angle and dt (its body rate)
         self._late = 0.0  # how long before the horizon state the measurement being fused is valid, s
         self._q_key: Optional[tuple] = None
         self._rough = 0.0  # E[(Δ³ω)²] averaged over the axes, (rad/s)² (ic.rate_roughness_weight)
@@ -600,6 +601,7 @@ class InsEstimator(EstimatorBookkeeping):
         steps, meas = self._imuq.items, self._measq.heap
         while steps and steps[0][0] <= horizon_t:
             ts, da, dv, dt = steps.popleft()
+            self._da_h = (da, dt)
             key = (self._wind_active, self._scale_active, self._rough_level)
             if key != self._q_key:  # Q = Q1·dt + Q3·dt³ (only the position term is cubic)
                 # (the key changes in a fusion, which predicted the covariance
@@ -901,10 +903,13 @@ class InsEstimator(EstimatorBookkeeping):
                 self._set_yaw(psi_m, ic.initial_yaw_sd_rad, "mag")
 
     def _fuse_gps(self, t: float, d) -> None:
-        n, e, alt, vn, ve, sd_p, sd_v, sd_h, gs, course = d
+        n, e, alt, vn, ve, sd_p, sd_v, sd_h, gs, course, antenna = d
         f = self._filt
         ic = self.ic
         if not self._nav:
+            if antenna is not None:  # (with a heading not known yet, within |r|)
+                n, e, vn, ve, alt = self._under_antenna(m.h_gps_antenna(f.x, antenna, self._rate_h)[0],
+                                                        (n, e, vn, ve, alt))
             self._nav_from_fix(n, e, alt, vn, ve, gs, course, sd_p, sd_v, sd_h)
             return
         x = f.x
@@ -930,7 +935,9 @@ class InsEstimator(EstimatorBookkeeping):
         # result), else one by one, each gated on its own
         z = (n, e, vn, ve, alt - self._alt_ref)
         r = (r_p, r_p, r_v, r_v, r_h)
-        y = [zj - vj for zj, vj in zip(z, m.h_gps(x))]
+        # an antenna off the IMU: its lever arm at the horizon's rate (model.h_gps_antenna)
+        lever = None if antenna is None else m.h_gps_antenna(x, antenna, self._rate_h)
+        y = [zj - vj for zj, vj in zip(z, m.h_gps(x) if lever is None else lever[0])]
         late = self._late
         if late > 0.0:
             # the fix describes the vehicle ``late`` before the state (up to one
@@ -943,19 +950,13 @@ class InsEstimator(EstimatorBookkeeping):
             y[2] += a[0] * late
             y[3] += a[1] * late
             y[4] -= v[2] * late
-        ratios = f.linear_group(y, m.GPS_INDEX, m.GPS_SIGN, r, gate)
+        # an antenna off the IMU: its rows have attitude (and gyro) columns, fused one by one
+        ratios = f.linear_group(y, m.GPS_INDEX, m.GPS_SIGN, r, gate) if lever is None else None
         if ratios is not None:
             okp = okv = okh = True
             rp = max(ratios[0:4])
         else:
-            oks = []
-            rp = 0.0
-            for j, h in enumerate(m.GPS_ROWS):
-                ok, rt = f.scalar(y[j], h, r[j], gate)
-                oks.append(ok)
-                if j < 4:
-                    rp = max(rp, rt)
-            okp, okv, okh = oks[0] and oks[1], oks[2] and oks[3], oks[4]
+            okp, okv, okh, rp = self._fuse_gps_rows(y, m.GPS_ROWS if lever is None else lever[1], r, gate)
         f.commit()
         self._ratios[2] = rp
         if not okp:
@@ -971,7 +972,37 @@ class InsEstimator(EstimatorBookkeeping):
             if not self._gps_ok:
                 self._event(notice("gps_fused", "GPS fused", "navigation"))
             self._gps_ok = True
+        if lever is not None:  # a reset puts the IMU, not the antenna, at the fix
+            n, e, vn, ve, alt = self._under_antenna(lever[0], (n, e, vn, ve, alt))
         self._gps_resets(t, okp, okv, (n, e), (vn, ve), sd_p, sd_v)
+
+    def _fuse_gps_rows(self, y, rows, r, gate: float) -> tuple:
+        """A fix's five measurements one by one, each gated on its own:
+        (position, velocity, height accepted, the largest horizontal test ratio)."""
+        f = self._filt
+        oks = []
+        rp = 0.0
+        for j, h in enumerate(rows):
+            ok, rt = f.scalar(y[j], h, r[j], gate)
+            oks.append(ok)
+            if j < 4:
+                rp = max(rp, rt)
+        return oks[0] and oks[1], oks[2] and oks[3], oks[4], rp
+
+    def _under_antenna(self, predicted: tuple, fix: tuple) -> tuple:
+        """The IMU's north, east, velocity north, east and altitude under an
+        antenna that measured ``fix`` (in that order), from the lever arm
+        :func:`~mavekf.estimation.ins.model.h_gps_antenna` ``predicted``."""
+        x = self._filt.x
+        p, v = x.p, x.v
+        return (fix[0] - predicted[0] + p[0], fix[1] - predicted[1] + p[1], fix[2] - predicted[2] + v[0],
+                fix[3] - predicted[3] + v[1], fix[4] - predicted[4] - p[2])
+
+    @property
+    def _rate_h(self) -> tuple:
+        """The measured body rate of the horizon's step, rad/s."""
+        da, dt = self._da_h
+        return (da[0] / dt, da[1] / dt, da[2] / dt) if dt > 0.0 else (0.0, 0.0, 0.0)
 
     def _gps_resets(self, t: float, okp: bool, okv: bool, ne: tuple, v: tuple, sd_p: float, sd_v: float) -> None:
         """A glitch is held off; rejected for ``gps_reset_time_s``, the state
@@ -1151,7 +1182,7 @@ class InsEstimator(EstimatorBookkeeping):
             self._event(notice("gps_delay", f"INS: GPS fixes fused {1e3 * d:.0f} ms before their time stamp (was {1e3 * self._gps_delay:.0f} ms)", "navigation"))
             self._gps_delay = d
         t_valid = t - self._gps_delay
-        data = (n, e, fix.alt_m, vn, ve, sd_p, sd_v, sd_h, gs, chi)
+        data = (n, e, fix.alt_m, vn, ve, sd_p, sd_v, sd_h, gs, chi, fix.antenna_m)
         self._measq.push(max(t_valid, self._t_h), "gps", data)
         if self._wing and self._t_va is None:
             self._measq.push(max(t_valid, self._t_h), "tas", None)  # sideslip without a pitot

@@ -613,6 +613,59 @@ def h_gps(x: Nominal) -> tuple:
     return (p[0], p[1], x.v[0], x.v[1], -p[2])
 
 
+def h_gps_antenna(x: Nominal, r, rate_m) -> tuple:
+    """A GPS fix of an antenna at ``r`` (body axes, m, from the IMU): the
+    five values of :func:`h_gps` plus the lever arm, and their Jacobian rows.
+
+    With ``a = R r`` and ``b = R (ω × r)``, ``ω = (1 − kg) ⊙ (ω_m − bg)``
+    (``rate_m`` the measured body rate, rad/s)::
+
+        north, east  = p_N + a_N, p_E + a_E
+        v_N, v_E     = v_N + b_N, v_E + b_E
+        height       = −p_D − a_D
+
+    ``R = (I + [δθ]×) R̂`` turns ``a`` into ``a + δθ × a``: ``∂a/∂δθ = −[a]×``
+    (``∂b/∂δθ = −[b]×`` likewise); ``ω × r = −[r]× ω`` with ``∂ω/∂bg = −(1 −
+    kg)`` and ``∂ω/∂kg = −(ω_m − bg)`` gives ``∂b/∂bg = R [r]× diag(1 − kg)``,
+    ``∂b/∂kg = R [r]× diag(ω_m − bg)``."""
+    r0, r1, r2 = r
+    R = rotation(x.q)
+    a0 = R[0] * r0 + R[1] * r1 + R[2] * r2
+    a1 = R[3] * r0 + R[4] * r1 + R[5] * r2
+    a2 = R[6] * r0 + R[7] * r1 + R[8] * r2
+    bg, kg = x.bg, x.kg
+    u0, u1, u2 = rate_m[0] - bg[0], rate_m[1] - bg[1], rate_m[2] - bg[2]
+    w0, w1, w2 = (1.0 - kg[0]) * u0, (1.0 - kg[1]) * u1, (1.0 - kg[2]) * u2
+    c0, c1, c2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0  # ω × r, body
+    b0 = R[0] * c0 + R[1] * c1 + R[2] * c2
+    b1 = R[3] * c0 + R[4] * c1 + R[5] * c2
+    p, v = x.p, x.v
+    values = (p[0] + a0, p[1] + a1, v[0] + b0, v[1] + b1, -p[2] - a2)
+    # rows i of R [r]×: (R [r]×)_ij = Σ_k R_ik [r]×_kj, [r]× = [[0, −r2, r1], [r2, 0, −r0], [−r1, r0, 0]]
+    rx = [[R[3 * i + 1] * r2 - R[3 * i + 2] * r1,
+           -R[3 * i] * r2 + R[3 * i + 2] * r0,
+           R[3 * i] * r1 - R[3 * i + 1] * r0] for i in range(2)]
+    rows = [np.zeros(N_STATES) for _ in range(5)]
+    h = rows[0]
+    h[POS], h[ATT + 1], h[ATT + 2] = 1.0, a2, -a1
+    h = rows[1]
+    h[POS + 1], h[ATT], h[ATT + 2] = 1.0, -a2, a0
+    bd = R[6] * c0 + R[7] * c1 + R[8] * c2
+    for i, h in ((0, rows[2]), (1, rows[3])):
+        h[VEL + i] = 1.0
+        if i == 0:
+            h[ATT + 1], h[ATT + 2] = bd, -b1
+        else:
+            h[ATT], h[ATT + 2] = -bd, b0
+        m_ = rx[i]
+        for j in range(3):
+            h[BG + j] = m_[j] * (1.0 - kg[j])
+        h[GS], h[GS + 1], h[GS + 2] = m_[0] * u0, m_[1] * u1, m_[2] * u2
+    h = rows[4]
+    h[POS + 2], h[ATT], h[ATT + 1] = -1.0, -a1, a0
+    return values, rows
+
+
 def h_wind(x: Nominal, axis: int):
     """Wind north (0) or east (1), m/s (a held wind as a pseudo-measurement)."""
     return x.w[axis], _H_WIND[axis]

@@ -1,0 +1,45 @@
+"""A GPS fix moved from its antenna to the IMU, for the cascade.
+
+A fix is the antenna's position and velocity (mavekf/decode/gps_antenna.py):
+with the antenna at ``r`` (body axes, m, from the IMU) the IMU is at
+``p_fix − R r`` and moves at ``v_fix − R (ω × r)``. The full-state filter
+fuses that lever arm as part of its measurement model, with its attitude
+error in the Jacobian (``h_gps_antenna`` in mavekf/estimation/ins/model.py).
+The cascade's stages take the GPS as inputs and measurements in their own
+forms (position, ground speed and course; the manoeuvre reference's
+velocity differences), so the fix is moved before any of them sees it, with
+the attitude and rates of now: the fix is 0.1 s older, and what the attitude
+turned meanwhile (0.2 rad in a 2 rad/s roll entry) is 10 % of the lever
+arm, against all of it unmoved.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..samples import GpsFix
+from .frontend import GpsInput
+
+EARTH_RADIUS_M = 6378137.0
+
+
+def fix_at_imu(g: GpsInput, roll: float, pitch: float, yaw: float, p: float, q: float, r: float) -> GpsInput:
+    """``g`` with its position, altitude, velocity, ground speed and course
+    those of the IMU under an antenna at ``g.fix.antenna_m`` (rad, rad/s)."""
+    fix: GpsFix = g.fix
+    if fix.antenna_m is None:
+        return g
+    r0, r1, r2 = fix.antenna_m
+    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    R = ((cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy),
+         (cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy),
+         (-sp, sr * cp, cr * cp))
+    c0, c1, c2 = q * r2 - r * r1, r * r0 - p * r2, p * r1 - q * r0  # ω × r, body
+    an, ae, ad = (R[i][0] * r0 + R[i][1] * r1 + R[i][2] * r2 for i in range(3))
+    bn, be = (R[i][0] * c0 + R[i][1] * c1 + R[i][2] * c2 for i in range(2))
+    vn, ve = g.vn_mps - bn, g.ve_mps - be
+    lat = fix.lat_deg - math.degrees(an / EARTH_RADIUS_M)
+    lon = fix.lon_deg - math.degrees(ae / (EARTH_RADIUS_M * math.cos(math.radians(fix.lat_deg))))
+    moved = fix._replace(lat_deg=lat, lon_deg=lon, alt_m=fix.alt_m + ad, groundspeed_mps=math.hypot(vn, ve),
+                         course_rad=math.atan2(ve, vn) % (2.0 * math.pi))
+    return g._replace(fix=moved, vn_mps=vn, ve_mps=ve)
