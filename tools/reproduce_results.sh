@@ -97,6 +97,11 @@ altered_drop30_cascade|1|The ArduPlane flight altered: 30 % of the messages lost
 alter_start400|1|The ArduPlane flight altered: the log starting in flight at 400 s (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_start400.tlog start=400
 altered_start400_ins|1|The ArduPlane flight altered: the log starting in flight at 400 s, INS|$MK bench reallog $CFG/plane_start400.tlog --estimator ins --truth-wind 9@250
 altered_start400_cascade|1|The ArduPlane flight altered: the log starting in flight at 400 s, cascade|$MK bench reallog $CFG/plane_start400.tlog --estimator cascade --truth-wind 9@250
+alter_antenna|1|The ArduPlane flight altered: the GPS antenna 0.55 m from the IMU (the tlog)|$PY tools/alter_tlog.py $PLANE $CFG/plane_antenna.tlog gps-antenna=0.2,0.5,-0.1
+altered_antenna_ins|1|The ArduPlane flight altered: the GPS antenna 0.55 m from the IMU, INS|$MK bench reallog $CFG/plane_antenna.tlog --estimator ins --truth-wind 9@250
+altered_antenna_cascade|1|The ArduPlane flight altered: the GPS antenna 0.55 m from the IMU, cascade|$MK bench reallog $CFG/plane_antenna.tlog --estimator cascade --truth-wind 9@250
+altered_antenna_ins_ignored|1|The ArduPlane flight altered: the GPS antenna 0.55 m from the IMU ignored, INS|$MK bench reallog $CFG/plane_antenna.tlog --estimator ins --truth-wind 9@250 --config $CFG/antenna_at_imu.toml
+altered_antenna_cascade_ignored|1|The ArduPlane flight altered: the GPS antenna 0.55 m from the IMU ignored, cascade|$MK bench reallog $CFG/plane_antenna.tlog --estimator cascade --truth-wind 9@250 --config $CFG/antenna_at_imu.toml
 starts_in_flight|5|The ArduPlane flight altered: starts in flight at 12 times|$PY tools/starts_in_flight.py $PLANE --truth-wind 9@250
 altered_hardiron36_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner|$MK bench reallog $CFG/plane_hardiron36.tlog --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
 altered_hardiron150_cascade_hi|1|The ArduPlane flight altered: the cascade with its hard-iron learner|$MK bench reallog $CFG/plane_hardiron150.tlog --estimator cascade --truth-wind 9@250 --config $CFG/hard_iron.toml
@@ -157,6 +162,7 @@ printf '[input]\ngps_delay_s = 0.10\n' > "$CFG/d10.toml"
 printf '[estimator.attitude]\ngyro_bias_tempco_span_c = 0.0\n' > "$CFG/noslope.toml"
 printf '[input]\nmag_delay_s = 0.0\nimu_filter_delay_s = 0.0\n' > "$CFG/arrival.toml"
 printf '[estimator.heading]\nhard_iron_initial_sd_gauss = 0.02\n' > "$CFG/hard_iron.toml"
+printf '[input]\ngps_antenna_m = [0.0, 0.0, 0.0]\n' > "$CFG/antenna_at_imu.toml"
 today() { printf '[estimator.attitude]\nmanoeuvre_compensation = %s\ngyro_bias_time_constant_s = %s\nbias_max_manoeuvre_ratio = %s\nturn_model_error = %s\n' "$@"; }
 today false 100 1e9 0.0 > "$CFG/today.toml"
 today true 100 1e9 0.0 > "$CFG/residual.toml"

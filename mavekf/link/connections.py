@@ -334,7 +334,10 @@ class Link:
                     self.skipped_frames += 1
                     continue
                 for m in msgs:
-                    if m._type == "BAD_DATA":
+                    t = m._type
+                    if t == "BAD_DATA" or (wanted is not None and t.startswith("UNKNOWN_")):
+                        # (an unknown id is never wanted, and its CRC cannot be checked: where
+                        # only some types are read, it is a false start inside a damaged frame)
                         self.bad_frames += 1
                     else:
                         out.append(m)

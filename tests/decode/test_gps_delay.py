@@ -101,7 +101,8 @@ def test_px4_delay_and_nonsense_values():
     dec = MavlinkDecoder()
     fixes(dec, [heartbeat(1, autopilot=12), param("EKF2_GPS_DELAY", 110, mavlink.MAV_PARAM_TYPE_REAL32)])
     assert dec.autopilot_params.gps.delay_s == pytest.approx(0.11)
-    assert dec.autopilot_params.wanted_params(12, fixed_wing=False) == ()  # EKF2_GPS_DELAY known, no airspeed asked of a copter
+    # EKF2_GPS_DELAY known, no airspeed asked of a copter (the antenna's place still is: gps_antenna.py)
+    assert dec.autopilot_params.wanted_params(12, fixed_wing=False) == dec.autopilot_params.antenna.wanted_params(12)
     fixes(dec, [param("EKF2_GPS_DELAY", 5000, mavlink.MAV_PARAM_TYPE_REAL32)])  # 5 s: a wrong unit
     assert dec.autopilot_params.gps.delay_s == pytest.approx(0.11)
     assert any("no receiver lag" in e for e in delay_events(dec))
@@ -116,7 +117,8 @@ def test_daemon_asks_for_the_gps_lag_of_any_vehicle_and_the_airspeed_of_a_plane(
     ap = dec.autopilot_params
     assert ap.wanted_params(3, fixed_wing=False) == ("GPS_DELAY_MS", "GPS1_DELAY_MS", "GPS_TYPE", "GPS1_TYPE",
                                                       "SIM_GPS1_LAG_MS", "SIM_SPEEDUP", "INS_GYRO_FILTER",  # (imu_delay.py)
-                                                      "AHRS_TRIM_X", "AHRS_TRIM_Y", "AHRS_TRIM_Z")  # (ahrs_trim.py)
+                                                      "AHRS_TRIM_X", "AHRS_TRIM_Y", "AHRS_TRIM_Z",  # (ahrs_trim.py)
+                                                      *ap.antenna.wanted_params(3))  # (gps_antenna.py)
     assert "ARSPD_RATIO" in ap.wanted_params(3, fixed_wing=True)
     assert "INS_GYRO_FILTER" not in ap.wanted_params(12)  # PX4's IMU messages are not low-passed
 
