@@ -265,8 +265,9 @@ class InputConfig:
     0.11 s)."""
     gps_antenna_m: tuple[float, ...] = ()
     """Where the GPS antenna is from the IMU, m, body axes [x forward, y
-    right, z down]: the full-state filter fuses each fix as that point's
-    position and velocity. [] = from the autopilot (ArduPilot GPS_POS1_X/Y/Z
+    right, z down]: each fix is that point's position and velocity (the
+    full-state filter fuses the lever arm, the cascade moves the fix to the
+    IMU first; VGO ignores it). [] = from the autopilot (ArduPilot GPS_POS1_X/Y/Z
     or GPS1_POS_* less INS_POS1_*, PX4 EKF2_GPS_POS_* less EKF2_IMU_POS_*;
     mavekf/decode/gps_antenna.py), at the IMU where it says nothing; a value
     wins (a disagreement is logged once)."""
