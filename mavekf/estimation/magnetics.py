@@ -111,9 +111,10 @@ class Magnetics:
     @property
     def field_known(self) -> bool:
         """B0 is more than the default field (before the first fix): the WMM's or the
-        configuration's. The default's inclination (+60°) and intensity are ~130° and
-        tens of per cent off in the southern hemisphere; only its declination is used then."""
-        return self.source != "default" or self.configured
+        configuration's (not the default after a failed WMM). The default's inclination
+        (+60°) and intensity are ~130° and tens of per cent off in the southern
+        hemisphere; only its declination is used then."""
+        return self.source in ("wmm", "config") or self.configured
 
     def _elements_to_field(self, wmm: Optional[tuple]) -> tuple:
         c = self.cfg

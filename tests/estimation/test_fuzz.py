@@ -7,6 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mavekf.estimation.cascade import CascadedEKF
+from mavekf.estimation.ins.estimator import InsEstimator
 from mavekf.estimation.settings import EstimatorConfig
 from mavekf.estimation.vgo import VGO
 from mavekf.samples import GpsFix, ImuSample, PressureSample
@@ -25,18 +26,21 @@ imu = st.builds(
 )
 press = st.builds(lambda dt, ps, dp: ("pressure", dt, (ps, dp)), dts,
                   st.one_of(st.floats(90000, 102000), wild), st.one_of(st.none(), st.floats(-50, 400), wild))
-gps = st.builds(lambda dt, ft, lat, lon, gs, crs, hacc: ("gps", dt, (ft, lat, lon, gs, crs, hacc)), dts,
+gps = st.builds(lambda dt, ft, lat, lon, gs, crs, hacc, ant: ("gps", dt, (ft, lat, lon, gs, crs, hacc, ant)), dts,
                 st.sampled_from([0, 2, 3, 3, 6]), st.one_of(st.floats(46.9, 47.1), wild),
                 st.one_of(st.floats(7.9, 8.1), wild), st.one_of(st.floats(0, 30), wild),
-                st.one_of(st.floats(0, 6.28), wild), st.one_of(st.none(), st.floats(0.5, 50)))
+                st.one_of(st.floats(0, 6.28), wild), st.one_of(st.none(), st.floats(0.5, 50)),
+                # the antenna's place as the decoders give it (checked finite, within ±5 m)
+                st.one_of(st.none(), st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-5, 5))))
 
 
-def _feed(est, ops):
+def _feed(est, ops, n_level=300):
     t = 100.0
     level = ImuSample(t, 0.0, 0.0, 0.0, 0.0, 0.0, -9.80665, (0.2, 0.0, 0.43))
-    for k in range(12):  # aligned first, so the hostile part hits a running filter
+    for k in range(n_level):  # aligned first (on a steady window), so the hostile part hits a running filter
         est.update_imu(level._replace(time_s=t + 0.01 * k))
-    t += 0.12
+    assert est.estimate is not None
+    t += 0.01 * n_level
     for kind, dt, v in ops:
         if math.isfinite(dt):
             t += dt
@@ -47,8 +51,8 @@ def _feed(est, ops):
         elif kind == "pressure":
             est.update_pressure(PressureSample(ts, v[0], v[1], 20.0))
         else:
-            ft, lat, lon, gs, crs, hacc = v
-            est.update_gps(GpsFix(ts, ft, lat, lon, 500.0, gs, crs, hacc))
+            ft, lat, lon, gs, crs, hacc, ant = v
+            est.update_gps(GpsFix(ts, ft, lat, lon, 500.0, gs, crs, hacc, antenna_m=ant))
         e = est.estimate
         if e is not None:
             assert math.isfinite(e.roll_rad) and math.isfinite(e.pitch_rad)
@@ -71,6 +75,12 @@ def test_cascade_survives_hostile_streams(ops):
 def test_two_stage_and_vgo_survive_hostile_streams(ops):
     _feed(CascadedEKF(EstimatorConfig(mode="two_stage")), ops)
     _feed(VGO(EstimatorConfig()), ops)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.one_of(imu, imu, imu, press, gps), min_size=1, max_size=120))
+def test_full_state_filter_survives_hostile_streams(ops):
+    _feed(InsEstimator(EstimatorConfig()), ops)
 
 
 def test_regression_gap_then_absurd_accel_realign():

@@ -701,3 +701,23 @@ def test_3d_field_fusion_waits_for_a_known_field():
         assert est.rejected.get("mag_gated", 0) == 0, (fusion, est.rejected)
     assert att["field"] == pytest.approx(att["heading"], abs=0.05)
     assert max(att["field"]) < 1.0, att
+
+
+def test_a_failed_wmm_leaves_the_field_unknown(monkeypatch):
+    """A broken World Magnetic Model (its coefficient file unreadable) leaves the
+    default field: that is no known field, so the magnitude test that tells a
+    disturbance (the default's 0.5 gauss against a 0.49 gauss site here, and
+    far more in the southern hemisphere) must not refuse every reading."""
+    import mavekf.estimation.magnetics as mg
+
+    def broken(*a, **k):
+        raise OSError("WMM.COF unreadable")
+
+    monkeypatch.setattr(mg, "wmm_elements", broken)
+    flight = make_flight(duration_s=60.0, b0=(0.10, 0.02, -0.20))  # a weak field: 0.23 gauss
+    cfg = EstimatorConfig()
+    est = InsEstimator(cfg)
+    run(est, flight)
+    assert est.mag.source.startswith("default (WMM failed") and not est.mag.field_known
+    assert est.rejected.get("mag_disturbed", 0) == 0, est.rejected
+    assert est.estimate.health.mag_used

@@ -836,7 +836,7 @@ class InsEstimator(EstimatorBookkeeping):
         b0 = self.mag.b0
         nb = math.sqrt(b0[0] ** 2 + b0[1] ** 2 + b0[2] ** 2)
         nm = math.sqrt(mb[0] ** 2 + mb[1] ** 2 + mb[2] ** 2)
-        if self.mag.source != "default" and abs(nm - nb) > ic.mag_field_tolerance * nb:
+        if self.mag.field_known and abs(nm - nb) > ic.mag_field_tolerance * nb:
             self._reject("mag_disturbed")
             return
         roll, pitch, yaw = m.euler(x.q)
