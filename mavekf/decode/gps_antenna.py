@@ -19,8 +19,10 @@ a ``("gps_antenna", text)`` event):
 1. ``[input] gps_antenna_m = [x, y, z]``: this value (the autopilot's is
    still read, and a disagreement said).
 2. ArduPilot: ``GPS_POS1_X/Y/Z`` (``GPS1_POS_X/Y/Z`` from 4.6, the antenna
-   from the vehicle's origin) less ``INS_POS1_X/Y/Z`` (the first IMU's
-   accelerometer from the same origin): what EKF3 uses (its GPS body offset
+   from the vehicle's origin; ``GPS_POS2_*`` / ``GPS2_POS_*`` for a fix from
+   GPS2_RAW) less ``INS_POS1_X/Y/Z`` (the accelerometer of the IMU the
+   decoder reads, from the same origin: ``INS_POS2_*`` for SCALED_IMU2,
+   ``INS_POS3_*`` for SCALED_IMU3): what EKF3 uses (its GPS body offset
    minus the accelerometer's). PX4: ``EKF2_GPS_POS_X/Y/Z`` less
    ``EKF2_IMU_POS_X/Y/Z``. A parameter never reported counts as 0, as in the
    autopilot.
@@ -34,15 +36,23 @@ import math
 _MAX_M = 5.0
 """ArduPilot's range for each offset (±5 m): a larger value is a wrong unit or a broken parameter."""
 
-_GPS = {"GPS_POS1_X": 0, "GPS_POS1_Y": 1, "GPS_POS1_Z": 2,
-        "GPS1_POS_X": 0, "GPS1_POS_Y": 1, "GPS1_POS_Z": 2,
-        "EKF2_GPS_POS_X": 0, "EKF2_GPS_POS_Y": 1, "EKF2_GPS_POS_Z": 2}
-_IMU = {"INS_POS1_X": 0, "INS_POS1_Y": 1, "INS_POS1_Z": 2,
-        "EKF2_IMU_POS_X": 0, "EKF2_IMU_POS_Y": 1, "EKF2_IMU_POS_Z": 2}
-ARDUPILOT_PARAMS = ("GPS_POS1_X", "GPS_POS1_Y", "GPS_POS1_Z", "GPS1_POS_X", "GPS1_POS_Y", "GPS1_POS_Z",
-                    "INS_POS1_X", "INS_POS1_Y", "INS_POS1_Z")
+def _names(prefixes: tuple) -> dict:
+    """``{parameter: (instance, axis)}`` for ``prefixes[k]`` naming instance k."""
+    out = {}
+    for k, group in enumerate(prefixes):
+        for pre in group:
+            for axis, a in enumerate("XYZ"):
+                out[pre + a] = (k, axis)
+    return out
+
+
+_GPS = _names((("GPS_POS1_", "GPS1_POS_", "EKF2_GPS_POS_"), ("GPS_POS2_", "GPS2_POS_")))
+"""The antenna of receiver 1 and 2 (ArduPilot before 4.6, from 4.6; PX4 has one)."""
+_IMU = _names((("INS_POS1_", "EKF2_IMU_POS_"), ("INS_POS2_",), ("INS_POS3_",)))
+"""The accelerometer of IMU 1, 2 and 3 (RAW_IMU / SCALED_IMU is IMU 1, SCALED_IMU2 IMU 2, SCALED_IMU3 IMU 3)."""
+ARDUPILOT_PARAMS = tuple(n for n in (*_GPS, *_IMU) if not n.startswith("EKF2_"))
 """What the daemon asks an ArduPilot for (a firmware answers only to the names it has)."""
-PX4_PARAMS = ("EKF2_GPS_POS_X", "EKF2_GPS_POS_Y", "EKF2_GPS_POS_Z", "EKF2_IMU_POS_X", "EKF2_IMU_POS_Y", "EKF2_IMU_POS_Z")
+PX4_PARAMS = tuple(n for n in (*_GPS, *_IMU) if n.startswith("EKF2_"))
 
 
 def checked_setting(value) -> tuple | None:
@@ -67,20 +77,34 @@ class GpsAntenna:
         self.events = events
         self.forced = checked_setting(config.gps_antenna_m)
         self.params: dict = {}
-        self._gps = [0.0, 0.0, 0.0]
-        self._imu = [0.0, 0.0, 0.0]
-        self.offset_m: tuple | None = self.forced if self.forced and any(self.forced) else None
-        """The antenna from the IMU, body axes, m; None = at the IMU: what the decoders put on every fix."""
+        self._gps = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        self._imu = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        self._offset: dict = {}  # (receiver, imu) -> the offset in force for its fixes, said once
         self.source = "config" if self.forced is not None else "default"
-        self._changed = ""  # the last parameter that moved it since the last fix
+
+    @property
+    def offset_m(self) -> tuple | None:
+        """The first receiver's antenna from the first IMU, body axes, m (None: at the IMU)."""
+        r = self._offset_of(0, 0)
+        return r if any(r) else None
+
+    def _autopilots(self, receiver: int, imu: int) -> tuple:
+        return tuple(g - i for g, i in zip(self._gps[min(receiver, 1)], self._imu[min(imu, 2)]))
+
+    def _offset_of(self, receiver: int, imu: int) -> tuple:
+        return self.forced if self.forced is not None else self._autopilots(receiver, imu)
 
     def wanted_params(self, autopilot_type) -> tuple:
         names = PX4_PARAMS if autopilot_type == 12 else ARDUPILOT_PARAMS
         return tuple(n for n in names if n not in self.params)
 
     def param(self, name: str, value) -> None:
-        which = self._gps if name in _GPS else self._imu if name in _IMU else None
-        if which is None or not (isinstance(value, (int, float)) and math.isfinite(value)):
+        where = _GPS.get(name)
+        table = self._gps
+        if where is None:
+            where = _IMU.get(name)
+            table = self._imu
+        if where is None or not (isinstance(value, (int, float)) and math.isfinite(value)):
             return
         if self.params.get(name) == value:
             return
@@ -88,37 +112,36 @@ class GpsAntenna:
         if abs(value) > _MAX_M:
             self.events.append(("gps_antenna", f"{name}={value:g} m is outside the autopilot's ±{_MAX_M:g} m: ignored"))
             return
-        axis = (_GPS if which is self._gps else _IMU)[name]
-        if which[axis] != value:
-            which[axis] = float(value)
-            self._changed = name  # said at the next fix: the three axes come one by one
+        k, axis = where
+        table[k][axis] = float(value)
 
-    def fix_offset(self) -> tuple | None:
-        """The antenna's offset for a fix being decoded now (what :attr:`offset_m`
-        says; a change since the last fix is said here, once)."""
-        name = self._changed
-        if name:
-            self._changed = ""
-            r = tuple(g - i for g, i in zip(self._gps, self._imu))
-            said = _families(self.params)
+    def fix_offset(self, receiver: int = 0, imu: int = 0) -> tuple | None:
+        """The antenna of ``receiver`` (0, 1) from the accelerometer of ``imu``
+        (0-2), for a fix being decoded now (None: at the IMU); a change since
+        its last fix is said here, once (the autopilot reports the axes one by one)."""
+        r = self._offset_of(receiver, imu)
+        key = (receiver, imu)
+        old = self._offset.get(key)
+        if old != r:
+            self._offset[key] = r
+            said = _families(self.params, receiver, imu)
             if self.forced is not None:
-                if max(abs(a - b) for a, b in zip(r, self.forced)) > 0.005:
-                    self.events.append(("gps_antenna", f"the autopilot's GPS antenna is {_fmt(r)} m from the IMU "
-                                        f"({said}), input.gps_antenna_m = {_fmt(self.forced)} m: the config's is used"))
-            else:
-                self.offset_m = r if any(r) else None
+                ap = self._autopilots(receiver, imu)
+                if said and max(abs(a - b) for a, b in zip(ap, r)) > 0.005:
+                    self.events.append(("gps_antenna", f"the autopilot's GPS antenna is {_fmt(ap)} m from the IMU "
+                                        f"({said}), input.gps_antenna_m = {_fmt(r)} m: the config's is used"))
+            elif any(r) or (old is not None and any(old)):
                 self.source = "autopilot"
                 self.events.append(("gps_antenna", f"GPS antenna {_fmt(r)} m from the IMU (forward, right, down; "
-                                    f"{said}): its lever arm is fused" if any(r) else
-                                    f"GPS antenna at the IMU ({said})"))
-        return self.offset_m
+                                    f"{said}): its lever arm is fused" if any(r) else f"GPS antenna at the IMU ({said})"))
+        return r if any(r) else None
 
 
-def _families(params: dict) -> str:
+def _families(params: dict, receiver: int, imu: int) -> str:
     """Which parameters said it, e.g. ``GPS1_POS_X/Y/Z less INS_POS1_X/Y/Z``."""
-    gps = sorted({n[:-1] + "X/Y/Z" for n, v in params.items() if n in _GPS})
-    imu = sorted({n[:-1] + "X/Y/Z" for n, v in params.items() if n in _IMU and v})
-    return " ".join(gps) + (" less " + " ".join(imu) if imu else "")
+    gps = sorted({n[:-1] + "X/Y/Z" for n in params if _GPS.get(n, (-1,))[0] == receiver})
+    acc = sorted({n[:-1] + "X/Y/Z" for n, v in params.items() if _IMU.get(n, (-1,))[0] == imu and v})
+    return " ".join(gps) + (" less " + " ".join(acc) if acc else "")
 
 
 def _fmt(r) -> str:

@@ -104,6 +104,8 @@ _ARDUPILOT_OR_UNKNOWN = (None, MAV_AUTOPILOT_ARDUPILOTMEGA)  # RAW_IMU before th
 MAV_COMP_ID_AUTOPILOT1 = 1
 
 IMU_PRIORITY = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
+_IMU_INSTANCE = {"SCALED_IMU2": 1, "SCALED_IMU3": 2}
+"""The autopilot's IMU behind each message, from 0 (the others: the first; for the GPS antenna's lever arm)."""
 PRESSURE_PRIORITY = ("SCALED_PRESSURE", "HIGHRES_IMU", "SCALED_PRESSURE2")
 GPS_PRIORITY = ("GPS_RAW_INT", "GPS2_RAW")
 PHASES = {0: "climb", 1: "cruise", 2: "loiter", 3: "descent"}
@@ -589,7 +591,8 @@ class MavlinkDecoder(DecoderBookkeeping):
         if course >= 2.0 * math.pi:
             course -= 2.0 * math.pi
         return [GpsFix(t, fix, lat, lon, alt, vel * 0.01, course, h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats, tb.boot,
-                       self.autopilot_params.gps.delay_s, self.autopilot_params.antenna.fix_offset())]
+                       self.autopilot_params.gps.delay_s,
+                       self.autopilot_params.antenna.fix_offset(1 if name == "GPS2_RAW" else 0, _IMU_INSTANCE.get(self.imu.selected, 0)))]
 
     def _param_value(self, m):
         pid = m.param_id

@@ -82,3 +82,20 @@ def test_impossible_values_are_refused(wire):
     for bad in ((0.1, 0.2), (0.0, 0.0, 9.0), (0.0, float("inf"), 0.0)):
         with pytest.raises(ConfigError, match="gps_antenna_m"):
             InputConfig(gps_antenna_m=bad)
+
+
+def test_the_second_receiver_and_the_second_imu_have_their_own(wire):
+    """GPS2_RAW is receiver 2's antenna (GPS_POS2_*), SCALED_IMU2 is IMU 2
+    (INS_POS2_*): a fix carries the antenna of the receiver that made it
+    from the IMU the estimator reads."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    dec = MavlinkDecoder(InputConfig(gps_source="GPS2_RAW", imu_source="SCALED_IMU2"))
+    g2 = mavlink.MAVLink_gps2_raw_message(1_000_000, 3, 473977420, 85455940, 500000, 100, 100, 1500, 9000, 12, 0, 0)
+    imu2 = mavlink.MAVLink_scaled_imu2_message(1000, 0, 0, -1000, 0, 0, 0, 200, 0, 400)
+    params = [param("GPS_POS1_X", 0.5), param("GPS_POS2_X", -0.3), param("GPS_POS2_Z", -0.1),
+              param("INS_POS1_X", 0.2), param("INS_POS2_X", 0.1)]
+    (fix,) = _fixes(dec, wire, [heartbeat(1), *params, imu2, g2])
+    assert fix.antenna_m == pytest.approx((-0.4, 0.0, -0.1))
+    (text,) = _texts(dec)
+    assert "GPS_POS2_X/Y/Z less INS_POS2_X/Y/Z" in text
