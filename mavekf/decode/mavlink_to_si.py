@@ -592,7 +592,7 @@ class MavlinkDecoder(DecoderBookkeeping):
             course -= 2.0 * math.pi
         return [GpsFix(t, fix, lat, lon, alt, vel * 0.01, course, h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats, tb.boot,
                        self.autopilot_params.gps.delay_s,
-                       self.autopilot_params.antenna.fix_offset(1 if name == "GPS2_RAW" else 0, _IMU_INSTANCE.get(self.imu.selected, 0)))]
+                       self.autopilot_params.antenna.fix_offset(1 if name == "GPS2_RAW" else 0, _IMU_INSTANCE.get(self.imu.selected or "", 0)))]
 
     def _param_value(self, m):
         pid = m.param_id
