@@ -88,26 +88,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _numbers(text: str, n: int, limit: float, what: str) -> tuple:
+    """``n`` comma-separated finite numbers within ±``limit``, or an argparse error saying ``what``."""
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != n or not all(math.isfinite(x) and abs(x) <= limit for x in v):
+        raise argparse.ArgumentTypeError(f"{text!r}: want {what}")
+    return v
+
+
 def board_trim(text: str) -> tuple:
     """``ROLL,PITCH`` in degrees, each within ArduPilot's ±10° of AHRS_TRIM."""
-    try:
-        trim = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        trim = ()
-    if len(trim) != 2 or not all(math.isfinite(v) and abs(v) <= 10.0 for v in trim):
-        raise argparse.ArgumentTypeError(f"{text!r}: want ROLL,PITCH in degrees, each within ±10 (ArduPilot's AHRS_TRIM range)")
-    return trim
+    return _numbers(text, 2, 10.0, "ROLL,PITCH in degrees, each within ±10 (ArduPilot's AHRS_TRIM range)")
 
 
 def gps_antenna(text: str) -> tuple:
     """``X,Y,Z`` in metres, each within ArduPilot's ±5 m of GPS_POS1_*."""
-    try:
-        r = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        r = ()
-    if len(r) != 3 or not all(math.isfinite(v) and abs(v) <= 5.0 for v in r):
-        raise argparse.ArgumentTypeError(f"{text!r}: want X,Y,Z in metres, each within ±5 (ArduPilot's GPS_POS1 range)")
-    return r
+    return _numbers(text, 3, 5.0, "X,Y,Z in metres, each within ±5 (ArduPilot's GPS_POS1 range)")
 
 
 def make_params(args):
