@@ -50,6 +50,15 @@ def _ratio(d) -> float:
         return math.nan
 
 
+def _antenna(axis: int):
+    """The GPS antenna's offset from the IMU in use, m, body axis ``axis`` (0 at the IMU)."""
+    def value(d):
+        ap = getattr(d.decoder, "autopilot_params", None)
+        r = ap.antenna.offset_m if ap is not None else None
+        return float(r[axis]) if r is not None else 0.0
+    return value
+
+
 def _master_rate(field: str, full_field: str):
     """The rate of one message on the autopilot's link: its profile's, at most the [output] one."""
     def value(d):
@@ -85,6 +94,9 @@ PARAMETERS = (
     Parameter("MEKF_WIND_PSD", lambda d: d.cfg.estimator.navigation.wind_psd_m2ps3,
               "wind random-walk PSD, m²/s³ ([estimator.navigation] wind_psd_m2ps3)"),
     Parameter("MEKF_ARSPD_RATIO", _ratio, "airspeed ratio in use (the autopilot's ARSPD_RATIO, or [input] airspeed_ratio)"),
+    Parameter("MEKF_GPS_ANT_X", _antenna(0), "GPS antenna forward of the IMU, m, in use (the autopilot's GPS_POS1_X less INS_POS1_X, or [input] gps_antenna_m)"),
+    Parameter("MEKF_GPS_ANT_Y", _antenna(1), "GPS antenna right of the IMU, m, in use"),
+    Parameter("MEKF_GPS_ANT_Z", _antenna(2), "GPS antenna below the IMU, m, in use"),
     Parameter("MEKF_XCHK_TILT", lambda d: d.cfg.crosscheck.tilt_threshold_deg,
               "roll/pitch difference to the autopilot's attitude that raises a warning, deg ([crosscheck])"),
     Parameter("MEKF_XCHK_YAW", lambda d: d.cfg.crosscheck.yaw_threshold_deg, "heading difference that raises a warning, deg"),
