@@ -85,7 +85,6 @@ def _alter_imu(m, alt: dict, rng: random.Random) -> None:
 
 GPS_FIX_AGE_S = 0.085
 """How long before its stamp an ArduPilot SITL fix describes the vehicle (mavekf/decode/gps_delay.py, source 5)."""
-EARTH_RADIUS_M = 6378137.0
 
 
 class _Antenna:
@@ -110,15 +109,9 @@ class _Antenna:
             if not self.t or m.fix_type < 3:
                 return False
             i = min(bisect.bisect_left(self.t, key * 1e-6 - GPS_FIX_AGE_S), len(self.t) - 1)
-            roll, pitch, yaw, p, q, rr = self.truth[i]
-            cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
-            R = ((cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy),
-                 (cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy),
-                 (-sp, sr * cp, cr * cp))
-            r0, r1, r2 = self.r
-            c = (q * r2 - rr * r1, rr * r0 - p * r2, p * r1 - q * r0)
-            a = [R[k][0] * r0 + R[k][1] * r1 + R[k][2] * r2 for k in range(3)]
-            b = [R[k][0] * c[0] + R[k][1] * c[1] + R[k][2] * c[2] for k in range(3)]
+            from mavekf.estimation.gps_lever_arm import EARTH_RADIUS_M, lever_arm
+
+            a, b = lever_arm(self.r, *self.truth[i])
             lat = m.lat * 1e-7
             vn = m.vel * 0.01 * math.cos(math.radians(m.cog * 0.01)) + b[0]
             ve = m.vel * 0.01 * math.sin(math.radians(m.cog * 0.01)) + b[1]

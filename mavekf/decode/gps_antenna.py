@@ -36,6 +36,7 @@ import math
 _MAX_M = 5.0
 """ArduPilot's range for each offset (±5 m): a larger value is a wrong unit or a broken parameter."""
 
+
 def _names(prefixes: tuple) -> dict:
     """``{parameter: (instance, axis)}`` for ``prefixes[k]`` naming instance k."""
     out = {}

@@ -19,8 +19,20 @@ import math
 
 from ..samples import GpsFix
 from .frontend import GpsInput
+from .magnetics import dcm_ned_to_body
 
 EARTH_RADIUS_M = 6378137.0
+
+
+def lever_arm(antenna: tuple, roll: float, pitch: float, yaw: float, p: float, q: float, r: float) -> tuple:
+    """``(R r, R (ω × r))`` in NED, m and m/s: where an antenna at ``antenna``
+    (body axes, m) is from the IMU and how much faster it moves (rad, rad/s)."""
+    d = dcm_ned_to_body(roll, pitch, yaw)  # its transpose turns body into NED
+    r0, r1, r2 = antenna
+    c = (q * r2 - r * r1, r * r0 - p * r2, p * r1 - q * r0)  # ω × r, body
+    a = tuple(d[0][i] * r0 + d[1][i] * r1 + d[2][i] * r2 for i in range(3))
+    b = tuple(d[0][i] * c[0] + d[1][i] * c[1] + d[2][i] * c[2] for i in range(3))
+    return a, b
 
 
 def fix_at_imu(g: GpsInput, roll: float, pitch: float, yaw: float, p: float, q: float, r: float) -> GpsInput:
@@ -29,14 +41,7 @@ def fix_at_imu(g: GpsInput, roll: float, pitch: float, yaw: float, p: float, q: 
     fix: GpsFix = g.fix
     if fix.antenna_m is None:
         return g
-    r0, r1, r2 = fix.antenna_m
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
-    R = ((cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy),
-         (cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy),
-         (-sp, sr * cp, cr * cp))
-    c0, c1, c2 = q * r2 - r * r1, r * r0 - p * r2, p * r1 - q * r0  # ω × r, body
-    an, ae, ad = (R[i][0] * r0 + R[i][1] * r1 + R[i][2] * r2 for i in range(3))
-    bn, be = (R[i][0] * c0 + R[i][1] * c1 + R[i][2] * c2 for i in range(2))
+    (an, ae, ad), (bn, be, _) = lever_arm(fix.antenna_m, roll, pitch, yaw, p, q, r)
     vn, ve = g.vn_mps - bn, g.ve_mps - be
     lat = fix.lat_deg - math.degrees(an / EARTH_RADIUS_M)
     lon = fix.lon_deg - math.degrees(ae / (EARTH_RADIUS_M * math.cos(math.radians(fix.lat_deg))))

@@ -183,7 +183,7 @@ class InsEstimator(EstimatorBookkeeping):
         self._est: Optional[Estimate] = None
         self._est_valid = False
         self._acc_h = (0.0, 0.0)  # horizontal acceleration at the horizon, m/s²
-        self._da_h: tuple = ((0.0, 0.0, 0.0), 1.0)  # the horizon step's delta angle and dt (its body rate)
+        self._step_h: tuple = (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0)  # the horizon's IMU step (t, Δθ, Δv, dt)
         self._late = 0.0  # how long before the horizon state the measurement being fused is valid, s
         self._q_key: Optional[tuple] = None
         self._rough = 0.0  # E[(Δ³ω)²] averaged over the axes, (rad/s)² (ic.rate_roughness_weight)
@@ -600,8 +600,9 @@ class InsEstimator(EstimatorBookkeeping):
         # the queues' containers directly: this runs at every IMU sample
         steps, meas = self._imuq.items, self._measq.heap
         while steps and steps[0][0] <= horizon_t:
-            ts, da, dv, dt = steps.popleft()
-            self._da_h = (da, dt)
+            step = steps.popleft()
+            self._step_h = step  # (its rate for a GPS antenna's lever arm: _rate_h)
+            ts, da, dv, dt = step
             key = (self._wind_active, self._scale_active, self._rough_level)
             if key != self._q_key:  # Q = Q1·dt + Q3·dt³ (only the position term is cubic)
                 # (the key changes in a fusion, which predicted the covariance
@@ -1001,7 +1002,7 @@ class InsEstimator(EstimatorBookkeeping):
     @property
     def _rate_h(self) -> tuple:
         """The measured body rate of the horizon's step, rad/s."""
-        da, dt = self._da_h
+        _, da, _, dt = self._step_h
         return (da[0] / dt, da[1] / dt, da[2] / dt) if dt > 0.0 else (0.0, 0.0, 0.0)
 
     def _gps_resets(self, t: float, okp: bool, okv: bool, ne: tuple, v: tuple, sd_p: float, sd_v: float) -> None:
