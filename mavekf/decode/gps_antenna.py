@@ -80,7 +80,7 @@ class GpsAntenna:
         self.params: dict = {}
         self._gps = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
         self._imu = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
-        self._offset: dict = {}  # (receiver, imu) -> the offset in force for its fixes, said once
+        self._offset: dict = {}  # (receiver, imu) -> (the offset in force, the autopilot's) at its last fix: said once
         self.source = "config" if self.forced is not None else "default"
 
     @property
@@ -120,18 +120,18 @@ class GpsAntenna:
         """The antenna of ``receiver`` (0, 1) from the accelerometer of ``imu``
         (0-2), for a fix being decoded now (None: at the IMU); a change since
         its last fix is said here, once (the autopilot reports the axes one by one)."""
-        r = self._offset_of(receiver, imu)
+        ap = self._autopilots(receiver, imu)
+        r = self.forced if self.forced is not None else ap
         key = (receiver, imu)
         old = self._offset.get(key)
-        if old != r:
-            self._offset[key] = r
+        if old != (r, ap):  # (the autopilot's too: with the config's in force, a later report still disagrees)
+            self._offset[key] = (r, ap)
             said = _families(self.params, receiver, imu)
             if self.forced is not None:
-                ap = self._autopilots(receiver, imu)
                 if said and max(abs(a - b) for a, b in zip(ap, r)) > 0.005:
                     self.events.append(("gps_antenna", f"the autopilot's GPS antenna is {_fmt(ap)} m from the IMU "
                                         f"({said}), input.gps_antenna_m = {_fmt(r)} m: the config's is used"))
-            elif any(r) or (old is not None and any(old)):
+            elif any(r) or (old is not None and any(old[0])):
                 self.source = "autopilot"
                 self.events.append(("gps_antenna", f"GPS antenna {_fmt(r)} m from the IMU (forward, right, down; "
                                     f"{said}): its lever arm is fused" if any(r) else f"GPS antenna at the IMU ({said})"))

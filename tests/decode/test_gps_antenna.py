@@ -66,6 +66,14 @@ def test_the_config_wins_and_a_disagreement_is_said(wire):
     assert fix.antenna_m == (0.1, 0.0, 0.0)
     (text,) = _texts(dec)
     assert "config's is used" in text and "+0.00, +0.40, +0.00" in text
+    # the autopilot's answer after the first fix (a live link): said then
+    dec = MavlinkDecoder(InputConfig(gps_antenna_m=(0.1, 0.0, 0.0)))
+    (fix,) = _fixes(dec, wire, [heartbeat(1), raw_imu(1_000_000), gps_raw(1_000_000)])
+    assert fix.antenna_m == (0.1, 0.0, 0.0) and _texts(dec) == []
+    (fix,) = _fixes(dec, wire, [param("GPS_POS1_Y", 0.4), raw_imu(1_200_000), gps_raw(1_200_000, lat=473977430)])
+    assert fix.antenna_m == (0.1, 0.0, 0.0)
+    (text,) = _texts(dec)
+    assert "config's is used" in text
     # [0, 0, 0]: at the IMU whatever the autopilot says
     dec = MavlinkDecoder(InputConfig(gps_antenna_m=(0.0, 0.0, 0.0)))
     (fix,) = _fixes(dec, wire, [heartbeat(1), param("GPS_POS1_Y", 0.4), raw_imu(1_000_000), gps_raw(1_000_000)])
