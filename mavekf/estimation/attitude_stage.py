@@ -49,7 +49,6 @@ import numpy as np
 
 from ..constants import G0 as G
 from ..constants import wrap_pi
-from .ekf import scalar_update
 from .settings import AttitudeConfig
 
 _THETA_LIMIT = math.radians(85.0)  # tanθ and 1/cos²θ stay finite
@@ -242,7 +241,7 @@ class AttitudeStage:
         self.phi, self.theta = phi, theta
 
     def correct(self, ax, ay, az, p, q, r, va, dt, use_x=True, use_y=True, use_z=True,
-                hx=0.0, hy=0.0, extra_psd=0.0) -> int:
+                hx=0.0, hy=0.0, extra_psd=0.0, n_mean=1) -> int:
         """Sequential scalar updates of the three accelerometer axes; returns
         how many were accepted (the rest were gated and are counted).
 
@@ -250,7 +249,9 @@ class AttitudeStage:
         (:mod:`~mavekf.estimation.manoeuvre`), added to the expected specific
         force as :func:`residual_body` (with its Jacobian); ``extra_psd`` its
         uncertainty, (m/s²)²·s. The measurement noise also grows with the
-        modelled centripetal acceleration (:func:`R`).
+        modelled centripetal acceleration (:func:`R`). ``ax ay az`` and
+        ``p q r`` may be the means of ``n_mean`` samples over ``dt``
+        (``accel_fusion_period_s``): the white noise is then that of a mean.
 
         Unrolled by hand for speed: each axis is the same block with its own
         (z, h, c1, c2, R)."""
@@ -267,7 +268,7 @@ class AttitudeStage:
         mx = kd * (qva * qva + rva * rva)
         myz = kd * pva * pva
         self.manoeuvre_var = mv + (mx if mx > myz else myz)
-        r0 = self.r0 + self.rpsd / dt + mv
+        r0 = (self.r0 if n_mean == 1 else self.r0 / n_mean) + self.rpsd / dt + mv
         # residual in body axes (hz = 0): r1 = cθ hx, r2 = cφ hy + sφ w, r3 = −sφ hy + cφ w, w = sθ hx
         w = st * hx
         r1 = ct * hx
@@ -400,18 +401,35 @@ class AttitudeStage:
         linearised at the prior like :meth:`correct`, each gated. Sets
         :attr:`dphi`, :attr:`dtheta` to the correction; returns how many
         were accepted (gated ones are counted in :attr:`rejected`)."""
-        # a GPS fix's rate, not the IMU's: the machinery's scalar update, not an unrolled copy
-        d = np.zeros(2)
-        P = np.array([[self.p11, self.p12], [self.p12, self.p22]])
+        # A fix's rate, not the IMU's, but numpy's per-call overhead made these two
+        # 2-state updates cost ~65 µs a fix, 3 µs per IMU sample at 5 Hz GPS: in
+        # floats, the same algebra as ekf.scalar_update (Joseph form, gate on the
+        # prior's NIS), which tests/estimation/test_stages.py compares
+        p11, p12, p22 = self.p11, self.p12, self.p22
+        gate = self.gate
+        dphi = dtheta = 0.0
         accepted = 0
-        for c, y0, rr in ((np.array([jxp, jxt]), yx, rx), (np.array([jyp, 0.0]), yy, ry)):
-            d, P, _, ok = scalar_update(d, P, y0 - float(c @ d), c, rr, self.gate)
-            if ok:
-                accepted += 1
-            else:
+        for c1, c2, y, rr in ((jxp, jxt, yx, rx), (jyp, 0.0, yy, ry)):
+            y -= c1 * dphi + c2 * dtheta
+            pc1 = p11 * c1 + p12 * c2
+            pc2 = p12 * c1 + p22 * c2
+            s = c1 * pc1 + c2 * pc2 + rr
+            if not s > 0.0 or y * y > gate * s:
                 self.rejected += 1
-        self.p11, self.p12, self.p22 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
-        dphi, dtheta = float(d[0]), float(d[1])
+                continue
+            k1, k2 = pc1 / s, pc2 / s
+            dphi += k1 * y
+            dtheta += k2 * y
+            m11, m12, m21, m22 = 1.0 - k1 * c1, -k1 * c2, -k2 * c1, 1.0 - k2 * c2
+            n11 = m11 * p11 + m12 * p12
+            n12 = m11 * p12 + m12 * p22
+            n21 = m21 * p11 + m22 * p12
+            n22 = m21 * p12 + m22 * p22
+            p11 = n11 * m11 + n12 * m12 + rr * k1 * k1
+            p12 = 0.5 * (n11 * m21 + n12 * m22 + n21 * m11 + n22 * m12) + rr * k1 * k2
+            p22 = n21 * m21 + n22 * m22 + rr * k2 * k2
+            accepted += 1
+        self.p11, self.p12, self.p22 = p11, p12, p22
         self.dphi, self.dtheta = dphi, dtheta
         self.phi = wrap_pi(self.phi + dphi)
         self.theta = max(-_THETA_LIMIT, min(_THETA_LIMIT, self.theta + dtheta))

@@ -166,3 +166,33 @@ def test_stage3_own_model(noisy):
         assert abs(err[4]) < 1.0 and abs(err[5]) < 1.0
     else:
         assert np.all(np.abs(err) < [0.5, 0.5, 0.05, 0.005, 0.05, 0.05]), err
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_stage1_tilt_reference_in_floats_is_the_machinery_update(seed):
+    """AttitudeStage.correct_tilt (two scalar updates unrolled in floats) against
+    ekf.scalar_update on the same rows, gated rows included."""
+    from mavekf.estimation.ekf import scalar_update
+
+    rng = np.random.default_rng(seed)
+    cfg = AttitudeConfig(gate_chi2=9.0)
+    for _ in range(50):
+        st = s1.AttitudeStage(cfg)
+        st.initialise(rng.uniform(-1, 1), rng.uniform(-0.5, 0.5), rng.uniform(0.005, 0.2))
+        st.p12 = 0.5 * math.sqrt(st.p11 * st.p22) * rng.uniform(-1, 1)
+        phi0, theta0 = st.phi, st.theta
+        yx, yy = rng.normal(0, 2, 2)
+        jxp, jxt, jyp = rng.normal(0, 10, 3)
+        rx, ry = rng.uniform(0.05, 4.0, 2)
+        d, P = np.zeros(2), np.array([[st.p11, st.p12], [st.p12, st.p22]])
+        n_ok = 0
+        for c, y0, rr in ((np.array([jxp, jxt]), yx, rx), (np.array([jyp, 0.0]), yy, ry)):
+            d, P, _, ok = scalar_update(d, P, y0 - float(c @ d), c, rr, cfg.gate_chi2)
+            n_ok += ok
+        rejected0 = st.rejected
+        assert st.correct_tilt(yx, yy, jxp, jxt, jyp, rx, ry) == n_ok
+        assert st.rejected - rejected0 == 2 - n_ok
+        assert (st.dphi, st.dtheta) == pytest.approx(tuple(d), rel=1e-9, abs=1e-15)
+        assert st.phi == pytest.approx(wrap_pi(phi0 + d[0]), abs=1e-12)
+        assert st.theta == pytest.approx(theta0 + d[1], abs=1e-12)
+        assert (st.p11, st.p12, st.p22) == pytest.approx((P[0, 0], P[0, 1], P[1, 1]), rel=1e-9, abs=1e-18)
