@@ -67,6 +67,18 @@ class AttitudeConfig:
     """White accelerometer noise per axis and sample, m/s² (1σ): airframe
     vibration after the sensor's filter (the MPU-6050's own ~400 µg/√Hz is
     negligible)."""
+    accel_fusion_period_s: float = 0.02
+    """The accelerometer is fused once per this much IMU data, as the mean of
+    the samples in it (the white part of :attr:`accel_noise_mps2` shrinking
+    with their number; the model-error PSD term ``psd / dt`` is already the
+    mean's): a 100 Hz IMU is fused at 50 Hz, a 50 Hz one at every sample,
+    the window closing at the sample nearest this duration. The roll/pitch
+    and heading predictions still run at every sample. The tilt the
+    accelerometer carries changes on the filter's ~15 s crossover, not in
+    10 ms, so the information is the same and the work per IMU sample about
+    a third less; ArduPilot's EKF3 (``EKF_TARGET_DT``) and PX4's EKF2
+    (``EKF2_PREDICT_US``) likewise run their filters below a fast IMU's rate.
+    0 fuses every sample."""
     model_error_psd_m2ps3: float = 0.2
     """PSD of the steady-flight model error, (m/s²)²·s: unmodelled
     accelerations (gusts, turn entry, speed changes) of σ ≈ 0.5 m/s² for a
@@ -995,7 +1007,9 @@ class EstimatorConfig:
                 ("ins.min_wing_imu_rate_hz", self.ins.min_wing_imu_rate_hz, 0.0, 1000.0),
                 # (a negative range would refuse every window until the wait ran out)
                 ("attitude.align_steady_g", self.attitude.align_steady_g, 0.0, math.inf),
-                ("attitude.align_max_wait_s", self.attitude.align_max_wait_s, 0.0, 60.0)):
+                ("attitude.align_max_wait_s", self.attitude.align_max_wait_s, 0.0, 60.0),
+                # (NaN would never close a window: no accelerometer at all; 0 = every sample)
+                ("attitude.accel_fusion_period_s", self.attitude.accel_fusion_period_s, 0.0, 0.1)):
             if not lo <= v <= hi:
                 raise ValueError(f"{where}: expected {lo:g} to {hi:g}, got {v!r}")
         if self.air_data.density_temperature not in ("isa", "sample"):

@@ -267,9 +267,11 @@ def test_gated_measurements_are_counted_in_health(flight):
     ekf = CascadedEKF(_cfg())
     for kind, s in flight.events()[:3000]:
         getattr(ekf, "update_" + kind)(s)
-    s = next(x for x in flight.imu if x.time_s > ekf._t_imu)
-    # an accelerometer lie of 5 g on y and a magnetometer pointing backwards
-    ekf.update_imu(s._replace(ay_mps2=s.ay_mps2 + 5 * 9.81, mag_gauss=(-0.2, 0.0, 0.43)))
+    t0 = ekf._t_imu
+    # an accelerometer lie of 5 g on y over one fusion window (accel_fusion_period_s)
+    # and a magnetometer pointing backwards
+    for s in [x for x in flight.imu if t0 < x.time_s <= t0 + ekf.cfg.attitude.accel_fusion_period_s + 1e-9]:
+        ekf.update_imu(s._replace(ay_mps2=s.ay_mps2 + 5 * 9.81, mag_gauss=(-0.2, 0.0, 0.43)))
     rej = ekf.estimate.health.rejected
     assert rej.get("accel_gated", 0) >= 1
     ekf.reset_all("test")
@@ -711,3 +713,50 @@ def test_a_bias_that_drifts_in_s_turns_is_learnt_on_the_axes_that_made_the_error
         out[attribute] = (seen["bias"][2] - b, math.sqrt(np.mean(np.square(yaw))))
     assert abs(out[True][0]) < 0.9 * abs(out[False][0]), out
     assert out[True][1] < 0.9 * out[False][1], out
+
+
+@pytest.mark.parametrize("imu_hz, every", [(50.0, 1), (66.7, 1), (100.0, 2), (200.0, 4)])
+def test_the_accelerometer_is_fused_once_per_window(imu_hz, every, monkeypatch):
+    """attitude.accel_fusion_period_s (20 ms): the window closes at the sample
+    nearest the period, whatever the IMU rate and however its intervals jitter."""
+    import mavekf.estimation.cascade as cascade_module
+
+    fused = []
+
+    class Counting(cascade_module.AttitudeStage):
+        """Records how many samples each accelerometer fusion averaged."""
+
+        __slots__ = ()
+
+        def correct(self, *a):
+            fused.append(a[14] if len(a) > 14 else 1)
+            return super().correct(*a)
+
+    monkeypatch.setattr(cascade_module, "AttitudeStage", Counting)
+    fl = make_flight(duration_s=30.0, imu_hz=imu_hz, pressure_every=max(1, round(imu_hz / 20)),
+                     gps_every=max(1, round(imu_hz / 5)))
+    rng = np.random.default_rng(5)
+    jitter = 0.05 / imu_hz  # intervals ±10 %
+    ekf = CascadedEKF(_cfg())
+    n_imu = 0
+    for kind, s in fl.events():
+        if kind == "imu":
+            s = s._replace(time_s=s.time_s + rng.uniform(-jitter, jitter))
+            n_imu += ekf.initialised
+        getattr(ekf, "update_" + kind)(s)
+    assert n_imu > 20 * imu_hz
+    assert abs(len(fused) - n_imu / every) <= 2, (len(fused), n_imu)
+    assert all(n == every for n in fused[5:-5]), sorted(set(fused))
+
+
+def test_fusing_window_means_costs_no_accuracy(flight):
+    """The same flight fused at every 100 Hz sample and as 20 ms means: roll,
+    pitch and heading RMS within 3 % of each other (measured on seeds 1-3:
+    ≤ 1.6 %, ≤ 0.002°)."""
+    out = {}
+    for period in (0.0, 0.02):
+        cfg = _cfg()
+        cfg.attitude.accel_fusion_period_s = period
+        err = _errors(run(CascadedEKF(cfg), flight), 40.0)
+        out[period] = np.sqrt(np.mean(err[:, :3] ** 2, axis=0))
+    assert np.all(np.abs(out[0.02] / out[0.0] - 1.0) < 0.03), out

@@ -23,7 +23,9 @@ from mavekf.config import ConfigError, load_config
                                              ("heading", "hard_iron_psd_gauss2ps", -1e-8),
                                              ("heading", "hard_iron_gate_chi2", -9.0),
                                              ("heading", "hard_iron_limit_gauss", "nan"),
-                                             ("heading", "hard_iron_max_rate_hz", -10.0)])
+                                             ("heading", "hard_iron_max_rate_hz", -10.0),
+                                             ("attitude", "accel_fusion_period_s", "nan"),
+                                             ("attitude", "accel_fusion_period_s", 0.5)])
 def test_out_of_range_extension_settings_are_named(tmp_path, table, key, value):
     path = tmp_path / "bad.toml"
     path.write_text(f"[estimator.{table}]\n{key} = {value}\n")
