@@ -88,8 +88,7 @@ from .supervision import REALIGN, REFUSED, REOPEN, Aligner, AttitudeSupervisor, 
 
 NAN = math.nan
 INF = math.inf
-_estimate = Estimate._make
-_health = EstimatorHealth._make
+_tuple_new = tuple.__new__
 
 
 class CascadedEKF(EstimatorBookkeeping):
@@ -525,10 +524,11 @@ class CascadedEKF(EstimatorBookkeeping):
             self._counts_key = key
             self._counts = (self._rejected_all(), dict(self.resets))
         rejected, resets = self._counts
-        # positional (_make): by keyword, NamedTuple's __new__ costs ~2 µs of
-        # the ~7 µs an estimate takes, built at every 50 Hz output; the order is
-        # the field order of mavekf.samples (tests/estimation/test_estimate_build.py)
-        health = _health((
+        # positional, through tuple.__new__ as the front-end builds its inputs: by
+        # keyword, NamedTuple's __new__ cost ~2 µs of the ~7 µs an estimate took and
+        # _make another 0.5 µs, at every 50 Hz output; the order and count are the
+        # fields of mavekf.samples (tests/estimation/test_estimate_build.py)
+        health = _tuple_new(EstimatorHealth, (
             att.healthy(self.sup.max_var),  # attitude_ok
             hdg.initialised and hdg.pp < 0.1225,  # heading_ok: σ_ψ < 0.35 rad
             nav.initialised and gps_ok,  # navigation_ok
@@ -539,7 +539,7 @@ class CascadedEKF(EstimatorBookkeeping):
             rejected, resets,
         ))
         p11, p22 = att.p11, att.p22
-        est = _estimate((
+        est = _tuple_new(Estimate, (
             t, att.phi, att.theta, yaw,
             math.sqrt(p11) if p11 > 0.0 else 0.0, math.sqrt(p22) if p22 > 0.0 else 0.0, yaw_sd,
             north, east, h, n_sd, e_sd, h_sd,

@@ -16,6 +16,8 @@ def test_each_estimate_field_is_the_state_it_names():
     run(ekf, make_flight(duration_s=60.0))
     est = ekf.estimate
     assert isinstance(est, Estimate) and isinstance(est.health, EstimatorHealth)
+    # built by tuple.__new__, which checks no count
+    assert len(est) == len(Estimate._fields) and len(est.health) == len(EstimatorHealth._fields)
     att, hdg, nav, alt, navc = ekf.att, ekf.hdg, ekf.nav, ekf.alt, ekf.navc
     assert nav.initialised and hdg.initialised and alt.initialised
     t = ekf._t_imu
