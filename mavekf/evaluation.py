@@ -590,9 +590,28 @@ def stats_by_phase(moments: dict) -> dict:
     return {ph: {q: m.stats() for q, m in qs.items() if m.n} for ph, qs in moments.items()}
 
 
-def evaluate(rec: Recorder) -> dict:
-    """{source: {phase: {quantity: stats}}} for every reference source in the log."""
-    return {src: stats_by_phase(moments_by_phase(error_series(rec, src))) for src in rec.sources}
+def evaluate(rec: Recorder, valid_from: Optional[dict] = None) -> dict:
+    """{source: {phase: {quantity: stats}}} for every reference source in the log.
+    ``valid_from``: {source: {boot: autopilot time, s}}, the reference compared only
+    from that time in that boot (the autopilot's estimate once it said it was good:
+    ``MavlinkDecoder.autopilot_ready``)."""
+    valid_from = valid_from or {}
+    return {src: stats_by_phase(moments_by_phase(from_times(error_series(rec, src), valid_from.get(src))))
+            for src in rec.sources}
+
+
+def from_times(errors: dict, starts: Optional[dict]) -> dict:
+    """``errors`` (:func:`error_series`, interpolated on the autopilot's clock) without
+    the pairs of boot ``b`` before ``starts[b]`` (autopilot time, s)."""
+    if not starts:
+        return errors
+    out = {}
+    for q, es in errors.items():
+        drop = np.zeros(es.error.shape, dtype=bool)
+        for boot, t in starts.items():
+            drop |= (es.boot == float(boot)) & (es.time_s < t)
+        out[q] = es if not drop.any() else ErrorSeries(*(c[~drop] for c in es))
+    return out
 
 
 def first_log_time(rec: Recorder) -> Optional[float]:

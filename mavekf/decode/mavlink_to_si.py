@@ -48,6 +48,9 @@ the :mod:`mavekf.samples` they carry (``ImuSample``, ``PressureSample``,
   ``STEADY_MAG_REPEAT_S`` while the gyro shows the vehicle at rest (a compass
   without noise, as ArduPilot SITL's, on the ground: the heading is not left
   to wait for the take-off).
+* **the autopilot's own estimator**: EKF_STATUS_REPORT / ESTIMATOR_STATUS say
+  when its attitude became good after it was not (:attr:`MavlinkDecoder.autopilot_ready`):
+  the references are passed on throughout, and a comparison with them starts there.
 * **bad values**: NaN/inf and physically absurd fields are rejected, counted by
   reason (:attr:`rejected`) and logged at most once per 10 s per reason.
 
@@ -222,6 +225,15 @@ class MavlinkDecoder(DecoderBookkeeping):
         carries each estimate that far forward again (mavekf.estimation.estimate_lead)."""
         self._other_diff: Optional[tuple] = None  # (time, hPa) of the primary airspeed sensor when it rides in a stream not selected
         self._highres_pa = None  # HIGHRES_IMU pressures in Pa (PX4) rather than hPa: decided on the first one
+        self.autopilot_ready: dict = {}
+        """{boot: autopilot time, s} where the autopilot's own estimator first said its
+        attitude is good after saying it was not (EKF_STATUS_REPORT, ESTIMATOR_STATUS):
+        before it, its ATTITUDE is an estimate still converging (ArduPlane SITL's DCM
+        reads 15-20° of pitch on a level aircraft in its first 10 s), so a comparison
+        with it starts there (mavekf replay's summary). A boot whose first report
+        already says "good", or that never says so (an autopilot on DCM alone reports
+        zeros), has no entry: nothing shows its estimate was not usable."""
+        self._not_ready_boots: set = set()
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,
             "RAW_IMU": self._raw_imu,
@@ -244,6 +256,8 @@ class MavlinkDecoder(DecoderBookkeeping):
             "NAMED_VALUE_INT": self._named_int,
             "PARAM_VALUE": self._param_value,
             "STATUSTEXT": self._statustext,
+            "EKF_STATUS_REPORT": self._estimator_status,
+            "ESTIMATOR_STATUS": self._estimator_status,
         }
         self.message_types = frozenset(self._dispatch)
         """The message types this decoder reads (a source need decode no others)."""
@@ -606,6 +620,21 @@ class MavlinkDecoder(DecoderBookkeeping):
         if isinstance(text, bytes):
             text = text.decode("ascii", "replace")
         self.autopilot_params.statustext(text.rstrip("\x00"), self.tb.now)
+        return _EMPTY
+
+    def _estimator_status(self, m):
+        """ArduPilot's EKF_STATUS_REPORT / PX4's ESTIMATOR_STATUS: bit 0 (EKF_ATTITUDE /
+        ESTIMATOR_ATTITUDE) the attitude is good; ArduPilot's bit 10 EKF_UNINITIALIZED
+        (PX4's bit 10 is a GPS glitch) that its EKF was never healthy."""
+        flags = m.flags
+        good = flags & 1 and not (flags & 1024 and m._type == "EKF_STATUS_REPORT")
+        boot = self.tb.boot
+        if not good:
+            self._not_ready_boots.add(boot)
+        elif boot in self._not_ready_boots and boot not in self.autopilot_ready and (t := self.tb.now) is not None:
+            self.autopilot_ready[boot] = t
+            self.events.append(("autopilot_estimator", f"the autopilot's estimator reports its attitude good "
+                                f"({m._type} flags 0x{flags:x}): its estimate is compared from here"))
         return _EMPTY
 
     # ----------------------------------------------------------- references

@@ -133,3 +133,15 @@ def _left_out_and_counted(s, src, key, alt_m):
     assert s["errors"][src]["all"]["alt_m"]["n"] > 500
     assert any("no usable value" in n for n in s["notes"])
     assert "references without a value (left out)" in format_summary(s)
+
+
+@pytest.mark.slow
+def test_arduplane_compared_with_its_estimate_once_that_said_it_was_good(arduplane_replay):
+    """ArduPlane SITL's DCM reads 15-20° of pitch on the level aircraft in its first
+    10 s, before its EKF reports a good attitude (EKF_STATUS_REPORT 0x400 → 0xa7 at
+    12.3 s): "pitch 2.43° RMS against the autopilot" was the autopilot's, not ours.
+    Measured from there: 0.42° (0.35° against the truth)."""
+    s, _ = arduplane_replay
+    ap = s["errors"]["autopilot"]["all"]
+    assert ap["pitch_deg"]["rms"] < 0.55 and ap["roll_deg"]["rms"] < 0.5
+    assert any("compared only from autopilot time 12.3 s on" in n for n in s["notes"])
