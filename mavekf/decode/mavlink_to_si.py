@@ -634,7 +634,7 @@ class MavlinkDecoder(DecoderBookkeeping):
         elif boot in self._not_ready_boots and boot not in self.autopilot_ready and (t := self.tb.now) is not None:
             self.autopilot_ready[boot] = t
             self.events.append(("autopilot_estimator", f"the autopilot's estimator reports its attitude good "
-                                f"({m._type} flags 0x{flags:x}): its estimate is compared from here"))
+                                f"({m._type} flags 0x{flags:x}), after it did not"))
         return _EMPTY
 
     # ----------------------------------------------------------- references
