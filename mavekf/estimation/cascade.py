@@ -36,11 +36,11 @@ This module is the data flow, per sample:
 * IMU: front-end → stage 1 predict on the interval's mean rates with the
   input-discretisation noise → once per ``accel_fusion_period_s`` of samples
   (50 Hz at a 100 Hz IMU), the accelerometer correction by the window's mean
-  (eq 26 penalty, gate, saturated axes dropped) and supervision → stage 2
-  predict (ψ' from the corrected φ, θ) → stage 2 magnetometer correction
-  when the sample carries one → per window: gyro-bias integral, manoeuvre
-  reference, stage 3 inputs accumulated (stepped every ``predict_period_s``
-  with the averaged ψ').
+  (eq 26 penalty, gate, saturated axes dropped), supervision and the
+  gyro-bias integral → stage 2 predict (ψ' from the corrected φ, θ) → stage 2
+  magnetometer correction when the sample carries one → per window, the
+  manoeuvre reference → stage 3 inputs accumulated (stepped every
+  ``predict_period_s`` with the averaged ψ').
 * Pressure: front-end (density, airspeed and σ_Va = σ_Δp/(ρ Va),
   standard-atmosphere altitude) → altitude stage; the airspeed to the
   models.
@@ -145,7 +145,7 @@ class CascadedEKF(EstimatorBookkeeping):
         self._vd_bw = 2.0 * c.attitude.motion_bandwidth_hz
         self._w_period = c.attitude.accel_fusion_period_s
         self._w_n = 0  # samples in the open accelerometer window (update_imu)
-        self._w_dt = self._w_ax = self._w_ay = self._w_az = self._w_pf = self._w_qf = self._w_rf = self._w_pd = 0.0
+        self._w_dt = self._w_ax = self._w_ay = self._w_az = self._w_pf = self._w_qf = self._w_rf = 0.0
         self._w_axes = 7
 
     # ------------------------------------------------------------ public API
@@ -210,7 +210,8 @@ class CascadedEKF(EstimatorBookkeeping):
             self.bias.temperature(t, tc)
         att = self.att
         if gap:
-            self._drop_window(t - gap)
+            self._w_n = 0  # the open accelerometer window is not fused: ≤ 20 ms of it lost
+            self._w_dt = 0.0
             self._imu_gap(u)
             return
         p0, q0, r0 = self._pf, self._qf, self._rf  # the previous sample's rates
@@ -254,7 +255,7 @@ class CascadedEKF(EstimatorBookkeeping):
         wdt = self._w_dt + dt
         closes = wdt + 0.5 * dt >= self._w_period
         if closes:
-            va, axm, aym, azm, pdm = self._fuse_window(u, wdt)
+            va, axm, aym, azm = self._fuse_window(u, wdt)
         phi, theta = att.phi, att.theta
         sf, cf = math.sin(phi), math.cos(phi)
         st, ct = math.sin(theta), math.cos(theta)
@@ -262,36 +263,39 @@ class CascadedEKF(EstimatorBookkeeping):
         # vertical acceleration (up) = −(specific force, down) − g: the altitude stage's
         # input, where no accelerometer axis is saturated
         self.alt.accelerate(st * ax - ct * (sf * ay + cf * az) - G0, dt if axes == 7 else INF)
+        if closes:  # the gyro-bias integral over the window (before stage 2, whose correction teaches it too)
+            self._learn_bias(t, wdt, sf, cf, st, ct, pf, qf, rf)
         hdg = self.hdg
         if hdg.initialised:
             self.headc.predict(t, pd, dt, vd, qs, phi, theta)
         if mb is not None:
             self.headc.mag_update(mb, t, pf, qf, rf, mage)
-        if not closes:
-            if self._w_n:
-                self._w_n += 1
-                self._w_ax += ax * dt
-                self._w_ay += ay * dt
-                self._w_az += az * dt
-                self._w_pf += pf * dt
-                self._w_qf += qf * dt
-                self._w_rf += rf * dt
-                self._w_pd += pd * dt
-                self._w_axes &= axes
-            else:
-                self._w_n = 1
-                self._w_ax, self._w_ay, self._w_az = ax * dt, ay * dt, az * dt
-                self._w_pf, self._w_qf, self._w_rf = pf * dt, qf * dt, rf * dt
-                self._w_pd = pd * dt
-                self._w_axes = axes
+        if closes:
+            if self._man_on:
+                self.man.step(t, wdt, phi, theta, pf, qf, rf, va, hdg.psi, axm, aym, azm, att.dphi, att.dtheta)
+        elif self._w_n:
+            self._w_n += 1
+            self._w_ax += ax * dt
+            self._w_ay += ay * dt
+            self._w_az += az * dt
+            self._w_pf += pf * dt
+            self._w_qf += qf * dt
+            self._w_rf += rf * dt
+            self._w_axes &= axes
             self._w_dt = wdt
-            return
-        self._window_tail(t, dt, wdt, phi, theta, sf, cf, st, ct, pf, qf, rf, pd, pdm, va, axm, aym, azm)
+        else:
+            self._w_n = 1
+            self._w_ax, self._w_ay, self._w_az = ax * dt, ay * dt, az * dt
+            self._w_pf, self._w_qf, self._w_rf = pf * dt, qf * dt, rf * dt
+            self._w_axes = axes
+            self._w_dt = wdt
+        # stage 3 at every sample: a fix then finds its state at the newest IMU time
+        self.navc.advance(t, dt, pd)
 
     def _fuse_window(self, u: ImuInput, wdt: float) -> tuple:
         """Close the accelerometer window at sample ``u`` (``wdt`` of IMU data):
         stage 1 corrected by the window's mean specific force, then supervised.
-        Returns (va, mean ax, ay, az, ψ'·dt of the samples before ``u``)."""
+        Returns (va, mean ax, ay, az)."""
         att, dt = self.att, u.dt_s
         t, ax, ay, az, pf, qf, rf, axes = u.time_s, u.ax_mps2, u.ay_mps2, u.az_mps2, u.pf_rps, u.qf_rps, u.rf_rps, u.accel_axes
         n = self._w_n
@@ -299,12 +303,11 @@ class CascadedEKF(EstimatorBookkeeping):
             k = 1.0 / wdt
             axm, aym, azm = (self._w_ax + ax * dt) * k, (self._w_ay + ay * dt) * k, (self._w_az + az * dt) * k
             pfm, qfm, rfm = (self._w_pf + pf * dt) * k, (self._w_qf + qf * dt) * k, (self._w_rf + rf * dt) * k
-            pdm = self._w_pd
             axes &= self._w_axes
             self._w_n = 0
             self._w_dt = 0.0
         else:
-            axm, aym, azm, pfm, qfm, rfm, pdm = ax, ay, az, pf, qf, rf, 0.0
+            axm, aym, azm, pfm, qfm, rfm = ax, ay, az, pf, qf, rf
         va = self.navc.va_use if self._wing else 0.0
         man = self.man
         if self._man_on and t - man.t_fix <= man.timeout:  # the GPS manoeuvre reference (manoeuvre.py)
@@ -323,11 +326,10 @@ class CascadedEKF(EstimatorBookkeeping):
         busy = att.consecutive != 0 or not sup.idle or not (att.p11 < sup.max_var and att.p22 < sup.max_var)
         if busy or t >= sup.t_reach:
             self._supervise(u, va, axes == 7, busy)
-        return va, axm, aym, azm, pdm
+        return va, axm, aym, azm
 
-    def _window_tail(self, t, dt, wdt, phi, theta, sf, cf, st, ct, pf, qf, rf, pd, pdm, va, axm, aym, azm) -> None:
-        """After a window's correction and this sample's heading: the gyro-bias
-        integral, the manoeuvre reference and stage 3's inputs, over the window."""
+    def _learn_bias(self, t, wdt, sf, cf, st, ct, pf, qf, rf) -> None:
+        """The gyro-bias integral after a window's correction (gyro_bias.py)."""
         att, gb = self.att, self.bias
         if gb.attribute:
             gb.accumulate(wdt, sf, cf, st, ct)
@@ -335,19 +337,6 @@ class CascadedEKF(EstimatorBookkeeping):
                 and att.manoeuvre_var * wdt <= gb.man_psd):  # not where the tilt reference is not trusted
             gb.step(t, wdt)
             gb.from_attitude(att.dphi, att.dtheta, sf, cf)
-        if self._man_on:
-            self.man.step(t, wdt, phi, theta, pf, qf, rf, va, self.hdg.psi, axm, aym, azm, att.dphi, att.dtheta)
-        self.navc.advance(t, wdt, (pdm + pd * dt) / wdt if wdt > 0.0 else pd)
-
-    def _drop_window(self, t_last: float) -> None:
-        """The open accelerometer window before an IMU gap (its last sample at
-        ``t_last``): stage 3 still gets its time; the accelerometer, the
-        gyro-bias integral and the manoeuvre reference lose ≤ one window."""
-        if self._w_n:
-            wdt = self._w_dt
-            self.navc.advance(t_last, wdt, self._w_pd / wdt if wdt > 0.0 else self.navc.pd)
-        self._w_n = 0
-        self._w_dt = 0.0
 
     def _supervise(self, u: ImuInput, va: float, all_axes: bool, busy: bool) -> None:
         """Stage 1's gate timer and covariance (supervision.py) where ``busy``
