@@ -31,7 +31,13 @@ def _error_lines(s: dict) -> list:
     for src, phases in s["errors"].items():
         if not any(phases.values()):
             continue
-        lines.append(f"  error vs {SOURCE_NAMES.get(src, src)} [{src}] (RMS):")
+        since = s.get("autopilot_compared_from_s") if src == "autopilot" else None
+        if since:  # run.py: where its estimator said its attitude was good, after it was not
+            when = ", ".join(f"{t:.1f} s" + (f" of boot {b}" if len(since) > 1 or b else "") for b, t in since.items())
+            lines.append(f"  error vs {SOURCE_NAMES[src]} [{src}] (RMS; from autopilot time {when} on, when its "
+                         "estimator said its attitude was good: before, it was converging):")
+        else:
+            lines.append(f"  error vs {SOURCE_NAMES.get(src, src)} [{src}] (RMS):")
         for ph in PHASES_SHOWN:
             qs = phases.get(ph)
             if not qs:

@@ -101,11 +101,8 @@ def replay_file(path, config=None, out=None, csv=None, plot=None, estimator: Opt
         s = build_summary(log_in, pipe, recorder, estimator)
         ready = getattr(log_in.decoder, "autopilot_ready", None)
         s["errors"] = evaluate(recorder, {"autopilot": ready} if ready else None)
-        if ready:
-            when = ", ".join(f"{t:.1f} s" + (f" of boot {b}" if len(ready) > 1 or b else "") for b, t in sorted(ready.items()))
-            s["notes"].append(f"the autopilot's own estimate is compared only from autopilot time {when} on, when its "
-                              "estimator first said its attitude was good (EKF_STATUS_REPORT / ESTIMATOR_STATUS): "
-                              "before, it was still converging")
+        # {boot: autopilot time, s}: where the comparison with the autopilot's estimate starts
+        s["autopilot_compared_from_s"] = {b: round(t, 3) for b, t in sorted(ready.items())} if ready else {}
         reference_notes(s, recorder)
         s["replay_msgs_per_s"] = round(s["messages"] / t_loop) if t_loop > 0 else None
         s["replay_loop_cpu_s"] = round(c_loop, 4)

@@ -144,4 +144,5 @@ def test_arduplane_compared_with_its_estimate_once_that_said_it_was_good(ardupla
     s, _ = arduplane_replay
     ap = s["errors"]["autopilot"]["all"]
     assert ap["pitch_deg"]["rms"] < 0.55 and ap["roll_deg"]["rms"] < 0.5
-    assert any("compared only from autopilot time 12.3 s on" in n for n in s["notes"])
+    assert s["autopilot_compared_from_s"] == {0: pytest.approx(12.3, abs=0.05)}
+    assert "from autopilot time 12.3 s on, when its estimator said its attitude was good" in format_summary(s)
