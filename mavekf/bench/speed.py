@@ -321,6 +321,8 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
         e = make_estimator(kind, cfg)
         ui, up, ug = e.update_imu, e.update_pressure, e.update_gps
         n_i = n_c = 0
+        t_e = 0.0
+        wall = time.perf_counter  # per read: cheaper than the process clock's system call
         t0 = perf()
         for s in samples:
             k = type(s)
@@ -329,20 +331,23 @@ def breakdown(tlog: Path, kind: str = "ekf", limit: int = 100_000) -> dict:
                 n_i += 1
                 # the Estimate is built when the pipeline asks for it (an output
                 # due: every 2nd IMU sample at 50 Hz out of 100 Hz); a repeated
-                # read is cached, so time it the way the pipeline uses it
+                # read is cached, so time it the way the pipeline uses it, each
+                # read on its own (the difference of two whole runs was noise:
+                # 0.00 µs in one run)
                 if with_estimate and n_i & 1:
+                    ta = wall()
                     _ = e.estimate
+                    t_e += wall() - ta
                     n_c += 1
             elif k is PressureSample:
                 up(s)
             elif k is GpsFix:
                 ug(s)
-        return perf() - t0, n_i, n_c
+        return perf() - t0, n_i, n_c, t_e
 
-    # best of two each: the difference of two timings is sensitive to noise
-    t_est, n_imu, _ = min(feed(False), feed(False))
-    t_both, _, n_calls = min(feed(True), feed(True))
-    t_prop = max(0.0, t_both - t_est) / max(1, n_calls)
+    t_est, n_imu, _, _ = min(feed(False), feed(False))  # best of two
+    _, _, n_calls, t_e = min(feed(True), feed(True), key=lambda r: r[3])
+    t_prop = t_e / max(1, n_calls)
     return {
         "messages": n,
         "imu_per_message": round(n_imu / n, 3) if n else None,
