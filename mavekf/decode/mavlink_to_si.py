@@ -231,8 +231,8 @@ class MavlinkDecoder(DecoderBookkeeping):
         before it, its ATTITUDE is an estimate still converging (ArduPlane SITL's DCM
         reads 15-20° of pitch on a level aircraft in its first 10 s), so a comparison
         with it starts there (mavekf replay's summary). A boot whose first report
-        already says "good", or that never says so (an autopilot on DCM alone reports
-        zeros), has no entry: nothing shows its estimate was not usable."""
+        already says "good", or that never says so (an autopilot whose EKF is off, its
+        attitude DCM's), has no entry: nothing shows when its estimate became usable."""
         self._not_ready_boots: set = set()
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,

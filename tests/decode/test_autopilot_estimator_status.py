@@ -42,7 +42,7 @@ def test_ardupilot_uninitialised_then_good_is_where_its_estimate_starts():
 def test_a_status_good_from_the_first_report_or_never_good_starts_nothing():
     # a log that begins in flight: no sign its estimate was ever unusable
     assert _decode([_attitude(1000), _ekf(0x33F), _attitude(2000), _ekf(0x33F)]).autopilot_ready == {}
-    # an autopilot on DCM alone reports zero flags throughout: nothing to go by, compare all
+    # never a good attitude (an EKF that is off, the attitude DCM's): nothing to go by, compare all
     assert _decode([_attitude(1000), _ekf(0), _attitude(2000), _ekf(0)]).autopilot_ready == {}
     # the attitude bit with ArduPilot's EKF_UNINITIALIZED is not good
     assert _decode([_attitude(1000), _ekf(0x400), _attitude(2000), _ekf(0x401)]).autopilot_ready == {}
