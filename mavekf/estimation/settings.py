@@ -73,10 +73,11 @@ class AttitudeConfig:
     with their number; the model-error PSD term ``psd / dt`` is already the
     mean's): a 100 Hz IMU is fused at 50 Hz, a 50 Hz one at every sample,
     the window closing at the sample nearest this duration. The roll/pitch
-    and heading predictions still run at every sample. The tilt the
-    accelerometer carries changes on the filter's ~15 s crossover, not in
-    10 ms, so the information is the same and the work per IMU sample about
-    a third less; ArduPilot's EKF3 (``EKF_TARGET_DT``) and PX4's EKF2
+    and heading predictions, the magnetometer and stage 3's inputs still run
+    at every sample. The tilt the accelerometer carries changes on the
+    filter's ~15 s crossover, not in 10 ms, so the information is the same
+    and the updates at a 100 Hz IMU cost a sixth less (24 → 20 µs per sample
+    here); ArduPilot's EKF3 (``EKF_TARGET_DT``) and PX4's EKF2
     (``EKF2_PREDICT_US``) likewise run their filters below a fast IMU's rate.
     0 fuses every sample."""
     model_error_psd_m2ps3: float = 0.2
