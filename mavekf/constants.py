@@ -52,6 +52,19 @@ def wrap_deg(x):
     return (np.asarray(x, dtype=float) + 180.0) % 360.0 - 180.0
 
 
+EARTH_RADIUS_M = 6371008.8
+"""Mean Earth radius, m, for moving a position by a few metres (a GPS antenna's lever
+arm, an estimate carried 11 ms forward): over metres the ellipsoid's radii change nothing."""
+
+
+def offset_latlon(lat_deg: float, lon_deg: float, north_m: float, east_m: float) -> tuple:
+    """``(lat, lon)`` degrees moved ``north_m``, ``east_m`` (metres: flat Earth), the
+    longitude wrapped to [−180, 180)."""
+    lat = lat_deg + math.degrees(north_m / EARTH_RADIUS_M)
+    lon = lon_deg + math.degrees(east_m / (EARTH_RADIUS_M * max(math.cos(math.radians(lat_deg)), 1e-6)))
+    return lat, wrap_deg(lon)
+
+
 def wrap_rad(x):
     """Angles in radians wrapped to [−π, π): a float for a number, an array
     for anything else (the vectorised counterpart of :func:`wrap_pi`, whose

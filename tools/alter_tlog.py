@@ -109,14 +109,14 @@ class _Antenna:
             if not self.t or m.fix_type < 3:
                 return False
             i = min(bisect.bisect_left(self.t, key * 1e-6 - GPS_FIX_AGE_S), len(self.t) - 1)
-            from mavekf.estimation.gps_lever_arm import EARTH_RADIUS_M, lever_arm
+            from mavekf.constants import offset_latlon
+            from mavekf.estimation.gps_lever_arm import lever_arm
 
             a, b = lever_arm(self.r, *self.truth[i])
-            lat = m.lat * 1e-7
+            lat, lon = offset_latlon(m.lat * 1e-7, m.lon * 1e-7, a[0], a[1])
             vn = m.vel * 0.01 * math.cos(math.radians(m.cog * 0.01)) + b[0]
             ve = m.vel * 0.01 * math.sin(math.radians(m.cog * 0.01)) + b[1]
-            self.done[key] = (int(round(m.lat + math.degrees(a[0] / EARTH_RADIUS_M) * 1e7)),
-                              int(round(m.lon + math.degrees(a[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat)))) * 1e7)),
+            self.done[key] = (int(round(lat * 1e7)), int(round(lon * 1e7)),
                               int(round(m.alt - a[2] * 1e3)), int(round(math.hypot(vn, ve) * 100.0)),
                               int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000)
         m.lat, m.lon, m.alt, m.vel, m.cog = self.done[key]

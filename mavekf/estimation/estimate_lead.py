@@ -16,11 +16,8 @@ from __future__ import annotations
 
 import math
 
-from ..constants import wrap_deg, wrap_pi
+from ..constants import offset_latlon, wrap_pi
 from ..samples import Estimate
-
-_EARTH_RADIUS_M = 6371008.8
-"""Mean Earth radius: over 11 ms of flight (0.3 m) the ellipsoid's radii change nothing."""
 
 
 def lead_estimate(e: Estimate, dt: float) -> Estimate:
@@ -39,8 +36,7 @@ def lead_estimate(e: Estimate, dt: float) -> Estimate:
     ve = e.groundspeed_mps * math.sin(e.course_rad)
     lat, lon = e.lat_deg, e.lon_deg
     if math.isfinite(vn) and math.isfinite(ve):
-        dlat = vn * dt / _EARTH_RADIUS_M
-        lat, lon = lat + math.degrees(dlat), wrap_deg(lon + math.degrees(ve * dt / (_EARTH_RADIUS_M * max(math.cos(math.radians(lat)), 1e-6))))
+        lat, lon = offset_latlon(lat, lon, vn * dt, ve * dt)
         north, east = e.north_m + vn * dt, e.east_m + ve * dt
     else:
         north, east = e.north_m, e.east_m

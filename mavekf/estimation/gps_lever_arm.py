@@ -17,11 +17,10 @@ from __future__ import annotations
 
 import math
 
+from ..constants import offset_latlon
 from ..samples import GpsFix
 from .frontend import GpsInput
 from .magnetics import dcm_ned_to_body
-
-EARTH_RADIUS_M = 6378137.0
 
 
 def lever_arm(antenna: tuple, roll: float, pitch: float, yaw: float, p: float, q: float, r: float) -> tuple:
@@ -43,8 +42,7 @@ def fix_at_imu(g: GpsInput, roll: float, pitch: float, yaw: float, p: float, q: 
         return g
     (an, ae, ad), (bn, be, _) = lever_arm(fix.antenna_m, roll, pitch, yaw, p, q, r)
     vn, ve = g.vn_mps - bn, g.ve_mps - be
-    lat = fix.lat_deg - math.degrees(an / EARTH_RADIUS_M)
-    lon = fix.lon_deg - math.degrees(ae / (EARTH_RADIUS_M * math.cos(math.radians(fix.lat_deg))))
+    lat, lon = offset_latlon(fix.lat_deg, fix.lon_deg, -an, -ae)
     moved = fix._replace(lat_deg=lat, lon_deg=lon, alt_m=fix.alt_m + ad, groundspeed_mps=math.hypot(vn, ve),
                          course_rad=math.atan2(ve, vn) % (2.0 * math.pi))
     return g._replace(fix=moved, vn_mps=vn, ve_mps=ve)

@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
+from mavekf.constants import EARTH_RADIUS_M
 from mavekf.estimation.frontend import GpsInput
-from mavekf.estimation.gps_lever_arm import EARTH_RADIUS_M, fix_at_imu
+from mavekf.estimation.gps_lever_arm import fix_at_imu
 from mavekf.estimation.ins import model as m
 from mavekf.samples import GpsFix
 
