@@ -92,7 +92,11 @@ class _Antenna:
     at the fix's own instant: position + R r, velocity + R (ω × r)."""
 
     def __init__(self, r: tuple):
+        from mavekf.constants import offset_latlon
+        from mavekf.estimation.gps_lever_arm import lever_arm
+
         self.r = r
+        self.lever_arm, self.offset_latlon = lever_arm, offset_latlon
         self.t: list = []  # boot time of each SIMSTATE (that of the IMU message before it)
         self.truth: list = []
         self.done: dict = {}  # time_usec -> (lat, lon, alt, vel, cog): a repeated fix moves alike
@@ -109,11 +113,8 @@ class _Antenna:
             if not self.t or m.fix_type < 3:
                 return False
             i = min(bisect.bisect_left(self.t, key * 1e-6 - GPS_FIX_AGE_S), len(self.t) - 1)
-            from mavekf.constants import offset_latlon
-            from mavekf.estimation.gps_lever_arm import lever_arm
-
-            a, b = lever_arm(self.r, *self.truth[i])
-            lat, lon = offset_latlon(m.lat * 1e-7, m.lon * 1e-7, a[0], a[1])
+            a, b = self.lever_arm(self.r, *self.truth[i])
+            lat, lon = self.offset_latlon(m.lat * 1e-7, m.lon * 1e-7, a[0], a[1])
             vn = m.vel * 0.01 * math.cos(math.radians(m.cog * 0.01)) + b[0]
             ve = m.vel * 0.01 * math.sin(math.radians(m.cog * 0.01)) + b[1]
             self.done[key] = (int(round(lat * 1e7)), int(round(lon * 1e7)),
